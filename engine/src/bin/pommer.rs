@@ -1,0 +1,257 @@
+//! `pommer`: the engine's command-line tool — play a game, check conformance with the
+//! reference, measure speed.
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+use engine::conform::{read_traces, replay, Tally};
+use engine::{Action, Config, Game, Observation, State, ALL_ACTIONS, MAX_AGENTS};
+use rand::{Rng, SeedableRng};
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Parser)]
+#[command(
+    name = "pommer",
+    version,
+    about = "Pommerman, exactly as the reference plays it"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Replay games recorded from the reference and compare every state, reward, done,
+    /// info and observation. Exits 1 on the first mismatch of any game.
+    Conform {
+        /// Trace files (JSON Lines, `.gz` allowed).
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+    },
+    /// Play one game and print the board after every step.
+    Play {
+        /// team, ffa or 1v1 (or a reference env id).
+        #[arg(long, default_value = "team")]
+        env: String,
+        /// Seed of the board and of the agents' moves.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// What the agents do.
+        #[arg(long, value_enum, default_value_t = Mover::Random)]
+        agents: Mover,
+        /// Print only the final board and result.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Measure steps per second of random-action games on one core.
+    Bench {
+        #[arg(long, default_value = "team")]
+        env: String,
+        /// Steps to time per measurement.
+        #[arg(long, default_value_t = 2_000_000)]
+        steps: u64,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Mover {
+    /// Uniform over the six actions.
+    Random,
+    /// Always Stop.
+    Static,
+}
+
+fn main() {
+    if let Err(e) = run(Cli::parse()) {
+        eprintln!("error: {e:#}");
+        std::process::exit(2);
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Conform { files } => conform(&files),
+        Command::Play {
+            env,
+            seed,
+            agents,
+            quiet,
+        } => play(&env, seed, agents, quiet),
+        Command::Bench { env, steps, seed } => bench(&env, steps, seed),
+    }
+}
+
+fn conform(files: &[PathBuf]) -> Result<()> {
+    let mut total = Tally::default();
+    let mut failed = false;
+    for file in files {
+        let traces = read_traces(file)?;
+        let mut tally = Tally::default();
+        for trace in &traces {
+            let (t, result) = replay(trace);
+            tally.add(&t);
+            if let Err(m) = result {
+                failed = true;
+                println!("MISMATCH {m}");
+            }
+        }
+        println!(
+            "{}: {} games, {}/{} steps, {}/{} observations match",
+            file.display(),
+            tally.games,
+            tally.steps_matched,
+            tally.steps,
+            tally.observations_matched,
+            tally.observations
+        );
+        total.add(&tally);
+    }
+    println!(
+        "conform: {}/{} steps, {}/{} observations match",
+        total.steps_matched, total.steps, total.observations_matched, total.observations
+    );
+    if failed || !total.all_match() {
+        std::process::exit(1);
+    }
+    Ok(())
+}
+
+fn game(env: &str) -> Result<Game> {
+    let config: Config = env.parse()?;
+    Game::new(config).map_err(anyhow::Error::msg)
+}
+
+fn play(env: &str, seed: u64, mover: Mover, quiet: bool) -> Result<()> {
+    let game = game(env)?;
+    let mut rng = engine::GameRng::seed_from_u64(seed);
+    let mut state = game.new_initial_state_with(&mut rng);
+    println!(
+        "{} seed {seed}: {}",
+        game.config().env_id,
+        engine::render::LEGEND
+    );
+    if !quiet {
+        print!("{}", engine::render::render(&state));
+    }
+    loop {
+        let mut actions = [Action::Stop; MAX_AGENTS];
+        if let Mover::Random = mover {
+            for a in actions.iter_mut().take(game.num_agents()) {
+                *a = ALL_ACTIONS[rng.random_range(0..6)];
+            }
+        }
+        let outcome = state.step(&actions);
+        if !quiet {
+            let names: Vec<&str> = actions[..game.num_agents()]
+                .iter()
+                .map(|a| a.name())
+                .collect();
+            println!("\nactions {}", names.join(" "));
+            print!("{}", engine::render::render(&state));
+        }
+        if outcome.done {
+            if quiet {
+                print!("{}", engine::render::render(&state));
+            }
+            let winners: Vec<String> = outcome.info.winners.iter().map(u8::to_string).collect();
+            println!(
+                "\ndone after {} steps: {}{}  rewards {:?}",
+                state.step_count,
+                outcome.info.result.name(),
+                if winners.is_empty() {
+                    String::new()
+                } else {
+                    format!(" (winners {})", winners.join(", "))
+                },
+                outcome.rewards()
+            );
+            return Ok(());
+        }
+    }
+}
+
+/// Plays random-action games for `steps` steps; `observe` is called after every step.
+fn time_steps(game: &Game, steps: u64, seed: u64, mut observe: impl FnMut(&State)) -> (f64, u64) {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let n = game.num_agents();
+    let mut state = game.new_initial_state_with(&mut rng);
+    let mut games = 0u64;
+    let start = Instant::now();
+    for _ in 0..steps {
+        let bits: u32 = rng.random();
+        let mut actions = [Action::Stop; MAX_AGENTS];
+        for (seat, a) in actions.iter_mut().enumerate().take(n) {
+            // 8 bits per seat; the modulo bias (256 = 42*6 + 4) is irrelevant for a benchmark.
+            *a = ALL_ACTIONS[((bits >> (8 * seat)) & 0xff) as usize % 6];
+        }
+        let outcome = state.step(&actions);
+        observe(&state);
+        if outcome.done {
+            games += 1;
+            state = game.new_initial_state_with(&mut rng);
+        }
+    }
+    (start.elapsed().as_secs_f64(), games)
+}
+
+fn bench(env: &str, steps: u64, seed: u64) -> Result<()> {
+    let game = game(env)?;
+    if steps == 0 {
+        bail!("--steps must be positive");
+    }
+    let n = game.num_agents();
+    println!(
+        "{}: random actions, one core, {steps} steps per row (new games included)",
+        game.config().env_id
+    );
+    let report = |label: &str, secs: f64, steps: u64, games: u64| {
+        println!(
+            "{label:<46} {:>12.0} steps/s  {:>8.1} ns/step  ({games} games)",
+            steps as f64 / secs,
+            secs * 1e9 / steps as f64
+        );
+    };
+    let (secs, games) = time_steps(&game, steps, seed, |_| {});
+    report("step", secs, steps, games);
+
+    let mut obs: Vec<Observation> = (0..n)
+        .map(|_| Observation::empty(game.config().board_size))
+        .collect();
+    let (secs, games) = time_steps(&game, steps, seed, |s| s.observe_all(&mut obs));
+    report("step + all observations (compact)", secs, steps, games);
+    std::hint::black_box(&obs);
+
+    let dense_steps = (steps / 20).max(1);
+    let mut sink = 0u64;
+    let (secs, games) = time_steps(&game, dense_steps, seed, |s| {
+        s.observe_all(&mut obs);
+        for o in &obs {
+            sink += o.to_dense().bomb_life[0] as u64;
+        }
+    });
+    report(
+        "step + all observations + dense arrays",
+        secs,
+        dense_steps,
+        games,
+    );
+    let json_steps = (steps / 200).max(1);
+    let (secs, games) = time_steps(&game, json_steps, seed, |s| {
+        s.observe_all(&mut obs);
+        for o in &obs {
+            sink += o.to_json().len() as u64;
+        }
+    });
+    report(
+        "step + all observations as reference JSON",
+        secs,
+        json_steps,
+        games,
+    );
+    std::hint::black_box(sink);
+    let _ = Context::context(Ok::<(), std::io::Error>(()), "");
+    Ok(())
+}

@@ -1,0 +1,110 @@
+//! The square grid of item ids that the state and every observation carry.
+
+use crate::config::{MAX_BOARD_SIZE, MAX_CELLS};
+use crate::item::Item;
+use crate::position::Position;
+
+/// A square board of item ids, row-major, in a fixed-size array (no heap, cheap to copy).
+#[derive(Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Board {
+    size: u8,
+    cells: [u8; MAX_CELLS],
+}
+
+impl Board {
+    /// A board of `size` cells a side, all passage. `size` must be at most [`MAX_BOARD_SIZE`].
+    pub fn new(size: u8) -> Board {
+        assert!(
+            size as usize <= MAX_BOARD_SIZE,
+            "board size {size} exceeds {MAX_BOARD_SIZE}"
+        );
+        Board {
+            size,
+            cells: [0; MAX_CELLS],
+        }
+    }
+
+    /// Cells per side.
+    #[inline]
+    pub fn size(&self) -> u8 {
+        self.size
+    }
+
+    /// The index of `p` in [`Board::cells`].
+    #[inline]
+    pub fn index(&self, p: Position) -> usize {
+        p.row as usize * self.size as usize + p.col as usize
+    }
+
+    /// The position of cell index `i`.
+    #[inline]
+    pub fn position(&self, i: usize) -> Position {
+        Position::new(
+            (i / self.size as usize) as u8,
+            (i % self.size as usize) as u8,
+        )
+    }
+
+    /// The raw item id at `p`.
+    #[inline]
+    pub fn id(&self, p: Position) -> u8 {
+        self.cells[self.index(p)]
+    }
+
+    /// The item at `p`. Boards only ever hold valid ids (JSON input is checked).
+    #[inline]
+    pub fn get(&self, p: Position) -> Item {
+        Item::from_id(self.id(p)).expect("board holds valid item ids")
+    }
+
+    /// Puts `item` at `p`.
+    #[inline]
+    pub fn set(&mut self, p: Position, item: Item) {
+        let i = self.index(p);
+        self.cells[i] = item as u8;
+    }
+
+    /// Whether `p` is on this board.
+    #[inline]
+    pub fn contains(&self, p: Position) -> bool {
+        p.on_board(self.size)
+    }
+
+    /// The cells in use, row-major, as item ids.
+    #[inline]
+    pub fn cells(&self) -> &[u8] {
+        &self.cells[..self.size as usize * self.size as usize]
+    }
+
+    /// Mutable access to the cells in use.
+    #[inline]
+    pub fn cells_mut(&mut self) -> &mut [u8] {
+        let n = self.size as usize * self.size as usize;
+        &mut self.cells[..n]
+    }
+
+    /// One row of cells.
+    pub fn row(&self, row: u8) -> &[u8] {
+        let s = self.size as usize;
+        &self.cells[row as usize * s..(row as usize + 1) * s]
+    }
+
+    /// Every position of the board, row-major.
+    pub fn positions(&self) -> impl Iterator<Item = Position> + '_ {
+        let s = self.size;
+        (0..s).flat_map(move |r| (0..s).map(move |c| Position::new(r, c)))
+    }
+
+    /// The board as rows of ids (the reference's nested-list form).
+    pub fn to_rows(&self) -> Vec<Vec<u8>> {
+        (0..self.size).map(|r| self.row(r).to_vec()).collect()
+    }
+}
+
+impl std::fmt::Debug for Board {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_list()
+            .entries((0..self.size).map(|r| self.row(r)))
+            .finish()
+    }
+}

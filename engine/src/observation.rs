@@ -1,0 +1,219 @@
+//! What each agent sees (`ForwardModel.get_observations`): a compact value built every step
+//! without allocating, and the reference's dense per-cell arrays, made only on demand.
+
+use crate::action::Action;
+use crate::board::Board;
+use crate::config::{GameType, GAME_ENV_V0, MAX_AGENTS, MAX_CELLS};
+use crate::item::Item;
+use crate::position::Position;
+use crate::state::{State, MAX_BOMBS, MAX_FLAMES};
+use arrayvec::ArrayVec;
+use std::borrow::Cow;
+
+/// A bomb as an observation shows it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ObsBomb {
+    pub position: Position,
+    pub blast_strength: u8,
+    pub life: u8,
+    pub moving: Option<Action>,
+}
+
+/// A flame as an observation shows it: `life` is the state's life plus one (3, 2, 1), as
+/// the reference writes `flame_life`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ObsFlame {
+    pub position: Position,
+    pub life: u8,
+}
+
+/// One agent's observation: the reference's dict, with bombs and flames as lists of what is
+/// in view rather than per-cell arrays.
+///
+/// Lists keep the state's order and may name a cell twice (two flames can burn on one
+/// cell); the per-cell arrays of [`DenseObservation`] keep the later entry, as the
+/// reference's arrays do.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Observation {
+    pub game_type: GameType,
+    /// The env's module path, `pommerman.envs.v0:Pomme` for every game played here.
+    pub game_env: Cow<'static, str>,
+    pub step_count: u32,
+    /// The board with cells out of view set to `Fog` when partially observable.
+    pub board: Board,
+    pub bombs: ArrayVec<ObsBomb, MAX_BOMBS>,
+    pub flames: ArrayVec<ObsFlame, MAX_FLAMES>,
+    /// Agent items of the agents alive, in seat order.
+    pub alive: ArrayVec<Item, MAX_AGENTS>,
+    pub position: Position,
+    pub ammo: u8,
+    pub blast_strength: u8,
+    pub can_kick: bool,
+    pub teammate: Item,
+    pub enemies: ArrayVec<Item, 3>,
+}
+
+impl Observation {
+    /// An empty observation to fill with [`State::observe_into`].
+    pub fn empty(board_size: u8) -> Observation {
+        Observation {
+            game_type: GameType::Team,
+            game_env: Cow::Borrowed(GAME_ENV_V0),
+            step_count: 0,
+            board: Board::new(board_size),
+            bombs: ArrayVec::new(),
+            flames: ArrayVec::new(),
+            alive: ArrayVec::new(),
+            position: Position::default(),
+            ammo: 0,
+            blast_strength: 0,
+            can_kick: false,
+            teammate: Item::AgentDummy,
+            enemies: ArrayVec::new(),
+        }
+    }
+
+    /// The observer's seat: the one agent that is neither teammate nor enemy.
+    pub fn seat(&self) -> usize {
+        let n = self.game_type.num_agents();
+        (0..n)
+            .find(|&s| {
+                let item = Item::agent(s);
+                item != self.teammate && !self.enemies.contains(&item)
+            })
+            .unwrap_or(0)
+    }
+
+    /// The reference's per-cell arrays for this observation.
+    pub fn to_dense(&self) -> DenseObservation {
+        let size = self.board.size();
+        let mut d = DenseObservation {
+            size,
+            bomb_blast_strength: [0; MAX_CELLS],
+            bomb_life: [0; MAX_CELLS],
+            bomb_moving_direction: [0; MAX_CELLS],
+            flame_life: [0; MAX_CELLS],
+        };
+        for b in &self.bombs {
+            let i = self.board.index(b.position);
+            d.bomb_blast_strength[i] = b.blast_strength;
+            d.bomb_life[i] = b.life;
+            d.bomb_moving_direction[i] = b.moving.map_or(0, Action::id);
+        }
+        for f in &self.flames {
+            d.flame_life[self.board.index(f.position)] = f.life;
+        }
+        d
+    }
+}
+
+/// The per-cell bomb and flame arrays of the reference's observation dict (row-major; the
+/// reference holds them as floats, all whole numbers).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct DenseObservation {
+    pub size: u8,
+    pub bomb_blast_strength: [u8; MAX_CELLS],
+    pub bomb_life: [u8; MAX_CELLS],
+    pub bomb_moving_direction: [u8; MAX_CELLS],
+    pub flame_life: [u8; MAX_CELLS],
+}
+
+impl State {
+    /// The observation of `seat` after the last step.
+    pub fn observation(&self, seat: usize) -> Observation {
+        let mut obs = Observation::empty(self.board.size());
+        self.observe_into(seat, &mut obs);
+        obs
+    }
+
+    /// Fills `obs` with the observation of `seat`, reusing its storage (no allocation).
+    pub fn observe_into(&self, seat: usize, obs: &mut Observation) {
+        let agent = &self.agents[seat];
+        let rules = &self.rules;
+        obs.game_type = rules.game_type;
+        if obs.game_env != GAME_ENV_V0 {
+            obs.game_env = Cow::Borrowed(GAME_ENV_V0);
+        }
+        obs.step_count = self.step_count;
+        obs.position = agent.position;
+        obs.ammo = agent.ammo;
+        obs.blast_strength = agent.blast_strength;
+        obs.can_kick = agent.can_kick;
+        obs.teammate = self.teammate(seat);
+        obs.enemies = self.enemies(seat);
+        obs.alive.clear();
+        for s in self.alive_seats() {
+            obs.alive.push(Item::agent(s));
+        }
+        obs.board = self.board;
+        obs.bombs.clear();
+        obs.flames.clear();
+        if rules.partially_observable {
+            let v = rules.view_size;
+            apply_fog(&mut obs.board, agent.position, v);
+            for b in self
+                .bombs
+                .iter()
+                .filter(|b| agent.position.sees(b.position, v))
+            {
+                obs.bombs.push(ObsBomb {
+                    position: b.position,
+                    blast_strength: b.blast_strength,
+                    life: b.life,
+                    moving: b.moving,
+                });
+            }
+            for f in self
+                .flames
+                .iter()
+                .filter(|f| agent.position.sees(f.position, v))
+            {
+                obs.flames.push(ObsFlame {
+                    position: f.position,
+                    life: f.life + 1,
+                });
+            }
+        } else {
+            for b in &self.bombs {
+                obs.bombs.push(ObsBomb {
+                    position: b.position,
+                    blast_strength: b.blast_strength,
+                    life: b.life,
+                    moving: b.moving,
+                });
+            }
+            for f in &self.flames {
+                obs.flames.push(ObsFlame {
+                    position: f.position,
+                    life: f.life + 1,
+                });
+            }
+        }
+    }
+
+    /// The observations of every seat in play, into `out[..num_agents]`.
+    pub fn observe_all(&self, out: &mut [Observation]) {
+        for (seat, obs) in out.iter_mut().enumerate().take(self.num_agents as usize) {
+            self.observe_into(seat, obs);
+        }
+    }
+}
+
+/// Sets every cell farther than `view` (in either axis) from `center` to `Fog`.
+fn apply_fog(board: &mut Board, center: Position, view: u8) {
+    let size = board.size() as usize;
+    let r0 = center.row.saturating_sub(view) as usize;
+    let r1 = (center.row as usize + view as usize).min(size - 1);
+    let c0 = center.col.saturating_sub(view) as usize;
+    let c1 = (center.col as usize + view as usize).min(size - 1);
+    let fog = Item::Fog as u8;
+    let cells = board.cells_mut();
+    for (r, row) in cells.chunks_exact_mut(size).enumerate() {
+        if r < r0 || r > r1 {
+            row.fill(fog);
+        } else {
+            row[..c0].fill(fog);
+            row[c1 + 1..].fill(fog);
+        }
+    }
+}

@@ -1,0 +1,52 @@
+//! Board coordinates, `(row, col)` as the reference writes them.
+
+use crate::action::Action;
+use std::fmt;
+
+/// A cell of the board: row first, as in the reference's `(row, col)` tuples.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default, PartialOrd, Ord)]
+pub struct Position {
+    pub row: u8,
+    pub col: u8,
+}
+
+impl Position {
+    /// The cell at `row`, `col`.
+    pub const fn new(row: u8, col: u8) -> Position {
+        Position { row, col }
+    }
+
+    /// The cell one step in `action`'s direction, or `None` when it falls off a board of
+    /// `size` cells a side. Stop and Bomb give the cell itself.
+    #[inline]
+    pub fn step(self, action: Action, size: u8) -> Option<Position> {
+        let (dr, dc) = action.delta();
+        let row = self.row as i16 + dr as i16;
+        let col = self.col as i16 + dc as i16;
+        (row >= 0 && col >= 0 && row < size as i16 && col < size as i16)
+            .then(|| Position::new(row as u8, col as u8))
+    }
+
+    /// Whether the cell lies on a board of `size` cells a side.
+    pub fn on_board(self, size: u8) -> bool {
+        self.row < size && self.col < size
+    }
+
+    /// Whether `other` lies in the square of half-width `radius` around this cell (the
+    /// reference's `in_view_range`).
+    #[inline]
+    pub fn sees(self, other: Position, radius: u8) -> bool {
+        self.row.abs_diff(other.row) <= radius && self.col.abs_diff(other.col) <= radius
+    }
+
+    /// Manhattan distance.
+    pub fn manhattan(self, other: Position) -> u32 {
+        self.row.abs_diff(other.row) as u32 + self.col.abs_diff(other.col) as u32
+    }
+}
+
+impl fmt::Display for Position {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "[{}, {}]", self.row, self.col)
+    }
+}

@@ -1,0 +1,155 @@
+//! The game state: a plain value (fixed-size arrays, no heap) that clones cheaply, as the
+//! reference's env holds it between steps (`get_json_info()`).
+
+use crate::action::Action;
+use crate::board::Board;
+use crate::config::{GameType, Rules, MAX_AGENTS, MAX_CELLS};
+use crate::item::Item;
+use crate::position::Position;
+use arrayvec::ArrayVec;
+
+/// At most one bomb per cell: laying checks the cell, movement reverts collisions.
+pub const MAX_BOMBS: usize = MAX_CELLS;
+/// Flames live three steps and each step's explosion covers a cell at most once.
+pub const MAX_FLAMES: usize = 3 * MAX_CELLS;
+
+/// One seat's bomber (`characters.Bomber`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Agent {
+    pub position: Position,
+    pub alive: bool,
+    pub ammo: u8,
+    pub blast_strength: u8,
+    pub can_kick: bool,
+}
+
+/// A bomb on the board (`characters.Bomb`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Bomb {
+    pub position: Position,
+    /// Seat of the agent that laid it; it gets the ammo back when the bomb explodes.
+    pub bomber: u8,
+    /// Steps until it explodes; 9 after the step it was laid in.
+    pub life: u8,
+    pub blast_strength: u8,
+    /// Up, Down, Left or Right while it slides after a kick.
+    pub moving: Option<Action>,
+}
+
+/// A burning cell (`characters.Flame`). Lives 2 → 1 → 0, then goes out on the next step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Flame {
+    pub position: Position,
+    pub life: u8,
+}
+
+/// A power-up hidden under a wood wall, revealed when the flames on its cell go out.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct HiddenItem {
+    pub position: Position,
+    pub item: Item,
+}
+
+/// Everything that determines the rest of a game.
+///
+/// Lists keep the reference's order (bombs as laid, flames as lit, items as placed), which its
+/// JSON shows and some rules depend on.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct State {
+    pub rules: Rules,
+    pub board: Board,
+    pub num_agents: u8,
+    /// Seats `0..num_agents` are in use.
+    pub agents: [Agent; MAX_AGENTS],
+    pub bombs: ArrayVec<Bomb, MAX_BOMBS>,
+    pub flames: ArrayVec<Flame, MAX_FLAMES>,
+    pub items: ArrayVec<HiddenItem, MAX_CELLS>,
+    pub step_count: u32,
+}
+
+impl State {
+    /// An all-passage board with the agents of `rules`' game type standing nowhere in
+    /// particular (row 0): a start for hand-built positions.
+    pub fn blank(rules: Rules, board_size: u8) -> State {
+        let agent = Agent {
+            position: Position::new(0, 0),
+            alive: true,
+            ammo: 1,
+            blast_strength: crate::config::DEFAULT_BLAST_STRENGTH,
+            can_kick: false,
+        };
+        State {
+            rules,
+            board: Board::new(board_size),
+            num_agents: rules.game_type.num_agents() as u8,
+            agents: [agent; MAX_AGENTS],
+            bombs: ArrayVec::new(),
+            flames: ArrayVec::new(),
+            items: ArrayVec::new(),
+            step_count: 0,
+        }
+    }
+
+    /// The seats in play.
+    #[inline]
+    pub fn agents(&self) -> &[Agent] {
+        &self.agents[..self.num_agents as usize]
+    }
+
+    /// Puts the agent of `seat` at `p`, alive, and marks the board.
+    pub fn place_agent(&mut self, seat: usize, p: Position) {
+        self.agents[seat].position = p;
+        self.agents[seat].alive = true;
+        self.board.set(p, Item::agent(seat));
+    }
+
+    /// Whether a bomb lies at `p` (the bomb list, not the board: an agent can hide one).
+    #[inline]
+    pub fn bomb_at(&self, p: Position) -> bool {
+        self.bombs.iter().any(|b| b.position == p)
+    }
+
+    /// The hidden item at `p`, if any.
+    pub fn hidden_item_at(&self, p: Position) -> Option<Item> {
+        self.items.iter().find(|h| h.position == p).map(|h| h.item)
+    }
+
+    /// The seats still alive.
+    pub fn alive_seats(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..self.num_agents as usize).filter(|&s| self.agents[s].alive)
+    }
+
+    /// The teammate of `seat` as the reference names it: the other team member in Team,
+    /// `AgentDummy` otherwise.
+    pub fn teammate(&self, seat: usize) -> Item {
+        teammate(self.rules.game_type, seat)
+    }
+
+    /// The enemies of `seat` in the reference's order (Team appends `AgentDummy`).
+    pub fn enemies(&self, seat: usize) -> ArrayVec<Item, 3> {
+        enemies(self.rules.game_type, seat)
+    }
+}
+
+/// The teammate of `seat` in a game of `game_type` (`Bomber.set_agent_id`).
+pub fn teammate(game_type: GameType, seat: usize) -> Item {
+    match game_type {
+        GameType::Team => Item::agent((seat + 2) % 4),
+        GameType::Ffa | GameType::OneVsOne => Item::AgentDummy,
+    }
+}
+
+/// The enemies of `seat` in a game of `game_type`, in the reference's order.
+pub fn enemies(game_type: GameType, seat: usize) -> ArrayVec<Item, 3> {
+    let mut out = ArrayVec::new();
+    match game_type {
+        GameType::Ffa => out.extend((0..4).filter(|&s| s != seat).map(Item::agent)),
+        GameType::OneVsOne => out.extend((0..2).filter(|&s| s != seat).map(Item::agent)),
+        GameType::Team => {
+            let mate = (seat + 2) % 4;
+            out.extend((0..4).filter(|&s| s != seat && s != mate).map(Item::agent));
+            out.push(Item::AgentDummy);
+        }
+    }
+    out
+}
