@@ -16,6 +16,7 @@
 //! - [`conform`]: replaying games recorded from the reference.
 
 pub mod action;
+pub mod agents;
 pub mod board;
 pub mod boardgen;
 pub mod config;

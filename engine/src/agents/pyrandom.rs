@@ -1,0 +1,1 @@
+//! Python-compatible `random` (MT19937), for reproducing recorded reference decisions.

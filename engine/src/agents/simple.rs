@@ -1,0 +1,1 @@
+//! The reference SimpleAgent, decision for decision.
