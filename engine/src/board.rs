@@ -1,11 +1,22 @@
 //! The square grid of item ids that the state and every observation carry.
 
 use crate::config::{MAX_BOARD_SIZE, MAX_CELLS};
-use crate::item::Item;
+use crate::item::{Item, ALL_ITEMS};
 use crate::position::Position;
 
+/// Item by id for every byte value; boards only hold valid ids, so the tail is never read.
+static ITEM_OF_ID: [Item; 256] = {
+    let mut t = [Item::Passage; 256];
+    let mut i = 0;
+    while i < ALL_ITEMS.len() {
+        t[i] = ALL_ITEMS[i];
+        i += 1;
+    }
+    t
+};
+
 /// A square board of item ids, row-major, in a fixed-size array (no heap, cheap to copy).
-#[derive(Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Eq)]
 pub struct Board {
     size: u8,
     cells: [u8; MAX_CELLS],
@@ -54,7 +65,7 @@ impl Board {
     /// The item at `p`. Boards only ever hold valid ids (JSON input is checked).
     #[inline]
     pub fn get(&self, p: Position) -> Item {
-        Item::from_id(self.id(p)).expect("board holds valid item ids")
+        ITEM_OF_ID[self.id(p) as usize]
     }
 
     /// Puts `item` at `p`.
@@ -98,6 +109,19 @@ impl Board {
     /// The board as rows of ids (the reference's nested-list form).
     pub fn to_rows(&self) -> Vec<Vec<u8>> {
         (0..self.size).map(|r| self.row(r).to_vec()).collect()
+    }
+}
+
+impl PartialEq for Board {
+    fn eq(&self, other: &Board) -> bool {
+        self.size == other.size && self.cells() == other.cells()
+    }
+}
+
+impl std::hash::Hash for Board {
+    fn hash<H: std::hash::Hasher>(&self, h: &mut H) {
+        self.size.hash(h);
+        self.cells().hash(h);
     }
 }
 

@@ -30,194 +30,238 @@ pub fn start_positions(size: u8, num_agents: usize) -> ArrayVec<Position, 4> {
     out
 }
 
-/// The cells still free for walls, removable in mirrored pairs.
-struct Candidates {
-    cells: ArrayVec<u8, MAX_CELLS>,
-    slot: [u8; MAX_CELLS],
-    size: u8,
+/// What every board of one config shares: the agents, the wooden corridors, and the cells
+/// where walls may go (one per mirrored pair, the upper triangle), computed once.
+#[derive(Clone, Debug)]
+pub struct BoardTemplate {
+    base: Board,
+    /// Upper-triangle cells (row < col) free for walls; each stands for itself and its mirror.
+    pairs: ArrayVec<Position, MAX_CELLS>,
+    /// Wood walls still to lay after the corridors.
+    wood_left: u16,
+    num_rigid: u16,
+    starts: ArrayVec<Position, 4>,
+    /// Bit sets over cells: the corridors' wood, the agents, one agent, every cell, and the
+    /// cells off the first and last column (for flood fills).
+    base_wood: u128,
+    agents: u128,
+    start_bit: u128,
+    all: u128,
+    not_first_col: u128,
+    not_last_col: u128,
 }
 
-const ABSENT: u8 = u8::MAX;
-
-impl Candidates {
-    fn off_diagonal(size: u8) -> Candidates {
-        let mut c = Candidates {
-            cells: ArrayVec::new(),
-            slot: [ABSENT; MAX_CELLS],
-            size,
+impl BoardTemplate {
+    /// The template of `config`'s boards (`make` inside `utility.make_board`, up to the
+    /// random walls).
+    pub fn new(config: &Config) -> BoardTemplate {
+        let size = config.board_size;
+        let n = config.num_agents();
+        let starts = start_positions(size, n);
+        let mut base = Board::new(size);
+        let mut excluded = [false; MAX_CELLS];
+        let mut exclude = |p: Position| {
+            excluded[base_index(size, p)] = true;
+            excluded[base_index(size, Position::new(p.col, p.row))] = true;
         };
-        for r in 0..size {
-            for col in 0..size {
-                if r != col {
-                    let cell = r * size + col;
-                    c.slot[cell as usize] = c.cells.len() as u8;
-                    c.cells.push(cell);
-                }
+        for (seat, &p) in starts.iter().enumerate() {
+            base.set(p, Item::agent(seat));
+            exclude(p);
+        }
+        // Breathing room beside each agent.
+        for i in 2..4u8 {
+            exclude(Position::new(1, i));
+            exclude(Position::new(size - 2, size - i - 1));
+            if n == 4 {
+                exclude(Position::new(1, size - i - 1));
+                exclude(Position::new(size - 2, i));
             }
         }
-        c
-    }
-
-    fn remove(&mut self, p: Position) {
-        let cell = (p.row * self.size + p.col) as usize;
-        let slot = self.slot[cell];
-        if slot == ABSENT {
-            return;
-        }
-        let last = *self.cells.last().expect("non-empty");
-        self.cells.swap_remove(slot as usize);
-        if last as usize != cell {
-            self.slot[last as usize] = slot;
-        }
-        self.slot[cell] = ABSENT;
-    }
-
-    fn take_pair(&mut self, rng: &mut impl Rng) -> Option<Position> {
-        if self.cells.is_empty() {
-            return None;
-        }
-        let cell = self.cells[rng.random_range(0..self.cells.len())];
-        let p = Position::new(cell / self.size, cell % self.size);
-        self.remove(p);
-        self.remove(Position::new(p.col, p.row));
-        Some(p)
-    }
-}
-
-/// One attempt at a board (`make` inside `utility.make_board`).
-fn lay_board(config: &Config, rng: &mut impl Rng) -> Board {
-    let size = config.board_size;
-    let n = config.num_agents();
-    let mut board = Board::new(size);
-    let mut free = Candidates::off_diagonal(size);
-    for (seat, &p) in start_positions(size, n).iter().enumerate() {
-        board.set(p, Item::agent(seat));
-        free.remove(p);
-    }
-    // Breathing room beside each agent.
-    for i in 2..4u8 {
-        free.remove(Position::new(1, i));
-        free.remove(Position::new(i, 1));
-        free.remove(Position::new(size - 2, size - i - 1));
-        free.remove(Position::new(size - i - 1, size - 2));
+        // Wooden corridors guarantee a way to the other agents.
+        let mut wood_left = config.num_wood;
         if n == 4 {
-            free.remove(Position::new(1, size - i - 1));
-            free.remove(Position::new(size - i - 1, 1));
-            free.remove(Position::new(i, size - 2));
-            free.remove(Position::new(size - 2, i));
-        }
-    }
-    // Wooden corridors guarantee a way to the other agents.
-    let mut wood_left = config.num_wood as i32;
-    if n == 4 {
-        for i in 4..size.saturating_sub(4) {
-            for p in [
-                Position::new(1, i),
-                Position::new(size - i - 1, 1),
-                Position::new(size - 2, size - i - 1),
-                Position::new(size - i - 1, size - 2),
-            ] {
-                board.set(p, Item::Wood);
-                free.remove(p);
+            for i in 4..size.saturating_sub(4) {
+                for p in [
+                    Position::new(1, i),
+                    Position::new(size - i - 1, 1),
+                    Position::new(size - 2, size - i - 1),
+                    Position::new(size - i - 1, size - 2),
+                ] {
+                    base.set(p, Item::Wood);
+                    exclude(p);
+                }
+                wood_left = wood_left.saturating_sub(4);
             }
-            wood_left -= 4;
         }
-    }
-    for (item, mut left) in [
-        (Item::Rigid, config.num_rigid as i32),
-        (Item::Wood, wood_left),
-    ] {
-        while left > 0 {
-            let Some(p) = free.take_pair(rng) else { break };
-            board.set(p, item);
-            board.set(Position::new(p.col, p.row), item);
-            left -= 2;
-        }
-    }
-    board
-}
-
-/// Cells reachable from `from` through anything but rigid walls.
-fn reachable(board: &Board, from: Position) -> [bool; MAX_CELLS] {
-    let size = board.size();
-    let mut seen = [false; MAX_CELLS];
-    let mut stack: ArrayVec<Position, MAX_CELLS> = ArrayVec::new();
-    seen[board.index(from)] = true;
-    stack.push(from);
-    while let Some(p) = stack.pop() {
-        for dir in [
-            crate::Action::Up,
-            crate::Action::Down,
-            crate::Action::Left,
-            crate::Action::Right,
-        ] {
-            if let Some(q) = p.step(dir, size) {
-                let i = board.index(q);
-                if !seen[i] && board.get(q) != Item::Rigid {
-                    seen[i] = true;
-                    stack.push(q);
+        let mut pairs = ArrayVec::new();
+        for r in 0..size {
+            for c in r + 1..size {
+                let p = Position::new(r, c);
+                if !excluded[base_index(size, p)] {
+                    pairs.push(p);
                 }
             }
         }
+        let mut t = BoardTemplate {
+            base,
+            pairs,
+            wood_left,
+            num_rigid: config.num_rigid,
+            starts: starts.clone(),
+            base_wood: 0,
+            agents: 0,
+            start_bit: bit(size, starts[0]),
+            all: 0,
+            not_first_col: 0,
+            not_last_col: 0,
+        };
+        for p in base.positions() {
+            let b = bit(size, p);
+            t.all |= b;
+            match base.get(p) {
+                Item::Wood => t.base_wood |= b,
+                item if item.agent_seat().is_some() => t.agents |= b,
+                _ => {}
+            }
+            if p.col > 0 {
+                t.not_first_col |= b;
+            }
+            if p.col + 1 < size {
+                t.not_last_col |= b;
+            }
+        }
+        t
     }
-    seen
-}
 
-/// Whether a board passes the reference's check (at most 4 passages cut off from the last
-/// agent) and ours (every agent reachable from every other).
-fn acceptable(board: &Board, starts: &[Position]) -> bool {
-    let seen = reachable(board, *starts.last().expect("agents"));
-    let cut_off = board
-        .cells()
-        .iter()
-        .zip(seen.iter())
-        .filter(|(&id, &s)| id == Item::Passage as u8 && !s)
-        .count();
-    cut_off <= 4 && starts.iter().all(|&p| seen[board.index(p)])
-}
+    /// One attempt at a board: rigid walls, then wood, each laid on a random free cell and
+    /// its mirror (a partial shuffle of the free pairs).
+    fn lay(&self, rng: &mut impl Rng) -> Laid {
+        let size = self.base.size();
+        let mut laid = Laid {
+            board: self.base,
+            rigid: 0,
+            wood: self.base_wood,
+        };
+        let mut free = self.pairs.clone();
+        let mut taken = 0;
+        for (item, count) in [(Item::Rigid, self.num_rigid), (Item::Wood, self.wood_left)] {
+            for _ in 0..count.div_ceil(2) {
+                if taken == free.len() {
+                    break;
+                }
+                let j = rng.random_range(taken..free.len());
+                free.swap(taken, j);
+                let p = free[taken];
+                taken += 1;
+                let mirror = Position::new(p.col, p.row);
+                laid.board.set(p, item);
+                laid.board.set(mirror, item);
+                let bits = bit(size, p) | bit(size, mirror);
+                match item {
+                    Item::Rigid => laid.rigid |= bits,
+                    _ => laid.wood |= bits,
+                }
+            }
+        }
+        laid
+    }
 
-/// A board for `config`, re-laid until it is acceptable, as the reference does.
-pub fn make_board(config: &Config, rng: &mut impl Rng) -> Board {
-    let starts = start_positions(config.board_size, config.num_agents());
-    loop {
-        let board = lay_board(config, rng);
-        if acceptable(&board, &starts) {
-            return board;
+    /// A board re-laid until it is acceptable, as the reference does, with its wood cells.
+    fn make(&self, rng: &mut impl Rng) -> Laid {
+        loop {
+            let laid = self.lay(rng);
+            if self.acceptable(&laid) {
+                return laid;
+            }
         }
     }
+
+    /// A board re-laid until it is acceptable.
+    pub fn make_board(&self, rng: &mut impl Rng) -> Board {
+        self.make(rng).board
+    }
+
+    /// The reference's check (at most 4 passages cut off from the agents by rigid walls) and
+    /// ours (every agent reachable from every other). Flood fill on bit sets.
+    fn acceptable(&self, laid: &Laid) -> bool {
+        let size = self.base.size() as u32;
+        let open = self.all & !laid.rigid;
+        let mut reached = self.start_bit;
+        loop {
+            let next = (reached
+                | (reached & self.not_last_col) << 1
+                | (reached & self.not_first_col) >> 1
+                | reached << size
+                | reached >> size)
+                & open;
+            if next == reached {
+                break;
+            }
+            reached = next;
+        }
+        let passages = open & !laid.wood & !self.agents;
+        (passages & !reached).count_ones() <= 4 && self.agents & !reached == 0
+    }
 }
 
-/// Hides `config.num_items` power-ups under distinct wood cells, each uniformly one of
-/// extra bomb, range and kick.
-pub fn make_items(
+/// A laid board with its walls as bit sets (bit `row * size + col`).
+struct Laid {
+    board: Board,
+    rigid: u128,
+    wood: u128,
+}
+
+const _: () = assert!(MAX_CELLS <= 128, "boards are flood-filled as 128-bit sets");
+
+fn bit(size: u8, p: Position) -> u128 {
+    1u128 << (p.row as u32 * size as u32 + p.col as u32)
+}
+
+fn base_index(size: u8, p: Position) -> usize {
+    p.row as usize * size as usize + p.col as usize
+}
+
+/// A board for `config` (see [`BoardTemplate`]).
+pub fn make_board(config: &Config, rng: &mut impl Rng) -> Board {
+    BoardTemplate::new(config).make_board(rng)
+}
+
+/// Hides `num_items` power-ups under distinct wood cells (the set bits of `wood`), each
+/// uniformly one of extra bomb, range and kick.
+fn make_items(
     board: &Board,
+    mut wood: u128,
     num_items: usize,
     rng: &mut impl Rng,
 ) -> ArrayVec<HiddenItem, MAX_CELLS> {
-    let mut wood: ArrayVec<Position, MAX_CELLS> = board
-        .positions()
-        .filter(|&p| board.get(p) == Item::Wood)
-        .collect();
+    let mut cells: ArrayVec<u8, MAX_CELLS> = ArrayVec::new();
+    while wood != 0 {
+        cells.push(wood.trailing_zeros() as u8);
+        wood &= wood - 1;
+    }
     let mut items = ArrayVec::new();
-    for _ in 0..num_items.min(wood.len()) {
-        let p = wood.swap_remove(rng.random_range(0..wood.len()));
+    for _ in 0..num_items.min(cells.len()) {
+        let cell = cells.swap_remove(rng.random_range(0..cells.len()));
         let item = [Item::ExtraBomb, Item::IncrRange, Item::Kick][rng.random_range(0..3)];
-        items.push(HiddenItem { position: p, item });
+        items.push(HiddenItem {
+            position: board.position(cell as usize),
+            item,
+        });
     }
     items
 }
 
-/// A new game of `config`: board, hidden items and agents at their starts.
-pub fn new_state(config: &Config, rng: &mut impl Rng) -> State {
-    let board = make_board(config, rng);
-    let items = make_items(&board, config.num_items as usize, rng);
-    let mut state = State::blank(config.rules, config.board_size);
-    state.board = board;
-    state.items = items;
-    for (seat, &p) in start_positions(config.board_size, config.num_agents())
-        .iter()
-        .enumerate()
-    {
+/// Sets `state` to a new game of `config` drawn from `rng`, reusing its storage.
+pub fn reset(state: &mut State, config: &Config, template: &BoardTemplate, rng: &mut impl Rng) {
+    state.rules = config.rules;
+    let laid = template.make(rng);
+    state.items = make_items(&laid.board, laid.wood, config.num_items as usize, rng);
+    state.board = laid.board;
+    state.num_agents = config.num_agents() as u8;
+    state.bombs.clear();
+    state.flames.clear();
+    state.step_count = 0;
+    for (seat, &p) in template.starts.iter().enumerate() {
         let s = config.start[seat];
         state.agents[seat] = Agent {
             position: p,
@@ -227,5 +271,4 @@ pub fn new_state(config: &Config, rng: &mut impl Rng) -> State {
             can_kick: s.can_kick,
         };
     }
-    state
 }

@@ -84,12 +84,94 @@ fn advance(state: &mut State, actions: &[Action; MAX_AGENTS]) {
         }
     }
 
+    // Bombs' cells read as passage while things move (the reference clears them here).
+    for i in 0..state.bombs.len() {
+        let p = state.bombs[i].position;
+        state.board.set(p, Item::Passage);
+    }
+    if !moves_without_conflict(state, &alive, &desired_agent) {
+        resolve_collisions(state, actions, &alive, &mut desired_agent);
+    }
+
+    for (k, &seat) in alive.iter().enumerate() {
+        let agent = &mut state.agents[seat];
+        if desired_agent[k] != agent.position {
+            agent.position = desired_agent[k];
+            match state.board.get(agent.position) {
+                Item::ExtraBomb => agent.ammo = (agent.ammo + 1).min(MAX_AMMO),
+                Item::IncrRange => {
+                    agent.blast_strength = (agent.blast_strength + 1).min(rules.max_blast_strength)
+                }
+                Item::Kick => agent.can_kick = true,
+                _ => {}
+            }
+        }
+    }
+
+    let flames_before_explosions = state.flames.len();
+    explode(state);
+
+    for bomb in &state.bombs {
+        state.board.set(bomb.position, Item::Bomb);
+    }
+    // The new flames; older ones were never drawn over (no bomb or agent stands on a flame).
+    for flame in &state.flames[flames_before_explosions..] {
+        state.board.set(flame.position, Item::Flames);
+    }
+    for &seat in &alive {
+        let pos = state.agents[seat].position;
+        if state.board.get(pos) == Item::Flames {
+            state.agents[seat].alive = false;
+        } else {
+            state.board.set(pos, Item::agent(seat));
+        }
+    }
+}
+
+/// Whether every agent can simply take its desired cell: no bomb is moving, no agent
+/// walks onto a bomb or onto another agent's cell, and no two agents want the same cell.
+/// The reference's collision rules then change nothing, so they can be skipped.
+#[inline]
+fn moves_without_conflict(
+    state: &State,
+    alive: &[usize],
+    desired: &[Position; MAX_AGENTS],
+) -> bool {
+    if state.bombs.iter().any(|b| b.moving.is_some()) {
+        return false;
+    }
+    for (k, &seat) in alive.iter().enumerate() {
+        let d = desired[k];
+        if d == state.agents[seat].position {
+            continue;
+        }
+        if state.bomb_at(d) {
+            return false;
+        }
+        for (j, &other) in alive.iter().enumerate() {
+            if j != k && (desired[j] == d || state.agents[other].position == d) {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+/// The reference's resolution of who ends where: swaps, several things wanting one cell,
+/// kicks and their undoing (the part of `ForwardModel.step` between gathering the desired
+/// positions and moving). Updates `desired_agent` and the bombs' positions and directions.
+fn resolve_collisions(
+    state: &mut State,
+    actions: &[Action; MAX_AGENTS],
+    alive: &[usize],
+    desired_agent: &mut [Position; MAX_AGENTS],
+) {
+    let size = state.board.size();
     let num_bombs = state.bombs.len();
     let mut desired_bomb = [Position::default(); MAX_BOMBS];
     for i in 0..num_bombs {
         let bomb = state.bombs[i];
         desired_bomb[i] = bomb.position;
-        state.board.set(bomb.position, Item::Passage);
         if let Some(dir) = bomb.moving {
             if let Some(next) = bomb.position.step(dir, size) {
                 let item = state.board.get(next);
@@ -274,43 +356,12 @@ fn advance(state: &mut State, actions: &[Action; MAX_AGENTS]) {
             bomb.position = desired_bomb[i];
         }
     }
-
-    for (k, &seat) in alive.iter().enumerate() {
-        let agent = &mut state.agents[seat];
-        if desired_agent[k] != agent.position {
-            agent.position = desired_agent[k];
-            match state.board.get(agent.position) {
-                Item::ExtraBomb => agent.ammo = (agent.ammo + 1).min(MAX_AMMO),
-                Item::IncrRange => {
-                    agent.blast_strength = (agent.blast_strength + 1).min(rules.max_blast_strength)
-                }
-                Item::Kick => agent.can_kick = true,
-                _ => {}
-            }
-        }
-    }
-
-    explode(state);
-
-    for bomb in &state.bombs {
-        state.board.set(bomb.position, Item::Bomb);
-    }
-    for flame in &state.flames {
-        state.board.set(flame.position, Item::Flames);
-    }
-    for &seat in &alive {
-        let pos = state.agents[seat].position;
-        if state.board.get(pos) == Item::Flames {
-            state.agents[seat].alive = false;
-        } else {
-            state.board.set(pos, Item::agent(seat));
-        }
-    }
 }
 
 /// Puts out flames whose life is over (revealing what they hid) and ticks the others.
 fn burn_flames(state: &mut State) {
     let mut kept = 0;
+    let mut any_out = false;
     for i in 0..state.flames.len() {
         let flame = state.flames[i];
         if flame.life == 0 {
@@ -324,6 +375,7 @@ fn burn_flames(state: &mut State) {
                 None => Item::Passage,
             };
             state.board.set(flame.position, revealed);
+            any_out = true;
         } else {
             state.flames[kept] = Flame {
                 life: flame.life - 1,
@@ -333,8 +385,12 @@ fn burn_flames(state: &mut State) {
         }
     }
     state.flames.truncate(kept);
-    for flame in &state.flames {
-        state.board.set(flame.position, Item::Flames);
+    // Flames that still burn keep their cells; only a cell shared with a flame that went out
+    // needs drawing again (the board always shows every flame at the start of a step).
+    if any_out {
+        for flame in &state.flames {
+            state.board.set(flame.position, Item::Flames);
+        }
     }
 }
 

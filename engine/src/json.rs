@@ -517,8 +517,50 @@ impl State {
             }
             state.items.push(HiddenItem { position, item });
         }
+        check_board_agrees(&state)?;
         Ok(state)
     }
+}
+
+/// The board must show what the lists say, as it always does in the reference between
+/// steps: each flame's cell shows flames, each bomb's cell a bomb or the living agent that
+/// laid it, and each living agent its own cell. (The forward model relies on it.)
+fn check_board_agrees(state: &State) -> Result<(), JsonError> {
+    let cell = |p: Position| state.board.get(p);
+    for (i, f) in state.flames.iter().enumerate() {
+        if cell(f.position) != Item::Flames {
+            return Err(bad(
+                format!("flames[{i}]"),
+                format!(
+                    "the board shows {} at {}, not Flames",
+                    cell(f.position),
+                    f.position
+                ),
+            ));
+        }
+    }
+    for (seat, a) in state.agents().iter().enumerate() {
+        if a.alive && cell(a.position) != Item::agent(seat) {
+            return Err(bad(
+                format!("agents[{seat}]"),
+                format!(
+                    "alive at {}, but the board shows {} there",
+                    a.position,
+                    cell(a.position)
+                ),
+            ));
+        }
+    }
+    for (i, b) in state.bombs.iter().enumerate() {
+        let shown = cell(b.position);
+        if shown != Item::Bomb && shown.agent_seat().is_none() {
+            return Err(bad(
+                format!("bombs[{i}]"),
+                format!("the board shows {shown} at {}, not Bomb", b.position),
+            ));
+        }
+    }
+    Ok(())
 }
 
 // ---------------------------------------------------------------------------------------

@@ -46,16 +46,18 @@ use rand::SeedableRng;
 pub type GameRng = rand_chacha::ChaCha8Rng;
 
 /// A kind of game (team, FFA, one-vs-one with their settings) that makes new states.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug)]
 pub struct Game {
     config: Config,
+    template: boardgen::BoardTemplate,
 }
 
 impl Game {
     /// A game of `config`, checked so that its boards can be generated.
     pub fn new(config: Config) -> Result<Game, String> {
         config.validate()?;
-        Ok(Game { config })
+        let template = boardgen::BoardTemplate::new(&config);
+        Ok(Game { config, template })
     }
 
     /// The settings of this game.
@@ -75,7 +77,15 @@ impl Game {
 
     /// A new game drawn from `rng`.
     pub fn new_initial_state_with(&self, rng: &mut impl rand::Rng) -> State {
-        boardgen::new_state(&self.config, rng)
+        let mut state = State::blank(self.config.rules, self.config.board_size);
+        self.reset(&mut state, rng);
+        state
+    }
+
+    /// Turns `state` into a new game drawn from `rng`, reusing its storage (no copy of the
+    /// state's arrays, for loops that play many games).
+    pub fn reset(&self, state: &mut State, rng: &mut impl rand::Rng) {
+        boardgen::reset(state, &self.config, &self.template, rng);
     }
 }
 

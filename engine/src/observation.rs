@@ -3,7 +3,7 @@
 
 use crate::action::Action;
 use crate::board::Board;
-use crate::config::{GameType, GAME_ENV_V0, MAX_AGENTS, MAX_CELLS};
+use crate::config::{GameType, GAME_ENV_V0, MAX_AGENTS, MAX_BOARD_SIZE, MAX_CELLS};
 use crate::item::Item;
 use crate::position::Position;
 use crate::state::{State, MAX_BOMBS, MAX_FLAMES};
@@ -145,12 +145,11 @@ impl State {
         for s in self.alive_seats() {
             obs.alive.push(Item::agent(s));
         }
-        obs.board = self.board;
         obs.bombs.clear();
         obs.flames.clear();
         if rules.partially_observable {
             let v = rules.view_size;
-            apply_fog(&mut obs.board, agent.position, v);
+            fog_into(&self.board, &mut obs.board, agent.position, v);
             for b in self
                 .bombs
                 .iter()
@@ -174,6 +173,7 @@ impl State {
                 });
             }
         } else {
+            obs.board = self.board;
             for b in &self.bombs {
                 obs.bombs.push(ObsBomb {
                     position: b.position,
@@ -199,21 +199,46 @@ impl State {
     }
 }
 
-/// Sets every cell farther than `view` (in either axis) from `center` to `Fog`.
-fn apply_fog(board: &mut Board, center: Position, view: u8) {
-    let size = board.size() as usize;
-    let r0 = center.row.saturating_sub(view) as usize;
-    let r1 = (center.row as usize + view as usize).min(size - 1);
-    let c0 = center.col.saturating_sub(view) as usize;
-    let c1 = (center.col as usize + view as usize).min(size - 1);
-    let fog = Item::Fog as u8;
-    let cells = board.cells_mut();
-    for (r, row) in cells.chunks_exact_mut(size).enumerate() {
-        if r < r0 || r > r1 {
-            row.fill(fog);
-        } else {
-            row[..c0].fill(fog);
-            row[c1 + 1..].fill(fog);
+/// Row and column of every cell index, per board size (`COORDS[size][0][i]` is the row of
+/// cell `i`), so that fogging needs no division.
+static COORDS: [[[u8; MAX_CELLS]; 2]; MAX_BOARD_SIZE + 1] = {
+    let mut t = [[[u8::MAX; MAX_CELLS]; 2]; MAX_BOARD_SIZE + 1];
+    let mut size = 1;
+    while size <= MAX_BOARD_SIZE {
+        let mut i = 0;
+        while i < size * size {
+            t[size][0][i] = (i / size) as u8;
+            t[size][1][i] = (i % size) as u8;
+            i += 1;
         }
+        size += 1;
+    }
+    t
+};
+
+/// Copies `src` into `dst` with every cell farther than `view` (in either axis) from
+/// `center` set to `Fog`.
+fn fog_into(src: &Board, dst: &mut Board, center: Position, view: u8) {
+    let size = src.size();
+    if dst.size() != size {
+        *dst = Board::new(size);
+    }
+    let r0 = center.row.saturating_sub(view);
+    let c0 = center.col.saturating_sub(view);
+    let r_span = center.row.saturating_add(view) - r0;
+    let c_span = center.col.saturating_add(view) - c0;
+    let [rows, cols] = &COORDS[size as usize];
+    let fog = Item::Fog as u8;
+    let n = src.cells().len();
+    // Branch-free per cell so that it vectorizes.
+    for (((d, &s), &r), &c) in dst
+        .cells_mut()
+        .iter_mut()
+        .zip(src.cells())
+        .zip(&rows[..n])
+        .zip(&cols[..n])
+    {
+        let inside = (r.wrapping_sub(r0) <= r_span) & (c.wrapping_sub(c0) <= c_span);
+        *d = if inside { s } else { fog };
     }
 }

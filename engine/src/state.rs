@@ -141,15 +141,16 @@ pub fn teammate(game_type: GameType, seat: usize) -> Item {
 
 /// The enemies of `seat` in a game of `game_type`, in the reference's order.
 pub fn enemies(game_type: GameType, seat: usize) -> ArrayVec<Item, 3> {
-    let mut out = ArrayVec::new();
+    use Item::{Agent0 as A0, Agent1 as A1, Agent2 as A2, Agent3 as A3, AgentDummy as D};
+    const FFA: [[Item; 3]; 4] = [[A1, A2, A3], [A0, A2, A3], [A0, A1, A3], [A0, A1, A2]];
+    const TEAM: [[Item; 3]; 4] = [[A1, A3, D], [A0, A2, D], [A1, A3, D], [A0, A2, D]];
     match game_type {
-        GameType::Ffa => out.extend((0..4).filter(|&s| s != seat).map(Item::agent)),
-        GameType::OneVsOne => out.extend((0..2).filter(|&s| s != seat).map(Item::agent)),
-        GameType::Team => {
-            let mate = (seat + 2) % 4;
-            out.extend((0..4).filter(|&s| s != seat && s != mate).map(Item::agent));
-            out.push(Item::AgentDummy);
+        GameType::Ffa => ArrayVec::from(FFA[seat]),
+        GameType::Team => ArrayVec::from(TEAM[seat]),
+        GameType::OneVsOne => {
+            let mut out = ArrayVec::new();
+            out.push(if seat == 0 { A1 } else { A0 });
+            out
         }
     }
-    out
 }

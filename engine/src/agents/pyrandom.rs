@@ -1,1 +1,314 @@
 //! Python-compatible `random` (MT19937), for reproducing recorded reference decisions.
+//!
+//! [`PyRandom`] seeds and draws exactly as CPython's `random` module does (3.9 onwards, for
+//! the calls implemented here): `random.seed(int)`, `random.random()`,
+//! `random.getrandbits(k)` and the index draw behind `random.choice(seq)`.
+
+use super::AgentRng;
+
+const N: usize = 624;
+const M: usize = 397;
+const MATRIX_A: u32 = 0x9908_b0df;
+const UPPER_MASK: u32 = 0x8000_0000;
+const LOWER_MASK: u32 = 0x7fff_ffff;
+
+/// The Mersenne Twister behind Python's `random` module, seeded and drawn as CPython does.
+#[derive(Clone)]
+pub struct PyRandom {
+    mt: [u32; N],
+    index: usize,
+}
+
+impl std::fmt::Debug for PyRandom {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PyRandom")
+            .field("index", &self.index)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Default for PyRandom {
+    /// The generator after `random.seed(0)`.
+    fn default() -> Self {
+        PyRandom::seeded(0)
+    }
+}
+
+impl PyRandom {
+    /// A generator in the state `random.seed(s)` leaves it in.
+    pub fn seeded(s: u64) -> PyRandom {
+        let mut r = PyRandom {
+            mt: [0; N],
+            index: N,
+        };
+        r.seed(s);
+        r
+    }
+
+    /// `random.seed(s)` for a non-negative int: `init_by_array` over the 32-bit words of
+    /// `s`, least significant first (the single word 0 for `s == 0`).
+    pub fn seed(&mut self, s: u64) {
+        let lo = s as u32;
+        let hi = (s >> 32) as u32;
+        if hi == 0 {
+            self.init_by_array(&[lo]);
+        } else {
+            self.init_by_array(&[lo, hi]);
+        }
+    }
+
+    fn init_genrand(&mut self, s: u32) {
+        self.mt[0] = s;
+        for i in 1..N {
+            let prev = self.mt[i - 1];
+            self.mt[i] = 1_812_433_253u32
+                .wrapping_mul(prev ^ (prev >> 30))
+                .wrapping_add(i as u32);
+        }
+        self.index = N;
+    }
+
+    fn init_by_array(&mut self, key: &[u32]) {
+        self.init_genrand(19_650_218);
+        let mut i = 1usize;
+        let mut j = 0usize;
+        for _ in 0..N.max(key.len()) {
+            let prev = self.mt[i - 1];
+            self.mt[i] = (self.mt[i] ^ (prev ^ (prev >> 30)).wrapping_mul(1_664_525))
+                .wrapping_add(key[j])
+                .wrapping_add(j as u32);
+            i += 1;
+            j += 1;
+            if i >= N {
+                self.mt[0] = self.mt[N - 1];
+                i = 1;
+            }
+            if j >= key.len() {
+                j = 0;
+            }
+        }
+        for _ in 0..N - 1 {
+            let prev = self.mt[i - 1];
+            self.mt[i] = (self.mt[i] ^ (prev ^ (prev >> 30)).wrapping_mul(1_566_083_941))
+                .wrapping_sub(i as u32);
+            i += 1;
+            if i >= N {
+                self.mt[0] = self.mt[N - 1];
+                i = 1;
+            }
+        }
+        self.mt[0] = 0x8000_0000;
+        self.index = N;
+    }
+
+    fn twist(&mut self) {
+        let mag = |y: u32| if y & 1 == 0 { 0 } else { MATRIX_A };
+        for k in 0..N - M {
+            let y = (self.mt[k] & UPPER_MASK) | (self.mt[k + 1] & LOWER_MASK);
+            self.mt[k] = self.mt[k + M] ^ (y >> 1) ^ mag(y);
+        }
+        for k in N - M..N - 1 {
+            let y = (self.mt[k] & UPPER_MASK) | (self.mt[k + 1] & LOWER_MASK);
+            self.mt[k] = self.mt[k + M - N] ^ (y >> 1) ^ mag(y);
+        }
+        let y = (self.mt[N - 1] & UPPER_MASK) | (self.mt[0] & LOWER_MASK);
+        self.mt[N - 1] = self.mt[M - 1] ^ (y >> 1) ^ mag(y);
+        self.index = 0;
+    }
+
+    /// One tempered 32-bit output (`genrand_uint32`).
+    #[inline]
+    pub fn next_u32(&mut self) -> u32 {
+        if self.index >= N {
+            self.twist();
+        }
+        let mut y = self.mt[self.index];
+        self.index += 1;
+        y ^= y >> 11;
+        y ^= (y << 7) & 0x9d2c_5680;
+        y ^= (y << 15) & 0xefc6_0000;
+        y ^ (y >> 18)
+    }
+
+    /// `random.random()`: 53 random bits from two outputs, as a float in [0, 1).
+    #[inline]
+    pub fn random(&mut self) -> f64 {
+        let a = (self.next_u32() >> 5) as f64;
+        let b = (self.next_u32() >> 6) as f64;
+        (a * 67_108_864.0 + b) * (1.0 / 9_007_199_254_740_992.0)
+    }
+
+    /// `random.getrandbits(k)` for `k <= 64`: whole 32-bit outputs fill the low words
+    /// first, the last one shifted down to the bits still needed.
+    pub fn getrandbits(&mut self, k: u32) -> u64 {
+        assert!(k <= 64, "getrandbits({k}): at most 64 bits are supported");
+        if k == 0 {
+            return 0;
+        }
+        if k <= 32 {
+            return (self.next_u32() >> (32 - k)) as u64;
+        }
+        let lo = self.next_u32() as u64;
+        let hi = (self.next_u32() >> (64 - k)) as u64;
+        lo | (hi << 32)
+    }
+
+    /// CPython's `_randbelow_with_getrandbits(n)`: draws `n.bit_length()` bits until the
+    /// value is below `n` (0 without drawing when `n == 0`). `random.choice(seq)` is
+    /// `seq[below(len(seq))]`; note that it draws even when `len(seq) == 1`.
+    #[inline]
+    pub fn below(&mut self, n: usize) -> usize {
+        if n == 0 {
+            return 0;
+        }
+        let n = n as u64;
+        let k = 64 - n.leading_zeros();
+        loop {
+            let r = self.getrandbits(k);
+            if r < n {
+                return r as usize;
+            }
+        }
+    }
+}
+
+impl AgentRng for PyRandom {
+    #[inline]
+    fn random(&mut self) -> f64 {
+        PyRandom::random(self)
+    }
+
+    #[inline]
+    fn below(&mut self, n: usize) -> usize {
+        PyRandom::below(self, n)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Per seed, what CPython prints for
+    /// `random.seed(s); random.random(), random.getrandbits(32), random.choice(range(5)),
+    /// random.getrandbits(1), random.getrandbits(64), random.choice(range(1000)),
+    /// random.getrandbits(40)`.
+    const CPYTHON: [(u64, f64, u64, usize, u64, u64, usize, u64); 7] = [
+        (
+            0,
+            0.8444218515250481,
+            3255389356,
+            3,
+            0,
+            17809683713383489082,
+            523,
+            444468675045,
+        ),
+        (
+            1,
+            0.13436424411240122,
+            3639700191,
+            0,
+            0,
+            9139164268605729673,
+            779,
+            517326624931,
+        ),
+        (
+            5,
+            0.6229016948897019,
+            3185950873,
+            2,
+            1,
+            17385139117288923102,
+            861,
+            716142411305,
+        ),
+        (
+            42,
+            0.6394267984578837,
+            107420369,
+            2,
+            0,
+            2574020394472462046,
+            754,
+            743469555623,
+        ),
+        (
+            4294967295,
+            0.6353574441341173,
+            872737089,
+            1,
+            1,
+            5374191867040357844,
+            617,
+            1058022363142,
+        ),
+        (
+            4294967303,
+            0.22550888929893187,
+            1540179448,
+            2,
+            1,
+            17715447165082429118,
+            392,
+            721220457554,
+        ),
+        (
+            12345678901234567,
+            0.09702702310935107,
+            4242510269,
+            4,
+            1,
+            5083844673479257239,
+            668,
+            220436861408,
+        ),
+    ];
+
+    #[test]
+    fn draws_as_cpython_does() {
+        for &(seed, f, b32, c5, b1, b64, c1000, b40) in &CPYTHON {
+            let mut r = PyRandom::seeded(seed);
+            assert_eq!(r.random(), f, "seed {seed}: random()");
+            assert_eq!(r.getrandbits(32), b32, "seed {seed}: getrandbits(32)");
+            assert_eq!(r.below(5), c5, "seed {seed}: choice(range(5))");
+            assert_eq!(r.getrandbits(1), b1, "seed {seed}: getrandbits(1)");
+            assert_eq!(r.getrandbits(64), b64, "seed {seed}: getrandbits(64)");
+            assert_eq!(r.below(1000), c1000, "seed {seed}: choice(range(1000))");
+            assert_eq!(r.getrandbits(40), b40, "seed {seed}: getrandbits(40)");
+        }
+    }
+
+    #[test]
+    fn long_streams_and_large_seeds_match_cpython() {
+        let mut r = PyRandom::seeded(123);
+        for _ in 0..1000 {
+            r.random();
+        }
+        assert_eq!(r.random(), 0.06384745790626833);
+        assert_eq!(r.below(3), 2);
+        assert_eq!(r.below(7), 4);
+        assert_eq!(PyRandom::seeded((1 << 63) + 5).random(), 0.3442386103531446);
+    }
+
+    #[test]
+    fn reseeding_restarts_the_stream() {
+        let mut r = PyRandom::seeded(7);
+        let first: Vec<f64> = (0..5).map(|_| r.random()).collect();
+        for _ in 0..1000 {
+            r.next_u32();
+        }
+        r.seed(7);
+        let again: Vec<f64> = (0..5).map(|_| r.random()).collect();
+        assert_eq!(first, again);
+    }
+
+    #[test]
+    fn below_one_draws_a_word() {
+        let mut a = PyRandom::seeded(3);
+        let mut b = PyRandom::seeded(3);
+        assert_eq!(a.below(1), 0);
+        b.next_u32();
+        assert_eq!(a.next_u32(), b.next_u32());
+    }
+}

@@ -191,7 +191,7 @@ fn time_steps(game: &Game, steps: u64, seed: u64, mut observe: impl FnMut(&State
         observe(&state);
         if outcome.done {
             games += 1;
-            state = game.new_initial_state_with(&mut rng);
+            game.reset(&mut state, &mut rng);
         }
     }
     (start.elapsed().as_secs_f64(), games)
@@ -214,6 +214,21 @@ fn bench(env: &str, steps: u64, seed: u64) -> Result<()> {
             secs * 1e9 / steps as f64
         );
     };
+    let boards = (steps / 20).max(1);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let start = Instant::now();
+    let mut state = game.new_initial_state_with(&mut rng);
+    for _ in 0..boards {
+        game.reset(&mut state, &mut rng);
+        std::hint::black_box(&state);
+    }
+    let secs = start.elapsed().as_secs_f64();
+    println!(
+        "{:<46} {:>12.0} games/s   {:>8.1} ns/game",
+        "new game (board, items, agents)",
+        boards as f64 / secs,
+        secs * 1e9 / boards as f64
+    );
     let (secs, games) = time_steps(&game, steps, seed, |_| {});
     report("step", secs, steps, games);
 
