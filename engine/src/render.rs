@@ -66,3 +66,76 @@ pub fn render(state: &State) -> String {
 /// The legend of [`glyph`]'s characters.
 pub const LEGEND: &str =
     ". passage  # rigid  + wood  o bomb  * flames  ? fog  b extra bomb  r range  k kick  0-3 agents";
+
+impl State {
+    /// A state drawn as a picture, the inverse of [`render`]'s board: one string per row,
+    /// cells separated by spaces or not, in [`glyph`]'s characters (`o` and `*` are not
+    /// accepted: add bombs and flames with [`State::add_bomb`] and [`State::add_flame`]).
+    /// Agents not drawn are dead. For hand-built positions in tests and examples.
+    pub fn from_picture(rules: crate::Rules, rows: &[&str]) -> Result<State, String> {
+        let size = rows.len();
+        if !(2..=crate::MAX_BOARD_SIZE).contains(&size) {
+            return Err(format!(
+                "a picture has 2..={} rows, got {size}",
+                crate::MAX_BOARD_SIZE
+            ));
+        }
+        let mut state = State::blank(rules, size as u8);
+        let n = state.num_agents as usize;
+        let mut drawn = [false; crate::MAX_AGENTS];
+        for (r, row) in rows.iter().enumerate() {
+            let cells: Vec<char> = row.chars().filter(|c| !c.is_whitespace()).collect();
+            if cells.len() != size {
+                return Err(format!(
+                    "row {r} has {} cells, the picture has {size} rows",
+                    cells.len()
+                ));
+            }
+            for (c, ch) in cells.into_iter().enumerate() {
+                let p = crate::Position::new(r as u8, c as u8);
+                let item = crate::item::ALL_ITEMS
+                    .into_iter()
+                    .find(|&i| {
+                        glyph(i) == ch && !matches!(i, Item::Bomb | Item::Flames | Item::AgentDummy)
+                    })
+                    .ok_or_else(|| format!("row {r} col {c}: '{ch}' is not a picture character"))?;
+                if let Some(seat) = item.agent_seat() {
+                    if seat >= n || drawn[seat] {
+                        return Err(format!(
+                            "row {r} col {c}: agent {seat} is not a single seat of this game"
+                        ));
+                    }
+                    drawn[seat] = true;
+                    state.place_agent(seat, p);
+                } else {
+                    state.board.set(p, item);
+                }
+            }
+        }
+        for (seat, &d) in drawn.iter().enumerate().take(n) {
+            state.agents[seat].alive = d;
+        }
+        Ok(state)
+    }
+
+    /// Puts a still bomb of `bomber` at `p` with `life` steps left and `blast_strength`; the
+    /// board shows it unless an agent stands there.
+    pub fn add_bomb(&mut self, p: crate::Position, bomber: usize, life: u8, blast_strength: u8) {
+        self.bombs.push(crate::Bomb {
+            position: p,
+            bomber: bomber as u8,
+            life,
+            blast_strength,
+            moving: None,
+        });
+        if self.board.get(p).agent_seat().is_none() {
+            self.board.set(p, Item::Bomb);
+        }
+    }
+
+    /// Lights a flame at `p` with `life` (2 when new).
+    pub fn add_flame(&mut self, p: crate::Position, life: u8) {
+        self.flames.push(crate::Flame { position: p, life });
+        self.board.set(p, Item::Flames);
+    }
+}
