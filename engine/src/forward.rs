@@ -157,6 +157,9 @@ fn moves_without_conflict(
     true
 }
 
+// The desired positions are arrays parallel to the agent and bomb lists, indexed as the
+// reference indexes them.
+#[allow(clippy::needless_range_loop)]
 /// The reference's resolution of who ends where: swaps, several things wanting one cell,
 /// kicks and their undoing (the part of `ForwardModel.step` between gathering the desired
 /// positions and moving). Updates `desired_agent` and the bombs' positions and directions.

@@ -4,19 +4,10 @@ use crate::action::Action;
 use std::fmt;
 
 /// A cell of the board: row first, as in the reference's `(row, col)` tuples.
-#[derive(Clone, Copy, Debug, Eq, Hash, Default, PartialOrd, Ord)]
-#[repr(C, align(2))]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default, PartialOrd, Ord)]
 pub struct Position {
     pub row: u8,
     pub col: u8,
-}
-
-impl PartialEq for Position {
-    #[inline]
-    fn eq(&self, other: &Position) -> bool {
-        // One 16-bit compare instead of two byte compares.
-        u16::from_ne_bytes([self.row, self.col]) == u16::from_ne_bytes([other.row, other.col])
-    }
 }
 
 impl Position {
