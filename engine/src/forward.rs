@@ -400,7 +400,8 @@ fn burn_flames(state: &mut State) {
 /// Ticks bombs, explodes those due or on fire, chains explosions, and lights the flames.
 fn explode(state: &mut State) {
     let size = state.board.size() as i16;
-    let mut exploded = [false; MAX_CELLS];
+    // Per cell, the seats whose blasts reached it this step (0: not reached).
+    let mut exploded = [0u8; MAX_CELLS];
     let mut any_exploded = false;
     let mut pending = false;
     for bomb in state.bombs.iter_mut() {
@@ -442,7 +443,7 @@ fn explode(state: &mut State) {
                     if item == Item::Rigid as u8 {
                         break;
                     }
-                    exploded[cell] = true;
+                    exploded[cell] |= 1 << bomb.bomber;
                     if item == Item::Wood as u8 {
                         break;
                     }
@@ -451,7 +452,7 @@ fn explode(state: &mut State) {
         }
         state.bombs.truncate(kept);
         for bomb in state.bombs.iter_mut() {
-            if exploded[state.board.index(bomb.position)] {
+            if exploded[state.board.index(bomb.position)] != 0 {
                 bomb.life = 0;
                 pending = true;
             }
@@ -460,13 +461,10 @@ fn explode(state: &mut State) {
 
     if any_exploded {
         let n = state.board.cells().len();
-        for (cell, _) in exploded[..n].iter().enumerate().filter(|(_, &e)| e) {
+        for (cell, &owners) in exploded[..n].iter().enumerate().filter(|(_, &e)| e != 0) {
             let position = state.board.position(cell);
             // Never full: at most one new flame per cell and three generations alive.
-            let _ = state.flames.try_push(Flame {
-                position,
-                life: NEW_FLAME_LIFE,
-            });
+            let _ = state.flames.try_push(Flame { position, life: NEW_FLAME_LIFE, owners });
         }
     }
 }

@@ -480,6 +480,7 @@ impl State {
                 position: position(field(o, "position", &p)?, &join(&p, "position"), size)?,
                 // A flame lives 2, 1, 0; one step lights a cell once.
                 life: int_in(field(o, "life", &p)?, &join(&p, "life"), 0, 2)? as u8,
+                owners: 0,
             };
             if state.flames.contains(&flame) {
                 return Err(bad(

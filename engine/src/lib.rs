@@ -14,9 +14,12 @@
 //! - [`observation`]: what each agent sees (fog, visible bombs and flames).
 //! - [`json`]: the reference's state and observation JSON.
 //! - [`conform`]: replaying games recorded from the reference.
+//! - [`agents`]: Static, Random, SimpleAgent, SmartSimple and the registry of names.
+//! - [`battle`]: many games between named agents, with statistics; [`replay`]: their JSON.
 
 pub mod action;
 pub mod agents;
+pub mod battle;
 pub mod board;
 pub mod boardgen;
 pub mod config;
@@ -28,6 +31,7 @@ pub mod observation;
 pub mod outcome;
 pub mod position;
 pub mod render;
+pub mod replay;
 pub mod state;
 
 pub use action::{Action, ALL_ACTIONS};

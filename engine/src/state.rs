@@ -41,6 +41,9 @@ pub struct Bomb {
 pub struct Flame {
     pub position: Position,
     pub life: u8,
+    /// Seats whose bombs' blasts lit this flame (bit per seat), for telling suicides from
+    /// kills. Not part of the reference's state: 0 for flames read from JSON.
+    pub owners: u8,
 }
 
 /// A power-up hidden under a wood wall, revealed when the flames on its cell go out.
@@ -107,6 +110,11 @@ impl State {
     #[inline]
     pub fn bomb_at(&self, p: Position) -> bool {
         self.bombs.iter().any(|b| b.position == p)
+    }
+
+    /// Seats whose bombs lit the flames burning at `p` (bit per seat; 0 when none or unknown).
+    pub fn flame_owners(&self, p: Position) -> u8 {
+        self.flames.iter().filter(|f| f.position == p).fold(0, |m, f| m | f.owners)
     }
 
     /// The hidden item at `p`, if any.

@@ -113,9 +113,9 @@ proptest! {
                 prop_assert!(f.life <= 2);
             }
             prop_assert_eq!(outcome.rewards().len(), n);
-            // States and observations survive the reference's JSON.
-            let again = State::from_json_value(s.to_json_value(), s.rules);
-            prop_assert_eq!(again.as_ref().ok(), Some(&s), "{:?}", again.as_ref().err());
+            // States and observations survive the reference's JSON (which has no flame owners).
+            let again = State::from_json_value(s.to_json_value(), s.rules).expect("own JSON loads");
+            prop_assert_eq!(again.to_json_value(), s.to_json_value());
             for seat in 0..n {
                 s.observe_into(seat, &mut obs);
                 let parsed = Observation::from_json(&obs.to_json()).unwrap();

@@ -1,8 +1,12 @@
 //! The reference's baseline agents and the paper's opponents, behind one [`Agent`] trait
 //! that matches, the server and the trainer use, created by name from [`registry`].
 
+pub mod basic;
 pub mod pyrandom;
+pub mod registry;
+pub mod safety;
 pub mod simple;
+pub mod smart;
 
 use crate::action::Action;
 use crate::observation::Observation;

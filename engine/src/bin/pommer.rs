@@ -3,6 +3,7 @@
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
+use engine::battle::{self, BattleSpec};
 use engine::conform::{read_traces, replay, Tally};
 use engine::{Action, Config, Game, Observation, State, ALL_ACTIONS, MAX_AGENTS};
 use rand::{Rng, SeedableRng};
@@ -44,6 +45,28 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Play many games between named agents and print wins, ties, lengths and suicides.
+    Battle {
+        #[arg(long, default_value = "team")]
+        env: String,
+        /// Agent name per seat, comma-separated (static, random, simple, smart_simple,
+        /// smart_simple_nobomb).
+        #[arg(long, value_delimiter = ',', default_value = "simple,simple,simple,simple")]
+        agents: Vec<String>,
+        #[arg(long, default_value_t = 100)]
+        games: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Worker threads (games are spread over them; results do not depend on it).
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
+        /// Print the summary as JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Write each game's replay as `DIR/game-<index>.json`.
+        #[arg(long)]
+        replays: Option<PathBuf>,
+    },
     /// Measure steps per second of random-action games on one core.
     Bench {
         #[arg(long, default_value = "team")]
@@ -81,6 +104,9 @@ fn run(cli: Cli) -> Result<()> {
             quiet,
         } => play(&env, seed, agents, quiet),
         Command::Bench { env, steps, seed } => bench(&env, steps, seed),
+        Command::Battle { env, agents, games, seed, threads, json, replays } => {
+            battle(&env, agents, games, seed, threads, json, replays)
+        }
     }
 }
 
@@ -115,6 +141,43 @@ fn conform(files: &[PathBuf]) -> Result<()> {
     );
     if failed || !total.all_match() {
         std::process::exit(1);
+    }
+    Ok(())
+}
+
+fn battle(
+    env: &str,
+    agents: Vec<String>,
+    games: usize,
+    seed: u64,
+    threads: usize,
+    json: bool,
+    replays: Option<PathBuf>,
+) -> Result<()> {
+    let game = game(env)?;
+    if agents.len() != game.num_agents() {
+        bail!("{} needs {} agents, --agents names {}", game.config().env_id, game.num_agents(), agents.len());
+    }
+    if let Some(dir) = &replays {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let spec = BattleSpec { game, agents, games, seed, threads, replays: replays.is_some() };
+    let bar = indicatif::ProgressBar::new(games as u64).with_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} games  {per_sec}  eta {eta}")
+            .expect("valid template"),
+    );
+    let (summary, _, replay_list) = battle::run(&spec, &|done| bar.set_position(done as u64))?;
+    bar.finish_and_clear();
+    if let Some(dir) = &replays {
+        for (i, r) in replay_list.iter().enumerate() {
+            let path = dir.join(format!("game-{i:06}.json"));
+            std::fs::write(&path, serde_json::to_vec(r)?).with_context(|| format!("cannot write {}", path.display()))?;
+        }
+    }
+    if json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        print!("{}", summary.table());
     }
     Ok(())
 }
@@ -267,6 +330,5 @@ fn bench(env: &str, steps: u64, seed: u64) -> Result<()> {
         games,
     );
     std::hint::black_box(sink);
-    let _ = Context::context(Ok::<(), std::io::Error>(()), "");
     Ok(())
 }

@@ -1,0 +1,60 @@
+//! Agents by name: the one place that the CLI, the server and the trainer create agents.
+
+use super::basic::{RandomAgent, StaticAgent};
+use super::simple::SimpleAgent;
+use super::smart::SmartSimpleAgent;
+use super::{Agent, FastRng};
+use rand::SeedableRng;
+use std::fmt;
+
+/// The names [`create`] knows, with what each is.
+pub const AGENTS: [(&str, &str); 5] = [
+    ("static", "always Stop"),
+    ("random", "uniform over the six actions"),
+    ("simple", "the reference SimpleAgent, exactly"),
+    ("smart_simple", "SimpleAgent that never takes a definitely suicidal action (SS)"),
+    ("smart_simple_nobomb", "SmartSimple that never lays bombs (SS-NB)"),
+];
+
+/// A name that [`create`] does not know.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct UnknownAgent(pub String);
+
+impl fmt::Display for UnknownAgent {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let names: Vec<&str> = AGENTS.iter().map(|(n, _)| *n).collect();
+        write!(f, "unknown agent '{}': known agents are {}", self.0, names.join(", "))
+    }
+}
+
+impl std::error::Error for UnknownAgent {}
+
+/// A new agent of kind `name`, its randomness seeded by `seed`.
+pub fn create(name: &str, seed: u64) -> Result<Box<dyn Agent>, UnknownAgent> {
+    let rng = || FastRng::seed_from_u64(seed);
+    Ok(match name {
+        "static" => Box::new(StaticAgent),
+        "random" => Box::new(RandomAgent::new(rng())),
+        "simple" => Box::new(SimpleAgent::new(rng())),
+        "smart_simple" => Box::new(SmartSimpleAgent::new(rng())),
+        "smart_simple_nobomb" => Box::new(SmartSimpleAgent::no_bomb(rng())),
+        _ => return Err(UnknownAgent(name.to_string())),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_listed_name_creates_an_agent_and_others_are_refused_with_the_list() {
+        for (name, _) in AGENTS {
+            assert!(create(name, 1).is_ok(), "{name}");
+        }
+        let err = create("simpel", 1).err().unwrap().to_string();
+        assert_eq!(
+            err,
+            "unknown agent 'simpel': known agents are static, random, simple, smart_simple, smart_simple_nobomb"
+        );
+    }
+}

@@ -1,0 +1,219 @@
+//! Which actions are definitely suicidal, judged from an agent's own observation: the
+//! action filter of SmartSimple.
+//!
+//! An action is *definitely suicidal* when, after taking it, no sequence of this agent's
+//! own moves over the following steps keeps it alive until every bomb now in view has
+//! exploded and its flames are gone — with the other agents standing still and the bombs
+//! as they are (moving ones moving).
+//!
+//! How it is decided: the observation is turned into a state (fog read as open passage,
+//! since "definitely" must not assume dangers it cannot see); the action is played by the
+//! forward model itself (so laying, kicking and collisions are exact for that step); then
+//! the rest of the bombs' and flames' future is played with the agent taken off the board
+//! and everyone else still, which gives, for every later step, the burning cells and the
+//! cells blocked by walls, bombs and agents. A breadth-first search over (cell, step) then
+//! looks for a way to stand on unburnt cells until nothing burns any more. Afterwards the
+//! agent only moves or stops: laying another bomb never helps it survive, and walking into
+//! a bomb counts as blocked (a kick could change the bombs' future, so an escape that needs
+//! one is not counted; that is the one way this check is stricter than its definition).
+
+use crate::action::{Action, ALL_ACTIONS};
+use crate::config::{Rules, MAX_AGENTS, MAX_CELLS};
+use crate::item::Item;
+use crate::observation::Observation;
+use crate::state::{Agent as Bomber, Bomb, Flame, State};
+
+/// Steps looked ahead at most: a bomb's life (9) plus its flames (3), with room for chains
+/// and for bombs sliding before they blow.
+const HORIZON: usize = 32;
+
+/// The observer's world as a state: the observation's board with fog opened, its bombs and
+/// flames, the observer and every visible agent.
+pub fn state_of(obs: &Observation) -> State {
+    let rules = Rules {
+        game_type: obs.game_type,
+        max_steps: u32::MAX,
+        partially_observable: false,
+        view_size: 0,
+        max_blast_strength: u8::MAX,
+    };
+    let mut s = State::blank(rules, obs.board.size());
+    s.board = obs.board;
+    for cell in s.board.cells_mut() {
+        if *cell == Item::Fog as u8 {
+            *cell = Item::Passage as u8;
+        }
+    }
+    let seat = obs.seat();
+    for a in s.agents.iter_mut() {
+        a.alive = false;
+    }
+    for p in obs.board.positions() {
+        if let Some(other) = obs.board.get(p).agent_seat() {
+            if other < s.num_agents as usize {
+                s.agents[other] = Bomber { position: p, alive: true, ammo: 0, blast_strength: 2, can_kick: false };
+            }
+        }
+    }
+    s.agents[seat] = Bomber {
+        position: obs.position,
+        alive: true,
+        ammo: obs.ammo,
+        blast_strength: obs.blast_strength,
+        can_kick: obs.can_kick,
+    };
+    for b in &obs.bombs {
+        // Whose bomb it is only matters for giving ammo back.
+        s.bombs.push(Bomb { position: b.position, bomber: seat as u8, life: b.life, blast_strength: b.blast_strength, moving: b.moving });
+    }
+    for f in &obs.flames {
+        // The observation shows a flame's life plus one.
+        s.flames.push(Flame { position: f.position, life: f.life.saturating_sub(1).min(2), owners: 0 });
+    }
+    s
+}
+
+/// For each of the six actions, whether it is definitely suicidal for the observer.
+pub fn suicidal_actions(obs: &Observation) -> [bool; 6] {
+    let world = state_of(obs);
+    let mut out = [false; 6];
+    for a in ALL_ACTIONS {
+        out[a.id() as usize] = is_suicidal_in(&world, obs.seat(), a);
+    }
+    out
+}
+
+/// Whether `action` is definitely suicidal for the observer of `obs`.
+pub fn is_suicidal(obs: &Observation, action: Action) -> bool {
+    // Nothing in view can hurt: only a bomb laid now could, and there is room to run from it
+    // unless the search says otherwise.
+    if obs.bombs.is_empty() && obs.flames.is_empty() && action != Action::Bomb {
+        return false;
+    }
+    is_suicidal_in(&state_of(obs), obs.seat(), action)
+}
+
+/// [`is_suicidal`] on a world already built by [`state_of`].
+pub fn is_suicidal_in(world: &State, seat: usize, action: Action) -> bool {
+    let mut s = world.clone();
+    let mut actions = [Action::Stop; MAX_AGENTS];
+    actions[seat] = action;
+    s.step(&actions);
+    if !s.agents[seat].alive {
+        return true;
+    }
+    let start = s.agents[seat].position;
+
+    // The future without the agent: what burns and what blocks at each step.
+    s.agents[seat].alive = false;
+    s.board.set(start, if s.bomb_at(start) { Item::Bomb } else { Item::Passage });
+    let size = s.board.size();
+    let mut burning = [[false; MAX_CELLS]; HORIZON];
+    let mut blocked = [[false; MAX_CELLS]; HORIZON];
+    let mut horizon = 0;
+    while horizon < HORIZON && (!s.bombs.is_empty() || !s.flames.is_empty()) {
+        s.step(&[Action::Stop; MAX_AGENTS]);
+        for (i, &id) in s.board.cells().iter().enumerate() {
+            burning[horizon][i] = id == Item::Flames as u8;
+            blocked[horizon][i] = id == Item::Rigid as u8
+                || id == Item::Wood as u8
+                || id == Item::Bomb as u8
+                || Item::from_id(id).and_then(Item::agent_seat).is_some();
+        }
+        // A bomb hidden under a standing agent blocks too.
+        for b in &s.bombs {
+            blocked[horizon][s.board.index(b.position)] = true;
+        }
+        horizon += 1;
+    }
+    if horizon == 0 {
+        return false;
+    }
+
+    // Cells the agent can be on after each step.
+    let mut reach = [false; MAX_CELLS];
+    reach[s.board.index(start)] = true;
+    for t in 0..horizon {
+        let mut next = [false; MAX_CELLS];
+        let mut any = false;
+        for i in 0..(size as usize * size as usize) {
+            if !reach[i] {
+                continue;
+            }
+            let p = s.board.position(i);
+            for a in [Action::Stop, Action::Up, Action::Down, Action::Left, Action::Right] {
+                let Some(q) = p.step(a, size) else { continue };
+                let j = s.board.index(q);
+                let stays = q == p;
+                if (!stays && blocked[t][j]) || burning[t][j] {
+                    continue;
+                }
+                next[j] = true;
+                any = true;
+            }
+        }
+        if !any {
+            return true;
+        }
+        reach = next;
+    }
+    false
+}
+
+/// The first action of `preference` that is not definitely suicidal, or Stop when all are.
+pub fn first_safe(obs: &Observation, preference: &[Action]) -> Action {
+    let mut world = None;
+    for &a in preference {
+        let w = world.get_or_insert_with(|| state_of(obs));
+        if !is_suicidal_in(w, obs.seat(), a) {
+            return a;
+        }
+    }
+    Action::Stop
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::position::Position;
+
+    fn p(r: u8, c: u8) -> Position {
+        Position::new(r, c)
+    }
+
+    #[test]
+    fn walking_into_a_dead_end_beside_ones_own_bomb_is_suicidal() {
+        // Agent 0 in a corridor closed at the left, on its bomb (3 steps left, reach 2).
+        let mut s = State::from_picture(
+            Config::ffa().rules,
+            &["# # # # # #", "# . 0 . . #", "# # # # . #", "# . . . . #", "# . . 1 . #", "# # # # # #"],
+        )
+        .unwrap();
+        s.add_bomb(p(1, 2), 0, 3, 3);
+        let obs = s.observation(0);
+        assert!(is_suicidal(&obs, Action::Left), "the dead end at (1, 1) is in the blast");
+        assert!(!is_suicidal(&obs, Action::Right), "running right then down escapes");
+        assert!(is_suicidal(&obs, Action::Stop));
+    }
+
+    #[test]
+    fn a_bomb_in_a_closed_pocket_is_suicidal_and_in_the_open_is_not() {
+        let rules = Config::ffa().rules;
+        let closed = State::from_picture(rules, &["# # # # #", "# 0 . # #", "# # # # #", "# . . 1 #", "# # # # #"]).unwrap();
+        assert!(is_suicidal(&closed.observation(0), Action::Bomb));
+        let open = State::from_picture(rules, &[". . . . .", ". 0 . . .", ". . . . .", ". . . 1 .", ". . . . ."]).unwrap();
+        assert!(!is_suicidal(&open.observation(0), Action::Bomb));
+        assert!(!is_suicidal(&open.observation(0), Action::Stop));
+    }
+
+    #[test]
+    fn stepping_into_flames_is_suicidal() {
+        let mut s = State::from_picture(Config::ffa().rules, &[". . . . .", ". 0 . . .", ". . . . .", ". . . 1 .", ". . . . ."]).unwrap();
+        s.add_flame(p(1, 2), 2);
+        let obs = s.observation(0);
+        assert!(is_suicidal(&obs, Action::Right));
+        assert!(!is_suicidal(&obs, Action::Left));
+        assert_eq!(first_safe(&obs, &[Action::Right, Action::Down]), Action::Down);
+    }
+}
