@@ -172,6 +172,25 @@ pub fn first_safe(obs: &Observation, preference: &[Action]) -> Action {
     Action::Stop
 }
 
+/// Plays `agent` in `seat` from `state` with everyone else standing still, until no bomb
+/// or flame is left (or `max_steps` pass): whether it is alive then. The situation the
+/// definition of "definitely suicidal" assumes, for testing agents against it.
+pub fn survives_standing_opponents(state: &State, seat: usize, agent: &mut dyn super::Agent, max_steps: usize) -> bool {
+    let mut s = state.clone();
+    for _ in 0..max_steps {
+        let mut actions = [Action::Stop; MAX_AGENTS];
+        actions[seat] = agent.act(&s.observation(seat));
+        s.step(&actions);
+        if !s.agents[seat].alive {
+            return false;
+        }
+        if s.bombs.is_empty() && s.flames.is_empty() {
+            break;
+        }
+    }
+    true
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
