@@ -9,7 +9,9 @@ use std::hint::black_box;
 /// Random joint actions drawn ahead of time, so the loops time the engine, not the RNG.
 fn action_tape(len: usize) -> Vec<[Action; MAX_AGENTS]> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-    (0..len).map(|_| std::array::from_fn(|_| ALL_ACTIONS[rng.random_range(0..6)])).collect()
+    (0..len)
+        .map(|_| std::array::from_fn(|_| ALL_ACTIONS[rng.random_range(0..6)]))
+        .collect()
 }
 
 fn bench_env(c: &mut Criterion, name: &str, config: Config) {
@@ -24,7 +26,9 @@ fn bench_env(c: &mut Criterion, name: &str, config: Config) {
         move |b: &mut criterion::Bencher| {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
             let mut state = game.new_initial_state_with(&mut rng);
-            let mut obs: Vec<Observation> = (0..game.num_agents()).map(|_| Observation::empty(11)).collect();
+            let mut obs: Vec<Observation> = (0..game.num_agents())
+                .map(|_| Observation::empty(11))
+                .collect();
             let mut i = 0;
             b.iter(|| {
                 let outcome = state.step(&tape[i & (tape.len() - 1)]);
@@ -50,17 +54,27 @@ fn bench_env(c: &mut Criterion, name: &str, config: Config) {
         }
     }
     let mut obs = Observation::empty(11);
-    group.bench_function("observe one seat", |b| b.iter(|| state.observe_into(black_box(0), &mut obs)));
+    group.bench_function("observe one seat", |b| {
+        b.iter(|| state.observe_into(black_box(0), &mut obs))
+    });
     state.observe_into(0, &mut obs);
-    group.bench_function("dense arrays of one observation", |b| b.iter(|| black_box(obs.to_dense())));
-    group.bench_function("one observation as reference JSON", |b| b.iter(|| black_box(obs.to_json())));
+    group.bench_function("dense arrays of one observation", |b| {
+        b.iter(|| black_box(obs.to_dense()))
+    });
+    group.bench_function("one observation as reference JSON", |b| {
+        b.iter(|| black_box(obs.to_json()))
+    });
     let json = obs.to_json();
     group.bench_function("parse one reference JSON observation", |b| {
         b.iter(|| black_box(Observation::from_json(&json).unwrap()))
     });
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
     group.bench_function("new game", |b| {
-        b.iter_batched_ref(|| state.clone(), |s: &mut State| game.reset(s, &mut rng), BatchSize::SmallInput)
+        b.iter_batched_ref(
+            || state.clone(),
+            |s: &mut State| game.reset(s, &mut rng),
+            BatchSize::SmallInput,
+        )
     });
     group.finish();
 }

@@ -22,8 +22,18 @@ fn main() {
             if safety::is_suicidal(&obs, a) {
                 let fresh = SimpleAgent::new(PyRandom::seeded(0)).act(&obs);
                 if safety::is_suicidal(&obs, fresh)
-                    && !safety::survives_standing_opponents(&s, 0, &mut SimpleAgent::new(PyRandom::seeded(0)), 40)
-                    && safety::survives_standing_opponents(&s, 0, &mut SmartSimpleAgent::new(PyRandom::seeded(0)), 40)
+                    && !safety::survives_standing_opponents(
+                        &s,
+                        0,
+                        &mut SimpleAgent::new(PyRandom::seeded(0)),
+                        40,
+                    )
+                    && safety::survives_standing_opponents(
+                        &s,
+                        0,
+                        &mut SmartSimpleAgent::new(PyRandom::seeded(0)),
+                        40,
+                    )
                 {
                     println!("{}", s.to_json_string());
                     found += 1;

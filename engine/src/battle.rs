@@ -42,10 +42,17 @@ pub fn game_seed(seed: u64, index: usize) -> u64 {
 
 /// Plays one game of `game` between `agents` (one per seat) from the board of `seed`; the
 /// replay is recorded when asked for.
-pub fn play_game(game: &Game, agents: &mut [Box<dyn Agent>], seed: u64, replay: Option<&mut Replay>) -> (GameRecord, Outcome) {
+pub fn play_game(
+    game: &Game,
+    agents: &mut [Box<dyn Agent>],
+    seed: u64,
+    replay: Option<&mut Replay>,
+) -> (GameRecord, Outcome) {
     let mut state = game.new_initial_state(seed);
     let n = game.num_agents();
-    let mut obs: Vec<Observation> = (0..n).map(|_| Observation::empty(state.board.size())).collect();
+    let mut obs: Vec<Observation> = (0..n)
+        .map(|_| Observation::empty(state.board.size()))
+        .collect();
     let mut suicides = vec![false; n];
     let mut replay = replay;
     for a in agents.iter_mut() {
@@ -112,13 +119,27 @@ impl Rate {
     /// `count` out of `total`, with its 95% interval.
     pub fn of(count: usize, total: usize) -> Rate {
         if total == 0 {
-            return Rate { count, rate: 0.0, low: 0.0, high: 0.0 };
+            return Rate {
+                count,
+                rate: 0.0,
+                low: 0.0,
+                high: 0.0,
+            };
         }
-        let (n, p, z) = (total as f64, count as f64 / total as f64, 1.959_963_984_540_054);
+        let (n, p, z) = (
+            total as f64,
+            count as f64 / total as f64,
+            1.959_963_984_540_054,
+        );
         let denom = 1.0 + z * z / n;
         let center = (p + z * z / (2.0 * n)) / denom;
         let half = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt() / denom;
-        Rate { count, rate: p, low: (center - half).max(0.0), high: (center + half).min(1.0) }
+        Rate {
+            count,
+            rate: p,
+            low: (center - half).max(0.0),
+            high: (center + half).min(1.0),
+        }
     }
 }
 
@@ -144,14 +165,18 @@ pub struct Summary {
 }
 
 /// Plays the battle; `progress` is called with the number of games finished so far.
-pub fn run(spec: &BattleSpec, progress: &(dyn Fn(usize) + Sync)) -> Result<(Summary, Vec<GameRecord>, Vec<Replay>), registry::UnknownAgent> {
+pub fn run(
+    spec: &BattleSpec,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<(Summary, Vec<GameRecord>, Vec<Replay>), registry::UnknownAgent> {
     let n = spec.game.num_agents();
     for name in &spec.agents {
         registry::create(name, 0)?;
     }
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
-    let records: Mutex<Vec<(GameRecord, Option<Replay>)>> = Mutex::new(Vec::with_capacity(spec.games));
+    let records: Mutex<Vec<(GameRecord, Option<Replay>)>> =
+        Mutex::new(Vec::with_capacity(spec.games));
     let start = std::time::Instant::now();
     std::thread::scope(|scope| {
         for _ in 0..spec.threads.max(1) {
@@ -165,14 +190,23 @@ pub fn run(spec: &BattleSpec, progress: &(dyn Fn(usize) + Sync)) -> Result<(Summ
                     .agents
                     .iter()
                     .enumerate()
-                    .map(|(seat, name)| registry::create(name, game_seed(seed, seat + 1)).expect("checked above"))
+                    .map(|(seat, name)| {
+                        registry::create(name, game_seed(seed, seat + 1)).expect("checked above")
+                    })
                     .collect();
                 let mut replay = spec.replays.then(|| {
-                    Replay::new(spec.game.config(), &spec.game.new_initial_state(seed), spec.agents.clone())
+                    Replay::new(
+                        spec.game.config(),
+                        &spec.game.new_initial_state(seed),
+                        spec.agents.clone(),
+                    )
                 });
                 let (mut record, _) = play_game(&spec.game, &mut agents, seed, replay.as_mut());
                 record.index = index;
-                records.lock().expect("no panics while holding it").push((record, replay));
+                records
+                    .lock()
+                    .expect("no panics while holding it")
+                    .push((record, replay));
                 progress(done.fetch_add(1, Ordering::Relaxed) + 1);
             });
         }
@@ -181,7 +215,11 @@ pub fn run(spec: &BattleSpec, progress: &(dyn Fn(usize) + Sync)) -> Result<(Summ
     let mut all = records.into_inner().expect("threads done");
     all.sort_by_key(|(r, _)| r.index);
     let (records, replays): (Vec<GameRecord>, Vec<Option<Replay>>) = all.into_iter().unzip();
-    Ok((summarize(spec, n, &records, seconds), records, replays.into_iter().flatten().collect()))
+    Ok((
+        summarize(spec, n, &records, seconds),
+        records,
+        replays.into_iter().flatten().collect(),
+    ))
 }
 
 fn summarize(spec: &BattleSpec, n: usize, records: &[GameRecord], seconds: f64) -> Summary {
@@ -193,9 +231,20 @@ fn summarize(spec: &BattleSpec, n: usize, records: &[GameRecord], seconds: f64) 
         (0..n).map(|s| format!("seat {s}")).collect()
     };
     let wins = (0..sides.len())
-        .map(|side| Rate::of(records.iter().filter(|r| r.winners.contains(&(side as u8))).count(), games))
+        .map(|side| {
+            Rate::of(
+                records
+                    .iter()
+                    .filter(|r| r.winners.contains(&(side as u8)))
+                    .count(),
+                games,
+            )
+        })
         .collect();
-    let ties: Vec<&GameRecord> = records.iter().filter(|r| r.result == GameResult::Tie).collect();
+    let ties: Vec<&GameRecord> = records
+        .iter()
+        .filter(|r| r.result == GameResult::Tie)
+        .collect();
     let total_steps: u64 = records.iter().map(|r| r.steps as u64).sum();
     Summary {
         env: spec.game.config().env_id.clone(),
@@ -206,9 +255,15 @@ fn summarize(spec: &BattleSpec, n: usize, records: &[GameRecord], seconds: f64) 
         ties: Rate::of(ties.len(), games),
         ties_timeout: ties.iter().filter(|r| !r.all_dead).count(),
         ties_all_dead: ties.iter().filter(|r| r.all_dead).count(),
-        mean_steps: if games == 0 { 0.0 } else { total_steps as f64 / games as f64 },
+        mean_steps: if games == 0 {
+            0.0
+        } else {
+            total_steps as f64 / games as f64
+        },
         total_steps,
-        suicides: (0..n).map(|s| records.iter().filter(|r| r.suicides[s]).count()).collect(),
+        suicides: (0..n)
+            .map(|s| records.iter().filter(|r| r.suicides[s]).count())
+            .collect(),
         seconds,
         games_per_second: games as f64 / seconds,
         steps_per_second: total_steps as f64 / seconds,
@@ -220,18 +275,41 @@ impl Summary {
     pub fn table(&self) -> String {
         use std::fmt::Write;
         let mut out = String::new();
-        let _ = writeln!(out, "{}: {} games, agents {}", self.env, self.games, self.agents.join(", "));
-        let _ = writeln!(out, "{:<26} {:>6} {:>7}   95% interval", "", "games", "rate");
-        let pct = |r: &Rate| format!("{:>6} {:>7.3}   [{:.3}, {:.3}]", r.count, r.rate, r.low, r.high);
+        let _ = writeln!(
+            out,
+            "{}: {} games, agents {}",
+            self.env,
+            self.games,
+            self.agents.join(", ")
+        );
+        let _ = writeln!(
+            out,
+            "{:<26} {:>6} {:>7}   95% interval",
+            "", "games", "rate"
+        );
+        let pct = |r: &Rate| {
+            format!(
+                "{:>6} {:>7.3}   [{:.3}, {:.3}]",
+                r.count, r.rate, r.low, r.high
+            )
+        };
         for (side, r) in self.sides.iter().zip(&self.wins) {
             let _ = writeln!(out, "{:<26} {}", format!("wins {side}"), pct(r));
         }
         let _ = writeln!(out, "{:<26} {}", "ties", pct(&self.ties));
         let _ = writeln!(out, "{:<26} {:>6}", "  by timeout", self.ties_timeout);
         let _ = writeln!(out, "{:<26} {:>6}", "  all dead", self.ties_all_dead);
-        let _ = writeln!(out, "mean game length           {:.1} steps", self.mean_steps);
-        let suicides: Vec<String> =
-            self.suicides.iter().enumerate().map(|(s, c)| format!("{s}: {c} ({})", self.agents[s])).collect();
+        let _ = writeln!(
+            out,
+            "mean game length           {:.1} steps",
+            self.mean_steps
+        );
+        let suicides: Vec<String> = self
+            .suicides
+            .iter()
+            .enumerate()
+            .map(|(s, c)| format!("{s}: {c} ({})", self.agents[s]))
+            .collect();
         let _ = writeln!(out, "suicides per seat          {}", suicides.join(", "));
         let _ = writeln!(
             out,

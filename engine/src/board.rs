@@ -15,11 +15,14 @@ static ITEM_OF_ID: [Item; 256] = {
     t
 };
 
+/// Bytes of a board's array: the cells rounded up to whole 16-byte vectors.
+pub(crate) const BOARD_BYTES: usize = MAX_CELLS.div_ceil(16) * 16;
+
 /// A square board of item ids, row-major, in a fixed-size array (no heap, cheap to copy).
 #[derive(Clone, Copy, Eq)]
 pub struct Board {
     size: u8,
-    cells: [u8; MAX_CELLS],
+    cells: [u8; BOARD_BYTES],
 }
 
 impl Board {
@@ -31,7 +34,7 @@ impl Board {
         );
         Board {
             size,
-            cells: [0; MAX_CELLS],
+            cells: [0; BOARD_BYTES],
         }
     }
 
@@ -92,6 +95,19 @@ impl Board {
     pub fn cells_mut(&mut self) -> &mut [u8] {
         let n = self.size as usize * self.size as usize;
         &mut self.cells[..n]
+    }
+
+    /// All cells of the fixed-size array, the tail beyond `size * size` included (its content
+    /// is unspecified); for whole-array loops the compiler can vectorize.
+    #[inline]
+    pub(crate) fn raw(&self) -> &[u8; BOARD_BYTES] {
+        &self.cells
+    }
+
+    /// Mutable [`Board::raw`].
+    #[inline]
+    pub(crate) fn raw_mut(&mut self) -> &mut [u8; BOARD_BYTES] {
+        &mut self.cells
     }
 
     /// One row of cells.

@@ -464,7 +464,11 @@ fn explode(state: &mut State) {
         for (cell, &owners) in exploded[..n].iter().enumerate().filter(|(_, &e)| e != 0) {
             let position = state.board.position(cell);
             // Never full: at most one new flame per cell and three generations alive.
-            let _ = state.flames.try_push(Flame { position, life: NEW_FLAME_LIFE, owners });
+            let _ = state.flames.try_push(Flame {
+                position,
+                life: NEW_FLAME_LIFE,
+                owners,
+            });
         }
     }
 }

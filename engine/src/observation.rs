@@ -2,7 +2,7 @@
 //! without allocating, and the reference's dense per-cell arrays, made only on demand.
 
 use crate::action::Action;
-use crate::board::Board;
+use crate::board::{Board, BOARD_BYTES};
 use crate::config::{GameType, GAME_ENV_V0, MAX_AGENTS, MAX_BOARD_SIZE, MAX_CELLS};
 use crate::item::Item;
 use crate::position::Position;
@@ -201,8 +201,8 @@ impl State {
 
 /// Row and column of every cell index, per board size (`COORDS[size][0][i]` is the row of
 /// cell `i`), so that fogging needs no division.
-static COORDS: [[[u8; MAX_CELLS]; 2]; MAX_BOARD_SIZE + 1] = {
-    let mut t = [[[u8::MAX; MAX_CELLS]; 2]; MAX_BOARD_SIZE + 1];
+static COORDS: [[[u8; BOARD_BYTES]; 2]; MAX_BOARD_SIZE + 1] = {
+    let mut t = [[[u8::MAX; BOARD_BYTES]; 2]; MAX_BOARD_SIZE + 1];
     let mut size = 1;
     while size <= MAX_BOARD_SIZE {
         let mut i = 0;
@@ -229,16 +229,13 @@ fn fog_into(src: &Board, dst: &mut Board, center: Position, view: u8) {
     let c_span = center.col.saturating_add(view) - c0;
     let [rows, cols] = &COORDS[size as usize];
     let fog = Item::Fog as u8;
-    let n = src.cells().len();
-    // Branch-free per cell so that it vectorizes.
-    for (((d, &s), &r), &c) in dst
-        .cells_mut()
-        .iter_mut()
-        .zip(src.cells())
-        .zip(&rows[..n])
-        .zip(&cols[..n])
-    {
-        let inside = (r.wrapping_sub(r0) <= r_span) & (c.wrapping_sub(c0) <= c_span);
-        *d = if inside { s } else { fog };
+    let (src, dst) = (src.raw(), dst.raw_mut());
+    // Branch-free over the whole fixed-size array so that it vectorizes; cells past the
+    // board have row 255 and come out as fog, which nothing reads.
+    for i in 0..BOARD_BYTES {
+        let inside =
+            ((rows[i].wrapping_sub(r0) <= r_span) & (cols[i].wrapping_sub(c0) <= c_span)) as u8;
+        let keep = 0u8.wrapping_sub(inside);
+        dst[i] = (src[i] & keep) | (fog & !keep);
     }
 }

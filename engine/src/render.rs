@@ -135,7 +135,11 @@ impl State {
 
     /// Lights a flame at `p` with `life` (2 when new).
     pub fn add_flame(&mut self, p: crate::Position, life: u8) {
-        self.flames.push(crate::Flame { position: p, life, owners: 0 });
+        self.flames.push(crate::Flame {
+            position: p,
+            life,
+            owners: 0,
+        });
         self.board.set(p, Item::Flames);
     }
 }

@@ -63,9 +63,12 @@ impl Replay {
     /// Plays the recorded actions from the initial state again: the final state and the
     /// last step's outcome (`None` for a game without steps).
     pub fn resimulate(&self) -> Result<(State, Option<Outcome>), JsonError> {
-        let config = Config::by_name(&self.mode)
-            .map_err(|e| JsonError::Field { field: "mode".into(), problem: e.to_string() })?;
-        let mut state = State::from_json_value(Value::Object(self.initial_state.clone()), config.rules)?;
+        let config = Config::by_name(&self.mode).map_err(|e| JsonError::Field {
+            field: "mode".into(),
+            problem: e.to_string(),
+        })?;
+        let mut state =
+            State::from_json_value(Value::Object(self.initial_state.clone()), config.rules)?;
         let mut last = None;
         for (i, step) in self.actions.iter().enumerate() {
             let mut actions = [Action::Stop; MAX_AGENTS];

@@ -114,7 +114,10 @@ impl State {
 
     /// Seats whose bombs lit the flames burning at `p` (bit per seat; 0 when none or unknown).
     pub fn flame_owners(&self, p: Position) -> u8 {
-        self.flames.iter().filter(|f| f.position == p).fold(0, |m, f| m | f.owners)
+        self.flames
+            .iter()
+            .filter(|f| f.position == p)
+            .fold(0, |m, f| m | f.owners)
     }
 
     /// The hidden item at `p`, if any.

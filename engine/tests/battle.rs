@@ -48,14 +48,26 @@ fn assert_within(name: &str, ours: &Rate, reference: f64) {
 fn assert_length_within(records: &[battle::GameRecord], reference: f64) {
     let n = records.len() as f64;
     let mean = records.iter().map(|r| r.steps as f64).sum::<f64>() / n;
-    let var = records.iter().map(|r| (r.steps as f64 - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    let var = records
+        .iter()
+        .map(|r| (r.steps as f64 - mean).powi(2))
+        .sum::<f64>()
+        / (n - 1.0);
     let half = 1.96 * (var / 210.0).sqrt();
-    assert!((mean - reference).abs() <= half, "mean length {mean:.1}, reference {reference} ± {half:.1}");
+    assert!(
+        (mean - reference).abs() <= half,
+        "mean length {mean:.1}, reference {reference} ± {half:.1}"
+    );
 }
 
 #[test]
 fn simple_agents_in_team_play_like_the_reference() {
-    let (s, records) = play(&spec(Config::team(), "simple,simple,simple,simple", 3000, 2));
+    let (s, records) = play(&spec(
+        Config::team(),
+        "simple,simple,simple,simple",
+        3000,
+        2,
+    ));
     eprintln!("{}", s.table());
     assert_within("team 0 wins", &s.wins[0], 0.476);
     assert_within("team 1 wins", &s.wins[1], 0.390);
@@ -76,32 +88,69 @@ fn simple_agents_in_ffa_play_like_the_reference() {
 
 #[test]
 fn smart_simple_kills_itself_less_often_than_simple() {
-    let (simple, _) = play(&spec(Config::team(), "simple,simple,simple,simple", 1000, 2));
-    let (smart, _) = play(&spec(Config::team(), "smart_simple,smart_simple,smart_simple,smart_simple", 1000, 2));
+    let (simple, _) = play(&spec(
+        Config::team(),
+        "simple,simple,simple,simple",
+        1000,
+        2,
+    ));
+    let (smart, _) = play(&spec(
+        Config::team(),
+        "smart_simple,smart_simple,smart_simple,smart_simple",
+        1000,
+        2,
+    ));
     let (a, b): (usize, usize) = (simple.suicides.iter().sum(), smart.suicides.iter().sum());
     eprintln!("suicides over 1000 Team games: SimpleAgent {a}, SmartSimple {b}");
-    assert!(b * 10 < a * 8, "SmartSimple {b} suicides vs SimpleAgent {a}");
+    assert!(
+        b * 10 < a * 8,
+        "SmartSimple {b} suicides vs SimpleAgent {a}"
+    );
     // Against opponents that stand still, the filter's assumptions hold exactly: no suicides.
-    let (alone, _) = play(&spec(Config::ffa(), "smart_simple,static,static,static", 300, 2));
+    let (alone, _) = play(&spec(
+        Config::ffa(),
+        "smart_simple,static,static,static",
+        300,
+        2,
+    ));
     assert_eq!(alone.suicides[0], 0);
     let (alone, _) = play(&spec(Config::ffa(), "simple,static,static,static", 300, 2));
-    assert!(alone.suicides[0] > 50, "SimpleAgent alone: {}", alone.suicides[0]);
+    assert!(
+        alone.suicides[0] > 50,
+        "SimpleAgent alone: {}",
+        alone.suicides[0]
+    );
 }
 
 #[test]
 fn smart_simple_survives_positions_where_simple_walks_into_certain_death() {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/suicide_positions.jsonl");
+    let path =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/suicide_positions.jsonl");
     let text = std::fs::read_to_string(path).unwrap();
     let mut checked = 0;
     for line in text.lines() {
         let state = State::from_json(line, Config::ffa().rules).unwrap();
         let obs = state.observation(0);
         let simple_choice = SimpleAgent::new(PyRandom::seeded(0)).act(&obs);
-        assert!(safety::is_suicidal(&obs, simple_choice), "step {}", state.step_count);
+        assert!(
+            safety::is_suicidal(&obs, simple_choice),
+            "step {}",
+            state.step_count
+        );
         let smart_choice = SmartSimpleAgent::new(PyRandom::seeded(0)).act(&obs);
         assert!(!safety::is_suicidal(&obs, smart_choice));
-        assert!(!safety::survives_standing_opponents(&state, 0, &mut SimpleAgent::new(PyRandom::seeded(0)), 40));
-        assert!(safety::survives_standing_opponents(&state, 0, &mut SmartSimpleAgent::new(PyRandom::seeded(0)), 40));
+        assert!(!safety::survives_standing_opponents(
+            &state,
+            0,
+            &mut SimpleAgent::new(PyRandom::seeded(0)),
+            40
+        ));
+        assert!(safety::survives_standing_opponents(
+            &state,
+            0,
+            &mut SmartSimpleAgent::new(PyRandom::seeded(0)),
+            40
+        ));
         checked += 1;
     }
     assert_eq!(checked, 5);
@@ -115,7 +164,15 @@ fn smart_simple_nobomb_never_lays_a_bomb() {
     for _ in 0..300 {
         let a = agent.act(&state.observation(0));
         assert_ne!(a, engine::Action::Bomb);
-        if state.step(&[a, engine::Action::Stop, engine::Action::Stop, engine::Action::Stop]).done {
+        if state
+            .step(&[
+                a,
+                engine::Action::Stop,
+                engine::Action::Stop,
+                engine::Action::Stop,
+            ])
+            .done
+        {
             break;
         }
     }
@@ -123,14 +180,29 @@ fn smart_simple_nobomb_never_lays_a_bomb() {
 
 #[test]
 fn a_battle_does_not_depend_on_the_number_of_threads() {
-    let (_, one) = play(&spec(Config::team(), "smart_simple,simple,random,static", 40, 1));
-    let (_, two) = play(&spec(Config::team(), "smart_simple,simple,random,static", 40, 2));
+    let (_, one) = play(&spec(
+        Config::team(),
+        "smart_simple,simple,random,static",
+        40,
+        1,
+    ));
+    let (_, two) = play(&spec(
+        Config::team(),
+        "smart_simple,simple,random,static",
+        40,
+        2,
+    ));
     assert_eq!(one, two);
 }
 
 #[test]
 fn replays_resimulate_to_the_recorded_result() {
-    let mut s = spec(Config::team(), "simple,smart_simple,simple,smart_simple", 6, 2);
+    let mut s = spec(
+        Config::team(),
+        "simple,smart_simple,simple,smart_simple",
+        6,
+        2,
+    );
     s.replays = true;
     let (_, records, replays) = battle::run(&s, &|_| {}).unwrap();
     assert_eq!(replays.len(), 6);
@@ -150,6 +222,12 @@ fn replays_resimulate_to_the_recorded_result() {
 
 #[test]
 fn unknown_agent_names_are_refused_before_any_game() {
-    let err = battle::run(&spec(Config::team(), "simple,simpel,simple,simple", 5, 1), &|_| {}).unwrap_err();
-    assert!(err.to_string().starts_with("unknown agent 'simpel': known agents are static, random"));
+    let err = battle::run(
+        &spec(Config::team(), "simple,simpel,simple,simple", 5, 1),
+        &|_| {},
+    )
+    .unwrap_err();
+    assert!(err
+        .to_string()
+        .starts_with("unknown agent 'simpel': known agents are static, random"));
 }

@@ -56,15 +56,27 @@ fn a_recorded_value_that_differs_is_reported_with_its_step_and_field() {
     trace.steps[4].state["agents"][2]["ammo"] = 7.into();
     let (tally, result) = replay(&trace);
     let m = result.expect_err("the tampered step must not match");
-    assert_eq!((m.step, m.seat, m.field.as_str()), (5, None, "state.agents[2].ammo"));
+    assert_eq!(
+        (m.step, m.seat, m.field.as_str()),
+        (5, None, "state.agents[2].ammo")
+    );
     assert_eq!(m.expected, serde_json::json!(7));
     assert_eq!(tally.steps_matched, 4);
 
     let mut trace = first_trace();
-    let step = trace.steps.iter().position(|s| s.obs.is_some()).expect("recorded observations");
+    let step = trace
+        .steps
+        .iter()
+        .position(|s| s.obs.is_some())
+        .expect("recorded observations");
     trace.steps[step].obs.as_mut().unwrap()[1]["board"][0][0] = 9.into();
-    let m = replay(&trace).1.expect_err("the tampered observation must not match");
-    assert_eq!((m.step, m.seat, m.field.as_str()), (step + 1, Some(1), "obs.board[0][0]"));
+    let m = replay(&trace)
+        .1
+        .expect_err("the tampered observation must not match");
+    assert_eq!(
+        (m.step, m.seat, m.field.as_str()),
+        (step + 1, Some(1), "obs.board[0][0]")
+    );
 
     let mut trace = first_trace();
     trace.steps[0].rewards[0] = 1;
@@ -76,7 +88,12 @@ fn a_truncated_trace_file_is_an_error_naming_the_file() {
     let bytes = std::fs::read(&fixtures()[0]).unwrap();
     let path = std::env::temp_dir().join(format!("truncated-{}.jsonl.gz", std::process::id()));
     std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
-    let err = read_traces(&path).expect_err("half a file must not read").to_string();
+    let err = read_traces(&path)
+        .expect_err("half a file must not read")
+        .to_string();
     std::fs::remove_file(&path).ok();
-    assert!(err.contains("truncated") && err.contains("truncated-"), "{err}");
+    assert!(
+        err.contains("truncated") && err.contains("truncated-"),
+        "{err}"
+    );
 }

@@ -4,7 +4,11 @@ use engine::{Action, Config, Game, Item, Observation, Position, State, ALL_ACTIO
 use proptest::prelude::*;
 
 fn configs() -> impl Strategy<Value = Config> {
-    prop_oneof![Just(Config::team()), Just(Config::ffa()), Just(Config::one_vs_one())]
+    prop_oneof![
+        Just(Config::team()),
+        Just(Config::ffa()),
+        Just(Config::one_vs_one())
+    ]
 }
 
 fn is_wall(i: Item) -> bool {

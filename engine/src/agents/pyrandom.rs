@@ -188,94 +188,70 @@ impl AgentRng for PyRandom {
 mod tests {
     use super::*;
 
-    /// Per seed, what CPython prints for
-    /// `random.seed(s); random.random(), random.getrandbits(32), random.choice(range(5)),
-    /// random.getrandbits(1), random.getrandbits(64), random.choice(range(1000)),
-    /// random.getrandbits(40)`.
-    const CPYTHON: [(u64, f64, u64, usize, u64, u64, usize, u64); 7] = [
-        (
-            0,
-            0.8444218515250481,
-            3255389356,
-            3,
-            0,
-            17809683713383489082,
-            523,
-            444468675045,
-        ),
-        (
-            1,
-            0.13436424411240122,
-            3639700191,
-            0,
-            0,
-            9139164268605729673,
-            779,
-            517326624931,
-        ),
-        (
-            5,
-            0.6229016948897019,
-            3185950873,
-            2,
-            1,
-            17385139117288923102,
-            861,
-            716142411305,
-        ),
-        (
-            42,
-            0.6394267984578837,
-            107420369,
-            2,
-            0,
-            2574020394472462046,
-            754,
-            743469555623,
-        ),
-        (
-            4294967295,
-            0.6353574441341173,
-            872737089,
-            1,
-            1,
-            5374191867040357844,
-            617,
-            1058022363142,
-        ),
-        (
-            4294967303,
-            0.22550888929893187,
-            1540179448,
-            2,
-            1,
-            17715447165082429118,
-            392,
-            721220457554,
-        ),
-        (
-            12345678901234567,
-            0.09702702310935107,
-            4242510269,
-            4,
-            1,
-            5083844673479257239,
-            668,
-            220436861408,
-        ),
+    /// What CPython 3.9 (and 3.11) gives after `random.seed(seed)` for, in order,
+    /// `random()`, `getrandbits(32)`, `choice(range(5))`, `getrandbits(1)`,
+    /// `getrandbits(64)`, `choice(range(1000))`, `getrandbits(40)`.
+    struct Expected {
+        seed: u64,
+        random: f64,
+        bits32: u64,
+        choice5: usize,
+        bits1: u64,
+        bits64: u64,
+        choice1000: usize,
+        bits40: u64,
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    const fn e(
+        seed: u64,
+        random: f64,
+        bits32: u64,
+        choice5: usize,
+        bits1: u64,
+        bits64: u64,
+        choice1000: usize,
+        bits40: u64,
+    ) -> Expected {
+        Expected {
+            seed,
+            random,
+            bits32,
+            choice5,
+            bits1,
+            bits64,
+            choice1000,
+            bits40,
+        }
+    }
+
+    #[rustfmt::skip]
+    const CPYTHON: [Expected; 7] = [
+        e(0, 0.8444218515250481, 3255389356, 3, 0, 17809683713383489082, 523, 444468675045),
+        e(1, 0.13436424411240122, 3639700191, 0, 0, 9139164268605729673, 779, 517326624931),
+        e(5, 0.6229016948897019, 3185950873, 2, 1, 17385139117288923102, 861, 716142411305),
+        e(42, 0.6394267984578837, 107420369, 2, 0, 2574020394472462046, 754, 743469555623),
+        e(4294967295, 0.6353574441341173, 872737089, 1, 1, 5374191867040357844, 617, 1058022363142),
+        e(4294967303, 0.22550888929893187, 1540179448, 2, 1, 17715447165082429118, 392, 721220457554),
+        e(12345678901234567, 0.09702702310935107, 4242510269, 4, 1, 5083844673479257239, 668, 220436861408),
     ];
 
     #[test]
     fn draws_as_cpython_does() {
-        for &(seed, f, b32, c5, b1, b64, c1000, b40) in &CPYTHON {
+        for x in &CPYTHON {
+            let seed = x.seed;
             let mut r = PyRandom::seeded(seed);
-            assert_eq!(r.random(), f, "seed {seed}: random()");
-            assert_eq!(r.getrandbits(32), b32, "seed {seed}: getrandbits(32)");
-            assert_eq!(r.below(5), c5, "seed {seed}: choice(range(5))");
-            assert_eq!(r.getrandbits(1), b1, "seed {seed}: getrandbits(1)");
-            assert_eq!(r.getrandbits(64), b64, "seed {seed}: getrandbits(64)");
-            assert_eq!(r.below(1000), c1000, "seed {seed}: choice(range(1000))");
-            assert_eq!(r.getrandbits(40), b40, "seed {seed}: getrandbits(40)");
+            assert_eq!(r.random(), x.random, "seed {seed}: random()");
+            assert_eq!(r.getrandbits(32), x.bits32, "seed {seed}: getrandbits(32)");
+            assert_eq!(r.below(5), x.choice5, "seed {seed}: choice(range(5))");
+            assert_eq!(r.getrandbits(1), x.bits1, "seed {seed}: getrandbits(1)");
+            assert_eq!(r.getrandbits(64), x.bits64, "seed {seed}: getrandbits(64)");
+            assert_eq!(
+                r.below(1000),
+                x.choice1000,
+                "seed {seed}: choice(range(1000))"
+            );
+            assert_eq!(r.getrandbits(40), x.bits40, "seed {seed}: getrandbits(40)");
         }
     }
 

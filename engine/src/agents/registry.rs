@@ -12,8 +12,14 @@ pub const AGENTS: [(&str, &str); 5] = [
     ("static", "always Stop"),
     ("random", "uniform over the six actions"),
     ("simple", "the reference SimpleAgent, exactly"),
-    ("smart_simple", "SimpleAgent that never takes a definitely suicidal action (SS)"),
-    ("smart_simple_nobomb", "SmartSimple that never lays bombs (SS-NB)"),
+    (
+        "smart_simple",
+        "SimpleAgent that never takes a definitely suicidal action (SS)",
+    ),
+    (
+        "smart_simple_nobomb",
+        "SmartSimple that never lays bombs (SS-NB)",
+    ),
 ];
 
 /// A name that [`create`] does not know.
@@ -23,7 +29,12 @@ pub struct UnknownAgent(pub String);
 impl fmt::Display for UnknownAgent {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let names: Vec<&str> = AGENTS.iter().map(|(n, _)| *n).collect();
-        write!(f, "unknown agent '{}': known agents are {}", self.0, names.join(", "))
+        write!(
+            f,
+            "unknown agent '{}': known agents are {}",
+            self.0,
+            names.join(", ")
+        )
     }
 }
 

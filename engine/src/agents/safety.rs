@@ -51,7 +51,13 @@ pub fn state_of(obs: &Observation) -> State {
     for p in obs.board.positions() {
         if let Some(other) = obs.board.get(p).agent_seat() {
             if other < s.num_agents as usize {
-                s.agents[other] = Bomber { position: p, alive: true, ammo: 0, blast_strength: 2, can_kick: false };
+                s.agents[other] = Bomber {
+                    position: p,
+                    alive: true,
+                    ammo: 0,
+                    blast_strength: 2,
+                    can_kick: false,
+                };
             }
         }
     }
@@ -64,11 +70,21 @@ pub fn state_of(obs: &Observation) -> State {
     };
     for b in &obs.bombs {
         // Whose bomb it is only matters for giving ammo back.
-        s.bombs.push(Bomb { position: b.position, bomber: seat as u8, life: b.life, blast_strength: b.blast_strength, moving: b.moving });
+        s.bombs.push(Bomb {
+            position: b.position,
+            bomber: seat as u8,
+            life: b.life,
+            blast_strength: b.blast_strength,
+            moving: b.moving,
+        });
     }
     for f in &obs.flames {
         // The observation shows a flame's life plus one.
-        s.flames.push(Flame { position: f.position, life: f.life.saturating_sub(1).min(2), owners: 0 });
+        s.flames.push(Flame {
+            position: f.position,
+            life: f.life.saturating_sub(1).min(2),
+            owners: 0,
+        });
     }
     s
 }
@@ -106,7 +122,14 @@ pub fn is_suicidal_in(world: &State, seat: usize, action: Action) -> bool {
 
     // The future without the agent: what burns and what blocks at each step.
     s.agents[seat].alive = false;
-    s.board.set(start, if s.bomb_at(start) { Item::Bomb } else { Item::Passage });
+    s.board.set(
+        start,
+        if s.bomb_at(start) {
+            Item::Bomb
+        } else {
+            Item::Passage
+        },
+    );
     let size = s.board.size();
     let mut burning = [[false; MAX_CELLS]; HORIZON];
     let mut blocked = [[false; MAX_CELLS]; HORIZON];
@@ -136,12 +159,16 @@ pub fn is_suicidal_in(world: &State, seat: usize, action: Action) -> bool {
     for t in 0..horizon {
         let mut next = [false; MAX_CELLS];
         let mut any = false;
-        for i in 0..(size as usize * size as usize) {
-            if !reach[i] {
-                continue;
-            }
+        let cells = size as usize * size as usize;
+        for (i, _) in reach[..cells].iter().enumerate().filter(|(_, &r)| r) {
             let p = s.board.position(i);
-            for a in [Action::Stop, Action::Up, Action::Down, Action::Left, Action::Right] {
+            for a in [
+                Action::Stop,
+                Action::Up,
+                Action::Down,
+                Action::Left,
+                Action::Right,
+            ] {
                 let Some(q) = p.step(a, size) else { continue };
                 let j = s.board.index(q);
                 let stays = q == p;
@@ -175,7 +202,12 @@ pub fn first_safe(obs: &Observation, preference: &[Action]) -> Action {
 /// Plays `agent` in `seat` from `state` with everyone else standing still, until no bomb
 /// or flame is left (or `max_steps` pass): whether it is alive then. The situation the
 /// definition of "definitely suicidal" assumes, for testing agents against it.
-pub fn survives_standing_opponents(state: &State, seat: usize, agent: &mut dyn super::Agent, max_steps: usize) -> bool {
+pub fn survives_standing_opponents(
+    state: &State,
+    seat: usize,
+    agent: &mut dyn super::Agent,
+    max_steps: usize,
+) -> bool {
     let mut s = state.clone();
     for _ in 0..max_steps {
         let mut actions = [Action::Stop; MAX_AGENTS];
@@ -206,33 +238,79 @@ mod tests {
         // Agent 0 in a corridor closed at the left, on its bomb (3 steps left, reach 2).
         let mut s = State::from_picture(
             Config::ffa().rules,
-            &["# # # # # #", "# . 0 . . #", "# # # # . #", "# . . . . #", "# . . 1 . #", "# # # # # #"],
+            &[
+                "# # # # # #",
+                "# . 0 . . #",
+                "# # # # . #",
+                "# . . . . #",
+                "# . . 1 . #",
+                "# # # # # #",
+            ],
         )
         .unwrap();
         s.add_bomb(p(1, 2), 0, 3, 3);
         let obs = s.observation(0);
-        assert!(is_suicidal(&obs, Action::Left), "the dead end at (1, 1) is in the blast");
-        assert!(!is_suicidal(&obs, Action::Right), "running right then down escapes");
+        assert!(
+            is_suicidal(&obs, Action::Left),
+            "the dead end at (1, 1) is in the blast"
+        );
+        assert!(
+            !is_suicidal(&obs, Action::Right),
+            "running right then down escapes"
+        );
         assert!(is_suicidal(&obs, Action::Stop));
     }
 
     #[test]
     fn a_bomb_in_a_closed_pocket_is_suicidal_and_in_the_open_is_not() {
         let rules = Config::ffa().rules;
-        let closed = State::from_picture(rules, &["# # # # #", "# 0 . # #", "# # # # #", "# . . 1 #", "# # # # #"]).unwrap();
+        let closed = State::from_picture(
+            rules,
+            &[
+                "# # # # #",
+                "# 0 . # #",
+                "# # # # #",
+                "# . . 1 #",
+                "# # # # #",
+            ],
+        )
+        .unwrap();
         assert!(is_suicidal(&closed.observation(0), Action::Bomb));
-        let open = State::from_picture(rules, &[". . . . .", ". 0 . . .", ". . . . .", ". . . 1 .", ". . . . ."]).unwrap();
+        let open = State::from_picture(
+            rules,
+            &[
+                ". . . . .",
+                ". 0 . . .",
+                ". . . . .",
+                ". . . 1 .",
+                ". . . . .",
+            ],
+        )
+        .unwrap();
         assert!(!is_suicidal(&open.observation(0), Action::Bomb));
         assert!(!is_suicidal(&open.observation(0), Action::Stop));
     }
 
     #[test]
     fn stepping_into_flames_is_suicidal() {
-        let mut s = State::from_picture(Config::ffa().rules, &[". . . . .", ". 0 . . .", ". . . . .", ". . . 1 .", ". . . . ."]).unwrap();
+        let mut s = State::from_picture(
+            Config::ffa().rules,
+            &[
+                ". . . . .",
+                ". 0 . . .",
+                ". . . . .",
+                ". . . 1 .",
+                ". . . . .",
+            ],
+        )
+        .unwrap();
         s.add_flame(p(1, 2), 2);
         let obs = s.observation(0);
         assert!(is_suicidal(&obs, Action::Right));
         assert!(!is_suicidal(&obs, Action::Left));
-        assert_eq!(first_safe(&obs, &[Action::Right, Action::Down]), Action::Down);
+        assert_eq!(
+            first_safe(&obs, &[Action::Right, Action::Down]),
+            Action::Down
+        );
     }
 }

@@ -9,7 +9,13 @@ use crate::observation::Observation;
 
 /// The order in which SimpleAgent considers moves when nothing else decides (its random
 /// fallback's list): the fallbacks tried after its own choice.
-const FALLBACK: [Action; 5] = [Action::Stop, Action::Left, Action::Right, Action::Up, Action::Down];
+const FALLBACK: [Action; 5] = [
+    Action::Stop,
+    Action::Left,
+    Action::Right,
+    Action::Up,
+    Action::Down,
+];
 
 /// SimpleAgent whose choice is replaced, when definitely suicidal, by the first action in
 /// SimpleAgent's fallback order (Stop, Left, Right, Up, Down) that is not; Stop if none is.
@@ -23,12 +29,18 @@ pub struct SmartSimpleAgent<R: AgentRng = FastRng> {
 impl<R: AgentRng> SmartSimpleAgent<R> {
     /// SmartSimple around a SimpleAgent drawing from `rng`.
     pub fn new(rng: R) -> Self {
-        SmartSimpleAgent { simple: SimpleAgent::new(rng), no_bomb: false }
+        SmartSimpleAgent {
+            simple: SimpleAgent::new(rng),
+            no_bomb: false,
+        }
     }
 
     /// SmartSimple-NoBomb around a SimpleAgent drawing from `rng`.
     pub fn no_bomb(rng: R) -> Self {
-        SmartSimpleAgent { simple: SimpleAgent::new(rng), no_bomb: true }
+        SmartSimpleAgent {
+            simple: SimpleAgent::new(rng),
+            no_bomb: true,
+        }
     }
 
     /// Whether this is the NoBomb variant.

@@ -4,7 +4,7 @@
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use engine::battle::{self, BattleSpec};
-use engine::conform::{read_traces, replay, Tally};
+use engine::conform::{read_traces, replay, replay_simple_agents, AgentTally, Tally};
 use engine::{Action, Config, Game, Observation, State, ALL_ACTIONS, MAX_AGENTS};
 use rand::{Rng, SeedableRng};
 use std::path::PathBuf;
@@ -29,6 +29,10 @@ enum Command {
         /// Trace files (JSON Lines, `.gz` allowed).
         #[arg(required = true)]
         files: Vec<PathBuf>,
+        /// Check the recorded SimpleAgent decisions instead: drive our SimpleAgent with the
+        /// observations and RNG seeds it was given and compare every action.
+        #[arg(long)]
+        agents: bool,
     },
     /// Play one game and print the board after every step.
     Play {
@@ -51,7 +55,11 @@ enum Command {
         env: String,
         /// Agent name per seat, comma-separated (static, random, simple, smart_simple,
         /// smart_simple_nobomb).
-        #[arg(long, value_delimiter = ',', default_value = "simple,simple,simple,simple")]
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "simple,simple,simple,simple"
+        )]
         agents: Vec<String>,
         #[arg(long, default_value_t = 100)]
         games: usize,
@@ -96,7 +104,14 @@ fn main() {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Conform { files } => conform(&files),
+        Command::Conform {
+            files,
+            agents: false,
+        } => conform(&files),
+        Command::Conform {
+            files,
+            agents: true,
+        } => conform_agents(&files),
         Command::Play {
             env,
             seed,
@@ -104,9 +119,15 @@ fn run(cli: Cli) -> Result<()> {
             quiet,
         } => play(&env, seed, agents, quiet),
         Command::Bench { env, steps, seed } => bench(&env, steps, seed),
-        Command::Battle { env, agents, games, seed, threads, json, replays } => {
-            battle(&env, agents, games, seed, threads, json, replays)
-        }
+        Command::Battle {
+            env,
+            agents,
+            games,
+            seed,
+            threads,
+            json,
+            replays,
+        } => battle(&env, agents, games, seed, threads, json, replays),
     }
 }
 
@@ -156,12 +177,24 @@ fn battle(
 ) -> Result<()> {
     let game = game(env)?;
     if agents.len() != game.num_agents() {
-        bail!("{} needs {} agents, --agents names {}", game.config().env_id, game.num_agents(), agents.len());
+        bail!(
+            "{} needs {} agents, --agents names {}",
+            game.config().env_id,
+            game.num_agents(),
+            agents.len()
+        );
     }
     if let Some(dir) = &replays {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
-    let spec = BattleSpec { game, agents, games, seed, threads, replays: replays.is_some() };
+    let spec = BattleSpec {
+        game,
+        agents,
+        games,
+        seed,
+        threads,
+        replays: replays.is_some(),
+    };
     let bar = indicatif::ProgressBar::new(games as u64).with_style(
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} games  {per_sec}  eta {eta}")
             .expect("valid template"),
@@ -171,13 +204,42 @@ fn battle(
     if let Some(dir) = &replays {
         for (i, r) in replay_list.iter().enumerate() {
             let path = dir.join(format!("game-{i:06}.json"));
-            std::fs::write(&path, serde_json::to_vec(r)?).with_context(|| format!("cannot write {}", path.display()))?;
+            std::fs::write(&path, serde_json::to_vec(r)?)
+                .with_context(|| format!("cannot write {}", path.display()))?;
         }
     }
     if json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         print!("{}", summary.table());
+    }
+    Ok(())
+}
+
+fn conform_agents(files: &[PathBuf]) -> Result<()> {
+    let mut total = AgentTally::default();
+    for file in files {
+        let mut tally = AgentTally::default();
+        for trace in read_traces(file)? {
+            tally.add(replay_simple_agents(&trace).map_err(anyhow::Error::msg)?);
+        }
+        for m in &tally.mismatches {
+            println!("MISMATCH {m}");
+        }
+        println!(
+            "{}: {}/{} SimpleAgent actions match",
+            file.display(),
+            tally.matched,
+            tally.decisions
+        );
+        total.add(tally);
+    }
+    println!(
+        "conform agents: {}/{} SimpleAgent actions match",
+        total.matched, total.decisions
+    );
+    if !total.mismatches.is_empty() {
+        std::process::exit(1);
     }
     Ok(())
 }
