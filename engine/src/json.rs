@@ -708,7 +708,11 @@ impl Observation {
     /// Reads an observation dict as the reference's agents receive it: arrays as nested
     /// lists (ints or floats), teammate and enemies as ids or names.
     pub fn from_json(text: &str) -> Result<Observation, JsonError> {
-        Observation::from_json_value(&serde_json::from_str(text)?)
+        match crate::obs_wire::parse(text) {
+            Some(obs) => Ok(obs),
+            // Not a well-formed observation: the checked reader says what is wrong.
+            None => Observation::from_json_value(&serde_json::from_str(text)?),
+        }
     }
 
     /// [`Observation::from_json`] from a parsed value.
