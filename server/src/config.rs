@@ -1,0 +1,81 @@
+//! The server's settings: command-line flags, each also read from an environment variable.
+
+use clap::Parser;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+
+/// Hosts Pommerman agents and matches over HTTP and WebSocket.
+#[derive(Parser, Debug, Clone)]
+#[command(name = "server", version, about)]
+pub struct ServerConfig {
+    /// Address to listen on for HTTP and WebSocket (the reference's clients connect to
+    /// `ws://ADDR/`).
+    #[arg(long, env = "POMMER_BIND", default_value = "127.0.0.1:5050")]
+    pub bind: SocketAddr,
+
+    /// Directory for the SQLite database (`pommer.db`, created with its schema on first start).
+    #[arg(long, env = "POMMER_DATA_DIR", default_value = "./data")]
+    pub data_dir: PathBuf,
+
+    /// Directory of ONNX policy files; each `NAME.onnx` is hosted as agent `ppo:NAME`.
+    #[arg(long, env = "POMMER_POLICIES", default_value = "./policies")]
+    pub policies: PathBuf,
+
+    /// Extra port serving one hosted agent with the reference's HTTP agent protocol at its
+    /// root path, e.g. `10080=simple` (repeatable), for the reference's `HttpAgent(port=10080)`.
+    #[arg(long = "agent-port", env = "POMMER_AGENT_PORTS", value_delimiter = ',', value_parser = parse_agent_port)]
+    pub agent_ports: Vec<(u16, String)>,
+
+    /// Milliseconds a remote player has to answer each step before its seat plays Stop.
+    #[arg(long, env = "POMMER_DEADLINE_MS", default_value_t = 100)]
+    pub deadline_ms: u64,
+
+    /// Most WebSocket players connected at once; later ones are answered `full`.
+    #[arg(long, env = "POMMER_MAX_PLAYERS", default_value_t = 256)]
+    pub max_players: usize,
+
+    /// Most matches running at once; further match requests are answered `full`.
+    #[arg(long, env = "POMMER_MAX_MATCHES", default_value_t = 64)]
+    pub max_matches: usize,
+
+    /// Largest WebSocket frame or HTTP body accepted, in bytes.
+    #[arg(long, env = "POMMER_MAX_FRAME_BYTES", default_value_t = 1 << 20)]
+    pub max_frame_bytes: usize,
+
+    /// Seconds a stateful agent's session (`/act` with a `session` id) lives without use.
+    #[arg(long, env = "POMMER_SESSION_IDLE_S", default_value_t = 300)]
+    pub session_idle_s: u64,
+
+    /// Microseconds `/act` waits to gather concurrent requests for one ONNX inference
+    /// (0 turns dynamic batching off).
+    #[arg(long, env = "POMMER_BATCH_WINDOW_US", default_value_t = 500)]
+    pub batch_window_us: u64,
+
+    /// Largest batch of one ONNX inference.
+    #[arg(long, env = "POMMER_MAX_BATCH", default_value_t = 64)]
+    pub max_batch: usize,
+}
+
+fn parse_agent_port(s: &str) -> Result<(u16, String), String> {
+    let (port, agent) = s
+        .split_once('=')
+        .ok_or_else(|| format!("'{s}' is not PORT=AGENT"))?;
+    let port = port
+        .parse::<u16>()
+        .map_err(|e| format!("'{port}' is not a port: {e}"))?;
+    if agent.is_empty() {
+        return Err(format!("'{s}' names no agent"));
+    }
+    Ok((port, agent.to_string()))
+}
+
+impl ServerConfig {
+    /// Defaults for tests: loopback on a free port, data in `dir`.
+    pub fn for_tests(dir: &std::path::Path) -> ServerConfig {
+        let mut c = ServerConfig::parse_from(["server"]);
+        c.bind = "127.0.0.1:0".parse().expect("address");
+        c.data_dir = dir.join("data");
+        c.policies = dir.join("policies");
+        c
+    }
+}

@@ -1,0 +1,27 @@
+//! The Pommerman server: hosts the engine's agents and ONNX policies, runs matches, and
+//! lets agents written in any language play in them — over `POST /act`, the reference's
+//! HTTP agent protocol and its WebSocket match protocol (IonPlayer).
+//!
+//! Modules, each owning one concept:
+//! - [`config`]: flags and environment variables.
+//! - [`app`]: the shared state and the router that joins every handler.
+//! - [`hosted`]: agents by name (engine agents and `ppo:<name>` policies), `/act` sessions.
+//! - [`policy`]: ONNX policies (tract) and the dynamic batching of their inference.
+//! - [`arena`]: matches — seats, the step loop with deadlines, results.
+//! - [`ws`]: the reference's WebSocket match protocol, rooms and matchmaking.
+//! - [`db`]: the SQLite database of matches and replays.
+//! - [`http`]: the HTTP routes.
+//! - [`metrics`]: counters and latencies for `/metrics`.
+
+pub mod app;
+pub mod arena;
+pub mod config;
+pub mod db;
+pub mod hosted;
+pub mod http;
+pub mod metrics;
+pub mod policy;
+pub mod ws;
+
+pub use app::{AppState, Running};
+pub use config::ServerConfig;

@@ -1,0 +1,148 @@
+//! Counters, gauges and latency histograms, rendered in Prometheus' text format at `/metrics`.
+
+use std::collections::BTreeMap;
+use std::fmt::Write;
+use std::sync::Mutex;
+use std::time::Duration;
+
+/// Upper bounds of the latency buckets, in seconds.
+const BUCKETS: [f64; 12] = [
+    0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 1.0,
+];
+
+#[derive(Default)]
+struct Histogram {
+    counts: [u64; BUCKETS.len()],
+    count: u64,
+    sum: f64,
+}
+
+/// A series is a metric name plus its labels, e.g. `("requests_total", "route=\"/act\"")`.
+type Series = (&'static str, String);
+
+/// All metrics of one server.
+#[derive(Default)]
+pub struct Metrics {
+    counters: Mutex<BTreeMap<Series, u64>>,
+    gauges: Mutex<BTreeMap<Series, i64>>,
+    histograms: Mutex<BTreeMap<Series, Histogram>>,
+}
+
+/// `key="value"` label text for one label.
+pub fn label(key: &str, value: &str) -> String {
+    format!(
+        "{key}=\"{}\"",
+        value.replace('\\', "\\\\").replace('"', "\\\"")
+    )
+}
+
+impl Metrics {
+    /// Adds one to a counter.
+    pub fn inc(&self, name: &'static str, labels: String) {
+        *self
+            .counters
+            .lock()
+            .expect("metrics lock")
+            .entry((name, labels))
+            .or_default() += 1;
+    }
+
+    /// Moves a gauge by `delta`.
+    pub fn gauge_add(&self, name: &'static str, labels: String, delta: i64) {
+        *self
+            .gauges
+            .lock()
+            .expect("metrics lock")
+            .entry((name, labels))
+            .or_default() += delta;
+    }
+
+    /// Records one latency.
+    pub fn observe(&self, name: &'static str, labels: String, elapsed: Duration) {
+        let secs = elapsed.as_secs_f64();
+        let mut h = self.histograms.lock().expect("metrics lock");
+        let h = h.entry((name, labels)).or_default();
+        for (i, &b) in BUCKETS.iter().enumerate() {
+            if secs <= b {
+                h.counts[i] += 1;
+            }
+        }
+        h.count += 1;
+        h.sum += secs;
+    }
+
+    /// The current value of a counter (for tests and summaries).
+    pub fn counter(&self, name: &'static str, labels: &str) -> u64 {
+        self.counters
+            .lock()
+            .expect("metrics lock")
+            .get(&(name, labels.to_string()))
+            .copied()
+            .unwrap_or(0)
+    }
+
+    /// Everything in Prometheus' text exposition format.
+    pub fn render(&self) -> String {
+        let mut out = String::new();
+        let series = |name: &str, labels: &str, extra: &str| {
+            let all: Vec<&str> = [labels, extra]
+                .into_iter()
+                .filter(|s| !s.is_empty())
+                .collect();
+            if all.is_empty() {
+                format!("pommer_{name}")
+            } else {
+                format!("pommer_{name}{{{}}}", all.join(","))
+            }
+        };
+        let mut typed = std::collections::BTreeSet::new();
+        for ((name, labels), v) in self.counters.lock().expect("metrics lock").iter() {
+            if typed.insert(*name) {
+                let _ = writeln!(out, "# TYPE pommer_{name} counter");
+            }
+            let _ = writeln!(out, "{} {v}", series(name, labels, ""));
+        }
+        for ((name, labels), v) in self.gauges.lock().expect("metrics lock").iter() {
+            if typed.insert(*name) {
+                let _ = writeln!(out, "# TYPE pommer_{name} gauge");
+            }
+            let _ = writeln!(out, "{} {v}", series(name, labels, ""));
+        }
+        for ((name, labels), h) in self.histograms.lock().expect("metrics lock").iter() {
+            if typed.insert(*name) {
+                let _ = writeln!(out, "# TYPE pommer_{name} histogram");
+            }
+            for (i, b) in BUCKETS.iter().enumerate() {
+                let _ = writeln!(
+                    out,
+                    "{} {}",
+                    series(
+                        &format!("{name}_bucket"),
+                        labels,
+                        &label("le", &b.to_string())
+                    ),
+                    h.counts[i]
+                );
+            }
+            let _ = writeln!(
+                out,
+                "{} {}",
+                series(&format!("{name}_bucket"), labels, "le=\"+Inf\""),
+                h.count
+            );
+            let _ = writeln!(
+                out,
+                "{} {}",
+                series(&format!("{name}_sum"), labels, ""),
+                h.sum
+            );
+            let _ = writeln!(
+                out,
+                "{} {}",
+                series(&format!("{name}_count"), labels, ""),
+                h.count
+            );
+        }
+        out
+    }
+}

@@ -1,0 +1,1 @@
+//! (to be written) ONNX policies and dynamic batching.
