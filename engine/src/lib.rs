@@ -24,6 +24,7 @@ pub mod board;
 pub mod boardgen;
 pub mod config;
 pub mod conform;
+pub mod features;
 pub mod forward;
 pub mod item;
 pub mod json;
