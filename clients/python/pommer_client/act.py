@@ -1,0 +1,66 @@
+"""Asking the server's hosted agents for actions (`POST /act`), over one keep-alive
+connection."""
+
+import http.client
+import json
+from urllib.parse import urlsplit
+
+
+class ActError(Exception):
+    """The server refused a request; `status` is the HTTP status, `message` its error."""
+
+    def __init__(self, status, message):
+        super().__init__("%d: %s" % (status, message))
+        self.status = status
+        self.message = message
+
+
+class ActClient:
+    """`ActClient("http://127.0.0.1:5050").act("smart_simple", obs)` -> action 0-5."""
+
+    def __init__(self, base_url, timeout=10.0):
+        parts = urlsplit(base_url)
+        self._host, self._port = parts.hostname, parts.port or 80
+        self._timeout = timeout
+        self._conn = None
+
+    def _post(self, path, body):
+        data = json.dumps(body).encode("utf-8")
+        for attempt in range(2):
+            if self._conn is None:
+                self._conn = http.client.HTTPConnection(self._host, self._port, timeout=self._timeout)
+            try:
+                self._conn.request("POST", path, data, {"Content-Type": "application/json"})
+                resp = self._conn.getresponse()
+                payload = resp.read()
+                break
+            except (http.client.HTTPException, ConnectionError):
+                # A keep-alive connection the server closed: reconnect once.
+                self._conn.close()
+                self._conn = None
+                if attempt:
+                    raise
+        reply = json.loads(payload) if payload else {}
+        if resp.status >= 400:
+            raise ActError(resp.status, reply.get("error", payload.decode("utf-8", "replace")))
+        return reply
+
+    def act(self, agent, obs, session=None, sample=False):
+        """The action of hosted `agent` for observation `obs` (a dict as the reference's
+        HTTP agents get it, or its JSON string). `session` keeps a stateful agent's memory
+        across calls of one game."""
+        body = {"agent": agent, "obs": obs}
+        if session is not None:
+            body["session"] = session
+        if sample:
+            body["sample"] = True
+        return self._post("/act", body)["action"]
+
+    def act_batch(self, agent, observations):
+        """Actions of hosted `agent` for many observations at once."""
+        return self._post("/act/batch", {"agent": agent, "obs": list(observations)})["actions"]
+
+    def close(self):
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None

@@ -1,0 +1,117 @@
+"""Playing matches over the server's WebSocket match protocol (the reference's IonPlayer
+protocol): join a room, receive gzip-compressed observation frames, answer each with an
+action and its turn id, until the match-end message."""
+
+import gzip
+import json
+from dataclasses import dataclass
+
+import websocket
+
+# The protocol's intents.
+CHECK, MATCH, ROOM, MATCH_START, MATCH_ACT, MATCH_END, REPLAY = 0, 2, 3, 4, 5, 6, 7
+STATUS_OK, STATUS_FAIL, STATUS_FULL, STATUS_REG = 10, 11, 12, 13
+
+ACTION_SPACE = 6  # Stop, Up, Down, Left, Right, Bomb
+
+
+class ProtocolError(Exception):
+    """The server answered something this client cannot use."""
+
+
+@dataclass
+class MatchResult:
+    match_id: str
+    reward: int
+    seat: int  # 0-3 (the server names it agent 10 + seat)
+    steps: int  # observations this client answered
+
+
+def _send(ws, **message):
+    ws.send(json.dumps(message, separators=(",", ":")))
+
+
+def _recv_json(ws):
+    raw = ws.recv()
+    try:
+        return json.loads(raw)
+    except (ValueError, TypeError) as e:
+        raise ProtocolError("expected a JSON message, got %r" % (raw[:80],)) from e
+
+
+def server_status(address):
+    """(players, matches) now on the server at `address` ("host:port")."""
+    ws = websocket.create_connection("ws://" + address)
+    try:
+        _send(ws, intent=CHECK)
+        reply = _recv_json(ws)
+        if reply.get("intent") != STATUS_OK:
+            raise ProtocolError("server status: %r" % (reply,))
+        return reply["players"], reply["matches"]
+    finally:
+        ws.close()
+
+
+def _play_one(ws, agent, room):
+    if room is None:
+        _send(ws, intent=MATCH)
+    else:
+        _send(ws, intent=ROOM, room=str(room))
+    joined = _recv_json(ws)
+    if joined.get("intent") == STATUS_FULL:
+        raise ProtocolError("the server or room is full")
+    player_id = joined.get("player_id")
+    if player_id is None:
+        raise ProtocolError("join refused: %r" % (joined,))
+    start = _recv_json(ws)
+    if start.get("intent") != MATCH_START:
+        raise ProtocolError("expected match_start, got %r" % (start,))
+    match_id = start["match_id"]
+    steps = 0
+    while True:
+        raw = ws.recv()
+        if isinstance(raw, bytes):
+            try:
+                frame = json.loads(gzip.decompress(raw).decode("utf-8"))
+            except (OSError, ValueError) as e:
+                raise ProtocolError("bad observation frame") from e
+        else:
+            frame = json.loads(raw)
+        if frame.get("intent") == MATCH_END:
+            return MatchResult(match_id, int(frame["reward"]), int(frame["agent"]) - 10, steps)
+        if frame.get("d"):
+            continue  # our agent is dead; the match goes on
+        obs = frame["o"]
+        obs["position"] = tuple(obs["position"])
+        action = int(agent.act(obs, ACTION_SPACE))
+        steps += 1
+        _send(ws, intent=MATCH_ACT, player_id=player_id, act=action, match_id=match_id, turn_id=frame["i"])
+
+
+def play(address, agent, matches=1, room=None):
+    """Plays `matches` matches on the server at `address` ("host:port") with `agent`, any
+    object with `act(obs, action_space)`; `obs` is the observation dict with teammate and
+    enemies as item names ("Agent1"). `room`: None for the public room, else a room name,
+    e.g. "vs:smart_simple" (hosted agents fill the other seats). Returns a MatchResult per
+    match."""
+    results = []
+    for _ in range(matches):
+        ws = websocket.create_connection("ws://" + address)
+        try:
+            results.append(_play_one(ws, agent, room))
+        finally:
+            ws.close()
+    return results
+
+
+def get_replay(address, match_id):
+    """The replay of match `match_id` (reference fields: board, actions, mode, reward)."""
+    ws = websocket.create_connection("ws://" + address)
+    try:
+        _send(ws, intent=REPLAY, replay_id=match_id)
+        status, replay = json.loads(gzip.decompress(ws.recv()).decode("utf-8"))
+        if status != STATUS_OK:
+            raise ProtocolError("no replay for %s" % match_id)
+        return replay
+    finally:
+        ws.close()

@@ -1,0 +1,54 @@
+"""Starts the real server binary on a free loopback port for the tests."""
+
+import os
+import socket
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[3]
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="session")
+def server(tmp_path_factory):
+    binary = os.environ.get("POMMER_SERVER_BIN", str(REPO / "target" / "release" / "server"))
+    if not Path(binary).exists():
+        pytest.fail("server binary %s missing: run `cargo build --release -p server`" % binary)
+    port = _free_port()
+    data = tmp_path_factory.mktemp("server")
+    proc = subprocess.Popen(
+        [binary, "--bind", "127.0.0.1:%d" % port, "--data-dir", str(data / "data"),
+         "--policies", str(data / "policies"), "--deadline-ms", "200"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    )
+    deadline = time.time() + 30
+    while time.time() < deadline:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+            break
+        except OSError:
+            if proc.poll() is not None:
+                pytest.fail("server exited: %s" % proc.stdout.read().decode())
+            time.sleep(0.05)
+    else:
+        proc.kill()
+        pytest.fail("server did not start")
+    yield "127.0.0.1:%d" % port
+    proc.terminate()
+    proc.wait(timeout=10)
+
+
+@pytest.fixture(scope="session")
+def reference_observation():
+    """An observation JSON string exactly as the reference's HttpAgent sends it."""
+    import json
+    line = (REPO / "tests" / "fixtures" / "reference_json.jsonl").read_text().splitlines()[2]
+    return json.loads(line)["obs_json"][0]
