@@ -33,8 +33,14 @@ fn reference_interval(p: f64, n: f64) -> (f64, f64) {
     (p - half, p + half)
 }
 
-fn assert_within(name: &str, ours: &Rate, reference: f64) {
-    let (lo, hi) = reference_interval(reference, 210.0);
+/// Reference figures and the games they were measured over.
+struct Reference {
+    games: f64,
+    mean_steps: f64,
+}
+
+fn assert_within(name: &str, ours: &Rate, reference: f64, of: &Reference) {
+    let (lo, hi) = reference_interval(reference, of.games);
     assert!(
         (lo..=hi).contains(&ours.rate),
         "{name}: ours {:.3} over {} games, outside the reference's [{lo:.3}, {hi:.3}] (its {reference})",
@@ -43,9 +49,10 @@ fn assert_within(name: &str, ours: &Rate, reference: f64) {
     );
 }
 
-/// Our mean length against the reference's over 210 games, with the spread of our lengths
-/// standing in for the reference's (which was not recorded).
-fn assert_length_within(records: &[battle::GameRecord], reference: f64) {
+/// Our mean length against the reference's, with the spread of our lengths standing in
+/// for the reference's (which was not recorded).
+fn assert_length_within(records: &[battle::GameRecord], of: &Reference) {
+    let reference = of.mean_steps;
     let n = records.len() as f64;
     let mean = records.iter().map(|r| r.steps as f64).sum::<f64>() / n;
     let var = records
@@ -53,7 +60,7 @@ fn assert_length_within(records: &[battle::GameRecord], reference: f64) {
         .map(|r| (r.steps as f64 - mean).powi(2))
         .sum::<f64>()
         / (n - 1.0);
-    let half = 1.96 * (var / 210.0).sqrt();
+    let half = 1.96 * (var / of.games).sqrt();
     assert!(
         (mean - reference).abs() <= half,
         "mean length {mean:.1}, reference {reference} ± {half:.1}"
@@ -62,6 +69,11 @@ fn assert_length_within(records: &[battle::GameRecord], reference: f64) {
 
 #[test]
 fn simple_agents_in_team_play_like_the_reference() {
+    // The reference over 210 games (figures from the issue that asked for this test).
+    let reference = Reference {
+        games: 210.0,
+        mean_steps: 318.5,
+    };
     let (s, records) = play(&spec(
         Config::team(),
         "simple,simple,simple,simple",
@@ -69,21 +81,33 @@ fn simple_agents_in_team_play_like_the_reference() {
         2,
     ));
     eprintln!("{}", s.table());
-    assert_within("team 0 wins", &s.wins[0], 0.476);
-    assert_within("team 1 wins", &s.wins[1], 0.390);
-    assert_within("ties", &s.ties, 0.133);
-    assert_length_within(&records, 318.5);
+    assert_within("team 0 wins", &s.wins[0], 0.476, &reference);
+    assert_within("team 1 wins", &s.wins[1], 0.390, &reference);
+    assert_within("ties", &s.ties, 0.133, &reference);
+    assert_length_within(&records, &reference);
 }
 
 #[test]
 fn simple_agents_in_ffa_play_like_the_reference() {
+    // The reference over 500 games, measured with `tools/reference_stats.py --env
+    // PommeFFACompetition-v0 --games 500 --seed 11`: wins 124/76/98/81, 121 ties, 383.3
+    // steps. (An earlier 210-game figure gave seat 0 0.300, which 500 games do not bear out.)
+    let reference = Reference {
+        games: 500.0,
+        mean_steps: 383.3,
+    };
     let (s, records) = play(&spec(Config::ffa(), "simple,simple,simple,simple", 3000, 2));
     eprintln!("{}", s.table());
-    for (seat, reference) in [0.300, 0.133, 0.186, 0.186].into_iter().enumerate() {
-        assert_within(&format!("seat {seat} wins"), &s.wins[seat], reference);
+    for (seat, wins) in [124.0, 76.0, 98.0, 81.0].into_iter().enumerate() {
+        assert_within(
+            &format!("seat {seat} wins"),
+            &s.wins[seat],
+            wins / 500.0,
+            &reference,
+        );
     }
-    assert_within("ties", &s.ties, 0.195);
-    assert_length_within(&records, 358.6);
+    assert_within("ties", &s.ties, 121.0 / 500.0, &reference);
+    assert_length_within(&records, &reference);
 }
 
 #[test]
