@@ -294,35 +294,50 @@ fn position(v: &Value, path: &str, size: u8) -> Result<Position, JsonError> {
     Ok(Position::new(r as u8, c as u8))
 }
 
-/// A board of item ids; `size` rows of `size` cells.
-fn board(v: &Value, path: &str, size: u8) -> Result<Board, JsonError> {
+/// Visits each cell of `v`, a list of `size` rows of `size` cells, with its row, column and
+/// path; `whose` names where the size comes from in error messages.
+fn each_cell(
+    v: &Value,
+    path: &str,
+    size: u8,
+    whose: &str,
+    mut visit: impl FnMut(usize, usize, &Value, &dyn Fn() -> String) -> Result<(), JsonError>,
+) -> Result<(), JsonError> {
     let rows = array(v, path)?;
     if rows.len() != size as usize {
         return Err(bad(
             path,
-            format!("has {} rows, board_size says {size}", rows.len()),
+            format!("has {} rows, {whose} {size}", rows.len()),
         ));
     }
-    let mut b = Board::new(size);
     for (r, row) in rows.iter().enumerate() {
         let rp = format!("{path}[{r}]");
         let cells = array(row, &rp)?;
         if cells.len() != size as usize {
             return Err(bad(
                 rp,
-                format!("has {} cells, board_size says {size}", cells.len()),
+                format!("has {} cells, {whose} {size}", cells.len()),
             ));
         }
         for (c, cell) in cells.iter().enumerate() {
-            let cp = format!("{path}[{r}][{c}]");
-            let id = int(cell, &cp)?;
-            let item = u8::try_from(id)
-                .ok()
-                .and_then(Item::from_id)
-                .ok_or_else(|| bad(&cp, format!("unknown item id {id} (ids are 0..=13)")))?;
-            b.set(Position::new(r as u8, c as u8), item);
+            visit(r, c, cell, &|| format!("{path}[{r}][{c}]"))?;
         }
     }
+    Ok(())
+}
+
+/// A board of item ids; `size` rows of `size` cells.
+fn board(v: &Value, path: &str, size: u8) -> Result<Board, JsonError> {
+    let mut b = Board::new(size);
+    each_cell(v, path, size, "board_size says", |r, c, cell, cp| {
+        let id = int(cell, &cp())?;
+        let item = u8::try_from(id)
+            .ok()
+            .and_then(Item::from_id)
+            .ok_or_else(|| bad(cp(), format!("unknown item id {id} (ids are 0..=13)")))?;
+        b.set(Position::new(r as u8, c as u8), item);
+        Ok(())
+    })?;
     Ok(b)
 }
 
@@ -664,27 +679,11 @@ fn item_ref(v: &Value, path: &str) -> Result<Item, JsonError> {
 
 /// A `size`×`size` grid of whole numbers 0..=255, row-major.
 fn grid(v: &Value, path: &str, size: u8) -> Result<[u8; crate::config::MAX_CELLS], JsonError> {
-    let rows = array(v, path)?;
-    if rows.len() != size as usize {
-        return Err(bad(
-            path,
-            format!("has {} rows, the board has {size}", rows.len()),
-        ));
-    }
     let mut out = [0u8; crate::config::MAX_CELLS];
-    for (r, row) in rows.iter().enumerate() {
-        let rp = format!("{path}[{r}]");
-        let cells = array(row, &rp)?;
-        if cells.len() != size as usize {
-            return Err(bad(
-                rp,
-                format!("has {} cells, the board has {size}", cells.len()),
-            ));
-        }
-        for (c, cell) in cells.iter().enumerate() {
-            out[r * size as usize + c] = int_in(cell, &format!("{path}[{r}][{c}]"), 0, 255)? as u8;
-        }
-    }
+    each_cell(v, path, size, "the board has", |r, c, cell, cp| {
+        out[r * size as usize + c] = int_in(cell, &cp(), 0, 255)? as u8;
+        Ok(())
+    })?;
     Ok(out)
 }
 

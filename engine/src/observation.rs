@@ -147,47 +147,26 @@ impl State {
         }
         obs.bombs.clear();
         obs.flames.clear();
-        if rules.partially_observable {
-            let v = rules.view_size;
+        let (fogged, v) = (rules.partially_observable, rules.view_size);
+        if fogged {
             fog_into(&self.board, &mut obs.board, agent.position, v);
-            for b in self
-                .bombs
-                .iter()
-                .filter(|b| agent.position.sees(b.position, v))
-            {
-                obs.bombs.push(ObsBomb {
-                    position: b.position,
-                    blast_strength: b.blast_strength,
-                    life: b.life,
-                    moving: b.moving,
-                });
-            }
-            for f in self
-                .flames
-                .iter()
-                .filter(|f| agent.position.sees(f.position, v))
-            {
-                obs.flames.push(ObsFlame {
-                    position: f.position,
-                    life: f.life + 1,
-                });
-            }
         } else {
             obs.board = self.board;
-            for b in &self.bombs {
-                obs.bombs.push(ObsBomb {
-                    position: b.position,
-                    blast_strength: b.blast_strength,
-                    life: b.life,
-                    moving: b.moving,
-                });
-            }
-            for f in &self.flames {
-                obs.flames.push(ObsFlame {
-                    position: f.position,
-                    life: f.life + 1,
-                });
-            }
+        }
+        let visible = |p: Position| !fogged || agent.position.sees(p, v);
+        for b in self.bombs.iter().filter(|b| visible(b.position)) {
+            obs.bombs.push(ObsBomb {
+                position: b.position,
+                blast_strength: b.blast_strength,
+                life: b.life,
+                moving: b.moving,
+            });
+        }
+        for f in self.flames.iter().filter(|f| visible(f.position)) {
+            obs.flames.push(ObsFlame {
+                position: f.position,
+                life: f.life + 1,
+            });
         }
     }
 

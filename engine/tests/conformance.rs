@@ -1,25 +1,15 @@
 //! Replays every game recorded from the reference and requires every state, reward, done,
 //! info and observation to match.
 
-use engine::conform::{read_traces, replay, Tally};
-use std::path::PathBuf;
+mod common;
 
-fn fixtures() -> Vec<PathBuf> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/conformance");
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .expect("fixtures directory")
-        .map(|e| e.expect("entry").path())
-        .filter(|p| p.to_string_lossy().ends_with(".jsonl.gz"))
-        .collect();
-    files.sort();
-    files
-}
+use engine::conform::{read_traces, replay, Tally};
 
 #[test]
 fn every_recorded_step_and_observation_matches_the_reference() {
     let mut total = Tally::default();
     let mut failures = Vec::new();
-    for file in fixtures() {
+    for file in common::conformance_files() {
         for trace in read_traces(&file).expect("trace file reads") {
             let (tally, result) = replay(&trace);
             total.add(&tally);
@@ -47,7 +37,9 @@ fn every_recorded_step_and_observation_matches_the_reference() {
 }
 
 fn first_trace() -> engine::conform::Trace {
-    read_traces(&fixtures()[0]).unwrap().remove(0)
+    read_traces(&common::conformance_files()[0])
+        .unwrap()
+        .remove(0)
 }
 
 #[test]
@@ -85,7 +77,7 @@ fn a_recorded_value_that_differs_is_reported_with_its_step_and_field() {
 
 #[test]
 fn a_truncated_trace_file_is_an_error_naming_the_file() {
-    let bytes = std::fs::read(&fixtures()[0]).unwrap();
+    let bytes = std::fs::read(&common::conformance_files()[0]).unwrap();
     let path = std::env::temp_dir().join(format!("truncated-{}.jsonl.gz", std::process::id()));
     std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
     let err = read_traces(&path)

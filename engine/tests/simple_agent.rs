@@ -5,11 +5,12 @@
 //! rebuilt by replaying the recorded actions), its `PyRandom` re-seeded with the recorded
 //! seed before each act, and must return the recorded action every time.
 
+mod common;
+
 use engine::agents::simple::SimpleAgent;
 use engine::agents::{Agent, FastRng};
 use engine::conform::{read_traces, replay_simple_agents, AgentTally};
 use engine::{Action, Config, Game, MAX_AGENTS};
-use std::path::PathBuf;
 
 /// SimpleAgent decisions in the games recorded with observations (the README's count).
 const DECISIONS_WITH_RECORDED_OBS: usize = 34_250;
@@ -17,20 +18,9 @@ const DECISIONS_WITH_RECORDED_OBS: usize = 34_250;
 /// seats over all steps).
 const DECISIONS_IN_ALL: usize = 124_319;
 
-fn fixtures() -> Vec<PathBuf> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/conformance");
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .expect("fixtures directory")
-        .map(|e| e.expect("entry").path())
-        .filter(|p| p.to_string_lossy().ends_with(".jsonl.gz"))
-        .collect();
-    files.sort();
-    files
-}
-
 #[test]
 fn reproduces_every_recorded_simple_agent_action() {
-    let files = fixtures();
+    let files = common::conformance_files();
     assert_eq!(files.len(), 10, "fixture files");
     let total = std::thread::scope(|scope| {
         let handles: Vec<_> = files
