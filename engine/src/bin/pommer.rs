@@ -97,7 +97,7 @@ enum Mover {
 
 fn main() {
     if let Err(e) = run(Cli::parse()) {
-        eprintln!("error: {e:#}");
+        esay!("error: {e:#}");
         std::process::exit(2);
     }
 }
@@ -142,10 +142,10 @@ fn conform(files: &[PathBuf]) -> Result<()> {
             tally.add(&t);
             if let Err(m) = result {
                 failed = true;
-                println!("MISMATCH {m}");
+                say!("MISMATCH {m}");
             }
         }
-        println!(
+        say!(
             "{}: {} games, {}/{} steps, {}/{} observations match",
             file.display(),
             tally.games,
@@ -156,7 +156,7 @@ fn conform(files: &[PathBuf]) -> Result<()> {
         );
         total.add(&tally);
     }
-    println!(
+    say!(
         "conform: {}/{} steps, {}/{} observations match",
         total.steps_matched, total.steps, total.observations_matched, total.observations
     );
@@ -209,9 +209,9 @@ fn battle(
         }
     }
     if json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
+        say!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
-        print!("{}", summary.table());
+        say_raw!("{}", summary.table());
     }
     Ok(())
 }
@@ -224,9 +224,9 @@ fn conform_agents(files: &[PathBuf]) -> Result<()> {
             tally.add(replay_simple_agents(&trace).map_err(anyhow::Error::msg)?);
         }
         for m in &tally.mismatches {
-            println!("MISMATCH {m}");
+            say!("MISMATCH {m}");
         }
-        println!(
+        say!(
             "{}: {}/{} SimpleAgent actions match",
             file.display(),
             tally.matched,
@@ -234,7 +234,7 @@ fn conform_agents(files: &[PathBuf]) -> Result<()> {
         );
         total.add(tally);
     }
-    println!(
+    say!(
         "conform agents: {}/{} SimpleAgent actions match",
         total.matched, total.decisions
     );
@@ -253,13 +253,13 @@ fn play(env: &str, seed: u64, mover: Mover, quiet: bool) -> Result<()> {
     let game = game(env)?;
     let mut rng = engine::GameRng::seed_from_u64(seed);
     let mut state = game.new_initial_state_with(&mut rng);
-    println!(
+    say!(
         "{} seed {seed}: {}",
         game.config().env_id,
         engine::render::LEGEND
     );
     if !quiet {
-        print!("{}", engine::render::render(&state));
+        say_raw!("{}", engine::render::render(&state));
     }
     loop {
         let mut actions = [Action::Stop; MAX_AGENTS];
@@ -274,15 +274,15 @@ fn play(env: &str, seed: u64, mover: Mover, quiet: bool) -> Result<()> {
                 .iter()
                 .map(|a| a.name())
                 .collect();
-            println!("\nactions {}", names.join(" "));
-            print!("{}", engine::render::render(&state));
+            say!("\nactions {}", names.join(" "));
+            say_raw!("{}", engine::render::render(&state));
         }
         if outcome.done {
             if quiet {
-                print!("{}", engine::render::render(&state));
+                say_raw!("{}", engine::render::render(&state));
             }
             let winners: Vec<String> = outcome.info.winners.iter().map(u8::to_string).collect();
-            println!(
+            say!(
                 "\ndone after {} steps: {}{}  rewards {:?}",
                 state.step_count,
                 outcome.info.result.name(),
@@ -328,12 +328,12 @@ fn bench(env: &str, steps: u64, seed: u64) -> Result<()> {
         bail!("--steps must be positive");
     }
     let n = game.num_agents();
-    println!(
+    say!(
         "{}: random actions, one core, {steps} steps per row (new games included)",
         game.config().env_id
     );
     let report = |label: &str, secs: f64, steps: u64, games: u64| {
-        println!(
+        say!(
             "{label:<46} {:>12.0} steps/s  {:>8.1} ns/step  ({games} games)",
             steps as f64 / secs,
             secs * 1e9 / steps as f64
@@ -348,7 +348,7 @@ fn bench(env: &str, steps: u64, seed: u64) -> Result<()> {
         std::hint::black_box(&state);
     }
     let secs = start.elapsed().as_secs_f64();
-    println!(
+    say!(
         "{:<46} {:>12.0} games/s   {:>8.1} ns/game",
         "new game (board, items, agents)",
         boards as f64 / secs,
