@@ -158,7 +158,10 @@ fn conform(files: &[PathBuf]) -> Result<()> {
     }
     say!(
         "conform: {}/{} steps, {}/{} observations match",
-        total.steps_matched, total.steps, total.observations_matched, total.observations
+        total.steps_matched,
+        total.steps,
+        total.observations_matched,
+        total.observations
     );
     if failed || !total.all_match() {
         std::process::exit(1);
@@ -236,7 +239,8 @@ fn conform_agents(files: &[PathBuf]) -> Result<()> {
     }
     say!(
         "conform agents: {}/{} SimpleAgent actions match",
-        total.matched, total.decisions
+        total.matched,
+        total.decisions
     );
     if !total.mismatches.is_empty() {
         std::process::exit(1);
