@@ -10,6 +10,34 @@ use rand::{Rng, SeedableRng};
 use std::path::PathBuf;
 use std::time::Instant;
 
+/// `println!` that ends the program quietly when stdout is closed (`pommer ... | head`).
+macro_rules! say {
+    ($($t:tt)*) => {{
+        use std::io::Write;
+        if let Err(e) = writeln!(std::io::stdout(), $($t)*) {
+            stdout_failed(e);
+        }
+    }};
+}
+
+/// `print!` with the same care as `say!`.
+macro_rules! say_raw {
+    ($($t:tt)*) => {{
+        use std::io::Write;
+        if let Err(e) = write!(std::io::stdout(), $($t)*) {
+            stdout_failed(e);
+        }
+    }};
+}
+
+fn stdout_failed(e: std::io::Error) -> ! {
+    if e.kind() == std::io::ErrorKind::BrokenPipe {
+        std::process::exit(0);
+    }
+    eprintln!("error: cannot write to stdout: {e}");
+    std::process::exit(2);
+}
+
 #[derive(Parser)]
 #[command(
     name = "pommer",
@@ -97,7 +125,7 @@ enum Mover {
 
 fn main() {
     if let Err(e) = run(Cli::parse()) {
-        esay!("error: {e:#}");
+        eprintln!("error: {e:#}");
         std::process::exit(2);
     }
 }
