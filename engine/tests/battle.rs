@@ -69,11 +69,6 @@ fn assert_length_within(records: &[battle::GameRecord], of: &Reference) {
 
 #[test]
 fn simple_agents_in_team_play_like_the_reference() {
-    // The reference over 210 games (figures from the issue that asked for this test).
-    let reference = Reference {
-        games: 210.0,
-        mean_steps: 318.5,
-    };
     let (s, records) = play(&spec(
         Config::team(),
         "simple,simple,simple,simple",
@@ -81,10 +76,31 @@ fn simple_agents_in_team_play_like_the_reference() {
         2,
     ));
     eprintln!("{}", s.table());
-    assert_within("team 0 wins", &s.wins[0], 0.476, &reference);
-    assert_within("team 1 wins", &s.wins[1], 0.390, &reference);
-    assert_within("ties", &s.ties, 0.133, &reference);
-    assert_length_within(&records, &reference);
+    // The reference over 210 games (the figures of the issue that asked for this test), and
+    // over 400 more measured here with `tools/reference_stats.py --env
+    // PommeTeamCompetition-v0 --games 400 --seed 12`: wins 200/158, 42 ties, 285.4 steps.
+    let measurements = [
+        (
+            Reference {
+                games: 210.0,
+                mean_steps: 318.5,
+            },
+            [0.476, 0.390, 0.133],
+        ),
+        (
+            Reference {
+                games: 400.0,
+                mean_steps: 285.4,
+            },
+            [200.0 / 400.0, 158.0 / 400.0, 42.0 / 400.0],
+        ),
+    ];
+    for (reference, [team0, team1, ties]) in &measurements {
+        assert_within("team 0 wins", &s.wins[0], *team0, reference);
+        assert_within("team 1 wins", &s.wins[1], *team1, reference);
+        assert_within("ties", &s.ties, *ties, reference);
+        assert_length_within(&records, reference);
+    }
 }
 
 #[test]
