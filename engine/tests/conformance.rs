@@ -89,3 +89,25 @@ fn a_truncated_trace_file_is_an_error_naming_the_file() {
         "{err}"
     );
 }
+
+/// The other direction: games that started from boards our generator made, written by us in
+/// `get_json_info` form, loaded into the reference and played there with our agents' actions
+/// (`tools/reference_replays_ours.py`). Our engine must agree with what the reference did.
+#[test]
+fn our_states_load_in_the_reference_and_play_identically() {
+    let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../tests/fixtures/ours_in_reference.jsonl.gz");
+    let mut total = Tally::default();
+    for trace in read_traces(&path).expect("trace file reads") {
+        let (tally, result) = replay(&trace);
+        if let Err(m) = result {
+            panic!("{m}");
+        }
+        total.add(&tally);
+    }
+    assert_eq!(total.games, 7);
+    assert!(
+        total.all_match() && total.steps > 1000 && total.observations > 4000,
+        "{total:?}"
+    );
+}
