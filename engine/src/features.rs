@@ -1,1 +1,383 @@
-//! (to be written) The model's input: planes built from an observation, shared by the server and the trainer.
+//! The model's input: one flat row of `f32` per observation, the same for the server's
+//! ONNX policies and the trainer (the contract is written up in `docs/model.md`).
+//!
+//! A row is [`NUM_PLANES`] planes of 11×11 cells (plane-major, then row, then column; a
+//! board smaller than 11 sits in the top-left corner and the rest is zero), followed by
+//! [`NUM_SCALARS`] scalars. Agents are seen from the observer's side: its own cell, its
+//! teammate and its enemies have planes of their own, whatever seats they sit in. The board
+//! is not rotated, so actions keep their meaning.
+//!
+//! [`featurize`] writes into a caller's buffer and allocates nothing.
+
+use crate::action::Action;
+use crate::config::{GameType, DEFAULT_BOMB_LIFE, MAX_BOARD_SIZE, MAX_CELLS};
+use crate::item::Item;
+use crate::observation::Observation;
+
+/// Cells per side of every plane (boards smaller than this are padded with zeros).
+pub const PLANE_SIDE: usize = MAX_BOARD_SIZE;
+/// Cells of one plane.
+pub const PLANE_CELLS: usize = MAX_CELLS;
+
+/// The planes, in order. Values are 0 or 1 unless said otherwise.
+pub const PLANES: [&str; 20] = [
+    // 0..=8: the board's item at the cell (item ids 0-8, one plane each).
+    "passage",
+    "rigid",
+    "wood",
+    "bomb",
+    "flames",
+    "fog",
+    "extra_bomb",
+    "incr_range",
+    "kick",
+    // 9..=11: agents, from the observer's side.
+    "self",
+    "teammate",
+    "enemies",
+    // 12..=18: bombs and flames in view, from the observation's lists.
+    "flame_life",          // flame life / 3 (1, 2/3, 1/3)
+    "bomb_blast_strength", // blast strength / 10
+    "bomb_life",           // steps until it explodes / 9
+    "bomb_moving_up",
+    "bomb_moving_down",
+    "bomb_moving_left",
+    "bomb_moving_right",
+    // 19: 1 on the cells of the board, 0 on padding.
+    "on_board",
+];
+
+/// The scalars after the planes, in order.
+pub const SCALARS: [&str; 9] = [
+    "ammo",                 // ammo / 10
+    "blast_strength",       // own blast strength / 10
+    "can_kick",             // 0 or 1
+    "step_fraction",        // step_count / 800 (the reference's max_steps)
+    "teammate_alive",       // 0 or 1 (0 where there is no teammate)
+    "enemies_alive",        // enemies alive / enemies in the game
+    "game_type_ffa",        // one-hot game type
+    "game_type_team",       //
+    "game_type_one_vs_one", //
+];
+
+/// Planes per row.
+pub const NUM_PLANES: usize = PLANES.len();
+/// Scalars per row.
+pub const NUM_SCALARS: usize = SCALARS.len();
+/// Length of one row: `NUM_PLANES * 121 + NUM_SCALARS`.
+pub const NUM_FEATURES: usize = NUM_PLANES * PLANE_CELLS + NUM_SCALARS;
+
+/// Index of plane `name` (as in [`PLANES`]); for tests and tools.
+pub fn plane_index(name: &str) -> Option<usize> {
+    PLANES.iter().position(|p| *p == name)
+}
+
+/// Offset in a row of scalar `name` (as in [`SCALARS`]).
+pub fn scalar_offset(name: &str) -> Option<usize> {
+    SCALARS
+        .iter()
+        .position(|s| *s == name)
+        .map(|i| NUM_PLANES * PLANE_CELLS + i)
+}
+
+const P_SELF: usize = 9;
+const P_TEAMMATE: usize = 10;
+const P_ENEMIES: usize = 11;
+const P_FLAME_LIFE: usize = 12;
+const P_BOMB_BLAST: usize = 13;
+const P_BOMB_LIFE: usize = 14;
+const P_BOMB_MOVING_UP: usize = 15;
+const P_ON_BOARD: usize = 19;
+const SCALAR_BASE: usize = NUM_PLANES * PLANE_CELLS;
+
+/// Normalizers: the largest values the reference's rules make common.
+const MAX_STEPS: f32 = 800.0;
+const STAT_SCALE: f32 = 10.0;
+const FLAME_LIFE_SCALE: f32 = 3.0;
+
+/// Writes the features of `obs` into `out`, which must hold exactly [`NUM_FEATURES`]
+/// values (every value is overwritten). Allocates nothing.
+///
+/// # Panics
+/// When `out.len() != NUM_FEATURES`.
+pub fn featurize(obs: &Observation, out: &mut [f32]) {
+    assert_eq!(
+        out.len(),
+        NUM_FEATURES,
+        "featurize: the buffer holds {} values, a row has NUM_FEATURES = {NUM_FEATURES}",
+        out.len()
+    );
+    out.fill(0.0);
+    let size = obs.board.size() as usize;
+    let cell = |plane: usize, row: usize, col: usize| plane * PLANE_CELLS + row * PLANE_SIDE + col;
+
+    // Which agent items are whose, from the observer's side.
+    let me = Item::agent(obs.seat());
+    let mut side = [0usize; 16];
+    for e in &obs.enemies {
+        side[e.id() as usize] = P_ENEMIES;
+    }
+    if obs.teammate.agent_seat().is_some() {
+        side[obs.teammate.id() as usize] = P_TEAMMATE;
+    }
+    side[me.id() as usize] = P_SELF;
+
+    let cells = obs.board.cells();
+    for row in 0..size {
+        for col in 0..size {
+            let id = cells[row * size + col] as usize;
+            out[cell(P_ON_BOARD, row, col)] = 1.0;
+            if id <= Item::Kick as usize {
+                out[cell(id, row, col)] = 1.0;
+            } else if side[id] != 0 {
+                out[cell(side[id], row, col)] = 1.0;
+            }
+        }
+    }
+    // The observer's own cell, from its position (the board shows it there too).
+    let (r, c) = (obs.position.row as usize, obs.position.col as usize);
+    if r < size && c < size {
+        out[cell(P_SELF, r, c)] = 1.0;
+    }
+
+    for f in &obs.flames {
+        let (r, c) = (f.position.row as usize, f.position.col as usize);
+        out[cell(P_FLAME_LIFE, r, c)] = f.life as f32 / FLAME_LIFE_SCALE;
+    }
+    for b in &obs.bombs {
+        let (r, c) = (b.position.row as usize, b.position.col as usize);
+        out[cell(P_BOMB_BLAST, r, c)] = b.blast_strength as f32 / STAT_SCALE;
+        out[cell(P_BOMB_LIFE, r, c)] = b.life as f32 / DEFAULT_BOMB_LIFE as f32;
+        for d in 0..4 {
+            out[cell(P_BOMB_MOVING_UP + d, r, c)] = 0.0;
+        }
+        if let Some(m) = b.moving {
+            if m.is_move() {
+                let d = (m.id() - Action::Up.id()) as usize;
+                out[cell(P_BOMB_MOVING_UP + d, r, c)] = 1.0;
+            }
+        }
+    }
+
+    let s = &mut out[SCALAR_BASE..];
+    s[0] = obs.ammo as f32 / STAT_SCALE;
+    s[1] = obs.blast_strength as f32 / STAT_SCALE;
+    s[2] = obs.can_kick as u8 as f32;
+    s[3] = obs.step_count as f32 / MAX_STEPS;
+    s[4] = (obs.teammate.agent_seat().is_some() && obs.alive.contains(&obs.teammate)) as u8 as f32;
+    let (mut enemies, mut alive) = (0u8, 0u8);
+    for e in obs.enemies.iter().filter(|e| e.agent_seat().is_some()) {
+        enemies += 1;
+        alive += obs.alive.contains(e) as u8;
+    }
+    s[5] = if enemies == 0 {
+        0.0
+    } else {
+        alive as f32 / enemies as f32
+    };
+    s[6 + match obs.game_type {
+        GameType::Ffa => 0,
+        GameType::Team => 1,
+        GameType::OneVsOne => 2,
+    }] = 1.0;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::observation::{ObsBomb, ObsFlame};
+    use crate::position::Position;
+    use crate::{Game, State, ALL_ACTIONS};
+    use rand::{Rng, SeedableRng};
+
+    fn plane<'a>(out: &'a [f32], name: &str) -> &'a [f32] {
+        let p = plane_index(name).unwrap();
+        &out[p * PLANE_CELLS..(p + 1) * PLANE_CELLS]
+    }
+
+    fn at(out: &[f32], name: &str, row: usize, col: usize) -> f32 {
+        plane(out, name)[row * PLANE_SIDE + col]
+    }
+
+    fn scalar(out: &[f32], name: &str) -> f32 {
+        out[scalar_offset(name).unwrap()]
+    }
+
+    /// Observations along a random game of `config`.
+    fn random_game(config: Config, seed: u64) -> Vec<Observation> {
+        let game = Game::new(config).unwrap();
+        let mut state: State = game.new_initial_state(seed);
+        let mut rng = rand::rngs::SmallRng::seed_from_u64(seed);
+        let mut out = Vec::new();
+        for _ in 0..200 {
+            for seat in 0..game.num_agents() {
+                if state.agents[seat].alive {
+                    out.push(state.observation(seat));
+                }
+            }
+            let mut actions = [Action::Stop; 4];
+            for a in actions.iter_mut() {
+                *a = ALL_ACTIONS[rng.random_range(0..6)];
+            }
+            if state.step(&actions).done {
+                break;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn sizes_and_names_agree() {
+        assert_eq!(NUM_FEATURES, 20 * 121 + 9);
+        assert_eq!(plane_index("self"), Some(P_SELF));
+        assert_eq!(plane_index("bomb_moving_up"), Some(P_BOMB_MOVING_UP));
+        assert_eq!(plane_index("on_board"), Some(P_ON_BOARD));
+        assert_eq!(scalar_offset("ammo"), Some(SCALAR_BASE));
+        assert_eq!(PLANES[Item::Kick as usize], "kick");
+        assert_eq!(PLANES[Item::Fog as usize], "fog");
+    }
+
+    #[test]
+    fn every_cell_of_the_board_is_exactly_one_thing_and_padding_is_zero() {
+        let mut out = vec![f32::NAN; NUM_FEATURES];
+        for config in [Config::team(), Config::ffa(), Config::one_vs_one()] {
+            let size = config.board_size as usize;
+            for obs in random_game(config, 7) {
+                featurize(&obs, &mut out);
+                assert!(out.iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)));
+                for row in 0..PLANE_SIDE {
+                    for col in 0..PLANE_SIDE {
+                        let onehot: f32 = (0..=P_ENEMIES)
+                            .map(|p| out[p * PLANE_CELLS + row * PLANE_SIDE + col])
+                            .sum();
+                        let inside = row < size && col < size;
+                        assert_eq!(onehot, inside as u8 as f32, "cell ({row}, {col})");
+                        assert_eq!(at(&out, "on_board", row, col), inside as u8 as f32);
+                        if !inside {
+                            for p in 0..NUM_PLANES {
+                                assert_eq!(out[p * PLANE_CELLS + row * PLANE_SIDE + col], 0.0);
+                            }
+                        }
+                    }
+                }
+                let p = obs.position;
+                assert_eq!(at(&out, "self", p.row as usize, p.col as usize), 1.0);
+                assert_eq!(plane(&out, "self").iter().sum::<f32>(), 1.0);
+            }
+        }
+    }
+
+    #[test]
+    fn agents_are_seen_from_the_observer_side() {
+        let game = Game::new(Config::team()).unwrap();
+        let mut state = game.new_initial_state(3);
+        // Make the game fully observable for this check: every agent in view.
+        state.rules.partially_observable = false;
+        let mut out = vec![0.0; NUM_FEATURES];
+        for seat in 0..4 {
+            let obs = state.observation(seat);
+            featurize(&obs, &mut out);
+            let pos = |s: usize| state.agents[s].position;
+            let mate = (seat + 2) % 4;
+            let p = pos(seat);
+            assert_eq!(at(&out, "self", p.row as usize, p.col as usize), 1.0);
+            let p = pos(mate);
+            assert_eq!(at(&out, "teammate", p.row as usize, p.col as usize), 1.0);
+            for e in [(seat + 1) % 4, (seat + 3) % 4] {
+                let p = pos(e);
+                assert_eq!(at(&out, "enemies", p.row as usize, p.col as usize), 1.0);
+            }
+            assert_eq!(plane(&out, "enemies").iter().sum::<f32>(), 2.0);
+            assert_eq!(plane(&out, "teammate").iter().sum::<f32>(), 1.0);
+            assert_eq!(scalar(&out, "teammate_alive"), 1.0);
+            assert_eq!(scalar(&out, "enemies_alive"), 1.0);
+            assert_eq!(scalar(&out, "game_type_team"), 1.0);
+            assert_eq!(scalar(&out, "game_type_ffa"), 0.0);
+        }
+    }
+
+    #[test]
+    fn bombs_flames_and_scalars() {
+        let game = Game::new(Config::ffa()).unwrap();
+        let mut obs = game.new_initial_state(5).observation(1);
+        obs.bombs.clear();
+        obs.flames.clear();
+        obs.bombs.push(ObsBomb {
+            position: Position::new(2, 3),
+            blast_strength: 4,
+            life: 9,
+            moving: Some(Action::Left),
+        });
+        obs.bombs.push(ObsBomb {
+            position: Position::new(5, 5),
+            blast_strength: 2,
+            life: 3,
+            moving: None,
+        });
+        obs.flames.push(ObsFlame {
+            position: Position::new(7, 1),
+            life: 3,
+        });
+        obs.ammo = 3;
+        obs.blast_strength = 5;
+        obs.can_kick = true;
+        obs.step_count = 200;
+        obs.alive.retain(|a| *a != Item::Agent3);
+        let mut out = vec![0.0; NUM_FEATURES];
+        featurize(&obs, &mut out);
+        assert_eq!(at(&out, "bomb_blast_strength", 2, 3), 0.4);
+        assert_eq!(at(&out, "bomb_life", 2, 3), 1.0);
+        assert_eq!(at(&out, "bomb_moving_left", 2, 3), 1.0);
+        assert_eq!(at(&out, "bomb_moving_right", 2, 3), 0.0);
+        assert_eq!(at(&out, "bomb_blast_strength", 5, 5), 0.2);
+        assert_eq!(at(&out, "bomb_life", 5, 5), 3.0 / 9.0);
+        assert_eq!(plane(&out, "bomb_moving_up").iter().sum::<f32>(), 0.0);
+        assert_eq!(at(&out, "flame_life", 7, 1), 1.0);
+        assert_eq!(plane(&out, "flame_life").iter().sum::<f32>(), 1.0);
+        assert_eq!(scalar(&out, "ammo"), 0.3);
+        assert_eq!(scalar(&out, "blast_strength"), 0.5);
+        assert_eq!(scalar(&out, "can_kick"), 1.0);
+        assert_eq!(scalar(&out, "step_fraction"), 0.25);
+        assert_eq!(scalar(&out, "teammate_alive"), 0.0);
+        assert_eq!(scalar(&out, "enemies_alive"), 2.0 / 3.0);
+        assert_eq!(scalar(&out, "game_type_ffa"), 1.0);
+        assert_eq!(scalar(&out, "game_type_team"), 0.0);
+    }
+
+    #[test]
+    fn fog_is_its_own_plane() {
+        let game = Game::new(Config::team()).unwrap();
+        let obs = game.new_initial_state(9).observation(0);
+        let mut out = vec![0.0; NUM_FEATURES];
+        featurize(&obs, &mut out);
+        let fogged = obs
+            .board
+            .cells()
+            .iter()
+            .filter(|&&c| c == Item::Fog as u8)
+            .count();
+        assert!(fogged > 0);
+        assert_eq!(plane(&out, "fog").iter().sum::<f32>(), fogged as f32);
+    }
+
+    #[test]
+    fn a_buffer_is_fully_overwritten() {
+        let obs = Game::new(Config::one_vs_one())
+            .unwrap()
+            .new_initial_state(1)
+            .observation(0);
+        let mut a = vec![0.0; NUM_FEATURES];
+        let mut b = vec![7.0; NUM_FEATURES];
+        featurize(&obs, &mut a);
+        featurize(&obs, &mut b);
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    #[should_panic(expected = "NUM_FEATURES")]
+    fn a_wrong_buffer_length_is_refused() {
+        let obs = Observation::empty(11);
+        featurize(&obs, &mut [0.0; 10]);
+    }
+}

@@ -1,13 +1,383 @@
-//! (to be written) The SQLite database of matches and replays.
+//! The SQLite database of matches and replays (`data_dir/pommer.db`).
+//!
+//! The schema is created on first start and moved forward by [`MIGRATIONS`], one step per
+//! `PRAGMA user_version`. Every query runs on a blocking thread (`spawn_blocking`) behind
+//! one connection, never on the async runtime's workers.
 
+use rusqlite::{params, Connection, OptionalExtension};
+use serde::Serialize;
+use serde_json::Value;
 use std::path::Path;
+use std::sync::{Arc, Mutex};
 
-/// The database.
-pub struct Db {}
+/// The schema steps: step `i` takes a database from `user_version` `i` to `i + 1`.
+pub const MIGRATIONS: &[&str] = &[
+    // 1: matches and their replays.
+    "CREATE TABLE matches (
+        id            TEXT PRIMARY KEY,
+        env           TEXT NOT NULL,
+        seed          TEXT NOT NULL,
+        seats         TEXT NOT NULL,
+        source        TEXT NOT NULL,
+        room          TEXT,
+        status        TEXT NOT NULL,
+        result        TEXT,
+        winners       TEXT,
+        rewards       TEXT,
+        steps         INTEGER,
+        deadline_ms   INTEGER NOT NULL,
+        created_at_ms INTEGER NOT NULL,
+        started_at_ms INTEGER,
+        finished_at_ms INTEGER,
+        timings       TEXT
+    );
+    CREATE INDEX matches_by_created ON matches (created_at_ms DESC);
+    CREATE TABLE replays (
+        match_id TEXT PRIMARY KEY REFERENCES matches (id),
+        replay   TEXT NOT NULL
+    );",
+];
+
+/// One match as the database holds it and `GET /matches` shows it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MatchRecord {
+    pub id: String,
+    /// The env id, e.g. `PommeTeamCompetition-v0`.
+    pub env: String,
+    pub seed: u64,
+    /// Per seat: the hosted agent's name, or `remote` for a WebSocket player.
+    pub seats: Vec<String>,
+    /// How it was made: `public`, `room`, `vs`, `team` (WebSocket rooms) or `api`.
+    pub source: String,
+    pub room: Option<String>,
+    /// `waiting` (for remote players), `running`, `finished` or `aborted` (the server
+    /// stopped while it ran).
+    pub status: String,
+    /// `Win` or `Tie` once finished.
+    pub result: Option<String>,
+    pub winners: Option<Vec<u8>>,
+    pub rewards: Option<Vec<i8>>,
+    pub steps: Option<u32>,
+    pub deadline_ms: u64,
+    pub created_at_ms: i64,
+    pub started_at_ms: Option<i64>,
+    pub finished_at_ms: Option<i64>,
+    /// Wall time, step rate, per-step waits for remote players, per-seat answer counts.
+    pub timings: Option<Value>,
+}
+
+/// How a match ended, for [`Db::finish_match`].
+#[derive(Debug, Clone)]
+pub struct Finished {
+    pub result: String,
+    pub winners: Vec<u8>,
+    pub rewards: Vec<i8>,
+    pub steps: u32,
+    pub finished_at_ms: i64,
+    pub timings: Value,
+    /// The `engine::replay::Replay` as JSON.
+    pub replay_json: String,
+}
+
+/// The database: one connection, used from blocking threads.
+#[derive(Clone)]
+pub struct Db {
+    conn: Arc<Mutex<Connection>>,
+}
+
+/// Milliseconds since the Unix epoch.
+pub fn now_ms() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis() as i64)
+        .unwrap_or(0)
+}
+
+/// Brings `conn` to the newest schema; returns the version it had.
+pub fn migrate(conn: &mut Connection) -> anyhow::Result<usize> {
+    let version: i64 = conn.pragma_query_value(None, "user_version", |r| r.get(0))?;
+    let version = usize::try_from(version).unwrap_or(usize::MAX);
+    if version > MIGRATIONS.len() {
+        anyhow::bail!(
+            "the database has schema version {version}, newer than this server's {}",
+            MIGRATIONS.len()
+        );
+    }
+    for (i, sql) in MIGRATIONS.iter().enumerate().skip(version) {
+        let tx = conn.transaction()?;
+        tx.execute_batch(sql)?;
+        tx.pragma_update(None, "user_version", (i + 1) as i64)?;
+        tx.commit()?;
+    }
+    Ok(version)
+}
+
+const COLUMNS: &str = "id, env, seed, seats, source, room, status, result, winners, rewards, \
+     steps, deadline_ms, created_at_ms, started_at_ms, finished_at_ms, timings";
+
+fn json_col<T: serde::de::DeserializeOwned>(s: Option<String>) -> Option<T> {
+    s.and_then(|s| serde_json::from_str(&s).ok())
+}
+
+fn record(row: &rusqlite::Row<'_>) -> rusqlite::Result<MatchRecord> {
+    let seed: String = row.get(2)?;
+    let seats: String = row.get(3)?;
+    Ok(MatchRecord {
+        id: row.get(0)?,
+        env: row.get(1)?,
+        seed: seed.parse().unwrap_or(0),
+        seats: serde_json::from_str(&seats).unwrap_or_default(),
+        source: row.get(4)?,
+        room: row.get(5)?,
+        status: row.get(6)?,
+        result: row.get(7)?,
+        winners: json_col(row.get(8)?),
+        rewards: json_col(row.get(9)?),
+        steps: row.get(10)?,
+        deadline_ms: row.get::<_, i64>(11)? as u64,
+        created_at_ms: row.get(12)?,
+        started_at_ms: row.get(13)?,
+        finished_at_ms: row.get(14)?,
+        timings: json_col(row.get(15)?),
+    })
+}
 
 impl Db {
-    /// Opens (creating with its schema) the database at `path`.
-    pub fn open(_path: &Path) -> anyhow::Result<Db> {
-        Ok(Db {})
+    /// Opens (creating with its schema) the database at `path`. Matches that were waiting
+    /// or running when the server last stopped are marked `aborted`.
+    pub fn open(path: &Path) -> anyhow::Result<Db> {
+        let mut conn = Connection::open(path)?;
+        conn.busy_timeout(std::time::Duration::from_secs(5))?;
+        conn.pragma_update(None, "journal_mode", "WAL")?;
+        conn.pragma_update(None, "synchronous", "NORMAL")?;
+        conn.pragma_update(None, "foreign_keys", "ON")?;
+        migrate(&mut conn)?;
+        conn.execute(
+            "UPDATE matches SET status = 'aborted' WHERE status IN ('waiting', 'running')",
+            [],
+        )?;
+        Ok(Db {
+            conn: Arc::new(Mutex::new(conn)),
+        })
+    }
+
+    /// Runs `f` with the connection on a blocking thread.
+    async fn with<T: Send + 'static>(
+        &self,
+        f: impl FnOnce(&mut Connection) -> rusqlite::Result<T> + Send + 'static,
+    ) -> anyhow::Result<T> {
+        let conn = self.conn.clone();
+        let out = tokio::task::spawn_blocking(move || {
+            let mut c = conn.lock().unwrap_or_else(|e| e.into_inner());
+            f(&mut c)
+        })
+        .await?;
+        Ok(out?)
+    }
+
+    /// Writes a new match, or updates its status, seats and start time when it exists
+    /// (a waiting match that starts).
+    pub async fn upsert_match(&self, m: MatchRecord) -> anyhow::Result<()> {
+        self.with(move |c| {
+            c.execute(
+                &format!(
+                    "INSERT INTO matches ({COLUMNS}) VALUES \
+                     (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16)
+                     ON CONFLICT (id) DO UPDATE SET status = excluded.status,
+                        seats = excluded.seats, started_at_ms = excluded.started_at_ms"
+                ),
+                params![
+                    m.id,
+                    m.env,
+                    m.seed.to_string(),
+                    serde_json::to_string(&m.seats).expect("names"),
+                    m.source,
+                    m.room,
+                    m.status,
+                    m.result,
+                    m.winners.map(|w| serde_json::to_string(&w).expect("ints")),
+                    m.rewards.map(|r| serde_json::to_string(&r).expect("ints")),
+                    m.steps,
+                    m.deadline_ms as i64,
+                    m.created_at_ms,
+                    m.started_at_ms,
+                    m.finished_at_ms,
+                    m.timings.map(|t| t.to_string()),
+                ],
+            )?;
+            Ok(())
+        })
+        .await
+    }
+
+    /// Records how match `id` ended and stores its replay, in one transaction.
+    pub async fn finish_match(&self, id: &str, f: Finished) -> anyhow::Result<()> {
+        let id = id.to_string();
+        self.with(move |c| {
+            let tx = c.transaction()?;
+            tx.execute(
+                "UPDATE matches SET status = 'finished', result = ?2, winners = ?3,
+                    rewards = ?4, steps = ?5, finished_at_ms = ?6, timings = ?7
+                 WHERE id = ?1",
+                params![
+                    id,
+                    f.result,
+                    serde_json::to_string(&f.winners).expect("ints"),
+                    serde_json::to_string(&f.rewards).expect("ints"),
+                    f.steps,
+                    f.finished_at_ms,
+                    f.timings.to_string(),
+                ],
+            )?;
+            tx.execute(
+                "INSERT OR REPLACE INTO replays (match_id, replay) VALUES (?1, ?2)",
+                params![id, f.replay_json],
+            )?;
+            tx.commit()
+        })
+        .await
+    }
+
+    /// Sets the status of match `id` (e.g. `aborted`).
+    pub async fn set_status(&self, id: &str, status: &str) -> anyhow::Result<()> {
+        let (id, status) = (id.to_string(), status.to_string());
+        self.with(move |c| {
+            c.execute(
+                "UPDATE matches SET status = ?2 WHERE id = ?1",
+                params![id, status],
+            )
+            .map(drop)
+        })
+        .await
+    }
+
+    /// Up to `limit` matches after skipping `offset`, most recently created first.
+    pub async fn list_matches(
+        &self,
+        limit: usize,
+        offset: usize,
+    ) -> anyhow::Result<Vec<MatchRecord>> {
+        self.with(move |c| {
+            let mut st = c.prepare_cached(&format!(
+                "SELECT {COLUMNS} FROM matches ORDER BY created_at_ms DESC, rowid DESC
+                 LIMIT ?1 OFFSET ?2"
+            ))?;
+            let rows = st.query_map(params![limit as i64, offset as i64], record)?;
+            rows.collect()
+        })
+        .await
+    }
+
+    /// Match `id`, if there is one.
+    pub async fn get_match(&self, id: &str) -> anyhow::Result<Option<MatchRecord>> {
+        let id = id.to_string();
+        self.with(move |c| {
+            c.query_row(
+                &format!("SELECT {COLUMNS} FROM matches WHERE id = ?1"),
+                params![id],
+                record,
+            )
+            .optional()
+        })
+        .await
+    }
+
+    /// Whether a match `id` exists.
+    pub async fn has_match(&self, id: &str) -> anyhow::Result<bool> {
+        let id = id.to_string();
+        self.with(move |c| {
+            c.query_row("SELECT 1 FROM matches WHERE id = ?1", params![id], |_| {
+                Ok(())
+            })
+            .optional()
+            .map(|o| o.is_some())
+        })
+        .await
+    }
+
+    /// The replay JSON of match `id`, once it has finished.
+    pub async fn get_replay(&self, id: &str) -> anyhow::Result<Option<String>> {
+        let id = id.to_string();
+        self.with(move |c| {
+            c.query_row(
+                "SELECT replay FROM replays WHERE match_id = ?1",
+                params![id],
+                |r| r.get(0),
+            )
+            .optional()
+        })
+        .await
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(id: &str, created: i64) -> MatchRecord {
+        MatchRecord {
+            id: id.into(),
+            env: "PommeTeamCompetition-v0".into(),
+            seed: u64::MAX,
+            seats: vec!["simple".into(), "remote".into()],
+            source: "api".into(),
+            room: None,
+            status: "running".into(),
+            result: None,
+            winners: None,
+            rewards: None,
+            steps: None,
+            deadline_ms: 100,
+            created_at_ms: created,
+            started_at_ms: Some(created),
+            finished_at_ms: None,
+            timings: None,
+        }
+    }
+
+    #[tokio::test]
+    async fn matches_and_replays_survive_a_reopen_and_running_ones_become_aborted() {
+        let dir = std::env::temp_dir().join(format!("pommer-db-{}", uuid::Uuid::new_v4()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("pommer.db");
+        {
+            let db = Db::open(&path).unwrap();
+            db.upsert_match(sample("a", 1)).await.unwrap();
+            db.upsert_match(sample("b", 2)).await.unwrap();
+            db.finish_match(
+                "a",
+                Finished {
+                    result: "Win".into(),
+                    winners: vec![0, 2],
+                    rewards: vec![1, -1, 1, -1],
+                    steps: 10,
+                    finished_at_ms: 3,
+                    timings: serde_json::json!({"wall_ms": 1.5}),
+                    replay_json: "{\"x\":1}".into(),
+                },
+            )
+            .await
+            .unwrap();
+            let list = db.list_matches(10, 0).await.unwrap();
+            assert_eq!(
+                list.iter().map(|m| m.id.as_str()).collect::<Vec<_>>(),
+                ["b", "a"]
+            );
+            assert_eq!(list[1].seed, u64::MAX);
+            assert_eq!(list[1].rewards, Some(vec![1, -1, 1, -1]));
+        }
+        let db = Db::open(&path).unwrap();
+        let a = db.get_match("a").await.unwrap().unwrap();
+        assert_eq!(a.status, "finished");
+        assert_eq!(a.winners, Some(vec![0, 2]));
+        assert_eq!(db.get_match("b").await.unwrap().unwrap().status, "aborted");
+        assert_eq!(
+            db.get_replay("a").await.unwrap().as_deref(),
+            Some("{\"x\":1}")
+        );
+        assert_eq!(db.get_replay("b").await.unwrap(), None);
+        let mut conn = Connection::open(&path).unwrap();
+        assert_eq!(migrate(&mut conn).unwrap(), MIGRATIONS.len());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

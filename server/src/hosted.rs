@@ -1,9 +1,27 @@
-//! Hosted agents by name: the engine's agents (through its registry) and, later, one
-//! `ppo:<name>` agent per ONNX policy file.
+//! Hosted agents by name: the engine's agents (through its registry) and one `ppo:<name>`
+//! agent per ONNX policy file; and the `/act` sessions that keep a stateful agent (the
+//! SimpleAgent remembers where it has been) across the requests of one game.
 
 use crate::config::ServerConfig;
+use crate::policy;
+use engine::agents::onnx::{self, PolicyAgent};
 use engine::agents::{registry, Agent};
+use engine::{Action, Observation};
 use serde::Serialize;
+use std::collections::{BTreeMap, HashMap};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, Weak};
+use std::time::{Duration, Instant};
+
+/// Prefix of the names of ONNX policies.
+pub const POLICY_PREFIX: &str = "ppo:";
+
+/// Most `/act` sessions alive at once (an engine agent holds about 1.5 KB); a request that
+/// would open one more is refused.
+pub const MAX_SESSIONS: usize = 50_000;
+
+/// Longest session id accepted.
+pub const MAX_SESSION_ID: usize = 256;
 
 /// One hosted agent as `GET /agents` lists it.
 #[derive(Debug, Clone, Serialize, PartialEq, Eq)]
@@ -14,34 +32,349 @@ pub struct AgentInfo {
     pub version: String,
 }
 
+/// What a hosted name stands for.
+#[derive(Clone)]
+pub enum Resolved {
+    /// One of the engine's agents (the registry's name).
+    Builtin(&'static str),
+    /// An ONNX policy with its batcher.
+    Policy(Arc<policy::Hosted>),
+}
+
+/// Why a session could not be used.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SessionError {
+    #[error("session '{session}' plays agent '{owner}', not '{asked}'; use a new session id")]
+    WrongAgent {
+        session: String,
+        owner: String,
+        asked: String,
+    },
+    #[error("too many sessions ({MAX_SESSIONS} alive); try again once idle ones expire")]
+    TooMany,
+    #[error("session: must be 1 to {MAX_SESSION_ID} bytes")]
+    BadId,
+}
+
+/// The version of the engine's agents: the server's version.
+pub const BUILTIN_VERSION: &str = env!("CARGO_PKG_VERSION");
+
 /// The agents this server hosts.
-pub struct AgentHost {}
+pub struct AgentHost {
+    policies: BTreeMap<String, Arc<policy::Hosted>>,
+    sessions: Arc<Sessions>,
+}
 
 impl AgentHost {
-    /// The engine's agents (and the policies in `config.policies`, once supported).
-    pub fn new(_config: &ServerConfig) -> anyhow::Result<AgentHost> {
-        Ok(AgentHost {})
+    /// The engine's agents and the policies in `config.policies` (each checked on load; a
+    /// file that does not load is an error naming it). Inside a tokio runtime it also starts
+    /// the sweeper that drops idle sessions.
+    pub fn new(config: &ServerConfig) -> anyhow::Result<AgentHost> {
+        let window = Duration::from_micros(config.batch_window_us);
+        let mut policies = BTreeMap::new();
+        for p in onnx::load_dir(&config.policies)? {
+            let p = Arc::new(p);
+            tracing::info!(name = p.name(), version = p.version(), path = %p.path().display(), "policy loaded");
+            let batcher = (config.batch_window_us > 0 && config.max_batch > 1)
+                .then(|| policy::Batcher::new(p.clone(), window, config.max_batch));
+            policies.insert(
+                p.name().to_string(),
+                Arc::new(policy::Hosted { policy: p, batcher }),
+            );
+        }
+        let sessions = Arc::new(Sessions::new(Duration::from_secs(config.session_idle_s)));
+        if let Ok(rt) = tokio::runtime::Handle::try_current() {
+            rt.spawn(sweep(Arc::downgrade(&sessions)));
+        }
+        Ok(AgentHost { policies, sessions })
     }
 
     /// Every hosted agent.
     pub fn list(&self) -> Vec<AgentInfo> {
+        let builtin = registry::AGENTS.iter().map(|(name, _)| AgentInfo {
+            name: name.to_string(),
+            kind: "builtin".into(),
+            version: BUILTIN_VERSION.into(),
+        });
+        let onnx = self.policies.values().map(|h| AgentInfo {
+            name: h.policy.name().to_string(),
+            kind: "onnx".into(),
+            version: h.policy.version().to_string(),
+        });
+        builtin.chain(onnx).collect()
+    }
+
+    /// Every hosted name, builtin first.
+    pub fn names(&self) -> Vec<String> {
         registry::AGENTS
             .iter()
-            .map(|(name, _)| AgentInfo {
-                name: name.to_string(),
-                kind: "builtin".into(),
-                version: env!("CARGO_PKG_VERSION").into(),
-            })
+            .map(|(n, _)| n.to_string())
+            .chain(self.policies.keys().cloned())
             .collect()
+    }
+
+    fn unknown(&self, name: &str) -> String {
+        format!(
+            "unknown agent '{name}': known agents are {}",
+            self.names().join(", ")
+        )
+    }
+
+    /// What `name` stands for; the error lists the hosted names.
+    pub fn resolve(&self, name: &str) -> Result<Resolved, String> {
+        if let Some((n, _)) = registry::AGENTS.iter().find(|(n, _)| *n == name) {
+            return Ok(Resolved::Builtin(n));
+        }
+        self.policies
+            .get(name)
+            .map(|h| Resolved::Policy(h.clone()))
+            .ok_or_else(|| self.unknown(name))
+    }
+
+    /// The version of a hosted agent.
+    pub fn version(&self, name: &str) -> Option<&str> {
+        match self.policies.get(name) {
+            Some(h) => Some(h.policy.version()),
+            None => registry::AGENTS
+                .iter()
+                .any(|(n, _)| *n == name)
+                .then_some(BUILTIN_VERSION),
+        }
+    }
+
+    /// The policy hosted as `name` (`ppo:<stem>`).
+    pub fn policy(&self, name: &str) -> Option<&Arc<policy::Hosted>> {
+        self.policies.get(name)
     }
 
     /// Whether `name` is hosted; the error lists the hosted names.
     pub fn check(&self, name: &str) -> Result<(), String> {
-        self.create(name, 0).map(drop)
+        self.resolve(name).map(drop)
     }
 
-    /// A new agent of `name` for one game (or one `/act` session), seeded by `seed`.
+    /// A new agent of `name` for one game (or one `/act` session), seeded by `seed`. A
+    /// policy's agent is greedy and runs its own inference (no batching).
     pub fn create(&self, name: &str, seed: u64) -> Result<Box<dyn Agent>, String> {
-        registry::create(name, seed).map_err(|e| e.to_string())
+        match self.resolve(name)? {
+            Resolved::Builtin(n) => registry::create(n, seed).map_err(|e| e.to_string()),
+            Resolved::Policy(h) => Ok(Box::new(PolicyAgent::new(h.policy.clone()))),
+        }
+    }
+
+    /// Plays `obs` with the agent of session `session`, which is created (agent `agent`,
+    /// seeded by `seed()`) when the session is new or has been idle too long.
+    pub fn act_in_session(
+        &self,
+        session: &str,
+        agent: &'static str,
+        seed: impl FnOnce() -> u64,
+        obs: &Observation,
+    ) -> Result<Action, SessionError> {
+        let entry = self.sessions.get_or_open(session, agent, || {
+            registry::create(agent, seed()).expect("a registry name creates an agent")
+        })?;
+        let mut a = entry.agent.lock().unwrap_or_else(|p| p.into_inner());
+        Ok(a.act(obs))
+    }
+
+    /// Sessions alive now (expired ones count until swept).
+    pub fn session_count(&self) -> usize {
+        self.sessions.len()
+    }
+
+    /// Drops the sessions idle for longer than the idle timeout; returns how many.
+    pub fn sweep_sessions(&self) -> usize {
+        self.sessions.sweep()
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Sessions
+// ---------------------------------------------------------------------------------------
+
+struct Session {
+    agent_name: &'static str,
+    /// Milliseconds since the store's start at the last use.
+    last_used: AtomicU64,
+    agent: Mutex<Box<dyn Agent>>,
+}
+
+struct Sessions {
+    start: Instant,
+    idle: Duration,
+    map: Mutex<HashMap<String, Arc<Session>>>,
+}
+
+impl Sessions {
+    fn new(idle: Duration) -> Sessions {
+        Sessions {
+            start: Instant::now(),
+            idle,
+            map: Mutex::new(HashMap::new()),
+        }
+    }
+
+    fn now_ms(&self) -> u64 {
+        self.start.elapsed().as_millis() as u64
+    }
+
+    fn expired(&self, s: &Session, now_ms: u64) -> bool {
+        now_ms.saturating_sub(s.last_used.load(Ordering::Relaxed)) > self.idle.as_millis() as u64
+    }
+
+    fn get_or_open(
+        &self,
+        id: &str,
+        agent: &'static str,
+        make: impl FnOnce() -> Box<dyn Agent>,
+    ) -> Result<Arc<Session>, SessionError> {
+        if id.is_empty() || id.len() > MAX_SESSION_ID {
+            return Err(SessionError::BadId);
+        }
+        let now = self.now_ms();
+        let mut map = self.map.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(s) = map.get(id) {
+            if !self.expired(s, now) {
+                if s.agent_name != agent {
+                    return Err(SessionError::WrongAgent {
+                        session: id.to_string(),
+                        owner: s.agent_name.to_string(),
+                        asked: agent.to_string(),
+                    });
+                }
+                s.last_used.store(now, Ordering::Relaxed);
+                return Ok(s.clone());
+            }
+            map.remove(id);
+        }
+        if map.len() >= MAX_SESSIONS {
+            // Make room from idle sessions before refusing.
+            map.retain(|_, s| !self.expired(s, now));
+            if map.len() >= MAX_SESSIONS {
+                return Err(SessionError::TooMany);
+            }
+        }
+        let s = Arc::new(Session {
+            agent_name: agent,
+            last_used: AtomicU64::new(now),
+            agent: Mutex::new(make()),
+        });
+        map.insert(id.to_string(), s.clone());
+        Ok(s)
+    }
+
+    fn len(&self) -> usize {
+        self.map.lock().unwrap_or_else(|p| p.into_inner()).len()
+    }
+
+    fn sweep(&self) -> usize {
+        let now = self.now_ms();
+        let mut map = self.map.lock().unwrap_or_else(|p| p.into_inner());
+        let before = map.len();
+        map.retain(|_, s| !self.expired(s, now));
+        before - map.len()
+    }
+}
+
+/// Sweeps idle sessions every quarter of the idle timeout (0.25 s to 30 s) while the store
+/// lives.
+async fn sweep(sessions: Weak<Sessions>) {
+    let every = match sessions.upgrade() {
+        Some(s) => (s.idle / 4).clamp(Duration::from_millis(250), Duration::from_secs(30)),
+        None => return,
+    };
+    let mut tick = tokio::time::interval(every);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        tick.tick().await;
+        let Some(s) = sessions.upgrade() else { return };
+        let n = s.sweep();
+        if n > 0 {
+            tracing::debug!(expired = n, "idle /act sessions dropped");
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn host(edit: impl FnOnce(&mut ServerConfig)) -> AgentHost {
+        let dir = std::env::temp_dir().join("pommer-hosted-unit");
+        let mut c = ServerConfig::for_tests(&dir);
+        edit(&mut c);
+        AgentHost::new(&c).unwrap()
+    }
+
+    #[test]
+    fn builtin_agents_are_listed_and_created_and_unknown_names_list_the_known() {
+        let h = host(|_| {});
+        let names: Vec<String> = h.list().into_iter().map(|a| a.name).collect();
+        assert_eq!(
+            names,
+            [
+                "static",
+                "random",
+                "simple",
+                "smart_simple",
+                "smart_simple_nobomb"
+            ]
+        );
+        assert!(h.create("smart_simple", 3).is_ok());
+        let err = h.check("ppo:nope").unwrap_err();
+        assert_eq!(
+            err,
+            "unknown agent 'ppo:nope': known agents are static, random, simple, smart_simple, smart_simple_nobomb"
+        );
+        assert_eq!(h.version("simple"), Some(BUILTIN_VERSION));
+        assert_eq!(h.version("nope"), None);
+    }
+
+    #[test]
+    fn sessions_keep_their_agent_refuse_another_and_expire() {
+        let sessions = Sessions::new(Duration::from_millis(300));
+        let make = |name: &str| registry::create(name, 1).unwrap();
+        let a = sessions
+            .get_or_open("a", "simple", || make("simple"))
+            .unwrap();
+        let again = sessions
+            .get_or_open("a", "simple", || make("simple"))
+            .unwrap();
+        assert!(Arc::ptr_eq(&a, &again), "the same agent");
+        assert_eq!(sessions.len(), 1);
+        let err = sessions
+            .get_or_open("a", "random", || make("random"))
+            .err()
+            .unwrap();
+        assert!(matches!(err, SessionError::WrongAgent { .. }), "{err}");
+        assert_eq!(
+            sessions.get_or_open("", "simple", || make("simple")).err(),
+            Some(SessionError::BadId)
+        );
+        assert_eq!(sessions.sweep(), 0);
+        std::thread::sleep(Duration::from_millis(400));
+        // Idle too long: the id is free again, for another agent too.
+        let b = sessions
+            .get_or_open("a", "random", || make("random"))
+            .unwrap();
+        assert!(!Arc::ptr_eq(&a, &b));
+        std::thread::sleep(Duration::from_millis(400));
+        assert_eq!(sessions.sweep(), 1);
+        assert_eq!(sessions.len(), 0);
+    }
+
+    #[test]
+    fn a_host_plays_in_sessions() {
+        let h = host(|_| {});
+        let obs = engine::Game::new(engine::Config::team())
+            .unwrap()
+            .new_initial_state(1)
+            .observation(0);
+        let mut fresh = registry::create("simple", 7).unwrap();
+        for _ in 0..3 {
+            let got = h.act_in_session("s", "simple", || 7, &obs).unwrap();
+            assert_eq!(got, fresh.act(&obs));
+        }
+        assert_eq!(h.session_count(), 1);
     }
 }

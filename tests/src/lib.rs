@@ -1,6 +1,9 @@
 //! Helpers for the integration tests in `tests/tests/`: a real server on a free loopback
 //! port with its own data directory.
 
+pub mod onnx;
+pub mod ws_client;
+
 use server::{Running, ServerConfig};
 use std::path::PathBuf;
 
@@ -39,4 +42,22 @@ impl TestServer {
 /// The repository's `tests/fixtures` directory.
 pub fn fixtures() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures")
+}
+
+/// The observation JSON strings of `fixtures/reference_json.jsonl`, exactly as the
+/// reference's `HttpAgent` sends them.
+pub fn reference_observation_strings() -> Vec<String> {
+    let text = std::fs::read_to_string(fixtures().join("reference_json.jsonl"))
+        .expect("fixtures/reference_json.jsonl");
+    text.lines()
+        .flat_map(|line| {
+            let v: serde_json::Value = serde_json::from_str(line).expect("a JSON line");
+            v["obs_json"]
+                .as_array()
+                .expect("obs_json")
+                .iter()
+                .map(|o| o.as_str().expect("a JSON string").to_string())
+                .collect::<Vec<_>>()
+        })
+        .collect()
 }

@@ -38,8 +38,21 @@ def test_two_matches_in_a_row(server):
 
 
 def test_server_status_counts_players_and_matches(server):
-    players, matches = server_status(server)
-    assert players >= 0 and matches >= 0
+    import websocket
+
+    before, _ = server_status(server)
+    # Two players waiting in a named room count as players until they leave.
+    waiting = [websocket.create_connection("ws://" + server) for _ in range(2)]
+    try:
+        for ws in waiting:
+            ws.send(json.dumps({"intent": 3, "room": "status-test"}))
+            assert json.loads(ws.recv())["intent"] == 13  # reg: waiting in the room
+        players, matches = server_status(server)
+        assert players == before + 2
+        assert matches == 0
+    finally:
+        for ws in waiting:
+            ws.close()
 
 
 def test_act_answers_for_reference_observations(server, reference_observation):

@@ -2,6 +2,8 @@
 //! that matches, the server and the trainer use, created by name from [`registry`].
 
 pub mod basic;
+#[cfg(feature = "onnx")]
+pub mod onnx;
 pub mod pyrandom;
 pub mod registry;
 pub mod safety;

@@ -1,15 +1,348 @@
-//! (to be written)
+//! The reference's HTTP agent protocol, as its `DockerAgentRunner` serves it and its
+//! `HttpAgent` and `DockerAgent` call it, for any hosted agent: under `/agents/<name>/` on
+//! the main port, and at the root path of an extra port (`--agent-port 10080=simple`).
+//!
+//! - `GET /ping` → `{"success":true}`
+//! - `POST /init_agent` `{"id": "0", "game_type": "2"}` (JSON strings, as `HttpAgent` sends
+//!   them) → `{"success":true}`; creates the route's agent (seeded with the id)
+//! - `POST /action` `{"obs": "<observation JSON>", "action_space": "6"}` → `{"action":N}`
+//! - `POST /episode_end` `{"reward": "1"}` → `{"success":true}`; resets the agent
+//! - `POST /shutdown` `{}` → `{"success":true}`; drops the agent
+//!
+//! Answers are byte for byte Flask's `jsonify`: `application/json`, compact, one trailing
+//! newline. Each route has one agent instance, as a reference container has one; `/action`
+//! before `init_agent` creates it with seed 0. The reference answers malformed requests
+//! with an HTML 400/500 page; this server answers 400 with `{"error": "..."}` naming the
+//! field. Plain numbers (not JSON strings) are accepted for `id`, `game_type` and `reward`,
+//! and an object for `obs`.
 
+use crate::hosted::Resolved;
+use crate::http::act::{error_response, kind_of, parse_obs, read_body, scan, ApiError};
+use crate::metrics::label;
+use crate::policy::Hosted;
 use crate::AppState;
+use axum::body::{Body, Bytes};
+use axum::extract::{Path, State};
+use axum::http::{header, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
 use axum::Router;
-use std::sync::Arc;
+use engine::agents::onnx as policy;
+use engine::agents::Agent;
+use engine::features::{featurize, NUM_FEATURES};
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
 
-/// The routes of this module.
+/// Flask's `jsonify(success=True)`.
+pub const SUCCESS: &[u8] = b"{\"success\":true}\n";
+
+/// The routes under `/agents/<name>/` of the main port: one agent instance per name.
 pub fn routes() -> Router<Arc<AppState>> {
-    Router::new()
+    Router::new().nest(
+        "/agents/{name}",
+        protocol(Arc::new(Slots::ByName(Mutex::default()))),
+    )
 }
 
 /// The agent protocol for one agent at the root path of an extra port.
-pub fn root_routes(_agent: String) -> Router<Arc<AppState>> {
+pub fn root_routes(agent: String) -> Router<Arc<AppState>> {
+    protocol(Arc::new(Slots::Fixed(Arc::new(Slot::new(agent)))))
+}
+
+/// Where a route finds its agent.
+enum Slots {
+    /// An extra port's one agent.
+    Fixed(Arc<Slot>),
+    /// `/agents/<name>/…`: one slot per hosted name, made on first use.
+    ByName(Mutex<HashMap<String, Arc<Slot>>>),
+}
+
+impl Slots {
+    fn get(&self, s: &AppState, name: Option<String>) -> Result<Arc<Slot>, ApiError> {
+        match (self, name) {
+            (Slots::Fixed(slot), _) => Ok(slot.clone()),
+            (Slots::ByName(map), Some(name)) => {
+                s.agents
+                    .check(&name)
+                    .map_err(|e| ApiError::new(StatusCode::NOT_FOUND, e))?;
+                let mut map = map.lock().unwrap_or_else(|p| p.into_inner());
+                Ok(map
+                    .entry(name.clone())
+                    .or_insert_with(|| Arc::new(Slot::new(name)))
+                    .clone())
+            }
+            (Slots::ByName(_), None) => Err(ApiError::new(
+                StatusCode::NOT_FOUND,
+                "no agent named in the path",
+            )),
+        }
+    }
+
+    /// The metrics label of a route.
+    fn route(&self, op: Op) -> String {
+        let prefix = match self {
+            Slots::Fixed(_) => "agent_port",
+            Slots::ByName(_) => "/agents/{name}",
+        };
+        format!("{prefix}/{}", op.path())
+    }
+}
+
+/// The protocol's five routes.
+#[derive(Clone, Copy)]
+enum Op {
+    Ping,
+    InitAgent,
+    Action,
+    EpisodeEnd,
+    Shutdown,
+}
+
+impl Op {
+    fn path(self) -> &'static str {
+        match self {
+            Op::Ping => "ping",
+            Op::InitAgent => "init_agent",
+            Op::Action => "action",
+            Op::EpisodeEnd => "episode_end",
+            Op::Shutdown => "shutdown",
+        }
+    }
+}
+
+/// The five routes over `slots`.
+fn protocol(slots: Arc<Slots>) -> Router<Arc<AppState>> {
+    let handler = |op: Op| {
+        let slots = slots.clone();
+        move |State(s): State<Arc<AppState>>, name: Option<Path<String>>, body: Body| async move {
+            let route = slots.route(op);
+            s.metrics.inc("http_requests_total", label("route", &route));
+            let response = match slots.get(&s, name.map(|p| p.0)) {
+                Ok(slot) => match op {
+                    Op::Ping => Ok(flask(SUCCESS.to_vec())),
+                    Op::InitAgent => init_agent(&s, &slot, body).await,
+                    Op::Action => action(&s, &slot, body).await,
+                    Op::EpisodeEnd => episode_end(&s, &slot, body).await,
+                    Op::Shutdown => shutdown(&s, &slot, body).await,
+                },
+                Err(e) => Err(e),
+            };
+            response.unwrap_or_else(|e| error_response(&s, &route, e))
+        }
+    };
     Router::new()
+        .route("/ping", get(handler(Op::Ping)))
+        .route("/init_agent", post(handler(Op::InitAgent)))
+        .route("/action", post(handler(Op::Action)))
+        .route("/episode_end", post(handler(Op::EpisodeEnd)))
+        .route("/shutdown", post(handler(Op::Shutdown)))
+}
+
+/// One route's agent: what a reference agent container holds.
+struct Slot {
+    name: String,
+    state: Mutex<SlotState>,
+}
+
+#[derive(Default)]
+struct SlotState {
+    agent: Option<SlotAgent>,
+    /// From `init_agent`.
+    id: Option<u8>,
+    game_type: Option<u8>,
+    episodes: u64,
+}
+
+enum SlotAgent {
+    /// An engine agent, stateful across the steps of a game.
+    Builtin(Box<dyn Agent>),
+    /// A policy (stateless), greedy, through its batcher.
+    Policy(Arc<Hosted>),
+}
+
+impl Slot {
+    fn new(name: String) -> Slot {
+        Slot {
+            name,
+            state: Mutex::new(SlotState::default()),
+        }
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, SlotState> {
+        self.state.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+fn new_agent(s: &AppState, name: &str, seed: u64) -> Result<SlotAgent, ApiError> {
+    match s.agents.resolve(name) {
+        Ok(Resolved::Policy(h)) => Ok(SlotAgent::Policy(h)),
+        Ok(Resolved::Builtin(_)) => s
+            .agents
+            .create(name, seed)
+            .map(SlotAgent::Builtin)
+            .map_err(|e| ApiError::new(StatusCode::NOT_FOUND, e)),
+        Err(e) => Err(ApiError::new(StatusCode::NOT_FOUND, e)),
+    }
+}
+
+/// A Flask `jsonify` answer: the bytes given, `application/json`.
+fn flask(body: Vec<u8>) -> Response {
+    (
+        StatusCode::OK,
+        [(header::CONTENT_TYPE, "application/json")],
+        Bytes::from(body),
+    )
+        .into_response()
+}
+
+struct Fields<'a> {
+    obs: Option<&'a str>,
+    id: Option<&'a str>,
+    game_type: Option<&'a str>,
+    reward: Option<&'a str>,
+}
+
+async fn fields_of(s: &AppState, body: Body) -> Result<Bytes, ApiError> {
+    read_body(body, s.config.max_frame_bytes).await
+}
+
+fn parse_fields(body: &[u8]) -> Result<Fields<'_>, ApiError> {
+    let text = std::str::from_utf8(body)
+        .map_err(|e| ApiError::bad(format!("the body is not UTF-8: {e}")))?;
+    if text.trim().is_empty() {
+        return Err(ApiError::bad("empty body: expected a JSON object"));
+    }
+    if !text.trim_start().starts_with('{') {
+        return Err(ApiError::bad(format!(
+            "expected a JSON object, found {}",
+            kind_of(text)
+        )));
+    }
+    // Other members (`action_space`) are not needed.
+    let [obs, id, game_type, reward] =
+        scan::object_fields(text, ["obs", "id", "game_type", "reward"], false)
+            .map_err(ApiError::bad)?;
+    Ok(Fields {
+        obs,
+        id,
+        game_type,
+        reward,
+    })
+}
+
+/// A whole number sent as `HttpAgent` sends it: a JSON string of JSON (`"2"`), or plainly.
+fn json_int(text: &str, name: &str) -> Result<i64, ApiError> {
+    let inner: std::borrow::Cow<str> = if text.starts_with('"') {
+        serde_json::from_str(text).map_err(|e| ApiError::bad(format!("{name}: {e}")))?
+    } else {
+        text.into()
+    };
+    let v: serde_json::Value = serde_json::from_str(inner.trim()).map_err(|_| {
+        ApiError::bad(format!(
+            "{name}: expected a number (as a JSON string, e.g. \"1\"), found {text}"
+        ))
+    })?;
+    v.as_i64()
+        .or_else(|| v.as_f64().filter(|f| f.fract() == 0.0).map(|f| f as i64))
+        .ok_or_else(|| {
+            ApiError::bad(format!(
+                "{name}: expected a whole number, found {}",
+                kind_of(&inner)
+            ))
+        })
+}
+
+async fn init_agent(s: &AppState, slot: &Slot, body: Body) -> Result<Response, ApiError> {
+    let r: Result<(), ApiError> = async {
+        let bytes = fields_of(s, body).await?;
+        let f = parse_fields(&bytes)?;
+        let id = match f.id {
+            Some(raw) => {
+                let id = json_int(raw, "id")?;
+                if !(0..=3).contains(&id) {
+                    return Err(ApiError::bad(format!("id: {id} is not a seat 0-3")));
+                }
+                Some(id as u8)
+            }
+            None => return Err(ApiError::bad("id: missing (the agent's seat, e.g. \"0\")")),
+        };
+        let game_type = match f.game_type {
+            Some(raw) => {
+                let g = json_int(raw, "game_type")?;
+                if !(1..=4).contains(&g) {
+                    return Err(ApiError::bad(format!(
+                        "game_type: unknown game type {g} (1 FFA, 2 Team, 3 TeamRadio, 4 OneVsOne)"
+                    )));
+                }
+                Some(g as u8)
+            }
+            None => None,
+        };
+        let agent = new_agent(s, &slot.name, id.unwrap_or(0) as u64)?;
+        let mut st = slot.lock();
+        st.agent = Some(agent);
+        st.id = id;
+        st.game_type = game_type;
+        Ok(())
+    }
+    .await;
+    r.map(|()| flask(SUCCESS.to_vec()))
+}
+
+async fn action(s: &AppState, slot: &Slot, body: Body) -> Result<Response, ApiError> {
+    let r: Result<u8, ApiError> = async {
+        let bytes = fields_of(s, body).await?;
+        let f = parse_fields(&bytes)?;
+        let raw = f.obs.ok_or_else(|| {
+            ApiError::bad("obs: missing (the observation as a JSON string, as HttpAgent sends it)")
+        })?;
+        let obs = parse_obs(raw, "obs").map_err(ApiError::bad)?;
+        let hosted = {
+            let mut st = slot.lock();
+            if st.agent.is_none() {
+                st.agent = Some(new_agent(s, &slot.name, 0)?);
+            }
+            match st.agent.as_mut().expect("created above") {
+                SlotAgent::Builtin(a) => return Ok(a.act(&obs).id()),
+                SlotAgent::Policy(h) => h.clone(),
+            }
+        };
+        let mut row = vec![0.0f32; NUM_FEATURES].into_boxed_slice();
+        featurize(&obs, &mut row);
+        let logits = hosted
+            .logits(None, row)
+            .await
+            .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))?;
+        Ok(policy::greedy(&logits))
+    }
+    .await;
+    r.map(|a| flask(format!("{{\"action\":{a}}}\n").into_bytes()))
+}
+
+async fn episode_end(s: &AppState, slot: &Slot, body: Body) -> Result<Response, ApiError> {
+    let r: Result<(), ApiError> = async {
+        let bytes = fields_of(s, body).await?;
+        let f = parse_fields(&bytes)?;
+        if let Some(raw) = f.reward {
+            json_int(raw, "reward")?;
+        }
+        let mut st = slot.lock();
+        if let Some(SlotAgent::Builtin(a)) = st.agent.as_mut() {
+            a.reset();
+        }
+        st.episodes += 1;
+        Ok(())
+    }
+    .await;
+    r.map(|()| flask(SUCCESS.to_vec()))
+}
+
+async fn shutdown(s: &AppState, slot: &Slot, body: Body) -> Result<Response, ApiError> {
+    // The reference ignores the body (`HttpAgent` sends `{}`).
+    fields_of(s, body).await?;
+    let mut st = slot.lock();
+    st.agent = None;
+    st.id = None;
+    st.game_type = None;
+    Ok(flask(SUCCESS.to_vec()))
 }

@@ -1,10 +1,239 @@
-//! (to be written)
+//! Matches over HTTP:
+//!
+//! - `POST /matches` with `{"env": ENV?, "seats": [NAME|"remote", ...], "seed": N?,
+//!   "deadline_ms": MS?}` creates a match (`env` defaults to `team`, `seed` is random,
+//!   `deadline_ms` is the server's `--deadline-ms`) and answers 201 with its record: the
+//!   `id`, and `status` `running`, or `waiting` with the `room` (`match:<id>`) that
+//!   WebSocket players join (intent 3) to fill the `remote` seats, in seat order.
+//! - `GET /matches?limit=N&offset=M`: recorded matches, most recent first (`limit` 50 by
+//!   default, at most 1000).
+//! - `GET /matches/<id>`: one match (a running one with its current `step`).
+//! - `GET /replays/<id>`: the replay of a finished match (`engine::replay::Replay` JSON).
+//!
+//! Errors are JSON: `{"error": WHY, "field": NAME}` with 400 for bad input (an unknown
+//! agent also lists the `known` ones), 404 for unknown ids, 503 when `max_matches` run.
 
+use crate::arena::{self, CreateError, NewMatch, Seat};
 use crate::AppState;
-use axum::Router;
+use axum::body::Bytes;
+use axum::extract::{Path, Query, State};
+use axum::http::{header, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use axum::{Json, Router};
+use engine::Config;
+use serde_json::{json, Value};
+use std::collections::HashMap;
 use std::sync::Arc;
+use std::time::Duration;
+
+/// Longest per-move deadline a match may ask for.
+pub const MAX_DEADLINE_MS: u64 = 60_000;
+/// Most matches one `GET /matches` lists.
+pub const MAX_LIST: usize = 1000;
 
 /// The routes of this module.
 pub fn routes() -> Router<Arc<AppState>> {
     Router::new()
+        .route("/matches", get(list).post(create))
+        .route("/matches/{id}", get(one))
+        .route("/replays/{id}", get(replay))
+}
+
+fn error(status: StatusCode, field: Option<&str>, message: impl Into<String>) -> Response {
+    (
+        status,
+        Json(json!({ "error": message.into(), "field": field })),
+    )
+        .into_response()
+}
+
+fn bad(field: &str, message: impl Into<String>) -> Response {
+    error(StatusCode::BAD_REQUEST, Some(field), message)
+}
+
+/// Reads a `POST /matches` body; the error response names the bad field.
+fn parse_new_match(state: &AppState, body: &[u8]) -> Result<NewMatch, Response> {
+    let v: Value = serde_json::from_slice(body).map_err(|e| {
+        error(
+            StatusCode::BAD_REQUEST,
+            None,
+            format!("the body is not JSON: {e}"),
+        )
+    })?;
+    let Value::Object(m) = v else {
+        return Err(error(
+            StatusCode::BAD_REQUEST,
+            None,
+            "the body must be a JSON object",
+        ));
+    };
+    for key in m.keys() {
+        if !["env", "seats", "seed", "deadline_ms"].contains(&key.as_str()) {
+            return Err(bad(
+                key,
+                format!("unknown field '{key}' (fields are env, seats, seed, deadline_ms)"),
+            ));
+        }
+    }
+    let config = match m.get("env") {
+        None | Some(Value::Null) => Config::team(),
+        Some(Value::String(s)) => Config::by_name(s).map_err(|e| bad("env", e.to_string()))?,
+        Some(other) => return Err(bad("env", format!("expected a string, found {other}"))),
+    };
+    let n = config.num_agents();
+    let seats = match m.get("seats") {
+        Some(Value::Array(a)) => a,
+        Some(other) => {
+            return Err(bad(
+                "seats",
+                format!("expected a list of {n} agent names, found {other}"),
+            ))
+        }
+        None => {
+            return Err(bad(
+                "seats",
+                format!(
+                    "missing: a list of {n} agent names or \"remote\" ({} has {n} seats)",
+                    config.env_id
+                ),
+            ))
+        }
+    };
+    if seats.len() != n {
+        return Err(bad(
+            "seats",
+            format!("{} has {n} seats, {} given", config.env_id, seats.len()),
+        ));
+    }
+    let mut out = Vec::with_capacity(n);
+    for (i, s) in seats.iter().enumerate() {
+        let field = format!("seats[{i}]");
+        let Value::String(name) = s else {
+            return Err(bad(&field, format!("expected an agent name, found {s}")));
+        };
+        if name == "remote" {
+            out.push(Seat::Remote);
+            continue;
+        }
+        if let Err(e) = state.agents.check(name) {
+            let known: Vec<String> = state.agents.list().into_iter().map(|a| a.name).collect();
+            return Err((
+                StatusCode::BAD_REQUEST,
+                Json(json!({
+                    "error": format!("{e} (or \"remote\" for a WebSocket player)"),
+                    "field": field,
+                    "known": known,
+                })),
+            )
+                .into_response());
+        }
+        out.push(Seat::Hosted(name.clone()));
+    }
+    let seed = match m.get("seed") {
+        None | Some(Value::Null) => rand::random(),
+        Some(v) => v
+            .as_u64()
+            .ok_or_else(|| bad("seed", format!("expected an integer 0..2^64, found {v}")))?,
+    };
+    let deadline_ms = match m.get("deadline_ms") {
+        None | Some(Value::Null) => state.config.deadline_ms,
+        Some(v) => match v.as_u64() {
+            Some(d) if (1..=MAX_DEADLINE_MS).contains(&d) => d,
+            _ => {
+                return Err(bad(
+                    "deadline_ms",
+                    format!("expected milliseconds 1..={MAX_DEADLINE_MS}, found {v}"),
+                ))
+            }
+        },
+    };
+    Ok(NewMatch {
+        config,
+        seats: out,
+        seed,
+        deadline: Duration::from_millis(deadline_ms),
+    })
+}
+
+async fn create(State(state): State<Arc<AppState>>, body: Bytes) -> Response {
+    let m = match parse_new_match(&state, &body) {
+        Ok(m) => m,
+        Err(r) => return r,
+    };
+    match arena::create(&state, m).await {
+        Ok(record) => (StatusCode::CREATED, Json(record)).into_response(),
+        Err(e @ CreateError::Full(_)) => {
+            error(StatusCode::SERVICE_UNAVAILABLE, None, e.to_string())
+        }
+        Err(e) => error(StatusCode::INTERNAL_SERVER_ERROR, None, e.to_string()),
+    }
+}
+
+async fn list(
+    State(state): State<Arc<AppState>>,
+    Query(q): Query<HashMap<String, String>>,
+) -> Response {
+    let number = |key: &str, default: usize, max: usize| -> Result<usize, Response> {
+        match q.get(key) {
+            None => Ok(default),
+            Some(s) => match s.parse::<usize>() {
+                Ok(v) if v <= max => Ok(v),
+                _ => Err(bad(
+                    key,
+                    format!("expected an integer 0..={max}, found '{s}'"),
+                )),
+            },
+        }
+    };
+    let (limit, offset) = match (
+        number("limit", 50, MAX_LIST),
+        number("offset", 0, usize::MAX),
+    ) {
+        (Ok(l), Ok(o)) => (l, o),
+        (Err(r), _) | (_, Err(r)) => return r,
+    };
+    match state.db.list_matches(limit, offset).await {
+        Ok(ms) => {
+            let ms: Vec<Value> = ms.into_iter().map(|m| with_live(&state, m)).collect();
+            Json(json!({ "matches": ms })).into_response()
+        }
+        Err(e) => error(StatusCode::INTERNAL_SERVER_ERROR, None, format!("{e:#}")),
+    }
+}
+
+/// The record as JSON, with the current step of a running match.
+fn with_live(state: &AppState, m: crate::db::MatchRecord) -> Value {
+    let step = state.arena.live_step(&m.id);
+    let mut v = serde_json::to_value(m).expect("plain fields");
+    if let Some(step) = step {
+        v["step"] = json!(step);
+    }
+    v
+}
+
+async fn one(State(state): State<Arc<AppState>>, Path(id): Path<String>) -> Response {
+    match state.db.get_match(&id).await {
+        Ok(Some(m)) => Json(with_live(&state, m)).into_response(),
+        Ok(None) => error(
+            StatusCode::NOT_FOUND,
+            Some("id"),
+            format!("no match '{id}'"),
+        ),
+        Err(e) => error(StatusCode::INTERNAL_SERVER_ERROR, None, format!("{e:#}")),
+    }
+}
+
+async fn replay(State(state): State<Arc<AppState>>, Path(id): Path<String>) -> Response {
+    match state.db.get_replay(&id).await {
+        Ok(Some(r)) => ([(header::CONTENT_TYPE, "application/json")], r).into_response(),
+        Ok(None) => {
+            let why = match state.db.get_match(&id).await {
+                Ok(Some(m)) => format!("match '{id}' has no replay (it is {})", m.status),
+                _ => format!("no match '{id}'"),
+            };
+            error(StatusCode::NOT_FOUND, Some("id"), why)
+        }
+        Err(e) => error(StatusCode::INTERNAL_SERVER_ERROR, None, format!("{e:#}")),
+    }
 }

@@ -1,0 +1,350 @@
+//! PPO policies from ONNX files (run with tract), as agents: the model contract of
+//! `docs/model.md`. A policy file has one input, `[N, NUM_FEATURES]` float32 rows from
+//! [`crate::features::featurize`] with the batch dimension symbolic, an output `logits`
+//! `[N, 6]` over the actions 0-5 and optionally `value` `[N, 1]`. Its version is a short
+//! hash of the file's bytes. Behind the engine's `onnx` feature, so the game itself builds
+//! without tract.
+
+use crate::action::Action;
+use crate::agents::Agent;
+use crate::features::{featurize, NUM_FEATURES};
+use crate::observation::Observation;
+use anyhow::{anyhow, bail, Context};
+use rand::Rng;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use tract_onnx::prelude::*;
+
+/// Actions a policy scores (Stop, Up, Down, Left, Right, Bomb).
+pub const NUM_ACTIONS: usize = 6;
+
+/// Logits over the six actions.
+pub type Logits = [f32; NUM_ACTIONS];
+
+type Plan = Arc<TypedRunnableModel>;
+
+/// One loaded ONNX policy.
+pub struct Policy {
+    name: String,
+    version: String,
+    path: PathBuf,
+    plan: Plan,
+    logits_output: usize,
+    value_output: Option<usize>,
+}
+
+impl std::fmt::Debug for Policy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Policy")
+            .field("name", &self.name)
+            .field("version", &self.version)
+            .field("path", &self.path)
+            .finish()
+    }
+}
+
+/// A short hash of a file's bytes (64-bit FNV-1a, 16 hex digits): the policy's version.
+pub fn content_hash(bytes: &[u8]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+impl Policy {
+    /// Loads the policy at `path` as agent `name` and checks it on sample observations.
+    pub fn load(name: &str, path: &Path) -> anyhow::Result<Policy> {
+        let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+        let mut policy = Policy::from_bytes(name, &bytes)
+            .with_context(|| format!("policy {}", path.display()))?;
+        policy.path = path.to_path_buf();
+        Ok(policy)
+    }
+
+    /// A policy from the bytes of an ONNX file, checked on sample observations.
+    pub fn from_bytes(name: &str, bytes: &[u8]) -> anyhow::Result<Policy> {
+        let mut model = tract_onnx::onnx()
+            .model_for_read(&mut &*bytes)
+            .context("not a readable ONNX model")?;
+        let inputs = model.input_outlets()?.len();
+        if inputs != 1 {
+            bail!("the model has {inputs} inputs; a policy has one, [N, {NUM_FEATURES}] float32");
+        }
+        let outputs: Vec<Option<String>> = model
+            .output_outlets()?
+            .iter()
+            .map(|&o| model.outlet_label(o).map(str::to_string))
+            .collect();
+        let logits_output = match outputs.iter().position(|l| l.as_deref() == Some("logits")) {
+            Some(i) => i,
+            None if outputs.len() == 1 => 0,
+            None => bail!(
+                "no output named 'logits' among {:?}",
+                outputs.iter().flatten().collect::<Vec<_>>()
+            ),
+        };
+        let value_output = outputs.iter().position(|l| l.as_deref() == Some("value"));
+        let batch = model.sym("N");
+        model = model
+            .with_input_fact(0, f32::fact([batch.to_dim(), NUM_FEATURES.to_dim()]).into())
+            .context("the input does not take [N, NUM_FEATURES] float32")?;
+        let plan = model
+            .into_optimized()
+            .context("the model does not take [N, NUM_FEATURES] float32 rows")?
+            .into_runnable()?;
+        let policy = Policy {
+            name: name.to_string(),
+            version: content_hash(bytes),
+            path: PathBuf::new(),
+            plan,
+            logits_output,
+            value_output,
+        };
+        policy
+            .check()
+            .context("the check on sample observations failed")?;
+        Ok(policy)
+    }
+
+    /// Runs the policy on sample observations (batches of one and of three) and checks the
+    /// shapes and that every logit is finite.
+    fn check(&self) -> anyhow::Result<()> {
+        let samples = sample_rows(3);
+        for n in [1, 3] {
+            let (logits, values) = self.evaluate(&samples[..n * NUM_FEATURES])?;
+            if logits.len() != n {
+                bail!("{} rows of logits for {n} observations", logits.len());
+            }
+            if logits.iter().flatten().any(|v| !v.is_finite()) {
+                bail!("logits not finite: {logits:?}");
+            }
+            if let Some(v) = values {
+                if v.len() != n {
+                    bail!("{} values for {n} observations", v.len());
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The agent name, `ppo:<file stem>`.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The version: a short hash of the file's bytes.
+    pub fn version(&self) -> &str {
+        &self.version
+    }
+
+    /// The file it was loaded from (empty for [`Policy::from_bytes`]).
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Whether the model has a `value` output.
+    pub fn has_value(&self) -> bool {
+        self.value_output.is_some()
+    }
+
+    /// The logits of each row of `rows` (rows of [`NUM_FEATURES`] values, back to back), in
+    /// one inference.
+    pub fn logits(&self, rows: &[f32]) -> anyhow::Result<Vec<Logits>> {
+        Ok(self.evaluate(rows)?.0)
+    }
+
+    /// Logits and, when the model has one, values of each row, in one inference.
+    pub fn evaluate(&self, rows: &[f32]) -> anyhow::Result<(Vec<Logits>, Option<Vec<f32>>)> {
+        if rows.is_empty() || rows.len() % NUM_FEATURES != 0 {
+            bail!(
+                "{} values are not whole rows of NUM_FEATURES = {NUM_FEATURES}",
+                rows.len()
+            );
+        }
+        let n = rows.len() / NUM_FEATURES;
+        let input = Tensor::from_shape(&[n, NUM_FEATURES], rows)?;
+        let out = self.plan.run(tvec!(input.into()))?;
+        let logits = out
+            .get(self.logits_output)
+            .ok_or_else(|| anyhow!("the model gave no logits output"))?;
+        let view = logits.try_as_plain_ram()?;
+        let flat = view.as_slice::<f32>().context("logits are not float32")?;
+        if logits.shape() != [n, NUM_ACTIONS] {
+            bail!(
+                "logits have shape {:?}, expected [{n}, {NUM_ACTIONS}]",
+                logits.shape()
+            );
+        }
+        let rows_out = flat
+            .chunks_exact(NUM_ACTIONS)
+            .map(|c| c.try_into().expect("6 logits"))
+            .collect();
+        let values = match self.value_output {
+            Some(i) => {
+                let v = out
+                    .get(i)
+                    .ok_or_else(|| anyhow!("the model gave no value output"))?;
+                let view = v.try_as_plain_ram()?;
+                let flat = view.as_slice::<f32>().context("values are not float32")?;
+                if flat.len() != n {
+                    bail!("value has shape {:?}, expected [{n}, 1]", v.shape());
+                }
+                Some(flat.to_vec())
+            }
+            None => None,
+        };
+        Ok((rows_out, values))
+    }
+}
+
+/// Featurized observations from the start of seeded team games, for checks and tests.
+pub fn sample_rows(n: usize) -> Vec<f32> {
+    let game = crate::Game::new(crate::Config::team()).expect("team config");
+    let mut rows = vec![0.0; n * NUM_FEATURES];
+    for (i, row) in rows.chunks_exact_mut(NUM_FEATURES).enumerate() {
+        let obs = game.new_initial_state(i as u64).observation(i % 4);
+        featurize(&obs, row);
+    }
+    rows
+}
+
+/// The greedy action: the index of the largest logit (the first of equals; NaN never wins).
+pub fn greedy(logits: &Logits) -> u8 {
+    let mut best = 0;
+    for i in 1..NUM_ACTIONS {
+        if logits[i] > logits[best] {
+            best = i;
+        }
+    }
+    best as u8
+}
+
+/// An action drawn from the softmax of the logits.
+pub fn sample(logits: &Logits, rng: &mut impl Rng) -> u8 {
+    let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let mut p = [0f64; NUM_ACTIONS];
+    let mut total = 0.0;
+    for (pi, &l) in p.iter_mut().zip(logits) {
+        *pi = ((l - max) as f64).exp();
+        if !pi.is_finite() {
+            *pi = 0.0;
+        }
+        total += *pi;
+    }
+    if total <= 0.0 {
+        return greedy(logits);
+    }
+    let mut u = rng.random::<f64>() * total;
+    for (i, &pi) in p.iter().enumerate() {
+        if u < pi {
+            return i as u8;
+        }
+        u -= pi;
+    }
+    // Rounding left `u` past the last bucket: the last action with any probability.
+    p.iter().rposition(|&pi| pi > 0.0).unwrap_or(0) as u8
+}
+
+/// A greedy agent over an ONNX policy: featurizes each observation and plays the action of
+/// the largest logit (Stop if inference fails, which a loaded policy's check makes rare).
+pub struct PolicyAgent {
+    policy: Arc<Policy>,
+    row: Box<[f32]>,
+}
+
+impl PolicyAgent {
+    /// An agent playing `policy`.
+    pub fn new(policy: Arc<Policy>) -> PolicyAgent {
+        PolicyAgent {
+            policy,
+            row: vec![0.0; NUM_FEATURES].into_boxed_slice(),
+        }
+    }
+}
+
+impl Agent for PolicyAgent {
+    fn act(&mut self, obs: &Observation) -> Action {
+        featurize(obs, &mut self.row);
+        match self.policy.logits(&self.row) {
+            Ok(l) => Action::from_id(greedy(&l[0])).unwrap_or(Action::Stop),
+            Err(_) => Action::Stop,
+        }
+    }
+}
+
+/// Loads every `*.onnx` in `dir` (sorted by name) as `ppo:<file stem>`. A missing directory
+/// holds no policies; a file that does not load is an error naming it.
+pub fn load_dir(dir: &Path) -> anyhow::Result<Vec<Policy>> {
+    let entries = match std::fs::read_dir(dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(e).with_context(|| format!("reading {}", dir.display())),
+    };
+    let mut paths: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "onnx") && p.is_file())
+        .collect();
+    paths.sort();
+    paths
+        .iter()
+        .map(|p| {
+            let stem = p
+                .file_stem()
+                .and_then(|s| s.to_str())
+                .ok_or_else(|| anyhow!("{}: the name is not UTF-8", p.display()))?;
+            Policy::load(&format!("ppo:{stem}"), p)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn greedy_takes_the_first_largest() {
+        assert_eq!(greedy(&[0.0, 1.0, 3.0, 3.0, -1.0, 2.0]), 2);
+        assert_eq!(greedy(&[f32::NAN, 1.0, 0.0, 0.0, 0.0, 0.0]), 0);
+        assert_eq!(greedy(&[0.0, f32::NAN, 1.0, 0.0, 0.0, 0.0]), 2);
+    }
+
+    #[test]
+    fn sampling_follows_the_softmax() {
+        use rand::SeedableRng;
+        let mut rng = rand::rngs::SmallRng::seed_from_u64(1);
+        let logits = [0.0, (2.0f32).ln(), f32::NEG_INFINITY, 0.0, 0.0, 0.0];
+        let mut counts = [0usize; 6];
+        let n = 60_000;
+        for _ in 0..n {
+            counts[sample(&logits, &mut rng) as usize] += 1;
+        }
+        // Probabilities 1/6, 2/6, 0, 1/6, 1/6, 1/6.
+        assert_eq!(counts[2], 0);
+        for (i, want) in [(0, 1.0 / 6.0), (1, 2.0 / 6.0), (3, 1.0 / 6.0)] {
+            let got = counts[i] as f64 / n as f64;
+            assert!((got - want).abs() < 0.01, "action {i}: {got} vs {want}");
+        }
+        let huge = [1e30, 0.0, 0.0, 0.0, 0.0, 0.0];
+        assert_eq!(sample(&huge, &mut rng), 0);
+    }
+
+    #[test]
+    fn content_hash_is_stable() {
+        assert_eq!(content_hash(b""), "cbf29ce484222325");
+        assert_eq!(content_hash(b"a"), "af63dc4c8601ec8c");
+    }
+
+    #[test]
+    fn garbage_is_refused_with_a_reason() {
+        let err = Policy::from_bytes("ppo:x", b"not onnx").unwrap_err();
+        assert!(format!("{err:#}").contains("ONNX"), "{err:#}");
+    }
+
+    #[test]
+    fn a_missing_directory_holds_no_policies() {
+        let dir = std::env::temp_dir().join("pommer-no-such-policies-dir");
+        assert!(load_dir(&dir).unwrap().is_empty());
+    }
+}

@@ -1,0 +1,388 @@
+//! Matchmaking: the public room, named rooms, our rooms with hosted agents (`vs:<agent>`,
+//! `team:<agent>:<tag>`) and the rooms of matches made over HTTP (`match:<id>`).
+//!
+//! As in the reference server, a player registers by joining (and gets a `player_id`),
+//! the public room and each named room start a match as soon as four players wait, in the
+//! order they joined (seat 0 first), and a player that disconnects while waiting leaves
+//! its room. Unlike the reference, which checks every 2 s, a match starts the moment its
+//! last player joins.
+
+use crate::arena::{self, MatchSpec, Remote, Seat, DEFAULT_ENV};
+use crate::config::ServerConfig;
+use crate::{db, AppState};
+use engine::Config;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use tokio::sync::mpsc;
+
+/// A player waiting for its match.
+struct Waiter {
+    conn: u64,
+    player_id: String,
+    events: mpsc::UnboundedSender<arena::Event>,
+}
+
+impl Waiter {
+    fn remote(self) -> Remote {
+        Remote {
+            player_id: self.player_id,
+            events: self.events,
+        }
+    }
+}
+
+/// A match made over HTTP, waiting for its remote players.
+struct Pending {
+    spec: MatchSpec,
+    joined: Vec<Waiter>,
+}
+
+impl Pending {
+    fn remote_seats(&self) -> Vec<usize> {
+        (0..self.spec.seats.len())
+            .filter(|&s| self.spec.seats[s] == Seat::Remote)
+            .collect()
+    }
+}
+
+/// Where a registered player waits.
+#[derive(Debug, Clone, PartialEq, Eq)]
+enum Place {
+    Public,
+    Room(String),
+    Pending(String),
+    /// Seated in a running match.
+    Playing,
+}
+
+#[derive(Default)]
+struct Inner {
+    public: Vec<Waiter>,
+    rooms: HashMap<String, Vec<Waiter>>,
+    pending: HashMap<String, Pending>,
+    /// Every registered player's connection and where it is.
+    registered: HashMap<u64, Place>,
+}
+
+/// What a room name asks for.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RoomKind {
+    /// Four players (the reference's rooms).
+    Plain,
+    /// `vs:<agent>`: this player in seat 0, `<agent>` in seats 1, 2, 3; starts at once.
+    Vs(String),
+    /// `team:<agent>:<tag>`: the first two players in seats 0 and 2, `<agent>` in 1 and 3.
+    Team(String),
+    /// `match:<id>`: the remote seats of a match made with `POST /matches`.
+    Api(String),
+}
+
+impl RoomKind {
+    /// The kind of room `name`.
+    pub fn of(name: &str) -> RoomKind {
+        if let Some(agent) = name.strip_prefix("vs:") {
+            RoomKind::Vs(agent.to_string())
+        } else if let Some(rest) = name.strip_prefix("team:") {
+            let agent = rest.split_once(':').map_or(rest, |(a, _)| a);
+            RoomKind::Team(agent.to_string())
+        } else if let Some(id) = name.strip_prefix("match:") {
+            RoomKind::Api(id.to_string())
+        } else {
+            RoomKind::Plain
+        }
+    }
+}
+
+/// The answer to a join.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Joined {
+    /// Registered: `{"intent":13,"player_id":..,"mode":..}`.
+    Registered { player_id: String, mode: String },
+    /// `{"intent":12}`.
+    Full,
+    /// `{"intent":11}`, with the reason.
+    Fail(String),
+}
+
+/// The players waiting for matches.
+pub struct Lobby {
+    inner: Mutex<Inner>,
+    max_players: usize,
+    deadline: Duration,
+}
+
+impl Lobby {
+    /// A lobby with the limits of `config`.
+    pub fn new(config: &ServerConfig) -> Lobby {
+        Lobby {
+            inner: Mutex::new(Inner::default()),
+            max_players: config.max_players,
+            deadline: Duration::from_millis(config.deadline_ms),
+        }
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Inner> {
+        self.inner.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Registered players (waiting or playing), as the reference's `check` counts them.
+    pub fn players(&self) -> usize {
+        self.lock().registered.len()
+    }
+
+    /// Players waiting in the public room.
+    pub fn public_waiting(&self) -> usize {
+        self.lock().public.len()
+    }
+
+    /// Adds a match made over HTTP, whose remote seats players fill by joining room
+    /// `match:<id>`.
+    pub fn add_pending(&self, spec: MatchSpec) {
+        let id = spec.id.clone();
+        self.lock().pending.insert(
+            id,
+            Pending {
+                spec,
+                joined: Vec::new(),
+            },
+        );
+    }
+
+    /// Registers connection `conn` in the public room (`room` `None`) or room `room`, and
+    /// starts the match it completes.
+    pub fn join(
+        &self,
+        state: &Arc<AppState>,
+        conn: u64,
+        events: mpsc::UnboundedSender<arena::Event>,
+        room: Option<&str>,
+    ) -> Joined {
+        let kind = room.map(RoomKind::of);
+        if let Some(RoomKind::Vs(agent) | RoomKind::Team(agent)) = &kind {
+            if let Err(e) = state.agents.check(agent) {
+                return Joined::Fail(e);
+            }
+        }
+        let mut g = self.lock();
+        if g.registered.contains_key(&conn) {
+            return Joined::Fail("this connection already waits for or plays a match".into());
+        }
+        if g.registered.len() >= self.max_players || !state.arena.has_room() {
+            return Joined::Full;
+        }
+        let waiter = Waiter {
+            conn,
+            player_id: uuid::Uuid::new_v4().to_string(),
+            events,
+        };
+        let player_id = waiter.player_id.clone();
+        let mut mode = DEFAULT_ENV.to_string();
+        let placed = match (kind, room) {
+            (None, _) => {
+                g.public.push(waiter);
+                g.registered.insert(conn, Place::Public);
+                if g.public.len() >= 4 {
+                    let group: Vec<Waiter> = g.public.drain(..4).collect();
+                    self.start_group(state, &mut g, group, "public", None)
+                } else {
+                    Ok(())
+                }
+            }
+            (Some(RoomKind::Plain), Some(name)) => {
+                let q = g.rooms.entry(name.to_string()).or_default();
+                q.push(waiter);
+                let full = q.len() >= 4;
+                g.registered.insert(conn, Place::Room(name.to_string()));
+                if full {
+                    let group = g.rooms.remove(name).unwrap_or_default();
+                    self.start_group(state, &mut g, group, "room", Some(name))
+                } else {
+                    Ok(())
+                }
+            }
+            (Some(RoomKind::Vs(agent)), Some(name)) => {
+                g.registered.insert(conn, Place::Playing);
+                let seats = vec![
+                    Seat::Remote,
+                    Seat::Hosted(agent.clone()),
+                    Seat::Hosted(agent.clone()),
+                    Seat::Hosted(agent),
+                ];
+                let remotes = vec![Some(waiter), None, None, None];
+                self.start_seats(state, &mut g, seats, remotes, "vs", Some(name))
+            }
+            (Some(RoomKind::Team(agent)), Some(name)) => {
+                let q = g.rooms.entry(name.to_string()).or_default();
+                q.push(waiter);
+                let full = q.len() >= 2;
+                g.registered.insert(conn, Place::Room(name.to_string()));
+                if full {
+                    let mut group = g.rooms.remove(name).unwrap_or_default().into_iter();
+                    let (a, b) = (group.next(), group.next());
+                    let seats = vec![
+                        Seat::Remote,
+                        Seat::Hosted(agent.clone()),
+                        Seat::Remote,
+                        Seat::Hosted(agent),
+                    ];
+                    self.start_seats(
+                        state,
+                        &mut g,
+                        seats,
+                        vec![a, None, b, None],
+                        "team",
+                        Some(name),
+                    )
+                } else {
+                    Ok(())
+                }
+            }
+            (Some(RoomKind::Api(id)), _) => {
+                let Some(p) = g.pending.get_mut(&id) else {
+                    return Joined::Fail(format!(
+                        "no match '{id}' waits for players (see POST /matches)"
+                    ));
+                };
+                mode = p.spec.config.env_id.clone();
+                p.joined.push(waiter);
+                let complete = p.joined.len() >= p.remote_seats().len();
+                g.registered.insert(conn, Place::Pending(id.clone()));
+                if complete {
+                    self.start_pending(state, &mut g, &id)
+                } else {
+                    Ok(())
+                }
+            }
+            (Some(_), None) => unreachable!("a kind comes from a name"),
+        };
+        match placed {
+            Ok(()) => Joined::Registered { player_id, mode },
+            Err(()) => {
+                // No place for the match after all (taken meanwhile by a match made over
+                // HTTP): this player is not registered, the others keep waiting.
+                remove_waiter(&mut g, conn);
+                g.registered.remove(&conn);
+                Joined::Full
+            }
+        }
+    }
+
+    /// Starts the match of four players of the public room or a named room.
+    fn start_group(
+        &self,
+        state: &Arc<AppState>,
+        g: &mut Inner,
+        group: Vec<Waiter>,
+        source: &'static str,
+        room: Option<&str>,
+    ) -> Result<(), ()> {
+        let seats = vec![Seat::Remote; group.len()];
+        let remotes: Vec<Option<Waiter>> = group.into_iter().map(Some).collect();
+        self.start_seats(state, g, seats, remotes, source, room)
+    }
+
+    fn start_seats(
+        &self,
+        state: &Arc<AppState>,
+        g: &mut Inner,
+        seats: Vec<Seat>,
+        remotes: Vec<Option<Waiter>>,
+        source: &'static str,
+        room: Option<&str>,
+    ) -> Result<(), ()> {
+        let Some(slot) = state.arena.try_reserve() else {
+            // Put the others back where they were, in order.
+            let back: Vec<Waiter> = remotes.into_iter().flatten().collect();
+            match room {
+                Some(name) if source != "vs" => {
+                    g.rooms.entry(name.to_string()).or_default().extend(back)
+                }
+                Some(_) => {}
+                None => {
+                    for (i, w) in back.into_iter().enumerate() {
+                        g.public.insert(i, w);
+                    }
+                }
+            }
+            return Err(());
+        };
+        for w in remotes.iter().flatten() {
+            g.registered.insert(w.conn, Place::Playing);
+        }
+        let spec = MatchSpec {
+            id: arena::new_match_id(),
+            config: Config::by_name(DEFAULT_ENV).expect("a known env"),
+            seed: rand::random(),
+            deadline: self.deadline,
+            seats,
+            source,
+            room: room.map(str::to_string),
+            created_at_ms: db::now_ms(),
+        };
+        let remotes = remotes.into_iter().map(|w| w.map(Waiter::remote)).collect();
+        arena::start(state, spec, remotes, slot);
+        Ok(())
+    }
+
+    fn start_pending(&self, state: &Arc<AppState>, g: &mut Inner, id: &str) -> Result<(), ()> {
+        let Some(slot) = state.arena.try_reserve() else {
+            return Err(());
+        };
+        let p = g.pending.remove(id).expect("checked by the caller");
+        let seats = p.remote_seats();
+        let mut remotes: Vec<Option<Remote>> = (0..p.spec.seats.len()).map(|_| None).collect();
+        for (seat, w) in seats.into_iter().zip(p.joined) {
+            g.registered.insert(w.conn, Place::Playing);
+            remotes[seat] = Some(w.remote());
+        }
+        arena::start(state, p.spec, remotes, slot);
+        Ok(())
+    }
+
+    /// Forgets connection `conn`'s registration (it disconnected, or its match ended); a
+    /// waiting player leaves its room.
+    pub fn unregister(&self, conn: u64) {
+        let mut g = self.lock();
+        remove_waiter(&mut g, conn);
+        g.registered.remove(&conn);
+    }
+}
+
+/// Takes `conn` out of the room it waits in.
+fn remove_waiter(g: &mut Inner, conn: u64) {
+    match g.registered.get(&conn).cloned() {
+        Some(Place::Public) => g.public.retain(|w| w.conn != conn),
+        Some(Place::Room(name)) => {
+            if let Some(q) = g.rooms.get_mut(&name) {
+                q.retain(|w| w.conn != conn);
+                if q.is_empty() {
+                    g.rooms.remove(&name);
+                }
+            }
+        }
+        Some(Place::Pending(id)) => {
+            if let Some(p) = g.pending.get_mut(&id) {
+                p.joined.retain(|w| w.conn != conn);
+            }
+        }
+        Some(Place::Playing) | None => {}
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn room_names_name_their_kind() {
+        assert_eq!(RoomKind::of("abc"), RoomKind::Plain);
+        assert_eq!(RoomKind::of("vs:simple"), RoomKind::Vs("simple".into()));
+        assert_eq!(
+            RoomKind::of("team:static:x1"),
+            RoomKind::Team("static".into())
+        );
+        assert_eq!(RoomKind::of("team:static"), RoomKind::Team("static".into()));
+        assert_eq!(RoomKind::of("match:ab-12"), RoomKind::Api("ab-12".into()));
+    }
+}

@@ -1,0 +1,342 @@
+//! Load generator for `POST /act` and the agent protocol's `/action`, on loopback, bounded
+//! in time: throughput and p50/p99 latency at several numbers of concurrent keep-alive
+//! connections, for `smart_simple` and for an ONNX policy of trainer size with and without
+//! dynamic batching.
+//!
+//!     cargo run --release -p integration --example act_load -- [--secs 2] [--conns 1,16,64]
+//!         [--hidden 256,256] [--window-us 500] [--max-batch 64] [--only SUBSTRING]
+//!         [--server-threads N] [--repeat N]
+//!
+//! `--repeat N` runs each row N times and shows the fastest run (batch means are over all
+//! N), for a machine that other work shares.
+//!
+//! `--only` keeps the rows whose "ROUTE AGENT on|off" contains SUBSTRING (e.g.
+//! `--only "/act ppo"`, `--only "bench on"`).
+//!
+//! The servers run in this process on their own tokio runtime (as many workers as cores, as
+//! `server` has); the client is one thread speaking plain HTTP/1.1 over keep-alive
+//! connections (no client library in the way), sending observations recorded from the
+//! reference (`tests/fixtures/conformance/team_simple.jsonl.gz`). Client and server share
+//! the machine's cores.
+
+use engine::features::NUM_FEATURES;
+use engine::Observation;
+use integration::onnx;
+use serde_json::{json, Value};
+use server::ServerConfig;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::TcpStream;
+
+struct Args {
+    secs: f64,
+    conns: Vec<usize>,
+    hidden: Vec<usize>,
+    window_us: u64,
+    max_batch: usize,
+    only: Option<String>,
+    server_threads: usize,
+    repeat: usize,
+}
+
+fn args() -> Args {
+    let mut a = Args {
+        secs: 2.0,
+        conns: vec![1, 16, 64],
+        hidden: vec![256, 256],
+        window_us: 500,
+        max_batch: 64,
+        only: None,
+        server_threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        repeat: 1,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(flag) = it.next() {
+        let mut value = || it.next().unwrap_or_else(|| panic!("{flag} needs a value"));
+        let list = |v: String| -> Vec<usize> {
+            v.split(',').map(|x| x.parse().expect("a number")).collect()
+        };
+        match flag.as_str() {
+            "--secs" => a.secs = value().parse().expect("seconds"),
+            "--conns" => a.conns = list(value()),
+            "--hidden" => a.hidden = list(value()),
+            "--window-us" => a.window_us = value().parse().expect("microseconds"),
+            "--max-batch" => a.max_batch = value().parse().expect("a number"),
+            "--only" => a.only = Some(value()),
+            "--server-threads" => a.server_threads = value().parse().expect("a number"),
+            "--repeat" => a.repeat = value().parse::<usize>().expect("a number").max(1),
+            other => panic!("unknown flag {other} (see the file's header)"),
+        }
+    }
+    a
+}
+
+/// Recorded observations (alive seats only) as parsed JSON values.
+fn observations(n: usize) -> Vec<Value> {
+    let path = integration::fixtures().join("conformance/team_simple.jsonl.gz");
+    let traces = engine::conform::read_traces(&path).expect("fixture traces");
+    let mut out = Vec::new();
+    for t in &traces {
+        for step in &t.steps {
+            for (seat, o) in step.obs.iter().flatten().enumerate() {
+                if o["alive"]
+                    .as_array()
+                    .is_some_and(|a| a.contains(&json!(10 + seat)))
+                {
+                    out.push(o.clone());
+                    if out.len() == n {
+                        return out;
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// One complete HTTP/1.1 request.
+fn request(path: &str, body: &str) -> Vec<u8> {
+    format!(
+        "POST {path} HTTP/1.1\r\nHost: bench\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+        body.len()
+    )
+    .into_bytes()
+}
+
+/// Sends `reqs` in turn on one keep-alive connection until `end`; latencies (µs) of the
+/// requests sent after `measure_from`.
+async fn connection(
+    addr: SocketAddr,
+    reqs: Arc<Vec<Vec<u8>>>,
+    offset: usize,
+    measure_from: Instant,
+    end: Instant,
+) -> Vec<u32> {
+    let mut s = TcpStream::connect(addr).await.expect("connect");
+    s.set_nodelay(true).unwrap();
+    let mut buf = vec![0u8; 64 * 1024];
+    let mut lat = Vec::with_capacity(1 << 16);
+    let mut i = offset;
+    loop {
+        let t0 = Instant::now();
+        if t0 >= end {
+            return lat;
+        }
+        s.write_all(&reqs[i % reqs.len()]).await.expect("write");
+        i += 1;
+        // Read one response: headers, then Content-Length bytes of body.
+        let mut have = 0;
+        let (head_end, len) = loop {
+            let n = s.read(&mut buf[have..]).await.expect("read");
+            assert!(n > 0, "the server closed the connection");
+            have += n;
+            if let Some(p) = buf[..have].windows(4).position(|w| w == b"\r\n\r\n") {
+                let head = std::str::from_utf8(&buf[..p]).expect("ASCII headers");
+                assert!(
+                    head.starts_with("HTTP/1.1 200"),
+                    "answer: {head}\n{}",
+                    String::from_utf8_lossy(&buf[p..have])
+                );
+                let len = head
+                    .lines()
+                    .find_map(|l| {
+                        let (k, v) = l.split_once(':')?;
+                        k.eq_ignore_ascii_case("content-length")
+                            .then(|| v.trim().parse::<usize>().ok())?
+                    })
+                    .expect("content-length");
+                break (p + 4, len);
+            }
+        };
+        while have < head_end + len {
+            let n = s.read(&mut buf[have..]).await.expect("read");
+            assert!(n > 0, "the server closed the connection");
+            have += n;
+        }
+        if t0 >= measure_from {
+            lat.push(t0.elapsed().as_micros() as u32);
+        }
+    }
+}
+
+struct Figures {
+    rps: f64,
+    p50: u32,
+    p99: u32,
+}
+
+async fn run(addr: SocketAddr, reqs: Arc<Vec<Vec<u8>>>, conns: usize, secs: f64) -> Figures {
+    let warmup = Duration::from_millis(300);
+    let start = Instant::now();
+    let measure_from = start + warmup;
+    let end = measure_from + Duration::from_secs_f64(secs);
+    let tasks: Vec<_> = (0..conns)
+        .map(|c| tokio::spawn(connection(addr, reqs.clone(), c * 7919, measure_from, end)))
+        .collect();
+    let mut all = Vec::new();
+    for t in tasks {
+        all.extend(t.await.expect("connection task"));
+    }
+    all.sort_unstable();
+    let q = |f: f64| all[((all.len() as f64 * f) as usize).min(all.len() - 1)];
+    Figures {
+        rps: all.len() as f64 / secs,
+        p50: q(0.50),
+        p99: q(0.99),
+    }
+}
+
+fn main() {
+    let a = args();
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
+    let policies = dir.join("policies");
+    let mlp = onnx::Mlp::random(NUM_FEATURES, &a.hidden, true, 1);
+    mlp.write(&policies.join("bench.onnx"))
+        .expect("write the policy");
+    let params: usize = mlp
+        .hidden
+        .iter()
+        .chain([&mlp.logits])
+        .map(|l| l.weights.len() + l.bias.len())
+        .sum();
+
+    let server_rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(a.server_threads)
+        .enable_all()
+        .build()
+        .unwrap();
+    let start = |window_us: u64, sub: &str| {
+        let mut c = ServerConfig::for_tests(&dir.join(sub));
+        c.policies = policies.clone();
+        c.batch_window_us = window_us;
+        c.max_batch = a.max_batch;
+        server_rt
+            .block_on(server::app::start(c))
+            .expect("server starts")
+    };
+    let plain = start(0, "plain");
+    let batched = start(a.window_us, "batched");
+
+    // Inference alone, one thread: what batching can gain at most.
+    let policy = engine::agents::onnx::Policy::load("ppo:bench", &policies.join("bench.onnx"))
+        .expect("policy");
+    let rows = engine::agents::onnx::sample_rows(64);
+    let mut line = String::from("inference alone (one thread), us per batch / rows per s:");
+    for n in [1, 4, 16, 64] {
+        let batch = &rows[..n * NUM_FEATURES];
+        let t = Instant::now();
+        let mut runs = 0;
+        while t.elapsed() < Duration::from_millis(300) {
+            policy.logits(batch).expect("inference");
+            runs += 1;
+        }
+        let per = t.elapsed().as_secs_f64() / runs as f64;
+        line += &format!(" n={n}: {:.0} / {:.0};", per * 1e6, n as f64 / per);
+    }
+    println!("{line}");
+
+    let obs = observations(600);
+    let act_reqs = |agent: &str| -> Arc<Vec<Vec<u8>>> {
+        Arc::new(
+            obs.iter()
+                .map(|o| request("/act", &json!({"agent": agent, "obs": o}).to_string()))
+                .collect(),
+        )
+    };
+    let action_reqs = |agent: &str| -> Arc<Vec<Vec<u8>>> {
+        Arc::new(
+            obs.iter()
+                .map(|o| {
+                    let s = Observation::from_json_value(o).unwrap().to_json();
+                    let body = engine::json::to_py_string(&json!({"obs": s, "action_space": "6"}));
+                    request(&format!("/agents/{agent}/action"), &body)
+                })
+                .collect(),
+        )
+    };
+
+    println!(
+        "act_load: {} s per run after 0.3 s warm-up, best of {} runs per row; {} cores, {} server worker threads, 1 client thread; policy MLP {NUM_FEATURES}-{}-6 (+value), {params} weights; batching: window {} us, max batch {}",
+        a.secs,
+        a.repeat,
+        std::thread::available_parallelism().map_or(0, |n| n.get()),
+        a.server_threads,
+        a.hidden.iter().map(|h| h.to_string()).collect::<Vec<_>>().join("-"),
+        a.window_us,
+        a.max_batch
+    );
+    println!();
+    println!("| route | agent | batching | conns | req/s | p50 us | p99 us | mean batch |");
+    println!("| --- | --- | --- | ---: | ---: | ---: | ---: | ---: |");
+    let client_rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let scenarios: Vec<(&str, &str, bool)> = vec![
+        ("/act", "smart_simple", false),
+        ("/act", "ppo:bench", false),
+        ("/act", "ppo:bench", true),
+        ("/action", "smart_simple", false),
+        ("/action", "ppo:bench", false),
+        ("/action", "ppo:bench", true),
+    ];
+    for (route, agent, batching) in scenarios {
+        let tag = format!("{route} {agent} {}", if batching { "on" } else { "off" });
+        if a.only.as_deref().is_some_and(|o| !tag.contains(o)) {
+            continue;
+        }
+        let server = if batching { &batched } else { &plain };
+        let reqs = if route == "/act" {
+            act_reqs(agent)
+        } else {
+            action_reqs(agent)
+        };
+        for &conns in &a.conns {
+            let stats = server
+                .state
+                .agents
+                .policy(agent)
+                .and_then(|h| h.batcher.as_ref())
+                .map(|b| b.stats());
+            use std::sync::atomic::Ordering::Relaxed;
+            let before = stats.map(|s| (s.batches.load(Relaxed), s.rows.load(Relaxed)));
+            // The best of `--repeat` runs: other work on a shared machine only slows a run.
+            let f = (0..a.repeat)
+                .map(|_| client_rt.block_on(run(server.addr, reqs.clone(), conns, a.secs)))
+                .max_by(|x, y| x.rps.total_cmp(&y.rps))
+                .expect("one run at least");
+            let mean = match (stats, before) {
+                (Some(s), Some((b0, r0))) => {
+                    let (b, r) = (s.batches.load(Relaxed) - b0, s.rows.load(Relaxed) - r0);
+                    format!("{:.1}", r as f64 / b.max(1) as f64)
+                }
+                _ => "-".into(),
+            };
+            let shown_route = if route == "/act" {
+                "/act".to_string()
+            } else {
+                format!("/agents/{agent}/action")
+            };
+            println!(
+                "| {shown_route} | {agent} | {} | {conns} | {:.0} | {} | {} | {mean} |",
+                if agent.starts_with("ppo") {
+                    if batching {
+                        "on"
+                    } else {
+                        "off"
+                    }
+                } else {
+                    "-"
+                },
+                f.rps,
+                f.p50,
+                f.p99
+            );
+        }
+    }
+    plain.shutdown();
+    batched.shutdown();
+}

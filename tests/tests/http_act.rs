@@ -1,0 +1,670 @@
+//! `POST /act` and `POST /act/batch` against a real server: engine agents answer as the
+//! engine's agents do, sessions keep SimpleAgent state and expire, ONNX policies answer the
+//! argmax of independently computed logits (batched or not), bad input gets a clear 4xx.
+
+use engine::agents::registry;
+use engine::conform::read_traces;
+use engine::features::{featurize, NUM_FEATURES};
+use engine::Observation;
+use integration::onnx::{argmax, margin, Mlp};
+use integration::{fixtures, reference_observation_strings, TestServer};
+use serde_json::{json, Value};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Recorded observations of `file` as (game, seat, observation JSON), in game order, only
+/// of seats alive; at most `limit`.
+fn recorded(file: &str, limit: usize) -> Vec<(String, usize, Value)> {
+    let traces = read_traces(&fixtures().join("conformance").join(file)).expect("traces");
+    let mut out = Vec::new();
+    for t in traces {
+        let all = std::iter::once(t.initial_obs.clone())
+            .chain(t.steps.iter().map(|s| s.obs.clone()))
+            .flatten();
+        for obs in all {
+            for (seat, o) in obs.into_iter().enumerate() {
+                let me = json!(10 + seat);
+                if o["alive"].as_array().is_some_and(|a| a.contains(&me)) {
+                    out.push((t.id.clone(), seat, o));
+                    if out.len() == limit {
+                        return out;
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+async fn post(client: &reqwest::Client, url: &str, body: &Value) -> (u16, Value) {
+    let r = client.post(url).json(body).send().await.expect("request");
+    let status = r.status().as_u16();
+    let ct = r
+        .headers()
+        .get("content-type")
+        .map(|v| v.to_str().unwrap().to_string());
+    assert_eq!(ct.as_deref(), Some("application/json"), "{url} {body}");
+    (status, r.json().await.expect("JSON answer"))
+}
+
+async fn post_raw(client: &reqwest::Client, url: &str, body: &str) -> (u16, Value) {
+    let r = client
+        .post(url)
+        .header("content-type", "application/json")
+        .body(body.to_string())
+        .send()
+        .await
+        .expect("request");
+    (r.status().as_u16(), r.json().await.expect("JSON answer"))
+}
+
+fn tiny_mlp(with_value: bool) -> Mlp {
+    Mlp::random(NUM_FEATURES, &[64, 32], with_value, 11)
+}
+
+fn features(obs: &Value) -> Vec<f32> {
+    let o = Observation::from_json_value(obs).unwrap();
+    let mut row = vec![0.0; NUM_FEATURES];
+    featurize(&o, &mut row);
+    row
+}
+
+#[tokio::test]
+async fn engine_agents_answer_as_the_engine_does_for_objects_and_strings() {
+    let server = TestServer::start().await;
+    let client = reqwest::Client::new();
+    let url = server.url("/act");
+    let obs = recorded("team_mixed.jsonl.gz", 120);
+    let small = recorded("one_vs_one.jsonl.gz", 40);
+    for (i, (_, _, o)) in obs.iter().chain(&small).enumerate() {
+        let parsed = Observation::from_json_value(o).unwrap();
+        for name in ["simple", "smart_simple", "smart_simple_nobomb", "random"] {
+            let seed = 1000 + i as u64;
+            let want = registry::create(name, seed).unwrap().act(&parsed).id();
+            // As an object, and as the JSON string the reference's HttpAgent sends.
+            let as_string = Value::String(parsed.to_json());
+            for obs in [o.clone(), as_string] {
+                let (status, reply) = post(
+                    &client,
+                    &url,
+                    &json!({"agent": name, "obs": obs, "seed": seed}),
+                )
+                .await;
+                assert_eq!(status, 200, "{reply}");
+                assert_eq!(reply["action"], want, "{name} on observation {i}");
+                assert_eq!(reply["agent"], name);
+                assert_eq!(reply["version"], server::hosted::BUILTIN_VERSION);
+            }
+        }
+    }
+    let m = &server.running.state.metrics;
+    assert!(m.counter("http_requests_total", "route=\"/act\"") >= 1280);
+    assert!(m
+        .render()
+        .contains("pommer_act_latency_seconds_count{agent=\"simple\"}"));
+}
+
+#[tokio::test]
+async fn the_reference_json_strings_are_read() {
+    let server = TestServer::start().await;
+    let client = reqwest::Client::new();
+    let observations = reference_observation_strings();
+    for s in &observations {
+        let parsed = Observation::from_json(s).unwrap();
+        let want = registry::create("simple", 5).unwrap().act(&parsed).id();
+        let (status, reply) = post(
+            &client,
+            &server.url("/act"),
+            &json!({"agent": "simple", "obs": s, "seed": 5}),
+        )
+        .await;
+        assert_eq!(status, 200, "{reply}");
+        assert_eq!(reply["action"], want);
+    }
+    let n = observations.len();
+    assert!(n >= 40, "{n} observations");
+}
+
+#[tokio::test]
+async fn a_session_keeps_the_simple_agent_state_across_a_game() {
+    let server = TestServer::start().await;
+    let client = reqwest::Client::new();
+    let obs = recorded("team_simple.jsonl.gz", 4000);
+    let game = &obs[0].0;
+    let seq: Vec<&Value> = obs
+        .iter()
+        .filter(|(g, seat, _)| g == game && *seat == 0)
+        .map(|(_, _, o)| o)
+        .collect();
+    assert!(seq.len() > 100, "{} steps", seq.len());
+    let mut engine_agent = registry::create("simple", 42).unwrap();
+    let mut differs_from_fresh = 0;
+    for (step, o) in seq.iter().enumerate() {
+        let parsed = Observation::from_json_value(o).unwrap();
+        let want = engine_agent.act(&parsed).id();
+        let fresh = registry::create("simple", 42).unwrap().act(&parsed).id();
+        differs_from_fresh += (fresh != want) as usize;
+        let (status, reply) = post(
+            &client,
+            &server.url("/act"),
+            &json!({"agent": "simple", "obs": o, "session": "game-1/seat-0", "seed": 42}),
+        )
+        .await;
+        assert_eq!(status, 200, "{reply}");
+        assert_eq!(reply["action"], want, "step {step}");
+    }
+    // The session's answers are not what fresh agents would give: state was kept.
+    assert!(differs_from_fresh > 0);
+    assert_eq!(server.running.state.agents.session_count(), 1);
+
+    // The session plays simple; another agent on it is refused until it expires.
+    let (status, reply) = post(
+        &client,
+        &server.url("/act"),
+        &json!({"agent": "random", "obs": seq[0], "session": "game-1/seat-0"}),
+    )
+    .await;
+    assert_eq!(status, 409);
+    assert!(reply["error"]
+        .as_str()
+        .unwrap()
+        .contains("plays agent 'simple'"));
+}
+
+#[tokio::test]
+async fn sessions_expire_when_idle() {
+    let server = TestServer::start_with(|c| c.session_idle_s = 1).await;
+    let client = reqwest::Client::new();
+    let o = &recorded("team_mixed.jsonl.gz", 1)[0].2;
+    for id in ["a", "b"] {
+        let (status, _) = post(
+            &client,
+            &server.url("/act"),
+            &json!({"agent": "smart_simple", "obs": o, "session": id}),
+        )
+        .await;
+        assert_eq!(status, 200);
+    }
+    let agents = &server.running.state.agents;
+    assert_eq!(agents.session_count(), 2);
+    // Keep "b" in use; "a" goes idle and the sweeper drops it.
+    for _ in 0..5 {
+        tokio::time::sleep(Duration::from_millis(400)).await;
+        post(
+            &client,
+            &server.url("/act"),
+            &json!({"agent": "smart_simple", "obs": o, "session": "b"}),
+        )
+        .await;
+    }
+    assert_eq!(agents.session_count(), 1);
+    tokio::time::sleep(Duration::from_millis(2500)).await;
+    assert_eq!(agents.session_count(), 0);
+    // An expired id is free again, for any agent.
+    let (status, _) = post(
+        &client,
+        &server.url("/act"),
+        &json!({"agent": "random", "obs": o, "session": "b"}),
+    )
+    .await;
+    assert_eq!(status, 200);
+}
+
+#[tokio::test]
+async fn malformed_requests_get_a_clear_4xx_and_the_server_keeps_serving() {
+    let server = TestServer::start_with(|c| {
+        tiny_mlp(false)
+            .write(&c.policies.join("tiny.onnx"))
+            .unwrap();
+    })
+    .await;
+    let client = reqwest::Client::new();
+    let url = server.url("/act");
+    let o = recorded("team_mixed.jsonl.gz", 1)[0].2.clone();
+    let with = |key: &str, v: Value| {
+        let mut o = o.clone();
+        o[key] = v;
+        o
+    };
+    let mut no_board = o.clone();
+    no_board.as_object_mut().unwrap().remove("board");
+    let cases: Vec<(String, u16, &str)> = vec![
+        ("".into(), 400, "empty body"),
+        ("not json".into(), 400, "expected a JSON object"),
+        ("[1, 2]".into(), 400, "expected a JSON object"),
+        ("{\"agent\": \"simple\"".into(), 400, "invalid JSON body"),
+        (json!({"obs": o}).to_string(), 400, "agent: missing"),
+        (
+            json!({"agent": 3, "obs": o}).to_string(),
+            400,
+            "agent: expected a string",
+        ),
+        (
+            json!({"agent": "simpel", "obs": o}).to_string(),
+            404,
+            "known agents are static, random, simple, smart_simple, smart_simple_nobomb, ppo:tiny",
+        ),
+        (json!({"agent": "simple"}).to_string(), 400, "obs: missing"),
+        (
+            json!({"agent": "simple", "obs": 7}).to_string(),
+            400,
+            "obs: expected an observation",
+        ),
+        (
+            json!({"agent": "simple", "obs": "{not json"}).to_string(),
+            400,
+            "obs: invalid JSON",
+        ),
+        (
+            json!({"agent": "simple", "obs": no_board}).to_string(),
+            400,
+            "obs.board: missing",
+        ),
+        (
+            json!({"agent": "ppo:tiny", "obs": no_board}).to_string(),
+            400,
+            "obs.board: missing",
+        ),
+        (
+            json!({"agent": "simple", "obs": with("board", json!([[0, 1], [1, 0], [0]]))})
+                .to_string(),
+            400,
+            "obs.board",
+        ),
+        (
+            json!({"agent": "simple", "obs": with("position", json!([1]))}).to_string(),
+            400,
+            "obs.position",
+        ),
+        (
+            json!({"agent": "simple", "obs": with("ammo", json!("x"))}).to_string(),
+            400,
+            "obs.ammo: expected a number",
+        ),
+        (
+            json!({"agent": "simple", "obs": with("game_type", json!(9))}).to_string(),
+            400,
+            "obs.game_type: unknown game type 9",
+        ),
+        (
+            json!({"agent": "simple", "obs": o, "sesion": "x"}).to_string(),
+            400,
+            "unknown field `sesion`",
+        ),
+        (
+            json!({"agent": "simple", "obs": o, "sample": "yes"}).to_string(),
+            400,
+            "sample: expected true or false",
+        ),
+        (
+            json!({"agent": "simple", "obs": o, "seed": -1}).to_string(),
+            400,
+            "seed: expected a whole number",
+        ),
+        (
+            json!({"agent": "simple", "obs": o, "session": 5}).to_string(),
+            400,
+            "session: expected a string",
+        ),
+        (
+            json!({"agent": "simple", "obs": o, "session": ""}).to_string(),
+            400,
+            "session: must be 1 to 256 bytes",
+        ),
+        (
+            json!({"agent": "simple", "obs": o, "sessions": ["a"]}).to_string(),
+            400,
+            "sessions: only for /act/batch",
+        ),
+    ];
+    for (body, want_status, want_msg) in &cases {
+        let (status, reply) = post_raw(&client, &url, body).await;
+        let msg = reply["error"].as_str().unwrap_or_default();
+        assert_eq!(status, *want_status, "{body:.80}: {reply}");
+        assert!(
+            msg.contains(want_msg),
+            "{body:.80}: {msg:?} lacks {want_msg:?}"
+        );
+    }
+    // Too large a body.
+    let big = format!(
+        "{{\"agent\": \"simple\", \"obs\": \"{}\"}}",
+        "x".repeat(2 << 20)
+    );
+    let (status, reply) = post_raw(&client, &url, &big).await;
+    assert_eq!(status, 413, "{reply}");
+    // Still serving.
+    let (status, reply) = post(&client, &url, &json!({"agent": "simple", "obs": o})).await;
+    assert_eq!(status, 200, "{reply}");
+    let errors = server
+        .running
+        .state
+        .metrics
+        .counter("http_errors_total", "route=\"/act\",status=\"400\"");
+    assert!(errors >= 19, "{errors}");
+}
+
+#[tokio::test]
+async fn an_onnx_policy_plays_the_argmax_of_its_logits() {
+    let mlp = tiny_mlp(true);
+    let server = TestServer::start_with(|c| {
+        c.batch_window_us = 0;
+        mlp.write(&c.policies.join("tiny.onnx")).unwrap();
+    })
+    .await;
+    let client = reqwest::Client::new();
+    let (_, agents) = {
+        let r = client.get(server.url("/agents")).send().await.unwrap();
+        (r.status(), r.json::<Value>().await.unwrap())
+    };
+    let listed = agents["agents"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|a| a["name"] == "ppo:tiny")
+        .expect("ppo:tiny listed")
+        .clone();
+    assert_eq!(listed["kind"], "onnx");
+    let version = engine::agents::onnx::content_hash(&mlp.to_bytes());
+    assert_eq!(listed["version"], version);
+
+    let hosted = server.running.state.agents.policy("ppo:tiny").unwrap();
+    assert!(hosted.policy.has_value());
+    let mut checked = 0;
+    for (_, _, o) in recorded("team_mixed.jsonl.gz", 150)
+        .into_iter()
+        .chain(recorded("one_vs_one.jsonl.gz", 50))
+    {
+        let row = features(&o);
+        let want = mlp.compute_logits(&row);
+        // tract's logits agree with the plain computation.
+        let (got, values) = hosted.policy.evaluate(&row).unwrap();
+        for (g, w) in got[0].iter().zip(&want) {
+            assert!((*g as f64 - w).abs() < 1e-3, "{got:?} vs {want:?}");
+        }
+        let v = mlp.compute_value(&row).unwrap();
+        assert!((values.unwrap()[0] as f64 - v).abs() < 1e-3);
+        let (status, reply) = post(
+            &client,
+            &server.url("/act"),
+            &json!({"agent": "ppo:tiny", "obs": o}),
+        )
+        .await;
+        assert_eq!(status, 200, "{reply}");
+        assert_eq!(reply["version"], version);
+        if margin(&want) > 1e-3 {
+            assert_eq!(reply["action"], argmax(&want), "logits {want:?}");
+            checked += 1;
+        }
+        // Sampled actions are actions.
+        let (_, reply) = post(
+            &client,
+            &server.url("/act"),
+            &json!({"agent": "ppo:tiny", "obs": o, "sample": true}),
+        )
+        .await;
+        assert!(reply["action"].as_u64().unwrap() < 6);
+    }
+    assert!(checked >= 190, "{checked} observations with a clear argmax");
+    // A match seat created by name plays the same greedy action.
+    let o = &recorded("team_mixed.jsonl.gz", 1)[0].2;
+    let mut seat = server.running.state.agents.create("ppo:tiny", 0).unwrap();
+    let want = argmax(&mlp.compute_logits(&features(o)));
+    assert_eq!(
+        seat.act(&Observation::from_json_value(o).unwrap()).id() as usize,
+        want
+    );
+}
+
+#[tokio::test]
+async fn sampling_follows_the_policy_distribution() {
+    // A policy with no hidden layer and zero weights has uniform logits.
+    let mut mlp = Mlp::random(NUM_FEATURES, &[], false, 3);
+    mlp.logits.weights.iter_mut().for_each(|w| *w = 0.0);
+    mlp.logits.bias = vec![0.0, 0.0, 0.0, 0.0, 0.0, 3.0];
+    let server = TestServer::start_with(|c| mlp.write(&c.policies.join("b.onnx")).unwrap()).await;
+    let client = reqwest::Client::new();
+    let o = &recorded("team_mixed.jsonl.gz", 1)[0].2;
+    let mut counts = [0usize; 6];
+    for _ in 0..300 {
+        let (_, r) = post(
+            &client,
+            &server.url("/act"),
+            &json!({"agent": "ppo:b", "obs": o, "sample": true}),
+        )
+        .await;
+        counts[r["action"].as_u64().unwrap() as usize] += 1;
+    }
+    // p(bomb) = e^3 / (5 + e^3) = 0.80.
+    assert!((200..=280).contains(&counts[5]), "{counts:?}");
+    assert!(counts[..5].iter().all(|&c| c > 0), "{counts:?}");
+    let (_, r) = post(
+        &client,
+        &server.url("/act"),
+        &json!({"agent": "ppo:b", "obs": o}),
+    )
+    .await;
+    assert_eq!(r["action"], 5);
+}
+
+#[tokio::test]
+async fn act_batch_answers_as_single_requests_do() {
+    let mlp = tiny_mlp(false);
+    let server =
+        TestServer::start_with(|c| mlp.write(&c.policies.join("tiny.onnx")).unwrap()).await;
+    let client = reqwest::Client::new();
+    let obs: Vec<Value> = recorded("team_mixed.jsonl.gz", 60)
+        .into_iter()
+        .map(|(_, _, o)| o)
+        .collect();
+    // Engine agents: fresh agent i seeded seed + i.
+    let (status, reply) = post(
+        &client,
+        &server.url("/act/batch"),
+        &json!({"agent": "smart_simple", "obs": obs, "seed": 100}),
+    )
+    .await;
+    assert_eq!(status, 200, "{reply}");
+    let actions = reply["actions"].as_array().unwrap();
+    assert_eq!(actions.len(), obs.len());
+    for (i, o) in obs.iter().enumerate() {
+        let want = registry::create("smart_simple", 100 + i as u64)
+            .unwrap()
+            .act(&Observation::from_json_value(o).unwrap())
+            .id();
+        assert_eq!(actions[i], want, "observation {i}");
+    }
+    // A policy: one inference for the lot.
+    let strings: Vec<Value> = obs
+        .iter()
+        .map(|o| Value::String(Observation::from_json_value(o).unwrap().to_json()))
+        .collect();
+    let (status, reply) = post(
+        &client,
+        &server.url("/act/batch"),
+        &json!({"agent": "ppo:tiny", "obs": strings}),
+    )
+    .await;
+    assert_eq!(status, 200, "{reply}");
+    for (i, o) in obs.iter().enumerate() {
+        let want = mlp.compute_logits(&features(o));
+        if margin(&want) > 1e-3 {
+            assert_eq!(reply["actions"][i], argmax(&want));
+        }
+    }
+    // Sessions per observation; null for none.
+    let game: Vec<Value> = recorded("team_simple.jsonl.gz", 400)
+        .into_iter()
+        .filter(|(_, seat, _)| *seat == 1)
+        .map(|(_, _, o)| o)
+        .take(30)
+        .collect();
+    let mut engine_agent = registry::create("simple", 9).unwrap();
+    for (step, pair) in game.chunks(2).enumerate() {
+        let (status, reply) = post(
+            &client,
+            &server.url("/act/batch"),
+            &json!({"agent": "simple", "obs": pair, "sessions": ["s", null], "seed": 9}),
+        )
+        .await;
+        assert_eq!(status, 200, "{reply}");
+        let want = engine_agent
+            .act(&Observation::from_json_value(&pair[0]).unwrap())
+            .id();
+        assert_eq!(reply["actions"][0], want, "step {step}");
+        if pair.len() == 2 {
+            let fresh = registry::create("simple", 10)
+                .unwrap()
+                .act(&Observation::from_json_value(&pair[1]).unwrap())
+                .id();
+            assert_eq!(reply["actions"][1], fresh);
+        }
+    }
+    // Errors name the observation.
+    let mut bad = obs[..3].to_vec();
+    bad[1]["board"] = json!("x");
+    for (body, want) in [
+        (
+            json!({"agent": "simple", "obs": bad}),
+            "obs[1].board: expected a list",
+        ),
+        (
+            json!({"agent": "simple", "obs": []}),
+            "obs: the list is empty",
+        ),
+        (
+            json!({"agent": "simple", "obs": obs[0]}),
+            "obs: expected a list of observations",
+        ),
+        (
+            json!({"agent": "simple", "obs": obs[..2], "sessions": ["a"]}),
+            "sessions: 1 ids for 2 observations",
+        ),
+        (
+            json!({"agent": "simple", "obs": obs[..2], "session": "a"}),
+            "session: /act/batch takes 'sessions'",
+        ),
+    ] {
+        let (status, reply) = post(&client, &server.url("/act/batch"), &body).await;
+        assert_eq!(status, 400, "{reply}");
+        assert!(
+            reply["error"].as_str().unwrap().contains(want),
+            "{reply} lacks {want}"
+        );
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn concurrent_requests_with_batching_give_the_same_answers() {
+    let mlp = tiny_mlp(false);
+    let server = TestServer::start_with(|c| {
+        c.batch_window_us = 3000;
+        c.max_batch = 16;
+        mlp.write(&c.policies.join("tiny.onnx")).unwrap();
+    })
+    .await;
+    let client = reqwest::Client::new();
+    let obs: Vec<Value> = recorded("team_mixed.jsonl.gz", 200)
+        .into_iter()
+        .map(|(_, _, o)| o)
+        .collect();
+    let mut tasks = Vec::new();
+    for o in obs.clone() {
+        let client = client.clone();
+        let url = server.url("/act");
+        tasks.push(tokio::spawn(async move {
+            post(&client, &url, &json!({"agent": "ppo:tiny", "obs": o})).await
+        }));
+    }
+    for (o, t) in obs.iter().zip(tasks) {
+        let (status, reply) = t.await.unwrap();
+        assert_eq!(status, 200, "{reply}");
+        let want = mlp.compute_logits(&features(o));
+        if margin(&want) > 1e-3 {
+            assert_eq!(reply["action"], argmax(&want));
+        }
+    }
+    let hosted = server.running.state.agents.policy("ppo:tiny").unwrap();
+    let stats = hosted.batcher.as_ref().expect("batching on").stats();
+    use std::sync::atomic::Ordering::Relaxed;
+    assert_eq!(stats.rows.load(Relaxed), 200);
+    assert!(stats.largest.load(Relaxed) <= 16);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn announced_requests_are_gathered_into_one_inference() {
+    use engine::agents::onnx::Policy;
+    use server::policy::Batcher;
+    use std::sync::atomic::Ordering::Relaxed;
+    let mlp = tiny_mlp(false);
+    let policy = Arc::new(Policy::from_bytes("ppo:tiny", &mlp.to_bytes()).unwrap());
+    // A window far longer than the test: the batch closes because every announced
+    // request is in, not because time ran out.
+    let batcher = Arc::new(Batcher::new(policy, Duration::from_secs(30), 16));
+    let obs: Vec<Value> = recorded("team_mixed.jsonl.gz", 8)
+        .into_iter()
+        .map(|(_, _, o)| o)
+        .collect();
+    let tickets: Vec<_> = obs.iter().map(|_| batcher.announce()).collect();
+    let started = std::time::Instant::now();
+    let tasks: Vec<_> = obs
+        .iter()
+        .zip(tickets)
+        .map(|(o, t)| {
+            let (b, row) = (batcher.clone(), features(o).into_boxed_slice());
+            tokio::spawn(async move { b.logits(t, row).await })
+        })
+        .collect();
+    for (o, t) in obs.iter().zip(tasks) {
+        let got = t.await.unwrap().unwrap();
+        let want = mlp.compute_logits(&features(o));
+        for (g, w) in got.iter().zip(&want) {
+            assert!((*g as f64 - w).abs() < 1e-4, "{got:?} vs {want:?}");
+        }
+    }
+    assert!(started.elapsed() < Duration::from_secs(10));
+    let stats = batcher.stats();
+    assert_eq!(stats.batches.load(Relaxed), 1, "one inference for all 8");
+    assert_eq!(stats.largest.load(Relaxed), 8);
+
+    // Twenty more than the largest batch: split into batches of at most 16.
+    let tickets: Vec<_> = (0..20).map(|_| batcher.announce()).collect();
+    let row = features(&obs[0]);
+    let tasks: Vec<_> = tickets
+        .into_iter()
+        .map(|t| {
+            let (b, row) = (batcher.clone(), row.clone().into_boxed_slice());
+            tokio::spawn(async move { b.logits(t, row).await })
+        })
+        .collect();
+    for t in tasks {
+        t.await.unwrap().unwrap();
+    }
+    assert_eq!(stats.rows.load(Relaxed), 28);
+    assert_eq!(stats.largest.load(Relaxed), 16);
+    assert!(stats.batches.load(Relaxed) >= 3);
+}
+
+#[tokio::test]
+async fn a_lone_client_does_not_wait_for_the_batch_window() {
+    let mlp = tiny_mlp(false);
+    let server = TestServer::start_with(|c| {
+        c.batch_window_us = 300_000;
+        mlp.write(&c.policies.join("tiny.onnx")).unwrap();
+    })
+    .await;
+    let client = reqwest::Client::new();
+    let obs = recorded("team_mixed.jsonl.gz", 20);
+    let t = std::time::Instant::now();
+    for (_, _, o) in &obs {
+        let (status, _) = post(
+            &client,
+            &server.url("/act"),
+            &json!({"agent": "ppo:tiny", "obs": o}),
+        )
+        .await;
+        assert_eq!(status, 200);
+    }
+    // 20 windows would take 6 s.
+    assert!(t.elapsed() < Duration::from_secs(3), "{:?}", t.elapsed());
+}
