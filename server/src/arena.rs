@@ -104,6 +104,9 @@ pub enum Event {
     Frame(Bytes),
     /// The match is over.
     End { reward: i8, seat: usize },
+    /// The match this player waited for was dropped before it started: nobody filled its
+    /// other remote seats in time.
+    Expired { match_id: String },
 }
 
 /// What a remote player's connection tells its match.
@@ -609,6 +612,17 @@ pub async fn create(state: &Arc<AppState>, m: NewMatch) -> Result<MatchRecord, C
             .await
             .map_err(CreateError::Db)?;
         state.arena.lobby.add_pending(spec);
+        let (state, id) = (state.clone(), record.id.clone());
+        let timeout = Duration::from_secs(state.config.join_timeout_s);
+        tokio::spawn(async move {
+            tokio::time::sleep(timeout).await;
+            if let Some(spec) = state.arena.lobby.expire_pending(&id) {
+                tracing::info!(match_id = %id, "no players joined in time: expired");
+                if let Err(e) = state.db.upsert_match(spec.record("expired", None)).await {
+                    tracing::error!(match_id = %id, "recording the expiry: {e:#}");
+                }
+            }
+        });
         Ok(record)
     } else {
         let slot = state

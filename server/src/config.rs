@@ -42,6 +42,11 @@ pub struct ServerConfig {
     #[arg(long, env = "POMMER_MAX_FRAME_BYTES", default_value_t = 1 << 20)]
     pub max_frame_bytes: usize,
 
+    /// Seconds a match made with `POST /matches` waits for its remote players; then it is
+    /// dropped (status `expired`) and the players who joined are told `fail`.
+    #[arg(long, env = "POMMER_JOIN_TIMEOUT_S", default_value_t = 600)]
+    pub join_timeout_s: u64,
+
     /// Seconds a stateful agent's session (`/act` with a `session` id) lives without use.
     #[arg(long, env = "POMMER_SESSION_IDLE_S", default_value_t = 300)]
     pub session_idle_s: u64,

@@ -302,3 +302,34 @@ async fn a_restarted_server_still_lists_old_matches_and_serves_their_replays() {
     assert_eq!(replay(&second, &done).await, old);
     drop(dir);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_match_whose_players_do_not_all_join_expires() {
+    let s = TestServer::start_with(|c| c.join_timeout_s = 1).await;
+    let (status, created) =
+        post(&s, r#"{"seats": ["remote", "static", "remote", "static"]}"#).await;
+    assert_eq!(status, 201, "{created}");
+    let id = created["id"].as_str().unwrap().to_string();
+    // One of the two remote players joins; the other never comes.
+    let mut c = Client::connect(&s.ws_url()).await;
+    assert_eq!(c.join(Some(&format!("match:{id}"))).await["intent"], 13);
+    let told = c.recv_json().await;
+    assert_eq!(told["intent"], 11, "{told}");
+    assert!(
+        told["error"].as_str().unwrap().contains("expired"),
+        "{told}"
+    );
+    let (status, m) = get(&s, &format!("/matches/{id}")).await;
+    assert_eq!(
+        (status, m["status"].as_str()),
+        (200, Some("expired")),
+        "{m}"
+    );
+    // The player is free again: it can play another match on the same connection.
+    assert_eq!(c.join(Some("vs:static")).await["intent"], 13);
+    assert!(c.wait_start().await.len() > 0);
+    // A room of an expired match is no longer open.
+    let mut late = Client::connect(&s.ws_url()).await;
+    let reply = late.join(Some(&format!("match:{id}"))).await;
+    assert_eq!(reply["intent"], 11, "{reply}");
+}

@@ -340,6 +340,20 @@ impl Lobby {
         Ok(())
     }
 
+    /// Drops the match `id` if it still waits for players, telling those who joined;
+    /// returns its spec (`None` once it started).
+    pub fn expire_pending(&self, id: &str) -> Option<MatchSpec> {
+        let mut g = self.lock();
+        let p = g.pending.remove(id)?;
+        for w in p.joined {
+            g.registered.remove(&w.conn);
+            let _ = w.events.send(arena::Event::Expired {
+                match_id: id.to_string(),
+            });
+        }
+        Some(p.spec)
+    }
+
     /// Forgets connection `conn`'s registration (it disconnected, or its match ended); a
     /// waiting player leaves its room.
     pub fn unregister(&self, conn: u64) {

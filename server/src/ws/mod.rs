@@ -102,6 +102,13 @@ async fn connection(mut socket: WebSocket, state: Arc<AppState>) {
                         conn.player_id = None;
                         Message::text(protocol::match_end(reward, seat))
                     }
+                    Event::Expired { match_id } => {
+                        conn.role = Role::Idle;
+                        conn.player_id = None;
+                        Message::text(protocol::fail_reply(&format!(
+                            "match {match_id} expired: its other players did not join in time"
+                        )))
+                    }
                 };
                 if socket.send(msg).await.is_err() {
                     break;
