@@ -327,7 +327,7 @@ async fn a_match_whose_players_do_not_all_join_expires() {
     );
     // The player is free again: it can play another match on the same connection.
     assert_eq!(c.join(Some("vs:static")).await["intent"], 13);
-    assert!(c.wait_start().await.len() > 0);
+    assert!(!c.wait_start().await.is_empty());
     // A room of an expired match is no longer open.
     let mut late = Client::connect(&s.ws_url()).await;
     let reply = late.join(Some(&format!("match:{id}"))).await;
