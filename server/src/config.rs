@@ -56,6 +56,15 @@ pub struct ServerConfig {
     #[arg(long, env = "POMMER_BATCH_WINDOW_US", default_value_t = 500)]
     pub batch_window_us: u64,
 
+    /// Token that `PUT /admin/policies/<name>` must carry (`Authorization: Bearer TOKEN`);
+    /// without one the admin routes are off.
+    #[arg(long, env = "POMMER_ADMIN_TOKEN", hide_env_values = true)]
+    pub admin_token: Option<String>,
+
+    /// Largest policy file accepted by `PUT /admin/policies/<name>`, in bytes.
+    #[arg(long, env = "POMMER_MAX_POLICY_BYTES", default_value_t = 64 << 20)]
+    pub max_policy_bytes: usize,
+
     /// Largest batch of one ONNX inference.
     #[arg(long, env = "POMMER_MAX_BATCH", default_value_t = 64)]
     pub max_batch: usize,

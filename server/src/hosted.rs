@@ -4,13 +4,14 @@
 
 use crate::config::ServerConfig;
 use crate::policy;
-use engine::agents::onnx::{self, PolicyAgent};
+use engine::agents::onnx::{self, Policy, PolicyAgent};
 use engine::agents::{registry, Agent};
 use engine::{Action, Observation};
 use serde::Serialize;
 use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, Weak};
+use std::sync::{Arc, Mutex, RwLock, Weak};
 use std::time::{Duration, Instant};
 
 /// Prefix of the names of ONNX policies.
@@ -41,6 +42,16 @@ pub enum Resolved {
     Policy(Arc<policy::Hosted>),
 }
 
+impl Resolved {
+    /// The version that answers: the engine's, or the policy file's hash.
+    pub fn version(&self) -> &str {
+        match self {
+            Resolved::Builtin(_) => BUILTIN_VERSION,
+            Resolved::Policy(h) => h.policy.version(),
+        }
+    }
+}
+
 /// Why a session could not be used.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum SessionError {
@@ -61,8 +72,32 @@ pub const BUILTIN_VERSION: &str = env!("CARGO_PKG_VERSION");
 
 /// The agents this server hosts.
 pub struct AgentHost {
-    policies: BTreeMap<String, Arc<policy::Hosted>>,
+    /// The policies by agent name. A swap replaces one entry; requests that resolved the
+    /// old one keep it (and its batcher) until they finish.
+    policies: RwLock<BTreeMap<String, Arc<policy::Hosted>>>,
+    window: Duration,
+    max_batch: usize,
     sessions: Arc<Sessions>,
+}
+
+/// Why a new policy was not swapped in.
+#[derive(Debug, thiserror::Error)]
+pub enum SwapError {
+    #[error("policy name '{0}': use 1 to 64 letters, digits, '_', '-' or '.'")]
+    BadName(String),
+    #[error("the model was refused, the previous version stays: {0:#}")]
+    BadModel(anyhow::Error),
+    #[error("saving the model: {0:#}")]
+    Io(anyhow::Error),
+}
+
+/// What a swap did.
+#[derive(Debug, Clone, Serialize, PartialEq, Eq)]
+pub struct Swapped {
+    pub agent: String,
+    pub version: String,
+    /// The version it replaced, if the name was hosted.
+    pub previous: Option<String>,
 }
 
 impl AgentHost {
@@ -70,23 +105,70 @@ impl AgentHost {
     /// file that does not load is an error naming it). Inside a tokio runtime it also starts
     /// the sweeper that drops idle sessions.
     pub fn new(config: &ServerConfig) -> anyhow::Result<AgentHost> {
-        let window = Duration::from_micros(config.batch_window_us);
-        let mut policies = BTreeMap::new();
-        for p in onnx::load_dir(&config.policies)? {
-            let p = Arc::new(p);
-            tracing::info!(name = p.name(), version = p.version(), path = %p.path().display(), "policy loaded");
-            let batcher = (config.batch_window_us > 0 && config.max_batch > 1)
-                .then(|| policy::Batcher::new(p.clone(), window, config.max_batch));
-            policies.insert(
-                p.name().to_string(),
-                Arc::new(policy::Hosted { policy: p, batcher }),
-            );
-        }
         let sessions = Arc::new(Sessions::new(Duration::from_secs(config.session_idle_s)));
         if let Ok(rt) = tokio::runtime::Handle::try_current() {
             rt.spawn(sweep(Arc::downgrade(&sessions)));
         }
-        Ok(AgentHost { policies, sessions })
+        let host = AgentHost {
+            policies: RwLock::default(),
+            window: Duration::from_micros(config.batch_window_us),
+            max_batch: config.max_batch,
+            sessions,
+        };
+        for p in onnx::load_dir(&config.policies)? {
+            tracing::info!(name = p.name(), version = p.version(), path = %p.path().display(), "policy loaded");
+            host.install(p);
+        }
+        Ok(host)
+    }
+
+    /// Hosts `p` under its name (with a batcher when batching is on), replacing what was
+    /// there; returns the replaced one.
+    fn install(&self, p: Policy) -> Option<Arc<policy::Hosted>> {
+        let p = Arc::new(p);
+        let batcher = (!self.window.is_zero() && self.max_batch > 1)
+            .then(|| policy::Batcher::new(p.clone(), self.window, self.max_batch));
+        let hosted = Arc::new(policy::Hosted { policy: p, batcher });
+        self.policies
+            .write()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(hosted.policy.name().to_string(), hosted)
+    }
+
+    fn read(&self) -> std::sync::RwLockReadGuard<'_, BTreeMap<String, Arc<policy::Hosted>>> {
+        self.policies.read().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Checks the ONNX `bytes` as policy `ppo:<name>` (it must load and play sample
+    /// observations), saves them as `<name>.onnx` in `dir` (so a restart hosts them too)
+    /// and swaps them in atomically. A refused model changes nothing. Blocking: call it off
+    /// the async workers.
+    pub fn swap_policy(&self, dir: &Path, name: &str, bytes: &[u8]) -> Result<Swapped, SwapError> {
+        let valid = (1..=64).contains(&name.len())
+            && !name.starts_with('.')
+            && name
+                .bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b"_-.".contains(&b));
+        if !valid {
+            return Err(SwapError::BadName(name.to_string()));
+        }
+        let agent = format!("{POLICY_PREFIX}{name}");
+        let mut policy = Policy::from_bytes(&agent, bytes).map_err(SwapError::BadModel)?;
+        let path = dir.join(format!("{name}.onnx"));
+        let tmp = dir.join(format!(".{name}.onnx.partial"));
+        std::fs::create_dir_all(dir)
+            .and_then(|()| std::fs::write(&tmp, bytes))
+            .and_then(|()| std::fs::rename(&tmp, &path))
+            .map_err(|e| SwapError::Io(anyhow::anyhow!("{}: {e}", path.display())))?;
+        policy.set_path(&path);
+        let version = policy.version().to_string();
+        let previous = self.install(policy).map(|h| h.policy.version().to_string());
+        tracing::info!(%agent, %version, ?previous, "policy swapped in");
+        Ok(Swapped {
+            agent,
+            version,
+            previous,
+        })
     }
 
     /// Every hosted agent.
@@ -96,7 +178,8 @@ impl AgentHost {
             kind: "builtin".into(),
             version: BUILTIN_VERSION.into(),
         });
-        let onnx = self.policies.values().map(|h| AgentInfo {
+        let policies = self.read();
+        let onnx = policies.values().map(|h| AgentInfo {
             name: h.policy.name().to_string(),
             kind: "onnx".into(),
             version: h.policy.version().to_string(),
@@ -109,7 +192,7 @@ impl AgentHost {
         registry::AGENTS
             .iter()
             .map(|(n, _)| n.to_string())
-            .chain(self.policies.keys().cloned())
+            .chain(self.read().keys().cloned())
             .collect()
     }
 
@@ -125,26 +208,26 @@ impl AgentHost {
         if let Some((n, _)) = registry::AGENTS.iter().find(|(n, _)| *n == name) {
             return Ok(Resolved::Builtin(n));
         }
-        self.policies
-            .get(name)
-            .map(|h| Resolved::Policy(h.clone()))
+        let found = self.read().get(name).cloned();
+        found
+            .map(Resolved::Policy)
             .ok_or_else(|| self.unknown(name))
     }
 
-    /// The version of a hosted agent.
-    pub fn version(&self, name: &str) -> Option<&str> {
-        match self.policies.get(name) {
-            Some(h) => Some(h.policy.version()),
+    /// The version of a hosted agent now.
+    pub fn version(&self, name: &str) -> Option<String> {
+        match self.read().get(name) {
+            Some(h) => Some(h.policy.version().to_string()),
             None => registry::AGENTS
                 .iter()
                 .any(|(n, _)| *n == name)
-                .then_some(BUILTIN_VERSION),
+                .then(|| BUILTIN_VERSION.to_string()),
         }
     }
 
-    /// The policy hosted as `name` (`ppo:<stem>`).
-    pub fn policy(&self, name: &str) -> Option<&Arc<policy::Hosted>> {
-        self.policies.get(name)
+    /// The policy hosted as `name` (`ppo:<stem>`) now.
+    pub fn policy(&self, name: &str) -> Option<Arc<policy::Hosted>> {
+        self.read().get(name).cloned()
     }
 
     /// Whether `name` is hosted; the error lists the hosted names.
@@ -326,7 +409,7 @@ mod tests {
             err,
             "unknown agent 'ppo:nope': known agents are static, random, simple, smart_simple, smart_simple_nobomb"
         );
-        assert_eq!(h.version("simple"), Some(BUILTIN_VERSION));
+        assert_eq!(h.version("simple").as_deref(), Some(BUILTIN_VERSION));
         assert_eq!(h.version("nope"), None);
     }
 

@@ -6,7 +6,8 @@
 //! - [`config`]: flags and environment variables.
 //! - [`app`]: the shared state and the router that joins every handler.
 //! - [`hosted`]: agents by name (engine agents and `ppo:<name>` policies), `/act` sessions.
-//! - [`policy`]: ONNX policies (tract) and the dynamic batching of their inference.
+//! - [`policy`]: the dynamic batching of ONNX policy inference (policies themselves are
+//!   `engine::agents::onnx`).
 //! - [`arena`]: matches — seats, the step loop with deadlines, results.
 //! - [`ws`]: the reference's WebSocket match protocol, rooms and matchmaking.
 //! - [`db`]: the SQLite database of matches and replays.

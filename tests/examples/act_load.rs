@@ -295,10 +295,9 @@ fn main() {
             action_reqs(agent)
         };
         for &conns in &a.conns {
-            let stats = server
-                .state
-                .agents
-                .policy(agent)
+            let hosted = server.state.agents.policy(agent);
+            let stats = hosted
+                .as_ref()
                 .and_then(|h| h.batcher.as_ref())
                 .map(|b| b.stats());
             use std::sync::atomic::Ordering::Relaxed;

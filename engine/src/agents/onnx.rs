@@ -144,6 +144,11 @@ impl Policy {
         &self.path
     }
 
+    /// Records the file the policy's bytes were saved to.
+    pub fn set_path(&mut self, path: &Path) {
+        self.path = path.to_path_buf();
+    }
+
     /// Whether the model has a `value` output.
     pub fn has_value(&self) -> bool {
         self.value_output.is_some()

@@ -333,7 +333,7 @@ async fn act_one(s: &AppState, body: &[u8]) -> Result<(Vec<u8>, String), ApiErro
             }
         }
     };
-    let version = s.agents.version(&c.agent).unwrap_or("");
+    let version = c.resolved.version();
     let body = serde_json::to_vec(&ActReply {
         action,
         agent: &c.agent,
@@ -463,7 +463,7 @@ async fn act_many(s: &Arc<AppState>, body: Bytes) -> Result<(Vec<u8>, String), A
                 .collect()
         }
     };
-    let version = s.agents.version(&c.agent).unwrap_or("");
+    let version = c.resolved.version();
     let body = serde_json::to_vec(&BatchReply {
         actions,
         agent: &c.agent,

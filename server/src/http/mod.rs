@@ -1,6 +1,7 @@
 //! The HTTP routes, one module per group.
 
 pub mod act;
+pub mod admin;
 pub mod agent_protocol;
 pub mod matches;
 pub mod meta;
@@ -16,4 +17,5 @@ pub fn routes() -> Router<Arc<AppState>> {
         .merge(act::routes())
         .merge(agent_protocol::routes())
         .merge(matches::routes())
+        .merge(admin::routes())
 }

@@ -1,0 +1,103 @@
+//! The admin routes, for the trainer: `PUT /admin/policies/<name>` with an ONNX file as
+//! the body and `Authorization: Bearer <--admin-token>` checks the model (it must load and
+//! play sample observations), saves it as `<name>.onnx` in the policies directory and swaps
+//! it in as `ppo:<name>` without dropping a request: requests already answering finish on
+//! the previous version, later ones get the new one. A refused model leaves the previous
+//! version serving. Matches and agent-protocol routes already playing keep the version
+//! they started with until their game ends.
+//!
+//! Answers: 200 `{"agent", "version", "previous"}`; 401 without the right token; 403 when
+//! the server has no admin token; 400 for a bad name; 413 for a file over
+//! `--max-policy-bytes`; 422 `{"error"}` for a model that does not load or play.
+
+use crate::hosted::SwapError;
+use crate::http::act::{error_response, json_bytes, read_body, ApiError};
+use crate::metrics::label;
+use crate::AppState;
+use axum::body::Body;
+use axum::extract::{Path, State};
+use axum::http::{header, HeaderMap, StatusCode};
+use axum::response::Response;
+use axum::routing::put;
+use axum::Router;
+use std::sync::Arc;
+
+/// The routes of this module.
+pub fn routes() -> Router<Arc<AppState>> {
+    Router::new().route("/admin/policies/{name}", put(put_policy))
+}
+
+const ROUTE: &str = "/admin/policies/{name}";
+
+async fn put_policy(
+    State(s): State<Arc<AppState>>,
+    Path(name): Path<String>,
+    headers: HeaderMap,
+    body: Body,
+) -> Response {
+    s.metrics.inc("http_requests_total", label("route", ROUTE));
+    match swap(&s, &name, &headers, body).await {
+        Ok(body) => json_bytes(StatusCode::OK, body),
+        Err(e) => error_response(&s, ROUTE, e),
+    }
+}
+
+async fn swap(
+    s: &Arc<AppState>,
+    name: &str,
+    headers: &HeaderMap,
+    body: Body,
+) -> Result<Vec<u8>, ApiError> {
+    authorize(s.config.admin_token.as_deref(), headers)?;
+    let bytes = read_body(body, s.config.max_policy_bytes).await?;
+    let (state, name) = (s.clone(), name.to_string());
+    // Loading and checking a model takes tens of milliseconds: off the async workers.
+    let swapped = tokio::task::spawn_blocking(move || {
+        state
+            .agents
+            .swap_policy(&state.config.policies, &name, &bytes)
+    })
+    .await
+    .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
+    .map_err(|e| {
+        let status = match e {
+            SwapError::BadName(_) => StatusCode::BAD_REQUEST,
+            SwapError::BadModel(_) => StatusCode::UNPROCESSABLE_ENTITY,
+            SwapError::Io(_) => StatusCode::INTERNAL_SERVER_ERROR,
+        };
+        ApiError::new(status, e.to_string())
+    })?;
+    s.metrics
+        .inc("policy_swaps_total", label("agent", &swapped.agent));
+    Ok(serde_json::to_vec(&swapped).expect("a swap serializes"))
+}
+
+/// Checks the bearer token against the server's (in time that does not depend on where
+/// they differ).
+fn authorize(token: Option<&str>, headers: &HeaderMap) -> Result<(), ApiError> {
+    let Some(want) = token else {
+        return Err(ApiError::new(
+            StatusCode::FORBIDDEN,
+            "the admin routes are off: start the server with --admin-token (POMMER_ADMIN_TOKEN)",
+        ));
+    };
+    let given = headers
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "))
+        .unwrap_or("");
+    let same = given.len() == want.len()
+        && given
+            .bytes()
+            .zip(want.bytes())
+            .fold(0u8, |acc, (a, b)| acc | (a ^ b))
+            == 0;
+    if same {
+        Ok(())
+    } else {
+        Err(ApiError::new(
+            StatusCode::UNAUTHORIZED,
+            "Authorization: expected 'Bearer <the server's admin token>'",
+        ))
+    }
+}
