@@ -2,7 +2,7 @@
 //! agent ports.
 
 use crate::config::ServerConfig;
-use crate::{arena, db, hosted, http, metrics, ws};
+use crate::{arena, db, hosted, http, ladder, metrics, viewer, ws};
 use axum::Router;
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -14,6 +14,7 @@ pub struct AppState {
     pub agents: hosted::AgentHost,
     pub db: db::Db,
     pub arena: arena::Arena,
+    pub ladder: ladder::Ladder,
     pub metrics: metrics::Metrics,
 }
 
@@ -40,6 +41,7 @@ pub fn router(state: Arc<AppState>) -> Router {
     Router::new()
         .merge(http::routes())
         .merge(ws::routes())
+        .merge(viewer::routes())
         .with_state(state)
 }
 
@@ -49,11 +51,13 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<Running> {
     let db = db::Db::open(&config.data_dir.join("pommer.db"))?;
     let agents = hosted::AgentHost::new(&config)?;
     let arena = arena::Arena::new(&config);
+    let ladder = ladder::Ladder::load(&config, &db).await?;
     let state = Arc::new(AppState {
         config: config.clone(),
         agents,
         db,
         arena,
+        ladder,
         metrics: metrics::Metrics::default(),
     });
 
@@ -81,6 +85,9 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<Running> {
                 tracing::error!("agent port stopped: {e}");
             }
         }));
+    }
+    if config.ladder_concurrency > 0 {
+        tasks.push(tokio::spawn(ladder::run(state.clone())));
     }
     tracing::info!(%addr, "serving");
     Ok(Running {

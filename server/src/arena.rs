@@ -8,9 +8,15 @@
 //! living remote seats' [`Reply`]s until the deadline; a late, missing or stale (wrong
 //! turn id) action plays as Stop, and a player that disconnects plays Stop for the rest
 //! of the match. Matches with no remote seat run on a blocking thread.
+//!
+//! While a match runs, spectators ([`crate::viewer`]) can follow it: each step's state is
+//! published (as [`crate::viewer::view`] JSON) to those watching, and only when someone
+//! watches. A ladder match ([`MatchSpec::ladder`]) stores its rating changes in the
+//! transaction that stores its result.
 
 use crate::config::ServerConfig;
 use crate::db::{self, Finished, MatchRecord};
+use crate::ladder::{self, rating::Result2, Pairing};
 use crate::metrics::label;
 use crate::ws::lobby::Lobby;
 use crate::ws::protocol;
@@ -26,7 +32,7 @@ use std::collections::HashMap;
 use std::sync::atomic::{AtomicU32, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-use tokio::sync::mpsc;
+use tokio::sync::{mpsc, watch};
 
 /// The env of WebSocket rooms: the reference server is started with a mode (its `init()`
 /// asks; its documented example and public server use `PommeTeamCompetition-v0`).
@@ -65,6 +71,11 @@ pub struct MatchSpec {
     pub room: Option<String>,
     /// When it was created (ms since the epoch).
     pub created_at_ms: i64,
+    /// The least time each step takes (zero: as fast as the players answer), so that
+    /// people can watch.
+    pub pace: Duration,
+    /// The ladder's entrants, for a ladder match.
+    pub ladder: Option<Pairing>,
 }
 
 impl MatchSpec {
@@ -140,12 +151,22 @@ impl Drop for Slot {
     }
 }
 
+/// What spectators of a running match see: the latest state's view JSON (`None` until
+/// someone watches).
+pub type View = Option<Arc<String>>;
+
+/// A running match as others see it.
+pub struct Live {
+    pub step: AtomicU32,
+    pub view: watch::Sender<View>,
+}
+
 /// The matches of one server and the WebSocket lobby that fills their seats.
 pub struct Arena {
     max_matches: usize,
     running: Arc<AtomicUsize>,
-    /// The step count of each running match.
-    live: Mutex<HashMap<String, Arc<AtomicU32>>>,
+    /// Each running match's step and state for spectators.
+    live: Mutex<HashMap<String, Arc<Live>>>,
     /// Players waiting in rooms, and matches waiting for remote players.
     pub lobby: Lobby,
 }
@@ -200,7 +221,27 @@ impl Arena {
             .lock()
             .expect("live lock")
             .get(id)
-            .map(|s| s.load(Ordering::Relaxed))
+            .map(|s| s.step.load(Ordering::Relaxed))
+    }
+
+    /// Follows running match `id`: the receiver of its states (the current one is
+    /// published within a step); closed when the match ends.
+    pub fn watch(&self, id: &str) -> Option<watch::Receiver<View>> {
+        self.live
+            .lock()
+            .expect("live lock")
+            .get(id)
+            .map(|l| l.view.subscribe())
+    }
+
+    /// The ids of the matches running now.
+    pub fn live_ids(&self) -> Vec<String> {
+        self.live
+            .lock()
+            .expect("live lock")
+            .keys()
+            .cloned()
+            .collect()
     }
 }
 
@@ -221,7 +262,10 @@ fn new_turn_id(prev: &str) -> String {
 
 /// Starts `spec` with `remotes[seat]` for its remote seats, holding `slot` until it ends.
 pub fn start(state: &Arc<AppState>, spec: MatchSpec, remotes: Vec<Option<Remote>>, slot: Slot) {
-    let step = Arc::new(AtomicU32::new(0));
+    let step = Arc::new(Live {
+        step: AtomicU32::new(0),
+        view: watch::Sender::new(None),
+    });
     state
         .arena
         .live
@@ -292,7 +336,7 @@ async fn run(
     state: Arc<AppState>,
     spec: MatchSpec,
     remotes: Vec<Option<Remote>>,
-    live_step: Arc<AtomicU32>,
+    live_step: Arc<Live>,
     slot: Slot,
 ) {
     let id = spec.id.clone();
@@ -304,7 +348,6 @@ async fn run(
         tracing::error!(match_id = %id, "cannot record the match: {e:#}");
     }
     let outcome = play(&state, &spec, remotes, &live_step).await;
-    state.arena.live.lock().expect("live lock").remove(&id);
     state
         .metrics
         .gauge_add("matches_running", String::new(), -1);
@@ -314,8 +357,22 @@ async fn run(
                 .metrics
                 .inc("matches_finished_total", label("result", &finished.result));
             let rewards = finished.rewards.clone();
-            // Stored before players hear of the end, so that they can ask for the replay.
-            if let Err(e) = state.db.finish_match(&id, finished).await {
+            // Stored before players hear of the end, so that they can ask for the replay;
+            // a ladder match's rating changes in the same transaction.
+            let stored = match spec.ladder.clone() {
+                None => state.db.finish_match(&id, finished).await,
+                Some(pairing) => {
+                    let result = ladder_result(&finished.winners);
+                    let (mid, at) = (id.clone(), finished.finished_at_ms);
+                    state
+                        .db
+                        .finish_match_with(&id, finished, move |tx| {
+                            ladder::store::record(tx, &mid, &pairing.sides, result, at)
+                        })
+                        .await
+                }
+            };
+            if let Err(e) = stored {
                 tracing::error!(match_id = %id, "cannot store the result: {e:#}");
             }
             for (seat, r) in remotes.iter().enumerate() {
@@ -338,7 +395,22 @@ async fn run(
             }
         }
     }
+    // Spectators see the end once the result is stored.
+    state.arena.live.lock().expect("live lock").remove(&id);
+    drop(live_step);
     drop(slot);
+    if spec.ladder.is_some() {
+        state.ladder.match_ended();
+    }
+}
+
+/// A Team match's result for the ladder: side 0 (seats 0 and 2) or side 1 won, or a tie.
+fn ladder_result(winners: &[u8]) -> Result2 {
+    match winners.first() {
+        Some(w) if w % 2 == 0 => Result2::Side0,
+        Some(_) => Result2::Side1,
+        None => Result2::Tie,
+    }
 }
 
 type Seats = Vec<Option<RemoteSeat>>;
@@ -348,7 +420,7 @@ async fn play(
     state: &AppState,
     spec: &MatchSpec,
     remotes: Vec<Option<Remote>>,
-    live_step: &AtomicU32,
+    live: &Live,
 ) -> Result<(Finished, Seats), (String, Seats)> {
     let started = Instant::now();
     let (tx, mut rx) = mpsc::unbounded_channel::<Reply>();
@@ -388,6 +460,13 @@ async fn play(
     let mut gs = game.new_initial_state(spec.seed);
     let names: Vec<String> = spec.seats.iter().map(|s| s.name().to_string()).collect();
     let mut replay = Replay::new(game.config(), &gs, names);
+    let publish = |gs: &engine::State| {
+        if live.view.receiver_count() > 0 {
+            live.view
+                .send_replace(Some(Arc::new(crate::viewer::view::state(gs))));
+        }
+    };
+    publish(&gs);
 
     for (seat, r) in seats.iter_mut().enumerate() {
         if let Some(r) = r {
@@ -416,6 +495,7 @@ async fn play(
     let outcome = loop {
         turn = new_turn_id(&turn);
         let sent = Instant::now();
+        let paced = (!spec.pace.is_zero()).then(|| sent + spec.pace);
         let mut pending = 0u8;
         let mut actions = [Action::Stop; MAX_AGENTS];
         for (seat, r) in seats.iter_mut().enumerate() {
@@ -506,7 +586,11 @@ async fn play(
         }
         let outcome = gs.step(&actions);
         replay.push(&actions[..n]);
-        live_step.store(gs.step_count, Ordering::Relaxed);
+        live.step.store(gs.step_count, Ordering::Relaxed);
+        publish(&gs);
+        if let Some(until) = paced.filter(|_| !outcome.done) {
+            tokio::time::sleep_until(until.into()).await;
+        }
         if outcome.done {
             replay.finish(&outcome);
             break outcome;
@@ -574,6 +658,8 @@ pub struct NewMatch {
     pub seats: Vec<Seat>,
     pub seed: u64,
     pub deadline: Duration,
+    /// The least time per step (see [`MatchSpec::pace`]).
+    pub pace: Duration,
 }
 
 /// Why a match could not be created.
@@ -603,6 +689,8 @@ pub async fn create(state: &Arc<AppState>, m: NewMatch) -> Result<MatchRecord, C
         seats: m.seats,
         source: "api",
         created_at_ms: db::now_ms(),
+        pace: m.pace,
+        ladder: None,
     };
     if remote {
         let record = spec.record("waiting", None);

@@ -68,6 +68,22 @@ pub struct ServerConfig {
     /// Largest batch of one ONNX inference.
     #[arg(long, env = "POMMER_MAX_BATCH", default_value_t = 64)]
     pub max_batch: usize,
+
+    /// Ladder matches run at once (0 turns the ladder off). Off by default: hosted ladder
+    /// matches run back to back at full speed (hundreds a minute per core), each keeping
+    /// its replay in the database, so a server should take that CPU and disk only when
+    /// asked; 1 or 2 suit this 2-core machine.
+    #[arg(long, env = "POMMER_LADDER_CONCURRENCY", default_value_t = 0)]
+    pub ladder_concurrency: usize,
+
+    /// Hosted agents that enter the ladder (default: every hosted agent; `ppo:*` stands
+    /// for every policy). Each version of a `ppo:NAME` policy is its own entrant.
+    #[arg(long, env = "POMMER_LADDER_AGENTS", value_delimiter = ',')]
+    pub ladder_agents: Vec<String>,
+
+    /// Least milliseconds per step of a ladder match (0: full speed), to watch them live.
+    #[arg(long, env = "POMMER_LADDER_STEP_MS", default_value_t = 0)]
+    pub ladder_step_ms: u64,
 }
 
 fn parse_agent_port(s: &str) -> Result<(u16, String), String> {

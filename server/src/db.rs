@@ -1,4 +1,4 @@
-//! The SQLite database of matches and replays (`data_dir/pommer.db`).
+//! The SQLite database of matches, replays and the ladder (`data_dir/pommer.db`).
 //!
 //! The schema is created on first start and moved forward by [`MIGRATIONS`], one step per
 //! `PRAGMA user_version`. Every query runs on a blocking thread (`spawn_blocking`) behind
@@ -36,6 +36,36 @@ pub const MIGRATIONS: &[&str] = &[
         match_id TEXT PRIMARY KEY REFERENCES matches (id),
         replay   TEXT NOT NULL
     );",
+    // 2: the ladder: entrants with their ratings, and each ladder match's rating changes
+    // (written in the transaction that records the match's result; see `crate::ladder`).
+    "CREATE TABLE ladder_entrants (
+        name          TEXT PRIMARY KEY,
+        kind          TEXT NOT NULL,
+        agent         TEXT,
+        version       TEXT,
+        token_hash    TEXT UNIQUE,
+        rating        REAL NOT NULL,
+        uncertainty   REAL NOT NULL,
+        games         INTEGER NOT NULL DEFAULT 0,
+        wins          INTEGER NOT NULL DEFAULT 0,
+        losses        INTEGER NOT NULL DEFAULT 0,
+        ties          INTEGER NOT NULL DEFAULT 0,
+        created_at_ms INTEGER NOT NULL
+    );
+    CREATE TABLE ladder_results (
+        match_id           TEXT NOT NULL REFERENCES matches (id),
+        entrant            TEXT NOT NULL REFERENCES ladder_entrants (name),
+        side               INTEGER NOT NULL,
+        opponent           TEXT NOT NULL,
+        score              REAL NOT NULL,
+        rating_before      REAL NOT NULL,
+        uncertainty_before REAL NOT NULL,
+        rating_after       REAL NOT NULL,
+        uncertainty_after  REAL NOT NULL,
+        finished_at_ms     INTEGER NOT NULL,
+        PRIMARY KEY (match_id, entrant)
+    );
+    CREATE INDEX ladder_results_by_entrant ON ladder_results (entrant, finished_at_ms DESC);",
 ];
 
 /// One match as the database holds it and `GET /matches` shows it.
@@ -162,7 +192,7 @@ impl Db {
     }
 
     /// Runs `f` with the connection on a blocking thread.
-    async fn with<T: Send + 'static>(
+    pub async fn with<T: Send + 'static>(
         &self,
         f: impl FnOnce(&mut Connection) -> rusqlite::Result<T> + Send + 'static,
     ) -> anyhow::Result<T> {
@@ -212,6 +242,17 @@ impl Db {
 
     /// Records how match `id` ended and stores its replay, in one transaction.
     pub async fn finish_match(&self, id: &str, f: Finished) -> anyhow::Result<()> {
+        self.finish_match_with(id, f, |_| Ok(())).await
+    }
+
+    /// As [`Db::finish_match`], and `also` in the same transaction: both are written or
+    /// neither (the ladder's rating changes go with their match's result).
+    pub async fn finish_match_with(
+        &self,
+        id: &str,
+        f: Finished,
+        also: impl FnOnce(&rusqlite::Transaction<'_>) -> rusqlite::Result<()> + Send + 'static,
+    ) -> anyhow::Result<()> {
         let id = id.to_string();
         self.with(move |c| {
             let tx = c.transaction()?;
@@ -233,6 +274,7 @@ impl Db {
                 "INSERT OR REPLACE INTO replays (match_id, replay) VALUES (?1, ?2)",
                 params![id, f.replay_json],
             )?;
+            also(&tx)?;
             tx.commit()
         })
         .await

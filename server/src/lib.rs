@@ -10,7 +10,9 @@
 //!   `engine::agents::onnx`).
 //! - [`arena`]: matches — seats, the step loop with deadlines, results.
 //! - [`ws`]: the reference's WebSocket match protocol, rooms and matchmaking.
-//! - [`db`]: the SQLite database of matches and replays.
+//! - [`ladder`]: ladder entrants, team ratings and the scheduler of ladder matches.
+//! - [`viewer`]: the web viewer's pages and the spectator WebSocket.
+//! - [`db`]: the SQLite database of matches, replays and the ladder.
 //! - [`http`]: the HTTP routes.
 //! - [`metrics`]: counters and latencies for `/metrics`.
 
@@ -20,8 +22,10 @@ pub mod config;
 pub mod db;
 pub mod hosted;
 pub mod http;
+pub mod ladder;
 pub mod metrics;
 pub mod policy;
+pub mod viewer;
 pub mod ws;
 
 pub use app::{AppState, Running};

@@ -181,6 +181,7 @@ fn main() {
                         seats: vec![Seat::Remote; 4],
                         seed: rand::random(),
                         deadline: Duration::from_secs(1),
+                        pace: Duration::ZERO,
                     },
                 ))
                 .expect("match");

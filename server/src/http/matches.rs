@@ -1,14 +1,18 @@
 //! Matches over HTTP:
 //!
 //! - `POST /matches` with `{"env": ENV?, "seats": [NAME|"remote", ...], "seed": N?,
-//!   "deadline_ms": MS?}` creates a match (`env` defaults to `team`, `seed` is random,
-//!   `deadline_ms` is the server's `--deadline-ms`) and answers 201 with its record: the
+//!   "deadline_ms": MS?, "step_ms": MS?}` creates a match (`env` defaults to `team`, `seed`
+//!   is random, `deadline_ms` is the server's `--deadline-ms`; `step_ms`, 0 by default, is
+//!   the least time per step, to watch it live) and answers 201 with its record: the
 //!   `id`, and `status` `running`, or `waiting` with the `room` (`match:<id>`) that
 //!   WebSocket players join (intent 3) to fill the `remote` seats, in seat order.
 //! - `GET /matches?limit=N&offset=M`: recorded matches, most recent first (`limit` 50 by
 //!   default, at most 1000).
 //! - `GET /matches/<id>`: one match (a running one with its current `step`).
 //! - `GET /replays/<id>`: the replay of a finished match (`engine::replay::Replay` JSON).
+//! - `GET /replays/<id>/states`: the replay played again, every state as the viewer
+//!   draws it (`{"match_id", "agents", "mode", "result", "winners", "states": [VIEW...]}`,
+//!   see [`crate::viewer::view`]).
 //!
 //! Errors are JSON: `{"error": WHY, "field": NAME}` with 400 for bad input (an unknown
 //! agent also lists the `known` ones), 404 for unknown ids, 503 when `max_matches` run.
@@ -27,6 +31,8 @@ use std::collections::HashMap;
 use std::sync::Arc;
 use std::time::Duration;
 
+/// Longest least time per step a match may ask for.
+pub const MAX_STEP_MS: u64 = 5_000;
 /// Longest per-move deadline a match may ask for.
 pub const MAX_DEADLINE_MS: u64 = 60_000;
 /// Most matches one `GET /matches` lists.
@@ -38,6 +44,7 @@ pub fn routes() -> Router<Arc<AppState>> {
         .route("/matches", get(list).post(create))
         .route("/matches/{id}", get(one))
         .route("/replays/{id}", get(replay))
+        .route("/replays/{id}/states", get(replay_states))
 }
 
 fn error(status: StatusCode, field: Option<&str>, message: impl Into<String>) -> Response {
@@ -69,10 +76,12 @@ fn parse_new_match(state: &AppState, body: &[u8]) -> Result<NewMatch, Response> 
         ));
     };
     for key in m.keys() {
-        if !["env", "seats", "seed", "deadline_ms"].contains(&key.as_str()) {
+        if !["env", "seats", "seed", "deadline_ms", "step_ms"].contains(&key.as_str()) {
             return Err(bad(
                 key,
-                format!("unknown field '{key}' (fields are env, seats, seed, deadline_ms)"),
+                format!(
+                    "unknown field '{key}' (fields are env, seats, seed, deadline_ms, step_ms)"
+                ),
             ));
         }
     }
@@ -148,11 +157,24 @@ fn parse_new_match(state: &AppState, body: &[u8]) -> Result<NewMatch, Response> 
             }
         },
     };
+    let step_ms = match m.get("step_ms") {
+        None | Some(Value::Null) => 0,
+        Some(v) => match v.as_u64() {
+            Some(d) if d <= MAX_STEP_MS => d,
+            _ => {
+                return Err(bad(
+                    "step_ms",
+                    format!("expected milliseconds 0..={MAX_STEP_MS}, found {v}"),
+                ))
+            }
+        },
+    };
     Ok(NewMatch {
         config,
         seats: out,
         seed,
         deadline: Duration::from_millis(deadline_ms),
+        pace: Duration::from_millis(step_ms),
     })
 }
 
@@ -235,5 +257,32 @@ async fn replay(State(state): State<Arc<AppState>>, Path(id): Path<String>) -> R
             error(StatusCode::NOT_FOUND, Some("id"), why)
         }
         Err(e) => error(StatusCode::INTERNAL_SERVER_ERROR, None, format!("{e:#}")),
+    }
+}
+
+async fn replay_states(State(state): State<Arc<AppState>>, Path(id): Path<String>) -> Response {
+    let text = match state.db.get_replay(&id).await {
+        Ok(Some(r)) => r,
+        Ok(None) => return replay(State(state), Path(id)).await,
+        Err(e) => return error(StatusCode::INTERNAL_SERVER_ERROR, None, format!("{e:#}")),
+    };
+    let made = tokio::task::spawn_blocking(move || {
+        let r: engine::replay::Replay =
+            serde_json::from_str(&text).map_err(|e| format!("the stored replay: {e}"))?;
+        let states = crate::viewer::view::replay_states(&r)?;
+        Ok::<_, String>(json!({
+            "match_id": id,
+            "agents": r.agents,
+            "mode": r.mode,
+            "result": r.result,
+            "winners": r.winners,
+            "states": states,
+        }))
+    })
+    .await;
+    match made {
+        Ok(Ok(v)) => Json(v).into_response(),
+        Ok(Err(e)) => error(StatusCode::INTERNAL_SERVER_ERROR, None, e),
+        Err(e) => error(StatusCode::INTERNAL_SERVER_ERROR, None, e.to_string()),
     }
 }

@@ -3,6 +3,7 @@
 pub mod act;
 pub mod admin;
 pub mod agent_protocol;
+pub mod ladder;
 pub mod matches;
 pub mod meta;
 
@@ -18,4 +19,5 @@ pub fn routes() -> Router<Arc<AppState>> {
         .merge(agent_protocol::routes())
         .merge(matches::routes())
         .merge(admin::routes())
+        .merge(ladder::routes())
 }

@@ -1,5 +1,11 @@
 //! Matchmaking: the public room, named rooms, our rooms with hosted agents (`vs:<agent>`,
-//! `team:<agent>:<tag>`) and the rooms of matches made over HTTP (`match:<id>`).
+//! `team:<agent>:<tag>`), the rooms of matches made over HTTP (`match:<id>`) and the
+//! ladder's rooms (`ladder:<token>`: the two connections of a remote entrant, waiting for
+//! the ladder's scheduler to seat them, see [`crate::ladder`]).
+//!
+//! `vs:` and `team:` rooms take options after `?`: `vs:simple?deadline_ms=2000` gives the
+//! match that per-move deadline (a human playing from the browser needs more than a
+//! program).
 //!
 //! As in the reference server, a player registers by joining (and gets a `player_id`),
 //! the public room and each named room start a match as soon as four players wait, in the
@@ -52,6 +58,8 @@ enum Place {
     Public,
     Room(String),
     Pending(String),
+    /// A ladder entrant's connection, by entrant name.
+    Ladder(String),
     /// Seated in a running match.
     Playing,
 }
@@ -61,6 +69,8 @@ struct Inner {
     public: Vec<Waiter>,
     rooms: HashMap<String, Vec<Waiter>>,
     pending: HashMap<String, Pending>,
+    /// The waiting connections of each remote ladder entrant (at most two).
+    ladder: HashMap<String, Vec<Waiter>>,
     /// Every registered player's connection and where it is.
     registered: HashMap<u64, Place>,
 }
@@ -76,11 +86,49 @@ pub enum RoomKind {
     Team(String),
     /// `match:<id>`: the remote seats of a match made with `POST /matches`.
     Api(String),
+    /// `ladder:<token>`: a remote ladder entrant's connection.
+    Ladder(String),
+}
+
+/// Longest per-move deadline a room option may ask for.
+pub const MAX_ROOM_DEADLINE_MS: u64 = 60_000;
+
+/// The options of a `vs:` or `team:` room (after `?`, `key=value` joined by `&`): the
+/// per-move deadline, when it sets one.
+pub fn room_deadline(name: &str) -> Result<Option<Duration>, String> {
+    let Some((_, opts)) = name.split_once('?') else {
+        return Ok(None);
+    };
+    let mut deadline = None;
+    for opt in opts.split('&').filter(|o| !o.is_empty()) {
+        match opt.split_once('=') {
+            Some(("deadline_ms", v)) => match v.parse::<u64>() {
+                Ok(ms) if (1..=MAX_ROOM_DEADLINE_MS).contains(&ms) => {
+                    deadline = Some(Duration::from_millis(ms))
+                }
+                _ => {
+                    return Err(format!(
+                        "room option deadline_ms: expected milliseconds 1..={MAX_ROOM_DEADLINE_MS}, found '{v}'"
+                    ))
+                }
+            },
+            _ => {
+                return Err(format!(
+                    "unknown room option '{opt}' (options are deadline_ms=MS)"
+                ))
+            }
+        }
+    }
+    Ok(deadline)
 }
 
 impl RoomKind {
     /// The kind of room `name`.
     pub fn of(name: &str) -> RoomKind {
+        if let Some(token) = name.strip_prefix("ladder:") {
+            return RoomKind::Ladder(token.to_string());
+        }
+        let name = name.split_once('?').map_or(name, |(base, _)| base);
         if let Some(agent) = name.strip_prefix("vs:") {
             RoomKind::Vs(agent.to_string())
         } else if let Some(rest) = name.strip_prefix("team:") {
@@ -159,11 +207,28 @@ impl Lobby {
         room: Option<&str>,
     ) -> Joined {
         let kind = room.map(RoomKind::of);
+        let mut deadline = self.deadline;
         if let Some(RoomKind::Vs(agent) | RoomKind::Team(agent)) = &kind {
             if let Err(e) = state.agents.check(agent) {
                 return Joined::Fail(e);
             }
+            match room_deadline(room.unwrap_or_default()) {
+                Ok(Some(d)) => deadline = d,
+                Ok(None) => {}
+                Err(e) => return Joined::Fail(e),
+            }
         }
+        let entrant = match &kind {
+            Some(RoomKind::Ladder(token)) => match state.ladder.entrant_of_token(token) {
+                Some(name) => Some(name),
+                None => {
+                    return Joined::Fail(
+                        "unknown ladder token (register with POST /ladder/entrants)".into(),
+                    )
+                }
+            },
+            _ => None,
+        };
         let mut g = self.lock();
         if g.registered.contains_key(&conn) {
             return Joined::Fail("this connection already waits for or plays a match".into());
@@ -210,7 +275,7 @@ impl Lobby {
                     Seat::Hosted(agent),
                 ];
                 let remotes = vec![Some(waiter), None, None, None];
-                self.start_seats(state, &mut g, seats, remotes, "vs", Some(name))
+                self.start_seats(state, &mut g, seats, remotes, "vs", Some(name), deadline)
             }
             (Some(RoomKind::Team(agent)), Some(name)) => {
                 let q = g.rooms.entry(name.to_string()).or_default();
@@ -233,6 +298,7 @@ impl Lobby {
                         vec![a, None, b, None],
                         "team",
                         Some(name),
+                        deadline,
                     )
                 } else {
                     Ok(())
@@ -253,6 +319,19 @@ impl Lobby {
                 } else {
                     Ok(())
                 }
+            }
+            (Some(RoomKind::Ladder(_)), _) => {
+                let name = entrant.unwrap_or_default();
+                let q = g.ladder.entry(name.clone()).or_default();
+                if q.len() >= 2 {
+                    return Joined::Fail(format!(
+                        "both seats of ladder entrant '{name}' are already connected"
+                    ));
+                }
+                q.push(waiter);
+                g.registered.insert(conn, Place::Ladder(name));
+                state.ladder.wake();
+                Ok(())
             }
             (Some(_), None) => unreachable!("a kind comes from a name"),
         };
@@ -279,9 +358,10 @@ impl Lobby {
     ) -> Result<(), ()> {
         let seats = vec![Seat::Remote; group.len()];
         let remotes: Vec<Option<Waiter>> = group.into_iter().map(Some).collect();
-        self.start_seats(state, g, seats, remotes, source, room)
+        self.start_seats(state, g, seats, remotes, source, room, self.deadline)
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn start_seats(
         &self,
         state: &Arc<AppState>,
@@ -290,6 +370,7 @@ impl Lobby {
         remotes: Vec<Option<Waiter>>,
         source: &'static str,
         room: Option<&str>,
+        deadline: Duration,
     ) -> Result<(), ()> {
         let Some(slot) = state.arena.try_reserve() else {
             // Put the others back where they were, in order.
@@ -314,11 +395,13 @@ impl Lobby {
             id: arena::new_match_id(),
             config: Config::by_name(DEFAULT_ENV).expect("a known env"),
             seed: rand::random(),
-            deadline: self.deadline,
+            deadline,
             seats,
             source,
             room: room.map(str::to_string),
             created_at_ms: db::now_ms(),
+            pace: Duration::ZERO,
+            ladder: None,
         };
         let remotes = remotes.into_iter().map(|w| w.map(Waiter::remote)).collect();
         arena::start(state, spec, remotes, slot);
@@ -354,6 +437,37 @@ impl Lobby {
         Some(p.spec)
     }
 
+    /// Whether both connections of remote ladder entrant `name` wait in its room.
+    pub fn ladder_ready(&self, name: &str) -> bool {
+        self.ladder_waiting(name) >= 2
+    }
+
+    /// How many connections of ladder entrant `name` wait in its room.
+    pub fn ladder_waiting(&self, name: &str) -> usize {
+        self.lock().ladder.get(name).map_or(0, Vec::len)
+    }
+
+    /// Seats the two waiting connections of each ladder entrant of `names` (all or none):
+    /// their remotes, in the order of `names`.
+    pub fn take_ladder(&self, names: &[&str]) -> Option<Vec<[Remote; 2]>> {
+        let mut g = self.lock();
+        if !names
+            .iter()
+            .all(|n| g.ladder.get(*n).is_some_and(|q| q.len() >= 2))
+        {
+            return None;
+        }
+        let mut out = Vec::with_capacity(names.len());
+        for n in names {
+            let mut q = g.ladder.remove(*n).unwrap_or_default().into_iter();
+            let (a, b) = (q.next()?, q.next()?);
+            g.registered.insert(a.conn, Place::Playing);
+            g.registered.insert(b.conn, Place::Playing);
+            out.push([a.remote(), b.remote()]);
+        }
+        Some(out)
+    }
+
     /// Forgets connection `conn`'s registration (it disconnected, or its match ended); a
     /// waiting player leaves its room.
     pub fn unregister(&self, conn: u64) {
@@ -380,6 +494,14 @@ fn remove_waiter(g: &mut Inner, conn: u64) {
                 p.joined.retain(|w| w.conn != conn);
             }
         }
+        Some(Place::Ladder(name)) => {
+            if let Some(q) = g.ladder.get_mut(&name) {
+                q.retain(|w| w.conn != conn);
+                if q.is_empty() {
+                    g.ladder.remove(&name);
+                }
+            }
+        }
         Some(Place::Playing) | None => {}
     }
 }
@@ -398,5 +520,21 @@ mod tests {
         );
         assert_eq!(RoomKind::of("team:static"), RoomKind::Team("static".into()));
         assert_eq!(RoomKind::of("match:ab-12"), RoomKind::Api("ab-12".into()));
+        assert_eq!(RoomKind::of("ladder:x?y"), RoomKind::Ladder("x?y".into()));
+        assert_eq!(
+            RoomKind::of("vs:simple?deadline_ms=5"),
+            RoomKind::Vs("simple".into())
+        );
+        assert_eq!(
+            room_deadline("vs:simple?deadline_ms=1500"),
+            Ok(Some(Duration::from_millis(1500)))
+        );
+        assert_eq!(room_deadline("vs:simple"), Ok(None));
+        assert!(room_deadline("vs:simple?deadline_ms=0")
+            .unwrap_err()
+            .contains("deadline_ms"));
+        assert!(room_deadline("vs:simple?speed=2")
+            .unwrap_err()
+            .contains("unknown room option"));
     }
 }

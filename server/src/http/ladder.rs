@@ -1,0 +1,211 @@
+//! The ladder over HTTP (see [`crate::ladder`]):
+//!
+//! - `GET /ladder`: the leaderboard, best conservative score first: per entrant its
+//!   `rating`, `uncertainty`, `score` (`rating - 3 uncertainty`), `games`, `wins`,
+//!   `losses`, `ties`, and whether it can play now (`active`: a hosted agent at that
+//!   version is hosted; `connected`: a remote entrant's seats waiting); also the `recent`
+//!   ladder matches and counts. A browser asking for HTML gets the viewer's page.
+//! - `GET /ladder/entrants/<name>?limit=N`: one entrant with its `history` (most recent
+//!   first, 100 by default, at most 1000), each with its replay link.
+//! - `POST /ladder/entrants` `{"name": NAME}`: registers a remote entrant; 201 with its
+//!   `token`, shown this once (the server keeps its hash) and the WebSocket `room`
+//!   (`ladder:<token>`) its two connections join. 409 when the name is taken.
+//!
+//! Errors are JSON `{"error": WHY, "field": NAME}`.
+
+use crate::hosted::POLICY_PREFIX;
+use crate::ladder::{self, store, RegisterError};
+use crate::{viewer, AppState};
+use axum::body::Bytes;
+use axum::extract::{Path, Query, State};
+use axum::http::{HeaderMap, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use axum::{Json, Router};
+use serde_json::{json, Value};
+use std::collections::{HashMap, HashSet};
+use std::sync::Arc;
+
+/// Most history rows one request lists.
+pub const MAX_HISTORY: usize = 1000;
+
+/// The routes of this module.
+pub fn routes() -> Router<Arc<AppState>> {
+    Router::new()
+        .route("/ladder", get(leaderboard))
+        .route("/ladder/entrants", axum::routing::post(register))
+        .route("/ladder/entrants/{name}", get(entrant))
+}
+
+fn error(status: StatusCode, field: Option<&str>, message: impl Into<String>) -> Response {
+    (
+        status,
+        Json(json!({ "error": message.into(), "field": field })),
+    )
+        .into_response()
+}
+
+fn internal(e: anyhow::Error) -> Response {
+    error(StatusCode::INTERNAL_SERVER_ERROR, None, format!("{e:#}"))
+}
+
+/// The entrant as JSON with whether it can play now.
+fn with_presence(state: &AppState, hosted: &HashSet<String>, e: store::Entrant) -> Value {
+    let mut v = serde_json::to_value(&e).expect("plain fields");
+    if e.kind == store::REMOTE {
+        let waiting = state.arena.lobby.ladder_waiting(&e.name);
+        v["connected"] = json!(waiting >= 2);
+        v["active"] = json!(waiting >= 2);
+    } else {
+        v["active"] = json!(hosted.contains(&e.name));
+    }
+    v
+}
+
+fn hosted_now(state: &AppState) -> HashSet<String> {
+    state
+        .agents
+        .list()
+        .into_iter()
+        .filter(|a| state.ladder.enters(&a.name))
+        .map(|a| ladder::hosted_entrant(&a.name, &a.version))
+        .collect()
+}
+
+async fn leaderboard(State(state): State<Arc<AppState>>, headers: HeaderMap) -> Response {
+    if viewer::wants_html(&headers) {
+        return viewer::index().await.into_response();
+    }
+    let read = state
+        .db
+        .with(|c| {
+            Ok((
+                store::entrants(c)?,
+                store::recent(c, 20)?,
+                store::match_count(c)?,
+            ))
+        })
+        .await;
+    let (entrants, recent, matches) = match read {
+        Ok(r) => r,
+        Err(e) => return internal(e),
+    };
+    let hosted = hosted_now(&state);
+    let entrants: Vec<Value> = entrants
+        .into_iter()
+        .map(|e| with_presence(&state, &hosted, e))
+        .collect();
+    Json(json!({
+        "entrants": entrants,
+        "recent": recent,
+        "matches": matches,
+        "running": state.ladder.running(),
+        "concurrency": state.ladder.concurrency(),
+        "rating": "weng-lin",
+    }))
+    .into_response()
+}
+
+async fn entrant(
+    State(state): State<Arc<AppState>>,
+    Path(name): Path<String>,
+    Query(q): Query<HashMap<String, String>>,
+    headers: HeaderMap,
+) -> Response {
+    if viewer::wants_html(&headers) {
+        return viewer::index().await.into_response();
+    }
+    let limit = match q.get("limit") {
+        None => 100,
+        Some(s) => match s.parse::<usize>() {
+            Ok(v) if v <= MAX_HISTORY => v,
+            _ => {
+                return error(
+                    StatusCode::BAD_REQUEST,
+                    Some("limit"),
+                    format!("expected an integer 0..={MAX_HISTORY}, found '{s}'"),
+                )
+            }
+        },
+    };
+    let n = name.clone();
+    let read = state
+        .db
+        .with(move |c| Ok((store::get(c, &n)?, store::history(c, &n, limit)?)))
+        .await;
+    match read {
+        Ok((Some(e), history)) => {
+            let hosted = hosted_now(&state);
+            let mut v = with_presence(&state, &hosted, e);
+            v["history"] = json!(history);
+            Json(v).into_response()
+        }
+        Ok((None, _)) => error(
+            StatusCode::NOT_FOUND,
+            Some("name"),
+            format!("no ladder entrant '{name}'"),
+        ),
+        Err(e) => internal(e),
+    }
+}
+
+async fn register(State(state): State<Arc<AppState>>, body: Bytes) -> Response {
+    let v: Value = match serde_json::from_slice(&body) {
+        Ok(v) => v,
+        Err(e) => {
+            return error(
+                StatusCode::BAD_REQUEST,
+                None,
+                format!("the body is not JSON: {e}"),
+            )
+        }
+    };
+    let Value::Object(m) = v else {
+        return error(
+            StatusCode::BAD_REQUEST,
+            None,
+            "the body must be a JSON object",
+        );
+    };
+    if let Some(key) = m.keys().find(|k| k.as_str() != "name") {
+        return error(
+            StatusCode::BAD_REQUEST,
+            Some(key),
+            format!("unknown field '{key}' (the one field is name)"),
+        );
+    }
+    let name = match m.get("name") {
+        Some(Value::String(s)) => s.clone(),
+        Some(other) => {
+            return error(
+                StatusCode::BAD_REQUEST,
+                Some("name"),
+                format!("expected a string, found {other}"),
+            )
+        }
+        None => {
+            return error(
+                StatusCode::BAD_REQUEST,
+                Some("name"),
+                "missing: the entrant's name",
+            )
+        }
+    };
+    if name.starts_with(POLICY_PREFIX) {
+        return error(
+            StatusCode::BAD_REQUEST,
+            Some("name"),
+            format!("'{name}': names starting with '{POLICY_PREFIX}' are hosted policies'"),
+        );
+    }
+    match state.ladder.register(&state, &name).await {
+        Ok(r) => (StatusCode::CREATED, Json(r)).into_response(),
+        Err(e @ RegisterError::BadName(_)) => {
+            error(StatusCode::BAD_REQUEST, Some("name"), e.to_string())
+        }
+        Err(e @ RegisterError::Taken(_)) => {
+            error(StatusCode::CONFLICT, Some("name"), e.to_string())
+        }
+        Err(RegisterError::Db(e)) => internal(e),
+    }
+}

@@ -1,0 +1,434 @@
+//! The ladder: entrants (every hosted agent, each `ppo:NAME` version on its own, and
+//! remote entrants registered with a token), their ratings, and the scheduler that keeps
+//! `--ladder-concurrency` Team matches running between entrants of close rating.
+//!
+//! - [`rating`]: Weng-Lin team ratings (the `skillratings` crate).
+//! - [`store`]: the entrants' and results' rows; a match's rating changes are written in
+//!   the transaction that records its result ([`crate::db::Db::finish_match_with`]), so a
+//!   crash never leaves one without the other.
+//!
+//! An entrant plays both seats of its team: side 0 is seats 0 and 2, side 1 seats 1 and 3;
+//! a pair of entrants swaps sides from one match to the next. A remote entrant's two
+//! connections wait in WebSocket room `ladder:<token>` (see [`crate::ws::lobby`]) and join
+//! it again after each match; an entrant that is not connected is skipped. Pairing: the
+//! available entrant with the fewest games, against the available entrant closest to it in
+//! rating, or with probability [`EXPLORE`] against any other.
+
+pub mod rating;
+pub mod store;
+
+use crate::arena::{self, MatchSpec, Seat, DEFAULT_ENV};
+use crate::config::ServerConfig;
+use crate::hosted::POLICY_PREFIX;
+use crate::{db, AppState};
+use engine::Config;
+use rand::seq::IndexedRandom;
+use rand::Rng;
+use sha2::{Digest, Sha256};
+use std::collections::{HashMap, HashSet};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, RwLock};
+use std::time::Duration;
+use store::Entrant;
+use tokio::sync::Notify;
+
+/// The chance that a match pairs its first entrant with a random opponent rather than the
+/// closest in rating.
+pub const EXPLORE: f64 = 0.2;
+
+/// The entrants of a ladder match: side 0 (seats 0 and 2) and side 1 (seats 1 and 3).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Pairing {
+    pub sides: [String; 2],
+}
+
+/// The ladder of one server.
+pub struct Ladder {
+    concurrency: usize,
+    pace: Duration,
+    agents: Vec<String>,
+    /// Remote entrants by the hash of their token.
+    tokens: RwLock<HashMap<String, String>>,
+    running: AtomicUsize,
+    /// Matches played so far by each pair (lower name first), for alternating sides.
+    pairs: Mutex<HashMap<(String, String), u64>>,
+    /// Hosted entrants known to be in the database.
+    known: Mutex<HashSet<String>>,
+    wake: Notify,
+}
+
+/// Why an entrant could not be registered.
+#[derive(Debug, thiserror::Error)]
+pub enum RegisterError {
+    #[error("{0}")]
+    BadName(String),
+    #[error("name '{0}' is taken")]
+    Taken(String),
+    #[error("database: {0:#}")]
+    Db(anyhow::Error),
+}
+
+/// A registered remote entrant, with its token (shown once; only its hash is kept).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Registered {
+    pub name: String,
+    pub token: String,
+    /// The WebSocket room its two connections join: `ladder:<token>`.
+    pub room: String,
+}
+
+/// The hex SHA-256 of a token, as the database keeps it.
+pub fn hash_token(token: &str) -> String {
+    Sha256::digest(token.as_bytes())
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// The entrant name of hosted agent `agent` at `version`: the agent's name for the
+/// engine's agents, `ppo:NAME@VERSION` for a policy (each version is its own entrant).
+pub fn hosted_entrant(agent: &str, version: &str) -> String {
+    if agent.starts_with(POLICY_PREFIX) {
+        format!("{agent}@{version}")
+    } else {
+        agent.to_string()
+    }
+}
+
+/// Checks a remote entrant's name: 1 to 64 letters, digits, `_`, `-` or `.`.
+pub fn check_name(name: &str) -> Result<(), String> {
+    let ok = (1..=64).contains(&name.len())
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b"_-.".contains(&b));
+    if ok {
+        Ok(())
+    } else {
+        Err(format!(
+            "'{name}' is not a name: use 1 to 64 letters, digits, '_', '-' or '.'"
+        ))
+    }
+}
+
+impl Ladder {
+    /// The ladder of `config`, with the remote entrants' tokens read from `db`.
+    pub async fn load(config: &ServerConfig, db: &db::Db) -> anyhow::Result<Ladder> {
+        let tokens = db.with(|c| store::token_hashes(c)).await?;
+        Ok(Ladder {
+            concurrency: config.ladder_concurrency,
+            pace: Duration::from_millis(config.ladder_step_ms),
+            agents: config.ladder_agents.clone(),
+            tokens: RwLock::new(tokens.into_iter().collect()),
+            running: AtomicUsize::new(0),
+            pairs: Mutex::new(HashMap::new()),
+            known: Mutex::new(HashSet::new()),
+            wake: Notify::new(),
+        })
+    }
+
+    /// Ladder matches running at once (0: the ladder is off).
+    pub fn concurrency(&self) -> usize {
+        self.concurrency
+    }
+
+    /// Ladder matches running now.
+    pub fn running(&self) -> usize {
+        self.running.load(Ordering::Acquire)
+    }
+
+    /// The remote entrant whose token this is.
+    pub fn entrant_of_token(&self, token: &str) -> Option<String> {
+        let h = hash_token(token);
+        self.tokens
+            .read()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(&h)
+            .cloned()
+    }
+
+    /// Tells the scheduler to look for a match now (an entrant got ready, a match ended).
+    pub fn wake(&self) {
+        self.wake.notify_one();
+    }
+
+    /// A ladder match ended (finished or aborted).
+    pub fn match_ended(&self) {
+        self.running.fetch_sub(1, Ordering::AcqRel);
+        self.wake();
+    }
+
+    /// Whether hosted agent `agent` enters the ladder (`--ladder-agents`).
+    pub fn enters(&self, agent: &str) -> bool {
+        self.agents.is_empty()
+            || self
+                .agents
+                .iter()
+                .any(|a| a == agent || (a == "ppo:*" && agent.starts_with(POLICY_PREFIX)))
+    }
+
+    /// Registers remote entrant `name`: a new token, stored hashed.
+    pub async fn register(
+        &self,
+        state: &AppState,
+        name: &str,
+    ) -> Result<Registered, RegisterError> {
+        check_name(name).map_err(RegisterError::BadName)?;
+        if state.agents.check(name).is_ok() {
+            return Err(RegisterError::Taken(name.to_string()));
+        }
+        let token: String = rand::random::<[u8; 24]>()
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        let hash = hash_token(&token);
+        let (n, h) = (name.to_string(), hash.clone());
+        let added = state
+            .db
+            .with(move |c| store::add_remote(c, &n, &h, db::now_ms()))
+            .await
+            .map_err(RegisterError::Db)?;
+        if !added {
+            return Err(RegisterError::Taken(name.to_string()));
+        }
+        self.tokens
+            .write()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(hash, name.to_string());
+        Ok(Registered {
+            name: name.to_string(),
+            room: format!("ladder:{token}"),
+            token,
+        })
+    }
+
+    /// The sides of the next match between `a` and `b`: they swap each time.
+    fn sides(&self, a: &str, b: &str) -> [String; 2] {
+        let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
+        let mut pairs = self.pairs.lock().unwrap_or_else(|e| e.into_inner());
+        let n = pairs.entry((lo.to_string(), hi.to_string())).or_insert(0);
+        *n += 1;
+        if *n % 2 == 1 {
+            [lo.to_string(), hi.to_string()]
+        } else {
+            [hi.to_string(), lo.to_string()]
+        }
+    }
+}
+
+/// The two entrants of the next match among `avail` (indices): the one with the fewest
+/// games against the closest in rating, or with probability [`EXPLORE`] a random other.
+pub fn choose(avail: &[&Entrant], rng: &mut impl Rng) -> Option<(usize, usize)> {
+    if avail.len() < 2 {
+        return None;
+    }
+    let fewest = avail.iter().map(|e| e.games).min()?;
+    let firsts: Vec<usize> = (0..avail.len())
+        .filter(|&i| avail[i].games == fewest)
+        .collect();
+    let a = *firsts.choose(rng)?;
+    let others: Vec<usize> = (0..avail.len()).filter(|&i| i != a).collect();
+    let b = if rng.random_bool(EXPLORE) {
+        *others.choose(rng)?
+    } else {
+        let gap = |i: usize| (avail[i].rating - avail[a].rating).abs();
+        let best = others.iter().map(|&i| gap(i)).fold(f64::INFINITY, f64::min);
+        let closest: Vec<usize> = others
+            .into_iter()
+            .filter(|&i| gap(i) <= best + 1e-9)
+            .collect();
+        *closest.choose(rng)?
+    };
+    Some((a, b))
+}
+
+/// Runs the ladder's scheduler for as long as the server runs: starts matches while fewer
+/// than `--ladder-concurrency` run, then waits for one to end or an entrant to get ready.
+pub async fn run(state: Arc<AppState>) {
+    loop {
+        loop {
+            match schedule_one(&state).await {
+                Ok(true) => continue,
+                Ok(false) => break,
+                Err(e) => {
+                    tracing::error!("ladder: {e:#}");
+                    break;
+                }
+            }
+        }
+        let _ =
+            tokio::time::timeout(Duration::from_millis(500), state.ladder.wake.notified()).await;
+    }
+}
+
+/// Starts one ladder match if there is room and a pair; whether it did.
+async fn schedule_one(state: &Arc<AppState>) -> anyhow::Result<bool> {
+    let ladder = &state.ladder;
+    if ladder.running() >= ladder.concurrency || !state.arena.has_room() {
+        return Ok(false);
+    }
+    // The hosted entrants now: each agent at the version it is hosted at.
+    let hosted: HashMap<String, String> = state
+        .agents
+        .list()
+        .into_iter()
+        .filter(|a| ladder.enters(&a.name))
+        .map(|a| (hosted_entrant(&a.name, &a.version), a.name))
+        .collect();
+    let new: Vec<(String, String, String)> = {
+        let known = ladder.known.lock().unwrap_or_else(|e| e.into_inner());
+        hosted
+            .iter()
+            .filter(|(name, _)| !known.contains(*name))
+            .filter_map(|(name, agent)| {
+                let version = state.agents.version(agent)?;
+                (hosted_entrant(agent, &version) == *name)
+                    .then(|| (name.clone(), agent.clone(), version))
+            })
+            .collect()
+    };
+    if !new.is_empty() {
+        let rows = new.clone();
+        state
+            .db
+            .with(move |c| {
+                for (name, agent, version) in &rows {
+                    store::ensure_hosted(c, name, agent, version, db::now_ms())?;
+                }
+                Ok(())
+            })
+            .await?;
+        let mut known = ladder.known.lock().unwrap_or_else(|e| e.into_inner());
+        known.extend(new.into_iter().map(|(n, _, _)| n));
+    }
+    let entrants = state.db.with(|c| store::entrants(c)).await?;
+    let avail: Vec<&Entrant> = entrants
+        .iter()
+        .filter(|e| match e.kind.as_str() {
+            store::HOSTED => hosted.contains_key(&e.name),
+            _ => state.arena.lobby.ladder_ready(&e.name),
+        })
+        .collect();
+    let Some((a, b)) = choose(&avail, &mut rand::rng()) else {
+        return Ok(false);
+    };
+    let (a, b) = (avail[a], avail[b]);
+    let Some(slot) = state.arena.try_reserve() else {
+        return Ok(false);
+    };
+    let sides = ladder.sides(&a.name, &b.name);
+    let by_name = |n: &str| if n == a.name { a } else { b };
+    let side_entrants = [by_name(&sides[0]), by_name(&sides[1])];
+    let remote_names: Vec<&str> = side_entrants
+        .iter()
+        .filter(|e| e.kind == store::REMOTE)
+        .map(|e| e.name.as_str())
+        .collect();
+    let mut taken = match state.arena.lobby.take_ladder(&remote_names) {
+        Some(t) => t.into_iter(),
+        // A connection left meanwhile: try again.
+        None => return Ok(true),
+    };
+    let mut seats = Vec::with_capacity(4);
+    let mut remotes: Vec<Option<arena::Remote>> = (0..4).map(|_| None).collect();
+    for (side, e) in side_entrants.iter().enumerate() {
+        if e.kind == store::REMOTE {
+            let [first, second] = taken.next().expect("one pair per remote entrant");
+            remotes[side] = Some(first);
+            remotes[side + 2] = Some(second);
+        }
+    }
+    for seat in 0..4 {
+        let e = side_entrants[seat % 2];
+        seats.push(match (&e.kind[..], &e.agent) {
+            (store::HOSTED, Some(agent)) => Seat::Hosted(agent.clone()),
+            _ => Seat::Remote,
+        });
+    }
+    let spec = MatchSpec {
+        id: arena::new_match_id(),
+        config: Config::by_name(DEFAULT_ENV).expect("a known env"),
+        seed: rand::random(),
+        deadline: Duration::from_millis(state.config.deadline_ms),
+        seats,
+        source: "ladder",
+        room: None,
+        created_at_ms: db::now_ms(),
+        pace: ladder.pace,
+        ladder: Some(Pairing { sides }),
+    };
+    ladder.running.fetch_add(1, Ordering::AcqRel);
+    arena::start(state, spec, remotes, slot);
+    Ok(true)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn entrant(name: &str, rating: f64, games: u32) -> Entrant {
+        Entrant {
+            name: name.into(),
+            kind: store::HOSTED.into(),
+            agent: Some(name.into()),
+            version: Some("1".into()),
+            rating,
+            uncertainty: 1.0,
+            score: rating - 3.0,
+            games,
+            wins: 0,
+            losses: 0,
+            ties: 0,
+            created_at_ms: 0,
+        }
+    }
+
+    #[test]
+    fn pairing_takes_the_fewest_games_first_and_mostly_the_closest_rating() {
+        let es = [
+            entrant("a", 20.0, 5),
+            entrant("b", 30.0, 1),
+            entrant("c", 29.0, 4),
+            entrant("d", 10.0, 6),
+        ];
+        let avail: Vec<&Entrant> = es.iter().collect();
+        let mut rng = rand::rng();
+        let mut against = HashMap::new();
+        for _ in 0..2000 {
+            let (x, y) = choose(&avail, &mut rng).unwrap();
+            assert_eq!(avail[x].name, "b");
+            *against.entry(avail[y].name.clone()).or_insert(0) += 1;
+        }
+        // Closest (c) 80% + a third of the 20% exploration; the others about 6.7% each.
+        assert!(against["c"] > 1500, "{against:?}");
+        assert!(against["a"] > 60 && against["d"] > 60, "{against:?}");
+        assert_eq!(choose(&avail[..1], &mut rng), None);
+    }
+
+    #[test]
+    fn sides_alternate_per_pair_and_names_and_tokens_check() {
+        let l = Ladder {
+            concurrency: 1,
+            pace: Duration::ZERO,
+            agents: vec!["static".into(), "ppo:*".into()],
+            tokens: RwLock::default(),
+            running: AtomicUsize::new(0),
+            pairs: Mutex::default(),
+            known: Mutex::default(),
+            wake: Notify::new(),
+        };
+        assert_eq!(l.sides("b", "a"), ["a", "b"]);
+        assert_eq!(l.sides("a", "b"), ["b", "a"]);
+        assert_eq!(l.sides("b", "a"), ["a", "b"]);
+        assert!(l.enters("static") && l.enters("ppo:x") && !l.enters("simple"));
+        assert_eq!(hosted_entrant("ppo:x", "ab12"), "ppo:x@ab12");
+        assert_eq!(hosted_entrant("simple", "0.1.0"), "simple");
+        assert!(check_name("bob_1.x-y").is_ok());
+        assert!(check_name("").is_err() && check_name("a:b").is_err());
+        assert!(check_name(&"x".repeat(65)).is_err());
+        assert_eq!(hash_token("abc").len(), 64);
+        assert_eq!(
+            hash_token("abc"),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
+    }
+}

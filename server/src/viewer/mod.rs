@@ -1,0 +1,137 @@
+//! The web viewer, served by the server itself (HTML, JS and CSS compiled in with
+//! `include_str!`; no build step): the ladder's leaderboard and entrants, recent and live
+//! matches, a match page that draws the board and follows a live match or plays its
+//! replay, the hosted agents with their versions, and a page where a person plays with
+//! the keyboard against hosted agents.
+//!
+//! - `GET /viewer/...`: the pages (one page, routed in the browser by its path); also
+//!   `GET /ladder` and `GET /ladder/entrants/<name>` when the browser asks for HTML.
+//! - `GET /spectate/<match_id>` (WebSocket, read-only): `{"type":"match","match":RECORD}`,
+//!   then `{"type":"state","state":VIEW}` for each step (see [`view`]; a slow spectator
+//!   skips to the latest), then `{"type":"end","match":RECORD}` when the match is over
+//!   (at once for a match that is not running), or `{"type":"error","error":WHY}` for an
+//!   unknown match. Messages from the spectator are ignored.
+
+pub mod view;
+
+use crate::AppState;
+use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::{Path, State};
+use axum::http::{header, HeaderMap};
+use axum::response::{Html, IntoResponse, Redirect, Response};
+use axum::routing::get;
+use axum::Router;
+use serde_json::json;
+use std::sync::Arc;
+
+/// The page (every viewer path serves it; its script draws the page the path names).
+pub const INDEX_HTML: &str = include_str!("static/index.html");
+const APP_JS: &str = include_str!("static/app.js");
+const STYLE_CSS: &str = include_str!("static/style.css");
+
+/// The routes of the viewer and the spectator socket.
+pub fn routes() -> Router<Arc<AppState>> {
+    Router::new()
+        .route("/viewer", get(|| async { Redirect::permanent("/viewer/") }))
+        .route("/viewer/", get(index))
+        .route("/viewer/{*page}", get(index))
+        .route("/viewer/static/app.js", get(app_js))
+        .route("/viewer/static/style.css", get(style_css))
+        .route("/spectate/{id}", get(spectate))
+}
+
+/// Whether a request asks for a page rather than JSON (a browser navigating).
+pub fn wants_html(headers: &HeaderMap) -> bool {
+    headers
+        .get(header::ACCEPT)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|a| a.contains("text/html"))
+}
+
+/// The viewer's page.
+pub async fn index() -> Html<&'static str> {
+    Html(INDEX_HTML)
+}
+
+async fn app_js() -> Response {
+    (
+        [(header::CONTENT_TYPE, "text/javascript; charset=utf-8")],
+        APP_JS,
+    )
+        .into_response()
+}
+
+async fn style_css() -> Response {
+    (
+        [(header::CONTENT_TYPE, "text/css; charset=utf-8")],
+        STYLE_CSS,
+    )
+        .into_response()
+}
+
+async fn spectate(
+    State(state): State<Arc<AppState>>,
+    Path(id): Path<String>,
+    ws: WebSocketUpgrade,
+) -> Response {
+    ws.max_message_size(4096)
+        .on_upgrade(move |socket| follow(socket, state, id))
+}
+
+async fn record_json(state: &AppState, id: &str) -> Result<Option<serde_json::Value>, String> {
+    match state.db.get_match(id).await {
+        Ok(m) => Ok(m.map(|m| {
+            let step = state.arena.live_step(&m.id);
+            let mut v = serde_json::to_value(m).expect("plain fields");
+            if let Some(step) = step {
+                v["step"] = json!(step);
+            }
+            v
+        })),
+        Err(e) => Err(format!("{e:#}")),
+    }
+}
+
+async fn follow(mut socket: WebSocket, state: Arc<AppState>, id: String) {
+    let rx = state.arena.watch(&id);
+    let record = record_json(&state, &id).await;
+    let first = match (&rx, record) {
+        (_, Err(e)) => json!({"type": "error", "error": e}),
+        (None, Ok(None)) => json!({"type": "error", "error": format!("no match '{id}'")}),
+        (None, Ok(Some(m))) => json!({"type": "end", "match": m}),
+        (Some(_), Ok(m)) => json!({"type": "match", "match": m}),
+    };
+    if socket.send(Message::text(first.to_string())).await.is_err() {
+        return;
+    }
+    let Some(mut rx) = rx else {
+        let _ = socket.send(Message::Close(None)).await;
+        return;
+    };
+    loop {
+        tokio::select! {
+            changed = rx.changed() => {
+                if changed.is_err() {
+                    break;
+                }
+                let view = rx.borrow_and_update().clone();
+                if let Some(v) = view {
+                    let msg = format!("{{\"type\":\"state\",\"state\":{v}}}");
+                    if socket.send(Message::text(msg)).await.is_err() {
+                        return;
+                    }
+                }
+            }
+            msg = socket.recv() => match msg {
+                None | Some(Err(_)) | Some(Ok(Message::Close(_))) => return,
+                Some(Ok(_)) => {}
+            },
+        }
+    }
+    let end = match record_json(&state, &id).await {
+        Ok(m) => json!({"type": "end", "match": m}),
+        Err(e) => json!({"type": "error", "error": e}),
+    };
+    let _ = socket.send(Message::text(end.to_string())).await;
+    let _ = socket.send(Message::Close(None)).await;
+}
