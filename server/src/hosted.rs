@@ -204,14 +204,27 @@ impl AgentHost {
     }
 
     /// What `name` stands for; the error lists the hosted names.
+    ///
+    /// A policy name may pin a version, `ppo:NAME@VERSION`: it resolves only while that
+    /// version is the one hosted (so a match or a ladder entrant never plays a checkpoint
+    /// swapped in after it was chosen).
     pub fn resolve(&self, name: &str) -> Result<Resolved, String> {
         if let Some((n, _)) = registry::AGENTS.iter().find(|(n, _)| *n == name) {
             return Ok(Resolved::Builtin(n));
         }
-        let found = self.read().get(name).cloned();
-        found
-            .map(Resolved::Policy)
-            .ok_or_else(|| self.unknown(name))
+        let (base, pinned) = match name.split_once('@') {
+            Some((base, version)) => (base, Some(version)),
+            None => (name, None),
+        };
+        let found = self.read().get(base).cloned();
+        match (found, pinned) {
+            (Some(h), Some(v)) if h.policy.version() != v => Err(format!(
+                "agent '{name}': version {v} of {base} is no longer hosted (now {})",
+                h.policy.version()
+            )),
+            (Some(h), _) => Ok(Resolved::Policy(h)),
+            (None, _) => Err(self.unknown(name)),
+        }
     }
 
     /// The version of a hosted agent now.

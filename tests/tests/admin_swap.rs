@@ -187,6 +187,40 @@ async fn a_new_name_is_hosted_and_without_a_token_the_admin_routes_are_off() {
         .iter()
         .any(|a| a["name"] == "ppo:fresh" && a["version"] == content_hash(&model.to_bytes())));
 
+    // A pinned version answers while it is hosted, and only then.
+    let obs = &reference_observation_strings()[0];
+    let pinned = format!("ppo:fresh@{}", content_hash(&model.to_bytes()));
+    let ask = |agent: String| {
+        let url = server.url("/act");
+        async move {
+            let r = reqwest::Client::new()
+                .post(url)
+                .json(&json!({"agent": agent, "obs": obs}))
+                .send()
+                .await
+                .unwrap();
+            (r.status().as_u16(), r.json::<Value>().await.unwrap())
+        }
+    };
+    let (status, reply) = ask(pinned.clone()).await;
+    assert_eq!(status, 200, "{reply}");
+    let (status, _) = put(
+        &server.url("/admin/policies/fresh"),
+        Some(TOKEN),
+        mlp(5).to_bytes(),
+    )
+    .await;
+    assert_eq!(status, 200);
+    let (status, reply) = ask(pinned).await;
+    assert_eq!(status, 404, "{reply}");
+    assert!(
+        reply["error"]
+            .as_str()
+            .unwrap()
+            .contains("no longer hosted"),
+        "{reply}"
+    );
+
     let closed = TestServer::start().await;
     let (status, reply) = put(
         &closed.url("/admin/policies/fresh"),

@@ -340,7 +340,8 @@ async fn schedule_one(state: &Arc<AppState>) -> anyhow::Result<bool> {
     for seat in 0..4 {
         let e = side_entrants[seat % 2];
         seats.push(match (&e.kind[..], &e.agent) {
-            (store::HOSTED, Some(agent)) => Seat::Hosted(agent.clone()),
+            // The entrant's name pins a policy's version (`ppo:NAME@VERSION`).
+            (store::HOSTED, Some(_)) => Seat::Hosted(e.name.clone()),
             _ => Seat::Remote,
         });
     }
