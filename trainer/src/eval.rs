@@ -1,0 +1,181 @@
+//! Evaluation: a policy file against each opponent — wins, losses and ties of the
+//! learning team with 95% Wilson intervals (the engine's [`Rate`]), game length, the
+//! intermediate rewards by kind, and the jitter measure of ablation A3 per 50-step bin.
+
+use crate::config::RewardConfig;
+use crate::curriculum::canonical_opponent;
+use crate::rollout::{self, GameSpec, Players, PolicyNet};
+use engine::battle::Rate;
+use serde::Serialize;
+use std::sync::Arc;
+
+/// How to evaluate.
+#[derive(Clone, Debug)]
+pub struct EvalSpec {
+    pub opponents: Vec<String>,
+    pub games: u64,
+    pub seed: u64,
+    pub threads: usize,
+    /// Greedy (argmax) actions for the evaluated policy; else sampled.
+    pub greedy: bool,
+    /// The learning team's start stats (ablation A2).
+    pub start: Option<engine::StartStats>,
+}
+
+/// The results against one opponent.
+#[derive(Clone, Debug, Serialize)]
+pub struct OpponentResult {
+    pub opponent: String,
+    pub games: u64,
+    pub wins: Rate,
+    pub losses: Rate,
+    pub ties: Rate,
+    pub mean_length: f64,
+    pub explore_reward: f64,
+    pub wood_reward: f64,
+    pub powerup_reward: f64,
+    pub kills_per_game: f64,
+    /// Fraction of the learning seats' steps that were jitter, per 50-step bin.
+    pub jitter: Vec<f64>,
+    pub seconds: f64,
+}
+
+/// Plays `spec.games` games against each opponent.
+pub fn evaluate(
+    policy: Arc<PolicyNet>,
+    ppo18: Option<Arc<PolicyNet>>,
+    spec: &EvalSpec,
+) -> anyhow::Result<Vec<OpponentResult>> {
+    let mut out = Vec::new();
+    let players = Players {
+        policy,
+        value: None,
+        ppo18,
+        greedy: spec.greedy,
+        ppo18_greedy: false,
+        learner_start: spec.start,
+    };
+    for name in &spec.opponents {
+        let opponent = canonical_opponent(name).map_err(|e| anyhow::anyhow!(e))?;
+        if opponent == "ppo18" && players.ppo18.is_none() {
+            anyhow::bail!("evaluating against ppo18 needs --ppo18 FILE");
+        }
+        let specs: Vec<GameSpec> = (0..spec.games)
+            .map(|i| GameSpec {
+                index: i,
+                opponent: opponent.clone(),
+            })
+            .collect();
+        let t = std::time::Instant::now();
+        let (summaries, _, _) = rollout::play(
+            &specs,
+            spec.seed,
+            &players,
+            &RewardConfig::default(),
+            spec.threads,
+            false,
+            true,
+        )?;
+        let n = summaries.len();
+        let count = |r: &str| summaries.iter().filter(|s| s.result == r).count();
+        let mean = |f: &dyn Fn(&rollout::GameSummary) -> f64| {
+            summaries.iter().map(f).sum::<f64>() / n.max(1) as f64
+        };
+        let mut bins: Vec<[u64; 2]> = Vec::new();
+        for s in &summaries {
+            for (i, b) in s.jitter_bins.iter().enumerate() {
+                if bins.len() <= i {
+                    bins.resize(i + 1, [0, 0]);
+                }
+                bins[i][0] += b[0] as u64;
+                bins[i][1] += b[1] as u64;
+            }
+        }
+        out.push(OpponentResult {
+            opponent,
+            games: n as u64,
+            wins: Rate::of(count("win"), n),
+            losses: Rate::of(count("loss"), n),
+            ties: Rate::of(count("tie"), n),
+            mean_length: mean(&|s| s.length as f64),
+            explore_reward: mean(&|s| s.explore_reward as f64),
+            wood_reward: mean(&|s| s.wood_reward as f64),
+            powerup_reward: mean(&|s| s.powerup_reward as f64),
+            kills_per_game: mean(&|s| s.kills as f64),
+            jitter: bins
+                .iter()
+                .map(|b| {
+                    if b[1] == 0 {
+                        0.0
+                    } else {
+                        b[0] as f64 / b[1] as f64
+                    }
+                })
+                .collect(),
+            seconds: t.elapsed().as_secs_f64(),
+        });
+    }
+    Ok(out)
+}
+
+/// The results as the paper's table (Markdown).
+pub fn markdown(results: &[OpponentResult]) -> String {
+    let pct = |r: &Rate| format!("{:.3} [{:.3}, {:.3}]", r.rate, r.low, r.high);
+    let mut s = String::from(
+        "| opponent | games | win [95% CI] | loss [95% CI] | tie [95% CI] | length | explore | wood | power-ups |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in results {
+        s += &format!(
+            "| {} | {} | {} | {} | {} | {:.1} | {:.3} | {:.3} | {:.3} |\n",
+            r.opponent,
+            r.games,
+            pct(&r.wins),
+            pct(&r.losses),
+            pct(&r.ties),
+            r.mean_length,
+            r.explore_reward,
+            r.wood_reward,
+            r.powerup_reward
+        );
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{Mlp, NUM_ACTIONS};
+    use burn::tensor::Device;
+    use engine::features::NUM_FEATURES;
+
+    #[test]
+    fn a_table_per_opponent_whose_rates_add_up() {
+        let device = Device::flex();
+        device.seed(1);
+        let p = Arc::new(PolicyNet::Mlp(
+            Mlp::new(NUM_FEATURES, &[16], NUM_ACTIONS, &device).to_dense(),
+        ));
+        let spec = EvalSpec {
+            opponents: vec!["ST".into(), "smart_simple".into()],
+            games: 6,
+            seed: 2,
+            threads: 2,
+            greedy: false,
+            start: None,
+        };
+        let r = evaluate(p.clone(), None, &spec).unwrap();
+        assert_eq!(r.len(), 2);
+        assert_eq!(r[0].opponent, "static");
+        for o in &r {
+            assert_eq!(o.wins.count + o.losses.count + o.ties.count, 6);
+            assert!(o.wins.low <= o.wins.rate + 1e-12 && o.wins.rate <= o.wins.high + 1e-12);
+            assert!(!o.jitter.is_empty());
+        }
+        assert!(markdown(&r).contains("| static | 6 |"));
+        let bad = EvalSpec {
+            opponents: vec!["ppo18".into()],
+            ..spec
+        };
+        assert!(evaluate(p, None, &bad).is_err());
+    }
+}

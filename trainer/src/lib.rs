@@ -1,0 +1,29 @@
+//! Reproduces "School of hard knocks: Curriculum analysis for Pommerman with a fixed
+//! computational budget" on this project's engine: imitation of SimpleAgent, then vanilla
+//! PPO with GAE over a budget of games and a curriculum of opponents, with the paper's
+//! shaped reward; ONNX checkpoints as `docs/model.md` defines them.
+//!
+//! One concept per module:
+//! - [`config`]: every hyperparameter, paper defaults.
+//! - [`model`]: the policy and value MLPs (burn for training, plain sparse inference).
+//! - [`store`]: compact storage of feature rows.
+//! - [`onnx`]: writing (and reading back) the ONNX policy files.
+//! - [`imitation`]: SimpleAgent games and supervised training.
+//! - [`reward`]: the tracking module (Eq. 1, Table 1).
+//! - [`curriculum`]: the paper's presets, scaling, custom curricula, the cycle schedule.
+//! - [`ppo`]: GAE, the clipped loss, the learner.
+//! - [`rollout`]: playing a cycle's games on worker threads.
+//! - [`run`]: the run directory, checkpoints, metrics, resume, publishing.
+//! - [`eval`]: win/loss/tie tables with intervals.
+
+pub mod config;
+pub mod curriculum;
+pub mod eval;
+pub mod imitation;
+pub mod model;
+pub mod onnx;
+pub mod ppo;
+pub mod reward;
+pub mod rollout;
+pub mod run;
+pub mod store;

@@ -1,0 +1,298 @@
+//! `trainer`: train, resume and evaluate policies (see the crate's NOTES.md).
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::sync::Arc;
+use trainer::config::{Config, RewardMode};
+use trainer::run::{Publish, RunOptions};
+
+#[derive(Parser)]
+#[command(
+    name = "trainer",
+    about = "Imitation + budgeted PPO curricula for Pommerman (School of hard knocks)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(clap::Args, Clone)]
+struct PublishArgs {
+    /// Upload each checkpoint to this server (http://HOST:PORT); the token comes from
+    /// POMMER_ADMIN_TOKEN.
+    #[arg(long, requires = "as_name")]
+    publish: Option<String>,
+    /// The agent name to publish as: ppo:NAME.
+    #[arg(long = "as", value_name = "ppo:NAME", requires = "publish")]
+    as_name: Option<String>,
+    /// Stop after this many RL games (checkpointed), to continue later with `resume`.
+    #[arg(long)]
+    stop_after: Option<u64>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Start a run: imitation, then PPO over the curriculum.
+    Train {
+        /// Curriculum preset: agent0, agent20, agent40, agent60, focus, incrm, ppo18.
+        #[arg(long)]
+        preset: Option<String>,
+        /// A custom curriculum (TOML) instead of a preset.
+        #[arg(long)]
+        curriculum: Option<PathBuf>,
+        /// RL games in all, warm-up included (the curriculum is scaled to it).
+        #[arg(long)]
+        budget: Option<u64>,
+        /// The run directory (created).
+        #[arg(long)]
+        run_dir: PathBuf,
+        /// SimpleAgent games for imitation (0: none).
+        #[arg(long)]
+        imitation_games: Option<u64>,
+        /// A TOML file of hyperparameters (any subset of config.toml's fields).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Checkpoint every this many games.
+        #[arg(long)]
+        checkpoint_every: Option<u64>,
+        /// The PPO-18 opponent's ONNX file.
+        #[arg(long)]
+        ppo18: Option<PathBuf>,
+        /// Start from this policy (a run's start_policy.bpk or state/policy.bpk) instead of imitation.
+        #[arg(long)]
+        init_policy: Option<PathBuf>,
+        /// Train on the environment reward only (ablation A1).
+        #[arg(long)]
+        env_reward: bool,
+        #[command(flatten)]
+        run: PublishArgs,
+    },
+    /// Continue a run from its last checkpoint.
+    Resume {
+        run_dir: PathBuf,
+        #[command(flatten)]
+        run: PublishArgs,
+    },
+    /// Evaluate a policy against opponents: wins, losses, ties with 95% intervals.
+    Eval {
+        #[arg(long)]
+        policy: PathBuf,
+        /// Comma-separated: static, smart_simple, smart_simple_nobomb, ppo18 (or ST, SS, SS-NB, PPO-18).
+        #[arg(long, default_value = "static,smart_simple,smart_simple_nobomb,ppo18")]
+        opponents: String,
+        #[arg(long, default_value_t = 500)]
+        games: u64,
+        #[arg(long)]
+        ppo18: Option<PathBuf>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Greedy actions instead of sampling from the policy.
+        #[arg(long)]
+        greedy: bool,
+        /// The learning team's start ammo (ablation A2).
+        #[arg(long)]
+        ammo: Option<u8>,
+        /// The learning team's start blast strength (ablation A2).
+        #[arg(long)]
+        blast: Option<u8>,
+        /// JSON instead of a Markdown table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print a curriculum's games per opponent per phase at a budget.
+    Curriculum {
+        #[arg(long, default_value = "agent0")]
+        preset: String,
+        #[arg(long)]
+        file: Option<PathBuf>,
+        #[arg(long, default_value_t = 100_000)]
+        budget: u64,
+    },
+}
+
+fn options(a: &PublishArgs) -> anyhow::Result<RunOptions> {
+    let publish = match (&a.publish, &a.as_name) {
+        (Some(url), Some(name)) => Some(Publish::new(
+            url,
+            name,
+            std::env::var("POMMER_ADMIN_TOKEN").ok(),
+        )?),
+        _ => None,
+    };
+    Ok(RunOptions {
+        publish,
+        stop_after: a.stop_after,
+        progress: !a.quiet,
+    })
+}
+
+fn main() {
+    if let Err(e) = real_main() {
+        eprintln!("trainer: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn real_main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Train {
+            preset,
+            curriculum,
+            budget,
+            run_dir,
+            imitation_games,
+            config,
+            seed,
+            threads,
+            checkpoint_every,
+            ppo18,
+            init_policy,
+            env_reward,
+            run,
+        } => {
+            let mut c = match &config {
+                Some(f) => Config::load(f)?,
+                None => Config::default(),
+            };
+            if let Some(p) = preset {
+                c.preset = p;
+            }
+            if let Some(f) = curriculum {
+                c.curriculum_file = Some(f);
+            }
+            if let Some(b) = budget {
+                c.budget = b;
+            }
+            if let Some(g) = imitation_games {
+                c.imitation.games = g;
+            }
+            if let Some(s) = seed {
+                c.seed = s;
+            }
+            if let Some(t) = threads {
+                c.threads = t;
+            }
+            if let Some(k) = checkpoint_every {
+                c.checkpoint_every = k;
+            }
+            if ppo18.is_some() {
+                c.ppo18_policy = ppo18;
+            }
+            if init_policy.is_some() {
+                c.init_policy = init_policy;
+            }
+            if env_reward {
+                c.reward.mode = RewardMode::Env;
+            }
+            c.validate()?;
+            let report = trainer::run::train(&run_dir, c, options(&run)?)?;
+            print_report(&report);
+        }
+        Command::Resume { run_dir, run } => {
+            let report = trainer::run::resume(&run_dir, options(&run)?)?;
+            print_report(&report);
+        }
+        Command::Eval {
+            policy,
+            opponents,
+            games,
+            ppo18,
+            seed,
+            threads,
+            greedy,
+            ammo,
+            blast,
+            json,
+        } => {
+            let net = Arc::new(trainer::rollout::PolicyNet::load(&policy)?);
+            let ppo18 = match ppo18 {
+                Some(p) => Some(Arc::new(trainer::rollout::PolicyNet::load(&p)?)),
+                None => None,
+            };
+            let start = if ammo.is_some() || blast.is_some() {
+                let mut s = engine::StartStats::default();
+                if let Some(a) = ammo {
+                    s.ammo = a;
+                }
+                if let Some(b) = blast {
+                    s.blast_strength = b;
+                }
+                Some(s)
+            } else {
+                None
+            };
+            let spec = trainer::eval::EvalSpec {
+                opponents: opponents
+                    .split(',')
+                    .map(|s| s.trim().to_string())
+                    .filter(|s| !s.is_empty())
+                    .collect(),
+                games,
+                seed,
+                threads: threads
+                    .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+                greedy,
+                start,
+            };
+            let results = trainer::eval::evaluate(net, ppo18, &spec)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&results)?);
+            } else {
+                println!("{}", policy.display());
+                print!("{}", trainer::eval::markdown(&results));
+            }
+        }
+        Command::Curriculum {
+            preset,
+            file,
+            budget,
+        } => {
+            let c = match file {
+                Some(f) => {
+                    trainer::curriculum::Curriculum::load(&f).map_err(|e| anyhow::anyhow!(e))?
+                }
+                None => trainer::curriculum::Curriculum::preset(&preset)
+                    .map_err(|e| anyhow::anyhow!(e))?,
+            }
+            .scaled(budget);
+            print!("{}", c.table());
+        }
+    }
+    Ok(())
+}
+
+fn print_report(r: &trainer::run::RunReport) {
+    println!(
+        "{} of {} games{} in {:.0} s",
+        r.games,
+        r.budget,
+        if r.finished {
+            " (finished)"
+        } else {
+            " (stopped; continue with `trainer resume`)"
+        },
+        r.rl_seconds
+    );
+    for p in &r.phases {
+        println!(
+            "  {}: {} games, {:.1} games/s, win {:.3}, {:.0} steps/game; rollout {:.0} s ({:.0} CPU s; inference {:.0}, opponents {:.0}, engine {:.0} thread-s), update {:.0} s ({:.0} CPU s), {} samples",
+            p.phase, p.games, p.games_per_second, p.win_rate, p.mean_length, p.rollout_seconds,
+            p.rollout_cpu_seconds, p.inference_seconds, p.opponent_seconds, p.engine_seconds,
+            p.update_seconds, p.update_cpu_seconds, p.samples
+        );
+    }
+    if let Some(last) = r.checkpoints.last() {
+        println!("  last checkpoint: checkpoints/{last}");
+    }
+}

@@ -1,0 +1,422 @@
+//! ONNX files of the networks, exactly as `docs/model.md` asks: one input `obs`
+//! `[N, 2429]` float32 with `N` symbolic, output `logits` `[N, 6]`, optional second output
+//! `value` `[N, 1]`. Written node by node as a `tract_onnx::pb::ModelProto` (prost), each
+//! layer a `Gemm` (weights `[d_in, d_out]`, so no `transB`) with raw little-endian float32
+//! initializers, `Relu` between layers; the value network is a second branch from `obs`.
+//!
+//! Also reads such files back: [`import_policy`] turns a `Gemm`/`Relu` chain (ours, or
+//! any with `transB` 0 or 1) into a [`DenseMlp`] for fast opponents, and [`TractPolicy`]
+//! runs any policy file with tract, as the server does.
+
+use crate::model::{Dense, DenseMlp, NUM_ACTIONS};
+use anyhow::{anyhow, bail, Context};
+use engine::features::NUM_FEATURES;
+use prost::Message;
+use std::collections::HashMap;
+use std::path::Path;
+use tract_onnx::pb;
+use tract_onnx::prelude::*;
+
+/// The model of `policy` (logits) and, when given, `value`, as an ONNX `ModelProto`
+/// (opset 13).
+pub fn export(policy: &DenseMlp, value: Option<&DenseMlp>) -> pb::ModelProto {
+    let mut nodes = Vec::new();
+    let mut inits = Vec::new();
+    branch(&mut nodes, &mut inits, "pi", policy, "logits");
+    let mut outputs = vec![value_info("logits", policy.outputs())];
+    if let Some(v) = value {
+        branch(&mut nodes, &mut inits, "vf", v, "value");
+        outputs.push(value_info("value", v.outputs()));
+    }
+    pb::ModelProto {
+        ir_version: 8,
+        opset_import: vec![pb::OperatorSetIdProto {
+            domain: String::new(),
+            version: 13,
+        }],
+        producer_name: "pommerman-trainer".into(),
+        producer_version: env!("CARGO_PKG_VERSION").into(),
+        graph: Some(pb::GraphProto {
+            node: nodes,
+            name: "policy".into(),
+            initializer: inits,
+            input: vec![value_info("obs", policy.inputs())],
+            output: outputs,
+            ..Default::default()
+        }),
+        ..Default::default()
+    }
+}
+
+/// The encoded ONNX file of [`export`].
+pub fn export_bytes(policy: &DenseMlp, value: Option<&DenseMlp>) -> Vec<u8> {
+    export(policy, value).encode_to_vec()
+}
+
+/// Writes the ONNX file atomically (a temporary file renamed into place).
+pub fn write(path: &Path, policy: &DenseMlp, value: Option<&DenseMlp>) -> anyhow::Result<Vec<u8>> {
+    let bytes = export_bytes(policy, value);
+    crate::run::write_atomic(path, &bytes)?;
+    Ok(bytes)
+}
+
+fn branch(
+    nodes: &mut Vec<pb::NodeProto>,
+    inits: &mut Vec<pb::TensorProto>,
+    prefix: &str,
+    mlp: &DenseMlp,
+    output: &str,
+) {
+    let mut x = "obs".to_string();
+    let last = mlp.layers.len() - 1;
+    for (i, layer) in mlp.layers.iter().enumerate() {
+        let w = format!("{prefix}.{i}.weight");
+        let b = format!("{prefix}.{i}.bias");
+        inits.push(tensor(
+            &w,
+            &[layer.d_in as i64, layer.d_out as i64],
+            &layer.weight,
+        ));
+        inits.push(tensor(&b, &[layer.d_out as i64], &layer.bias));
+        let y = if i == last {
+            output.to_string()
+        } else {
+            format!("{prefix}.{i}.gemm")
+        };
+        nodes.push(pb::NodeProto {
+            input: vec![x, w, b],
+            output: vec![y.clone()],
+            name: format!("{prefix}.{i}.gemm"),
+            op_type: "Gemm".into(),
+            ..Default::default()
+        });
+        x = y;
+        if i != last {
+            let r = format!("{prefix}.{i}.relu");
+            nodes.push(pb::NodeProto {
+                input: vec![x],
+                output: vec![r.clone()],
+                name: r.clone(),
+                op_type: "Relu".into(),
+                ..Default::default()
+            });
+            x = r;
+        }
+    }
+}
+
+fn tensor(name: &str, dims: &[i64], values: &[f32]) -> pb::TensorProto {
+    pb::TensorProto {
+        dims: dims.to_vec(),
+        data_type: pb::tensor_proto::DataType::Float as i32,
+        name: name.into(),
+        raw_data: values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+        ..Default::default()
+    }
+}
+
+fn value_info(name: &str, width: usize) -> pb::ValueInfoProto {
+    use pb::tensor_shape_proto::{dimension::Value, Dimension};
+    let dim = |v| Dimension {
+        denotation: String::new(),
+        value: Some(v),
+    };
+    pb::ValueInfoProto {
+        name: name.into(),
+        r#type: Some(pb::TypeProto {
+            denotation: String::new(),
+            value: Some(pb::type_proto::Value::TensorType(pb::type_proto::Tensor {
+                elem_type: pb::tensor_proto::DataType::Float as i32,
+                shape: Some(pb::TensorShapeProto {
+                    dim: vec![
+                        dim(Value::DimParam("N".into())),
+                        dim(Value::DimValue(width as i64)),
+                    ],
+                }),
+            })),
+        }),
+        doc_string: String::new(),
+    }
+}
+
+/// The float values of an initializer (raw little-endian bytes or `float_data`).
+fn floats(t: &pb::TensorProto) -> anyhow::Result<Vec<f32>> {
+    if t.data_type != pb::tensor_proto::DataType::Float as i32 {
+        bail!("initializer {} is not float32", t.name);
+    }
+    if !t.raw_data.is_empty() {
+        if !t.raw_data.len().is_multiple_of(4) {
+            bail!("initializer {}: raw data is not whole float32s", t.name);
+        }
+        Ok(t.raw_data
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect())
+    } else {
+        Ok(t.float_data.clone())
+    }
+}
+
+/// The policy branch of an ONNX file that is a chain of `Gemm` and `Relu` nodes from its
+/// input to `logits` (or its only output), as a [`DenseMlp`]. Files of other shapes are
+/// refused (run them with [`TractPolicy`]).
+pub fn import_policy(bytes: &[u8]) -> anyhow::Result<DenseMlp> {
+    let model = pb::ModelProto::decode(bytes).context("not an ONNX model")?;
+    let graph = model
+        .graph
+        .ok_or_else(|| anyhow!("the model has no graph"))?;
+    let inits: HashMap<&str, &pb::TensorProto> = graph
+        .initializer
+        .iter()
+        .map(|t| (t.name.as_str(), t))
+        .collect();
+    let input = graph
+        .input
+        .iter()
+        .find(|i| !inits.contains_key(i.name.as_str()))
+        .ok_or_else(|| anyhow!("the model has no input"))?
+        .name
+        .clone();
+    let output = if graph.output.len() == 1 {
+        graph.output[0].name.clone()
+    } else {
+        graph
+            .output
+            .iter()
+            .find(|o| o.name == "logits")
+            .ok_or_else(|| anyhow!("no output named 'logits'"))?
+            .name
+            .clone()
+    };
+    // Walk back from the output.
+    let producer: HashMap<&str, &pb::NodeProto> = graph
+        .node
+        .iter()
+        .flat_map(|n| n.output.iter().map(move |o| (o.as_str(), n)))
+        .collect();
+    let mut layers = Vec::new();
+    let mut at = output.as_str();
+    let mut relu_after = false;
+    while at != input {
+        let node = producer
+            .get(at)
+            .ok_or_else(|| anyhow!("nothing computes '{at}'"))?;
+        match node.op_type.as_str() {
+            "Relu" => {
+                relu_after = true;
+                at = node.input[0].as_str();
+            }
+            "Gemm" => {
+                if !layers.is_empty() && !relu_after {
+                    bail!("two Gemm layers without a Relu between them");
+                }
+                relu_after = false;
+                let attr = |name: &str, default: f32| {
+                    node.attribute
+                        .iter()
+                        .find(|a| a.name == name)
+                        .map_or(default, |a| if a.r#type == 1 { a.f } else { a.i as f32 })
+                };
+                if attr("alpha", 1.0) != 1.0
+                    || attr("beta", 1.0) != 1.0
+                    || attr("transA", 0.0) != 0.0
+                {
+                    bail!("Gemm '{}' uses alpha, beta or transA", node.name);
+                }
+                let trans_b = attr("transB", 0.0) != 0.0;
+                let w = inits
+                    .get(node.input.get(1).map_or("", |s| s.as_str()))
+                    .ok_or_else(|| {
+                        anyhow!("Gemm '{}': weights are not an initializer", node.name)
+                    })?;
+                if w.dims.len() != 2 {
+                    bail!("Gemm '{}': weights are not a matrix", node.name);
+                }
+                let (r, c) = (w.dims[0] as usize, w.dims[1] as usize);
+                let mut weight = floats(w)?;
+                let (d_in, d_out) = if trans_b { (c, r) } else { (r, c) };
+                if trans_b {
+                    let mut t = vec![0.0; weight.len()];
+                    for i in 0..r {
+                        for j in 0..c {
+                            t[j * r + i] = weight[i * c + j];
+                        }
+                    }
+                    weight = t;
+                }
+                let bias = match node.input.get(2).filter(|s| !s.is_empty()) {
+                    Some(name) => floats(inits.get(name.as_str()).ok_or_else(|| {
+                        anyhow!("Gemm '{}': bias is not an initializer", node.name)
+                    })?)?,
+                    None => vec![0.0; d_out],
+                };
+                layers.push(Dense {
+                    d_in,
+                    d_out,
+                    weight,
+                    bias,
+                });
+                at = node.input[0].as_str();
+            }
+            other => bail!("a policy MLP has Gemm and Relu nodes, not {other}"),
+        }
+    }
+    if relu_after {
+        bail!("the input goes through a Relu before the first Gemm");
+    }
+    layers.reverse();
+    let mlp = DenseMlp { layers };
+    mlp.validate().map_err(|e| anyhow!(e))?;
+    if mlp.inputs() != NUM_FEATURES || mlp.outputs() != NUM_ACTIONS {
+        bail!(
+            "the policy maps {} inputs to {} outputs, not {NUM_FEATURES} to {NUM_ACTIONS}",
+            mlp.inputs(),
+            mlp.outputs()
+        );
+    }
+    Ok(mlp)
+}
+
+/// Any policy file, run by tract with the input declared `[N, NUM_FEATURES]` float32 (as
+/// the server loads policies).
+pub struct TractPolicy {
+    plan: Arc<TypedRunnableModel>,
+    logits: usize,
+    value: Option<usize>,
+}
+
+impl TractPolicy {
+    /// Loads the ONNX bytes.
+    pub fn from_bytes(bytes: &[u8]) -> anyhow::Result<TractPolicy> {
+        let mut model = tract_onnx::onnx()
+            .model_for_read(&mut &*bytes)
+            .context("not a readable ONNX model")?;
+        let labels: Vec<Option<String>> = model
+            .output_outlets()?
+            .iter()
+            .map(|&o| model.outlet_label(o).map(str::to_string))
+            .collect();
+        let logits = match labels.iter().position(|l| l.as_deref() == Some("logits")) {
+            Some(i) => i,
+            None if labels.len() == 1 => 0,
+            None => bail!("no output named 'logits'"),
+        };
+        let value = labels.iter().position(|l| l.as_deref() == Some("value"));
+        let n = model.sym("N");
+        model = model.with_input_fact(0, f32::fact([n.to_dim(), NUM_FEATURES.to_dim()]).into())?;
+        let plan = model.into_optimized()?.into_runnable()?;
+        Ok(TractPolicy {
+            plan,
+            logits,
+            value,
+        })
+    }
+
+    /// Loads an ONNX file.
+    pub fn load(path: &Path) -> anyhow::Result<TractPolicy> {
+        let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+        TractPolicy::from_bytes(&bytes).with_context(|| format!("policy {}", path.display()))
+    }
+
+    /// Logits (6 per row) and values (1 per row, when the file has them) of back-to-back
+    /// rows.
+    pub fn run(&self, rows: &[f32]) -> anyhow::Result<(Vec<f32>, Option<Vec<f32>>)> {
+        let n = rows.len() / NUM_FEATURES;
+        let input = Tensor::from_shape(&[n, NUM_FEATURES], rows)?;
+        let out = self.plan.run(tvec!(input.into()))?;
+        let flat = |i: usize| -> anyhow::Result<Vec<f32>> {
+            let t = out.get(i).ok_or_else(|| anyhow!("missing output {i}"))?;
+            let view = t.try_as_plain_ram()?;
+            Ok(view.as_slice::<f32>().context("not float32")?.to_vec())
+        };
+        let logits = flat(self.logits)?;
+        if logits.len() != n * NUM_ACTIONS {
+            bail!("{} logits for {n} rows", logits.len());
+        }
+        let value = match self.value {
+            Some(i) => Some(flat(i)?),
+            None => None,
+        };
+        Ok((logits, value))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{rows_tensor, tensor_vec, Mlp};
+    use burn::tensor::Device;
+
+    #[test]
+    fn the_onnx_file_gives_the_burn_networks_outputs() {
+        let device = Device::flex();
+        device.seed(11);
+        let policy = Mlp::new(NUM_FEATURES, &[48, 32], NUM_ACTIONS, &device);
+        let value = Mlp::new(NUM_FEATURES, &[16], 1, &device);
+        let bytes = export_bytes(&policy.to_dense(), Some(&value.to_dense()));
+        let tract = TractPolicy::from_bytes(&bytes).unwrap();
+        let n = 64;
+        let rows = crate::model::tests::game_rows(9, n);
+        let (logits, values) = tract.run(&rows).unwrap();
+        let values = values.expect("a value output");
+        let burn_logits = tensor_vec(policy.forward(rows_tensor(rows.clone(), &device)));
+        let burn_values = tensor_vec(value.forward(rows_tensor(rows.clone(), &device)));
+        assert_eq!(logits.len(), burn_logits.len());
+        for (a, b) in logits.iter().zip(&burn_logits) {
+            assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+        }
+        for (a, b) in values.iter().zip(&burn_values) {
+            assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+        }
+        // A batch of one, as the server runs single requests.
+        let (one, _) = tract.run(&rows[..NUM_FEATURES]).unwrap();
+        for (a, b) in one.iter().zip(&burn_logits[..NUM_ACTIONS]) {
+            assert!((a - b).abs() < 1e-5);
+        }
+        // And back into plain weights.
+        assert_eq!(import_policy(&bytes).unwrap(), policy.to_dense());
+    }
+
+    #[test]
+    fn the_declared_interface_is_the_contract() {
+        let device = Device::flex();
+        let policy = Mlp::new(NUM_FEATURES, &[8], NUM_ACTIONS, &device).to_dense();
+        let model = export(&policy, None);
+        let g = model.graph.unwrap();
+        assert_eq!(g.input.len(), 1);
+        assert_eq!(g.input[0].name, "obs");
+        assert_eq!(g.output.len(), 1);
+        assert_eq!(g.output[0].name, "logits");
+        let Some(pb::type_proto::Value::TensorType(t)) = &g.input[0].r#type.as_ref().unwrap().value
+        else {
+            panic!("a tensor input")
+        };
+        use pb::tensor_shape_proto::dimension::Value;
+        let dims: Vec<_> = t
+            .shape
+            .as_ref()
+            .unwrap()
+            .dim
+            .iter()
+            .map(|d| d.value.clone())
+            .collect();
+        assert_eq!(
+            dims,
+            vec![
+                Some(Value::DimParam("N".into())),
+                Some(Value::DimValue(NUM_FEATURES as i64))
+            ]
+        );
+    }
+
+    #[test]
+    fn files_that_are_not_policies_are_refused_with_a_reason() {
+        assert!(import_policy(b"not onnx").is_err());
+        let device = Device::flex();
+        let wrong = Mlp::new(10, &[4], NUM_ACTIONS, &device).to_dense();
+        let err = import_policy(&export_bytes(&wrong, None))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("10 inputs"), "{err}");
+    }
+}

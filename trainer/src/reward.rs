@@ -1,0 +1,544 @@
+//! The paper's tracking module (Eq. 1 and Table 1): the reward of one learning seat from
+//! what that seat observes, and nothing else.
+//!
+//! `R = 0.5·E + 0.5·K + T`: `T` is paid each step (a cell not visited before in this game
+//! +0.01, any power-up picked up +0.01, `n` wood cells blasted by the agent's own bomb
+//! +0.01·n); `E` (the environment's +1/-1) and `K` (the kill reward: an opponent that died
+//! in view in the flames of the agent's own, never kicked, bomb +0.5; the teammate's death
+//! -0.5; the agent's own death -1.0) are paid at the end of its trajectory.
+//!
+//! The tracker follows the agent's own bombs from the step it lays them (the observation
+//! shows bombs without their owner): each step it finds each bomb again (ticked down one,
+//! or slid one cell after a kick, which marks it kicked), or sees it explode (new flames on
+//! its cell), or loses it out of view (then it earns nothing, as the paper's module gives
+//! no credit it cannot prove).
+
+use crate::config::{RewardConfig, RewardMode};
+use arrayvec::ArrayVec;
+use engine::item::Item;
+use engine::{Action, Observation, Position, MAX_CELLS};
+
+/// What a tracked seat earned in a game, by kind (for metrics; unweighted counts).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Breakdown {
+    /// `T` from new cells.
+    pub explore: f32,
+    /// `T` from power-ups.
+    pub powerup: f32,
+    /// `T` from wood blasted.
+    pub wood: f32,
+    /// Opponents killed by the agent's own bomb (credited).
+    pub kills: u32,
+    /// `K`.
+    pub kill_reward: f32,
+}
+
+impl Breakdown {
+    /// `T` in all.
+    pub fn intermediate(&self) -> f32 {
+        self.explore + self.powerup + self.wood
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+struct TrackedBomb {
+    position: Position,
+    life: u8,
+    blast_strength: u8,
+    moving: Option<Action>,
+    kicked: bool,
+}
+
+/// New flames show `flame_life` 3 in an observation (the state's 2, plus one).
+const NEW_FLAME: u8 = 3;
+const MOVES: [Action; 4] = [Action::Up, Action::Down, Action::Left, Action::Right];
+
+/// The tracking module of one seat in one game. Allocates nothing after creation.
+#[derive(Clone, Debug)]
+pub struct Tracker {
+    cfg: RewardConfig,
+    visited: [bool; MAX_CELLS],
+    bombs: ArrayVec<TrackedBomb, 16>,
+    prev: Observation,
+    alive: bool,
+    breakdown: Breakdown,
+}
+
+impl Tracker {
+    /// A tracker with the weights of `cfg`.
+    pub fn new(cfg: &RewardConfig) -> Tracker {
+        Tracker {
+            cfg: cfg.clone(),
+            visited: [false; MAX_CELLS],
+            bombs: ArrayVec::new(),
+            prev: Observation::empty(11),
+            alive: false,
+            breakdown: Breakdown::default(),
+        }
+    }
+
+    /// Starts a game from the seat's first observation (its start cell counts as visited).
+    pub fn reset(&mut self, first: &Observation) {
+        self.visited = [false; MAX_CELLS];
+        self.bombs.clear();
+        self.prev.clone_from(first);
+        self.alive = first.alive.contains(&Item::agent(first.seat()));
+        self.breakdown = Breakdown::default();
+        let size = first.board.size();
+        if first.position.on_board(size) {
+            self.visited[first.board.index(first.position)] = true;
+        }
+    }
+
+    /// What the seat earned so far.
+    pub fn breakdown(&self) -> Breakdown {
+        self.breakdown
+    }
+
+    /// The kill reward `K` so far.
+    pub fn kill_reward(&self) -> f32 {
+        self.breakdown.kill_reward
+    }
+
+    /// The final reward added to the trajectory's last step: `env_weight·E + kill_weight·K`
+    /// (shaped), or `E` alone (env mode).
+    pub fn final_reward(&self, env_reward: f32) -> f32 {
+        match self.cfg.mode {
+            RewardMode::Shaped => {
+                self.cfg.env_weight * env_reward + self.cfg.kill_weight * self.kill_reward()
+            }
+            RewardMode::Env => env_reward,
+        }
+    }
+
+    /// Takes one step: the seat (alive before it) played `action` and now observes `obs`.
+    /// Returns the intermediate reward `T` of this step (0 in env mode).
+    pub fn step(&mut self, action: Action, obs: &Observation) -> f32 {
+        if !self.alive {
+            return 0.0;
+        }
+        let me = Item::agent(self.prev.seat());
+        let size = obs.board.size();
+        let mut t = 0.0;
+        let alive_now = obs.alive.contains(&me);
+
+        if alive_now && obs.position.on_board(size) {
+            let cell = obs.board.index(obs.position);
+            if !self.visited[cell] {
+                self.visited[cell] = true;
+                t += self.cfg.new_cell;
+                self.breakdown.explore += self.cfg.new_cell;
+            }
+            if obs.position != self.prev.position && self.prev.board.get(obs.position).is_powerup()
+            {
+                t += self.cfg.powerup;
+                self.breakdown.powerup += self.cfg.powerup;
+            }
+        }
+
+        // Bombs laid before this step: find each again, or see it explode.
+        let mut credited: u8 = 0; // enemy seats already credited this step
+        let mut i = 0;
+        while i < self.bombs.len() {
+            let b = self.bombs[i];
+            match self.follow(&b, obs) {
+                Follow::Found(next) => {
+                    self.bombs[i] = next;
+                    i += 1;
+                }
+                Follow::Exploded(at) => {
+                    let wood = self.wood_blasted(at, b.blast_strength, obs);
+                    let w = self.cfg.wood * wood as f32;
+                    t += w;
+                    self.breakdown.wood += w;
+                    if !b.kicked {
+                        for seat in self.kills(at, b.blast_strength, obs) {
+                            if credited & (1 << seat) == 0 {
+                                credited |= 1 << seat;
+                                self.breakdown.kills += 1;
+                                self.breakdown.kill_reward += self.cfg.opponent_death;
+                            }
+                        }
+                    }
+                    self.bombs.swap_remove(i);
+                }
+                Follow::Lost => {
+                    self.bombs.swap_remove(i);
+                }
+            }
+        }
+
+        // A bomb laid in this step.
+        if action == Action::Bomb
+            && self.prev.ammo > 0
+            && !self
+                .prev
+                .bombs
+                .iter()
+                .any(|b| b.position == self.prev.position)
+        {
+            let at = self.prev.position;
+            if let Some(b) = obs
+                .bombs
+                .iter()
+                .find(|b| b.position == at && b.moving.is_none())
+            {
+                let _ = self.bombs.try_push(TrackedBomb {
+                    position: at,
+                    life: b.life,
+                    blast_strength: b.blast_strength,
+                    moving: None,
+                    kicked: false,
+                });
+            }
+        }
+
+        // Deaths of the team.
+        let mate = self.prev.teammate;
+        if mate.agent_seat().is_some()
+            && self.prev.alive.contains(&mate)
+            && !obs.alive.contains(&mate)
+        {
+            self.breakdown.kill_reward += self.cfg.teammate_death;
+        }
+        if !alive_now {
+            self.breakdown.kill_reward += self.cfg.own_death;
+            self.alive = false;
+        }
+
+        self.prev.clone_from(obs);
+        match self.cfg.mode {
+            RewardMode::Shaped => t,
+            RewardMode::Env => 0.0,
+        }
+    }
+
+    /// Where bomb `b` (as of the previous observation) is now.
+    fn follow(&self, b: &TrackedBomb, obs: &Observation) -> Follow {
+        let size = obs.board.size();
+        let life = b.life.saturating_sub(1);
+        let same = |o: &engine::ObsBomb| o.life == life && o.blast_strength == b.blast_strength;
+        // Where it would be: one cell on while it slides, else where it was.
+        let mut candidates: ArrayVec<(Position, bool), 6> = ArrayVec::new();
+        if let Some(d) = b.moving {
+            if let Some(p) = b.position.step(d, size) {
+                candidates.push((p, false));
+            }
+        }
+        candidates.push((b.position, false));
+        // Kicked in this step: one cell on in the kick's direction, now moving that way.
+        for d in MOVES {
+            if Some(d) != b.moving {
+                if let Some(p) = b.position.step(d, size) {
+                    candidates.push((p, true));
+                }
+            }
+        }
+        if life > 0 {
+            for &(p, kick) in &candidates {
+                if let Some(o) = obs.bombs.iter().find(|o| o.position == p && same(o)) {
+                    let newly_moving = o.moving.is_some() && o.moving != b.moving;
+                    if kick && !newly_moving {
+                        continue;
+                    }
+                    return Follow::Found(TrackedBomb {
+                        position: p,
+                        life,
+                        blast_strength: b.blast_strength,
+                        moving: o.moving,
+                        kicked: b.kicked || newly_moving || kick,
+                    });
+                }
+            }
+        }
+        // Exploded: new flames on the cell it was on or slid to.
+        for &(p, kick) in candidates.iter().take(2) {
+            if !kick
+                && obs
+                    .flames
+                    .iter()
+                    .any(|f| f.position == p && f.life == NEW_FLAME)
+            {
+                return Follow::Exploded(p);
+            }
+        }
+        Follow::Lost
+    }
+
+    /// The cells a blast of `strength` from `at` reaches on the previous board (the
+    /// engine's rule: the bomb's cell and up to `strength - 1` cells each way, stopped by
+    /// rigid walls, a wood wall burning and stopping it).
+    fn blast_cells(&self, at: Position, strength: u8) -> ArrayVec<Position, 41> {
+        let board = &self.prev.board;
+        let size = board.size();
+        let mut out = ArrayVec::new();
+        out.push(at);
+        for d in MOVES {
+            let mut p = at;
+            for _ in 1..strength {
+                let Some(next) = p.step(d, size) else { break };
+                p = next;
+                match board.get(p) {
+                    Item::Rigid => break,
+                    Item::Wood => {
+                        let _ = out.try_push(p);
+                        break;
+                    }
+                    _ => {
+                        let _ = out.try_push(p);
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// Wood cells of the blast, seen as wood before and as something else (in view) now.
+    fn wood_blasted(&self, at: Position, strength: u8, obs: &Observation) -> u32 {
+        self.blast_cells(at, strength)
+            .iter()
+            .filter(|&&p| {
+                self.prev.board.get(p) == Item::Wood
+                    && !matches!(obs.board.get(p), Item::Wood | Item::Fog)
+            })
+            .count() as u32
+    }
+
+    /// Enemy seats that died in this step, seen before it on a cell of the blast or next to
+    /// one (they may have stepped into it).
+    fn kills(&self, at: Position, strength: u8, obs: &Observation) -> ArrayVec<usize, 3> {
+        let cells = self.blast_cells(at, strength);
+        let size = self.prev.board.size();
+        let mut out = ArrayVec::new();
+        for &enemy in &self.prev.enemies {
+            let Some(seat) = enemy.agent_seat() else {
+                continue;
+            };
+            if !self.prev.alive.contains(&enemy) || obs.alive.contains(&enemy) {
+                continue;
+            }
+            let Some(cell) = self
+                .prev
+                .board
+                .cells()
+                .iter()
+                .position(|&c| c == enemy as u8)
+            else {
+                continue; // not in view before it died
+            };
+            let seen = self.prev.board.position(cell);
+            let near =
+                |p: Position| p == seen || MOVES.iter().any(|&d| seen.step(d, size) == Some(p));
+            if cells.iter().any(|&p| near(p)) {
+                let _ = out.try_push(seat);
+            }
+        }
+        out
+    }
+}
+
+enum Follow {
+    Found(TrackedBomb),
+    Exploded(Position),
+    Lost,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use engine::{Config, State};
+
+    const EPS: f32 = 1e-6;
+
+    /// A Team game from a picture; seat 0 is the learner.
+    fn scripted(rows: &[&str]) -> State {
+        State::from_picture(Config::team().rules, rows).unwrap()
+    }
+
+    /// Plays `script` (seat 0's actions; everyone else stands still), then Stop until
+    /// `extra` more steps have passed or the game is over. Returns the tracker and state.
+    fn play(mut state: State, script: &[Action], extra: usize) -> (Tracker, State, f32) {
+        let cfg = RewardConfig::default();
+        let mut tracker = Tracker::new(&cfg);
+        tracker.reset(&state.observation(0));
+        let mut t = 0.0;
+        let steps = script.len() + extra;
+        for i in 0..steps {
+            let a = script.get(i).copied().unwrap_or(Action::Stop);
+            let mut actions = [Action::Stop; 4];
+            actions[0] = a;
+            let was_alive = state.agents[0].alive;
+            let outcome = state.step(&actions);
+            if was_alive {
+                t += tracker.step(a, &state.observation(0));
+            }
+            if outcome.done {
+                break;
+            }
+        }
+        (tracker, state, t)
+    }
+
+    const LAY_AND_HIDE: [Action; 3] = [Action::Bomb, Action::Left, Action::Down];
+
+    #[test]
+    fn own_bomb_kills_an_opponent_in_view() {
+        let mut state = scripted(&[
+            ". + . . . . . . . . .",
+            ". 0 . . 1 . . . . . .",
+            ". . # . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". + . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            "2 . . . . . . . . . 3",
+        ]);
+        state.agents[0].blast_strength = 4;
+        let (tracker, state, t) = play(state, &LAY_AND_HIDE, 12);
+        assert!(state.agents[0].alive && !state.agents[1].alive);
+        // Seat 0's bomb is the only one on the board: it killed seat 1.
+        let b = tracker.breakdown();
+        assert_eq!(b.kills, 1);
+        assert!((b.kill_reward - 0.5).abs() < EPS, "{b:?}");
+        // Two wood cells blasted (up and down arms), two new cells visited.
+        assert!((b.wood - 0.02).abs() < EPS, "{b:?}");
+        assert!((b.explore - 0.02).abs() < EPS, "{b:?}");
+        assert!((t - b.intermediate()).abs() < EPS);
+        // The end: 0.5 E + 0.5 K.
+        assert!((tracker.final_reward(1.0) - 0.75).abs() < EPS);
+    }
+
+    #[test]
+    fn a_kill_out_of_view_earns_nothing() {
+        let mut state = scripted(&[
+            ". . . . . . . . . . .",
+            ". 0 . . . . . 1 . . .",
+            ". . # . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            "2 . . . . . . . . . 3",
+        ]);
+        state.agents[0].blast_strength = 10;
+        let (tracker, state, _) = play(state, &LAY_AND_HIDE, 12);
+        assert!(state.agents[0].alive && !state.agents[1].alive);
+        assert_eq!(tracker.breakdown().kills, 0);
+        assert_eq!(tracker.kill_reward(), 0.0);
+    }
+
+    #[test]
+    fn a_kicked_bomb_earns_no_kill_reward() {
+        // Seat 0 lays a bomb, steps aside and back, kicking it right into seat 1's reach.
+        let mut state = scripted(&[
+            ". . . . . . . . . . .",
+            ". 0 . . . . 1 . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            "2 . . . . . . . . . 3",
+        ]);
+        state.agents[0].can_kick = true;
+        let script = [Action::Bomb, Action::Left, Action::Right, Action::Down];
+        let (tracker, state, _) = play(state, &script, 12);
+        assert!(state.agents[0].alive, "the kicker survives");
+        assert!(!state.agents[1].alive, "the kicked bomb killed seat 1");
+        assert_eq!(tracker.breakdown().kills, 0);
+        assert_eq!(tracker.kill_reward(), 0.0);
+    }
+
+    #[test]
+    fn own_death_and_teammate_death_are_paid_at_the_end() {
+        // Seat 0 lays a bomb and stays on it; its teammate (seat 2) stands in the blast.
+        let state = scripted(&[
+            ". . . . . . . . . . .",
+            ". 0 2 . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            "1 . . . . . . . . . 3",
+        ]);
+        let (tracker, state, t) = play(state, &[Action::Bomb], 12);
+        assert!(!state.agents[0].alive && !state.agents[2].alive);
+        assert!((tracker.kill_reward() - (-1.5)).abs() < EPS);
+        assert_eq!(t, 0.0);
+        // Both dead: the team lost, E = -1.
+        assert!((tracker.final_reward(-1.0) - (-0.5 - 0.75)).abs() < EPS);
+    }
+
+    #[test]
+    fn new_cells_and_power_ups() {
+        let mut state = scripted(&[
+            ". . . . . . . . . . .",
+            ". 0 . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            "2 . . . . . . . . 1 3",
+        ]);
+        state.board.set(Position::new(1, 3), Item::Kick);
+        let script = [
+            Action::Right,
+            Action::Right,
+            Action::Left,
+            Action::Left,
+            Action::Stop,
+        ];
+        let (tracker, state, t) = play(state, &script, 0);
+        assert!(state.agents[0].can_kick);
+        let b = tracker.breakdown();
+        assert!((b.explore - 0.02).abs() < EPS, "{b:?}");
+        assert!((b.powerup - 0.01).abs() < EPS, "{b:?}");
+        assert!((t - 0.03).abs() < EPS);
+    }
+
+    #[test]
+    fn env_mode_pays_only_the_environment_reward() {
+        let state = scripted(&[
+            ". . . . . . . . . . .",
+            ". 0 . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            "2 . . . . . . . . 1 3",
+        ]);
+        let cfg = RewardConfig {
+            mode: RewardMode::Env,
+            ..RewardConfig::default()
+        };
+        let mut tracker = Tracker::new(&cfg);
+        let mut state = state;
+        tracker.reset(&state.observation(0));
+        let mut actions = [Action::Stop; 4];
+        actions[0] = Action::Right;
+        state.step(&actions);
+        assert_eq!(tracker.step(Action::Right, &state.observation(0)), 0.0);
+        assert_eq!(tracker.final_reward(1.0), 1.0);
+    }
+}

@@ -1,0 +1,546 @@
+//! Playing a cycle's games: Team games with the learning team on seats 0 and 2 and one
+//! opponent kind on seats 1 and 3, spread over worker threads.
+//!
+//! Each worker plays whole games on its own: it featurizes the learning seats'
+//! observations, runs the policy and value networks on them (the sparse one-row inference
+//! of [`DenseMlp`], cheap enough that no batching across games is needed, so threads never
+//! wait for each other), samples actions, asks the opponents (engine registry agents, or
+//! the PPO-18 policy), steps the engine and feeds the [`Tracker`]s. A game's seed comes
+//! from the run's seed and the game's index in the run, so what a game plays does not
+//! depend on threads or on a resume.
+
+use crate::config::RewardConfig;
+use crate::model::{argmax, sample, softmax, DenseMlp, Scratch, SparseRow, NUM_ACTIONS};
+use crate::onnx::TractPolicy;
+use crate::ppo::Batch;
+use crate::reward::Tracker;
+use engine::agents::{registry, Agent};
+use engine::battle::game_seed;
+use engine::features::{featurize, NUM_FEATURES};
+use engine::{Action, Config, Game, GameResult, Observation, ALL_ACTIONS};
+use rand::rngs::SmallRng;
+use rand::{Rng, SeedableRng};
+use serde::Serialize;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+/// Seats of the learning team.
+pub const LEARNING_SEATS: [usize; 2] = [0, 2];
+/// Steps per bin of the jitter measure.
+pub const JITTER_BIN: usize = 50;
+/// Seats of the opponents.
+pub const OPPONENT_SEATS: [usize; 2] = [1, 3];
+
+/// A policy network a seat can play: our MLP (fast sparse inference) or any ONNX file run
+/// by tract.
+pub enum PolicyNet {
+    Mlp(DenseMlp),
+    Tract(TractPolicy),
+}
+
+impl PolicyNet {
+    /// A policy from ONNX bytes: as an MLP when it is a `Gemm`/`Relu` chain, else by tract.
+    pub fn from_onnx(bytes: &[u8]) -> anyhow::Result<PolicyNet> {
+        match crate::onnx::import_policy(bytes) {
+            Ok(m) => Ok(PolicyNet::Mlp(m)),
+            Err(_) => Ok(PolicyNet::Tract(TractPolicy::from_bytes(bytes)?)),
+        }
+    }
+
+    /// Loads an ONNX file.
+    pub fn load(path: &std::path::Path) -> anyhow::Result<PolicyNet> {
+        let bytes = std::fs::read(path)
+            .map_err(|e| anyhow::anyhow!("reading policy {}: {e}", path.display()))?;
+        PolicyNet::from_onnx(&bytes)
+            .map_err(|e| anyhow::anyhow!("policy {}: {e:#}", path.display()))
+    }
+
+    fn logits(&self, dense: &[f32], sparse: &SparseRow, scratch: &mut Scratch, out: &mut [f32]) {
+        match self {
+            PolicyNet::Mlp(m) => m.forward(sparse, scratch, out),
+            PolicyNet::Tract(t) => match t.run(dense) {
+                Ok((l, _)) => out.copy_from_slice(&l[..NUM_ACTIONS]),
+                // A failing file plays Stop rather than ending the run.
+                Err(_) => {
+                    out.fill(0.0);
+                    out[0] = 1.0;
+                }
+            },
+        }
+    }
+}
+
+/// A seat played by a policy network, as an engine [`Agent`].
+pub struct NetAgent {
+    net: Arc<PolicyNet>,
+    greedy: bool,
+    rng: SmallRng,
+    dense: Vec<f32>,
+    sparse: SparseRow,
+    scratch: Scratch,
+}
+
+impl NetAgent {
+    pub fn new(net: Arc<PolicyNet>, greedy: bool, seed: u64) -> NetAgent {
+        NetAgent {
+            net,
+            greedy,
+            rng: SmallRng::seed_from_u64(seed),
+            dense: vec![0.0; NUM_FEATURES],
+            sparse: SparseRow::default(),
+            scratch: Scratch::default(),
+        }
+    }
+}
+
+impl Agent for NetAgent {
+    fn act(&mut self, obs: &Observation) -> Action {
+        featurize(obs, &mut self.dense);
+        self.sparse.set(&self.dense);
+        let mut l = [0.0; NUM_ACTIONS];
+        self.net
+            .logits(&self.dense, &self.sparse, &mut self.scratch, &mut l);
+        let a = if self.greedy {
+            argmax(&l)
+        } else {
+            softmax(&mut l);
+            sample(&l, self.rng.random())
+        };
+        ALL_ACTIONS[a]
+    }
+}
+
+/// The networks and settings of a cycle.
+#[derive(Clone)]
+pub struct Players {
+    /// The learning team's policy.
+    pub policy: Arc<PolicyNet>,
+    /// The value network (recorded with each sample when training).
+    pub value: Option<Arc<DenseMlp>>,
+    /// The PPO-18 opponent, when a game names `ppo18`.
+    pub ppo18: Option<Arc<PolicyNet>>,
+    /// The learning team plays its most likely action instead of sampling.
+    pub greedy: bool,
+    /// PPO-18 plays greedily.
+    pub ppo18_greedy: bool,
+    /// The learning team's starting stats (the paper's ablation A2), when not the default.
+    pub learner_start: Option<engine::StartStats>,
+}
+
+/// One game to play.
+#[derive(Clone, Debug)]
+pub struct GameSpec {
+    /// Index of the game in the run (its seed derives from it).
+    pub index: u64,
+    pub opponent: String,
+}
+
+/// How one game went for the learning team (means over its two seats where per seat).
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct GameSummary {
+    pub index: u64,
+    pub opponent: String,
+    /// `win`, `loss` or `tie` for the learning team.
+    pub result: &'static str,
+    pub length: u32,
+    pub env_reward: f32,
+    /// Everything the seats were paid (Eq. 1).
+    pub total_reward: f32,
+    /// `T`.
+    pub intermediate_reward: f32,
+    /// `K`.
+    pub kill_reward: f32,
+    pub explore_reward: f32,
+    pub powerup_reward: f32,
+    pub wood_reward: f32,
+    /// Opponents killed by a learning seat's own bomb (both seats together).
+    pub kills: u32,
+    /// Learning seats alive at the end (0-2).
+    pub survivors: u32,
+    /// Per 50-step bin: (steps that were jitter, steps), both learning seats together
+    /// (see [`is_jitter`]); filled only when jitter is tracked.
+    #[serde(skip)]
+    pub jitter_bins: Vec<[u32; 2]>,
+}
+
+/// Where the time of a cycle went (seconds, summed over threads).
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct Timing {
+    /// Featurizing and running the learning team's networks, sampling.
+    pub inference: f64,
+    /// The opponents' `act`.
+    pub opponents: f64,
+    /// Engine steps and observations, reward tracking.
+    pub engine: f64,
+    /// Wall-clock seconds of the cycle.
+    pub wall: f64,
+    pub steps: u64,
+}
+
+impl Timing {
+    fn add(&mut self, o: &Timing) {
+        self.inference += o.inference;
+        self.opponents += o.opponents;
+        self.engine += o.engine;
+        self.steps += o.steps;
+    }
+}
+
+/// One seat's samples in one game.
+#[derive(Default)]
+struct Trajectory {
+    batch: Batch,
+}
+
+/// Plays one game. With `record`, returns the learning seats' samples (one trajectory per
+/// seat, seat 0's then seat 2's).
+// The inputs are distinct settings of one call; a struct would only rename them.
+#[allow(clippy::too_many_arguments)]
+fn play_game(
+    game: &Game,
+    spec: &GameSpec,
+    run_seed: u64,
+    players: &Players,
+    reward: &RewardConfig,
+    record: bool,
+    track_jitter: bool,
+    timing: &mut Timing,
+) -> anyhow::Result<(GameSummary, Option<Batch>)> {
+    let seed = game_seed(run_seed, spec.index as usize);
+    let mut state = game.new_initial_state(seed);
+    let mut opponents: Vec<Box<dyn Agent>> = Vec::with_capacity(2);
+    for &seat in &OPPONENT_SEATS {
+        let s = game_seed(seed, seat + 1);
+        opponents.push(if spec.opponent == "ppo18" {
+            let net = players
+                .ppo18
+                .clone()
+                .ok_or_else(|| anyhow::anyhow!("a game against ppo18 but no PPO-18 policy"))?;
+            Box::new(NetAgent::new(net, players.ppo18_greedy, s))
+        } else {
+            registry::create(&spec.opponent, s).map_err(|e| anyhow::anyhow!("{e}"))?
+        });
+    }
+    let mut rngs = LEARNING_SEATS.map(|seat| SmallRng::seed_from_u64(game_seed(seed, 100 + seat)));
+    let mut trackers = [Tracker::new(reward), Tracker::new(reward)];
+    let mut obs = [
+        Observation::empty(state.board.size()),
+        Observation::empty(state.board.size()),
+        Observation::empty(state.board.size()),
+        Observation::empty(state.board.size()),
+    ];
+    for (k, &seat) in LEARNING_SEATS.iter().enumerate() {
+        state.observe_into(seat, &mut obs[seat]);
+        trackers[k].reset(&obs[seat]);
+    }
+    let mut trajs: [Trajectory; 2] = Default::default();
+    let mut dense = vec![0.0; NUM_FEATURES];
+    let mut sparse = SparseRow::default();
+    let mut scratch = Scratch::default();
+    let mut positions: [Vec<(u8, u8)>; 2] = Default::default();
+    let mut jitter_flags: [Vec<bool>; 2] = Default::default();
+
+    loop {
+        let mut actions = [Action::Stop; 4];
+        let t0 = Instant::now();
+        for (k, &seat) in LEARNING_SEATS.iter().enumerate() {
+            if !state.agents[seat].alive {
+                continue;
+            }
+            featurize(&obs[seat], &mut dense);
+            sparse.set(&dense);
+            let mut l = [0.0f32; NUM_ACTIONS];
+            players.policy.logits(&dense, &sparse, &mut scratch, &mut l);
+            let a = if players.greedy {
+                argmax(&l)
+            } else {
+                let mut p = l;
+                softmax(&mut p);
+                sample(&p, rngs[k].random())
+            };
+            actions[seat] = ALL_ACTIONS[a];
+            if record {
+                let max = l.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                let lse = max + l.iter().map(|x| (x - max).exp()).sum::<f32>().ln();
+                let mut v = [0.0f32];
+                if let Some(value) = &players.value {
+                    value.forward(&sparse, &mut scratch, &mut v);
+                }
+                let b = &mut trajs[k].batch;
+                b.rows.push(&sparse);
+                b.actions.push(a as u8);
+                b.logp.push(l[a] - lse);
+                b.values.push(v[0]);
+                b.rewards.push(0.0);
+            }
+        }
+        let t1 = Instant::now();
+        for (k, &seat) in OPPONENT_SEATS.iter().enumerate() {
+            if state.agents[seat].alive {
+                state.observe_into(seat, &mut obs[seat]);
+                actions[seat] = opponents[k].act(&obs[seat]);
+            }
+        }
+        let t2 = Instant::now();
+        let was_alive = LEARNING_SEATS.map(|s| state.agents[s].alive);
+        let outcome = state.step(&actions);
+        timing.steps += 1;
+        for (k, &seat) in LEARNING_SEATS.iter().enumerate() {
+            if !was_alive[k] {
+                continue;
+            }
+            state.observe_into(seat, &mut obs[seat]);
+            let t = trackers[k].step(actions[seat], &obs[seat]);
+            if record {
+                if let Some(r) = trajs[k].batch.rewards.last_mut() {
+                    *r += t;
+                }
+            }
+            if track_jitter && state.agents[seat].alive {
+                let p = state.agents[seat].position;
+                positions[k].push((p.row, p.col));
+                jitter_flags[k].push(is_jitter(&positions[k]));
+            }
+        }
+        timing.engine += t2.elapsed().as_secs_f64();
+        timing.inference += (t1 - t0).as_secs_f64();
+        timing.opponents += (t2 - t1).as_secs_f64();
+        if outcome.done {
+            let mut summary = GameSummary {
+                index: spec.index,
+                opponent: spec.opponent.clone(),
+                length: state.step_count,
+                result: match outcome.info.result {
+                    GameResult::Win if outcome.info.winners.contains(&0) => "win",
+                    GameResult::Win => "loss",
+                    _ => "tie",
+                },
+                ..Default::default()
+            };
+            let mut total = 0.0;
+            for (k, &seat) in LEARNING_SEATS.iter().enumerate() {
+                let e = outcome.rewards()[seat] as f32;
+                let fin = trackers[k].final_reward(e);
+                let b = trackers[k].breakdown();
+                let t_sum = match reward.mode {
+                    crate::config::RewardMode::Shaped => b.intermediate(),
+                    crate::config::RewardMode::Env => 0.0,
+                };
+                total += t_sum + fin;
+                summary.env_reward += e / 2.0;
+                summary.intermediate_reward += b.intermediate() / 2.0;
+                summary.kill_reward += b.kill_reward / 2.0;
+                summary.explore_reward += b.explore / 2.0;
+                summary.powerup_reward += b.powerup / 2.0;
+                summary.wood_reward += b.wood / 2.0;
+                summary.kills += b.kills;
+                summary.survivors += state.agents[seat].alive as u32;
+                if record {
+                    if let Some(r) = trajs[k].batch.rewards.last_mut() {
+                        *r += fin;
+                    }
+                }
+            }
+            summary.total_reward = total / 2.0;
+            if track_jitter {
+                for flags in &jitter_flags {
+                    for (i, &f) in flags.iter().enumerate() {
+                        let bin = i / JITTER_BIN;
+                        if summary.jitter_bins.len() <= bin {
+                            summary.jitter_bins.resize(bin + 1, [0, 0]);
+                        }
+                        summary.jitter_bins[bin][0] += f as u32;
+                        summary.jitter_bins[bin][1] += 1;
+                    }
+                }
+            }
+            let batch = if record {
+                let mut out = Batch::default();
+                for t in &trajs {
+                    let b = &t.batch;
+                    if b.is_empty() {
+                        continue;
+                    }
+                    out.rows.extend(&b.rows);
+                    out.actions.extend_from_slice(&b.actions);
+                    out.logp.extend_from_slice(&b.logp);
+                    out.values.extend_from_slice(&b.values);
+                    out.rewards.extend_from_slice(&b.rewards);
+                    out.ends.push(out.actions.len());
+                }
+                Some(out)
+            } else {
+                None
+            };
+            return Ok((summary, batch));
+        }
+    }
+}
+
+/// Jitter (the paper's ablation A3) at the last step of `path`: the agent alternated
+/// between two cells over its last 4 steps (A B A B), or has stood on one cell for more
+/// than 40 steps.
+pub fn is_jitter(path: &[(u8, u8)]) -> bool {
+    let n = path.len();
+    if n >= 4 {
+        let (a, b, c, d) = (path[n - 4], path[n - 3], path[n - 2], path[n - 1]);
+        if a == c && b == d && a != b {
+            return true;
+        }
+    }
+    // More than 40 steps on one cell: 42 positions in a row the same.
+    if n > 41 {
+        let last = path[n - 1];
+        if path[n - 42..].iter().all(|&p| p == last) {
+            return true;
+        }
+    }
+    false
+}
+
+/// Plays `specs` over `threads` workers. Returns the summaries (in `specs` order), the
+/// samples of all learning seats (games in `specs` order, seat 0 before seat 2) when
+/// `record`, and the timing.
+pub fn play(
+    specs: &[GameSpec],
+    run_seed: u64,
+    players: &Players,
+    reward: &RewardConfig,
+    threads: usize,
+    record: bool,
+    track_jitter: bool,
+) -> anyhow::Result<(Vec<GameSummary>, Batch, Timing)> {
+    let mut config = Config::team();
+    if let Some(start) = players.learner_start {
+        for seat in LEARNING_SEATS {
+            config.start[seat] = start;
+        }
+    }
+    let game = Game::new(config).map_err(|e| anyhow::anyhow!(e))?;
+    let start = Instant::now();
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<(usize, GameSummary, Option<Batch>)>> =
+        Mutex::new(Vec::with_capacity(specs.len()));
+    let timing = Mutex::new(Timing::default());
+    let error: Mutex<Option<anyhow::Error>> = Mutex::new(None);
+    std::thread::scope(|scope| {
+        for _ in 0..threads.max(1).min(specs.len().max(1)) {
+            scope.spawn(|| {
+                let mut local = Timing::default();
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= specs.len() {
+                        break;
+                    }
+                    match play_game(
+                        &game,
+                        &specs[i],
+                        run_seed,
+                        players,
+                        reward,
+                        record,
+                        track_jitter,
+                        &mut local,
+                    ) {
+                        Ok((s, b)) => results.lock().expect("no poisoned lock").push((i, s, b)),
+                        Err(e) => {
+                            *error.lock().expect("no poisoned lock") = Some(e);
+                            next.store(specs.len(), Ordering::Relaxed);
+                        }
+                    }
+                }
+                timing.lock().expect("no poisoned lock").add(&local);
+            });
+        }
+    });
+    if let Some(e) = error.into_inner().expect("threads done") {
+        return Err(e);
+    }
+    let mut results = results.into_inner().expect("threads done");
+    results.sort_by_key(|r| r.0);
+    let mut batch = Batch::default();
+    let mut summaries = Vec::with_capacity(results.len());
+    for (_, s, b) in results {
+        if let Some(b) = b {
+            let base = batch.actions.len();
+            batch.rows.extend(&b.rows);
+            batch.actions.extend_from_slice(&b.actions);
+            batch.logp.extend_from_slice(&b.logp);
+            batch.values.extend_from_slice(&b.values);
+            batch.rewards.extend_from_slice(&b.rewards);
+            batch.ends.extend(b.ends.iter().map(|e| e + base));
+        }
+        summaries.push(s);
+    }
+    let mut timing = timing.into_inner().expect("threads done");
+    timing.wall = start.elapsed().as_secs_f64();
+    Ok((summaries, batch, timing))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Mlp;
+    use burn::tensor::Device;
+
+    fn players(seed: u64) -> Players {
+        let device = Device::flex();
+        device.seed(seed);
+        let p = Mlp::new(NUM_FEATURES, &[32], NUM_ACTIONS, &device).to_dense();
+        let v = Mlp::new(NUM_FEATURES, &[16], 1, &device).to_dense();
+        Players {
+            policy: Arc::new(PolicyNet::Mlp(p.clone())),
+            value: Some(Arc::new(v)),
+            ppo18: Some(Arc::new(PolicyNet::Mlp(p))),
+            greedy: false,
+            ppo18_greedy: false,
+            learner_start: None,
+        }
+    }
+
+    #[test]
+    fn games_are_the_same_whatever_the_threads_and_samples_line_up() {
+        let specs: Vec<GameSpec> = ["static", "smart_simple", "smart_simple_nobomb", "ppo18"]
+            .iter()
+            .enumerate()
+            .map(|(i, o)| GameSpec {
+                index: i as u64 + 10,
+                opponent: o.to_string(),
+            })
+            .collect();
+        let p = players(4);
+        let r = RewardConfig::default();
+        let (s1, b1, t1) = play(&specs, 7, &p, &r, 1, true, false).unwrap();
+        let (s2, b2, _) = play(&specs, 7, &p, &r, 3, true, false).unwrap();
+        assert_eq!(s1.len(), 4);
+        for (a, b) in s1.iter().zip(&s2) {
+            assert_eq!((a.index, a.length, a.result), (b.index, b.length, b.result));
+            assert_eq!(a.total_reward, b.total_reward);
+        }
+        assert_eq!(b1.actions, b2.actions);
+        assert_eq!(b1.rewards, b2.rewards);
+        assert_eq!(b1.ends.len(), 8, "two trajectories per game");
+        assert_eq!(*b1.ends.last().unwrap(), b1.len());
+        assert_eq!(b1.rows.len(), b1.len());
+        assert!(t1.steps > 0);
+        // The rewards paid add up to each game's total (both seats).
+        let total: f32 = b1.rewards.iter().sum();
+        let expected: f32 = s1.iter().map(|s| 2.0 * s.total_reward).sum();
+        assert!((total - expected).abs() < 1e-3, "{total} vs {expected}");
+        // Unknown opponents are an error, not a panic.
+        let bad = [GameSpec {
+            index: 0,
+            opponent: "nobody".into(),
+        }];
+        assert!(play(&bad, 7, &p, &r, 1, true, false).is_err());
+    }
+
+    #[test]
+    fn jitter_is_alternation_or_standing_still() {
+        assert!(!is_jitter(&[(1, 1), (1, 2), (1, 3), (1, 4)]));
+        assert!(is_jitter(&[(1, 1), (1, 2), (1, 1), (1, 2)]));
+        assert!(!is_jitter(&[(1, 1); 41]));
+        assert!(is_jitter(&[(1, 1); 42]));
+    }
+}
