@@ -5,8 +5,8 @@
 //! initializers, `Relu` between layers; the value network is a second branch from `obs`.
 //!
 //! Also reads such files back: [`import_policy`] turns a `Gemm`/`Relu` chain (ours, or
-//! any with `transB` 0 or 1) into a [`DenseMlp`] for fast opponents, and [`TractPolicy`]
-//! runs any policy file with tract, as the server does.
+//! any with `transB` 0 or 1) into a [`DenseMlp`] for fast opponents; any other policy
+//! file runs with `engine::agents::onnx::Policy`, the loader the server uses.
 
 use crate::model::{Dense, DenseMlp, NUM_ACTIONS};
 use anyhow::{anyhow, bail, Context};
@@ -15,7 +15,6 @@ use prost::Message;
 use std::collections::HashMap;
 use std::path::Path;
 use tract_onnx::pb;
-use tract_onnx::prelude::*;
 
 /// The model of `policy` (logits) and, when given, `value`, as an ONNX `ModelProto`
 /// (opset 13).
@@ -159,7 +158,7 @@ fn floats(t: &pb::TensorProto) -> anyhow::Result<Vec<f32>> {
 
 /// The policy branch of an ONNX file that is a chain of `Gemm` and `Relu` nodes from its
 /// input to `logits` (or its only output), as a [`DenseMlp`]. Files of other shapes are
-/// refused (run them with [`TractPolicy`]).
+/// refused (run them with `engine::agents::onnx::Policy`).
 pub fn import_policy(bytes: &[u8]) -> anyhow::Result<DenseMlp> {
     let model = pb::ModelProto::decode(bytes).context("not an ONNX model")?;
     let graph = model
@@ -277,70 +276,6 @@ pub fn import_policy(bytes: &[u8]) -> anyhow::Result<DenseMlp> {
     Ok(mlp)
 }
 
-/// Any policy file, run by tract with the input declared `[N, NUM_FEATURES]` float32 (as
-/// the server loads policies).
-pub struct TractPolicy {
-    plan: Arc<TypedRunnableModel>,
-    logits: usize,
-    value: Option<usize>,
-}
-
-impl TractPolicy {
-    /// Loads the ONNX bytes.
-    pub fn from_bytes(bytes: &[u8]) -> anyhow::Result<TractPolicy> {
-        let mut model = tract_onnx::onnx()
-            .model_for_read(&mut &*bytes)
-            .context("not a readable ONNX model")?;
-        let labels: Vec<Option<String>> = model
-            .output_outlets()?
-            .iter()
-            .map(|&o| model.outlet_label(o).map(str::to_string))
-            .collect();
-        let logits = match labels.iter().position(|l| l.as_deref() == Some("logits")) {
-            Some(i) => i,
-            None if labels.len() == 1 => 0,
-            None => bail!("no output named 'logits'"),
-        };
-        let value = labels.iter().position(|l| l.as_deref() == Some("value"));
-        let n = model.sym("N");
-        model = model.with_input_fact(0, f32::fact([n.to_dim(), NUM_FEATURES.to_dim()]).into())?;
-        let plan = model.into_optimized()?.into_runnable()?;
-        Ok(TractPolicy {
-            plan,
-            logits,
-            value,
-        })
-    }
-
-    /// Loads an ONNX file.
-    pub fn load(path: &Path) -> anyhow::Result<TractPolicy> {
-        let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-        TractPolicy::from_bytes(&bytes).with_context(|| format!("policy {}", path.display()))
-    }
-
-    /// Logits (6 per row) and values (1 per row, when the file has them) of back-to-back
-    /// rows.
-    pub fn run(&self, rows: &[f32]) -> anyhow::Result<(Vec<f32>, Option<Vec<f32>>)> {
-        let n = rows.len() / NUM_FEATURES;
-        let input = Tensor::from_shape(&[n, NUM_FEATURES], rows)?;
-        let out = self.plan.run(tvec!(input.into()))?;
-        let flat = |i: usize| -> anyhow::Result<Vec<f32>> {
-            let t = out.get(i).ok_or_else(|| anyhow!("missing output {i}"))?;
-            let view = t.try_as_plain_ram()?;
-            Ok(view.as_slice::<f32>().context("not float32")?.to_vec())
-        };
-        let logits = flat(self.logits)?;
-        if logits.len() != n * NUM_ACTIONS {
-            bail!("{} logits for {n} rows", logits.len());
-        }
-        let value = match self.value {
-            Some(i) => Some(flat(i)?),
-            None => None,
-        };
-        Ok((logits, value))
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -354,10 +289,12 @@ mod tests {
         let policy = Mlp::new(NUM_FEATURES, &[48, 32], NUM_ACTIONS, &device);
         let value = Mlp::new(NUM_FEATURES, &[16], 1, &device);
         let bytes = export_bytes(&policy.to_dense(), Some(&value.to_dense()));
-        let tract = TractPolicy::from_bytes(&bytes).unwrap();
+        // Loaded as the server loads policies.
+        let tract = engine::agents::onnx::Policy::from_bytes("ppo:test", &bytes).unwrap();
         let n = 64;
         let rows = crate::model::tests::game_rows(9, n);
-        let (logits, values) = tract.run(&rows).unwrap();
+        let (logits, values) = tract.evaluate(&rows).unwrap();
+        let logits: Vec<f32> = logits.concat();
         let values = values.expect("a value output");
         let burn_logits = tensor_vec(policy.forward(rows_tensor(rows.clone(), &device)));
         let burn_values = tensor_vec(value.forward(rows_tensor(rows.clone(), &device)));
@@ -369,8 +306,8 @@ mod tests {
             assert!((a - b).abs() < 1e-5, "{a} vs {b}");
         }
         // A batch of one, as the server runs single requests.
-        let (one, _) = tract.run(&rows[..NUM_FEATURES]).unwrap();
-        for (a, b) in one.iter().zip(&burn_logits[..NUM_ACTIONS]) {
+        let one = tract.logits(&rows[..NUM_FEATURES]).unwrap();
+        for (a, b) in one[0].iter().zip(&burn_logits[..NUM_ACTIONS]) {
             assert!((a - b).abs() < 1e-5);
         }
         // And back into plain weights.

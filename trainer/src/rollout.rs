@@ -11,9 +11,9 @@
 
 use crate::config::RewardConfig;
 use crate::model::{argmax, sample, softmax, DenseMlp, Scratch, SparseRow, NUM_ACTIONS};
-use crate::onnx::TractPolicy;
 use crate::ppo::Batch;
 use crate::reward::Tracker;
+use engine::agents::onnx::Policy;
 use engine::agents::{registry, Agent};
 use engine::battle::game_seed;
 use engine::features::{featurize, NUM_FEATURES};
@@ -36,7 +36,7 @@ pub const OPPONENT_SEATS: [usize; 2] = [1, 3];
 /// by tract.
 pub enum PolicyNet {
     Mlp(DenseMlp),
-    Tract(TractPolicy),
+    Tract(Policy),
 }
 
 impl PolicyNet {
@@ -44,7 +44,7 @@ impl PolicyNet {
     pub fn from_onnx(bytes: &[u8]) -> anyhow::Result<PolicyNet> {
         match crate::onnx::import_policy(bytes) {
             Ok(m) => Ok(PolicyNet::Mlp(m)),
-            Err(_) => Ok(PolicyNet::Tract(TractPolicy::from_bytes(bytes)?)),
+            Err(_) => Ok(PolicyNet::Tract(Policy::from_bytes("ppo-18", bytes)?)),
         }
     }
 
@@ -59,8 +59,8 @@ impl PolicyNet {
     fn logits(&self, dense: &[f32], sparse: &SparseRow, scratch: &mut Scratch, out: &mut [f32]) {
         match self {
             PolicyNet::Mlp(m) => m.forward(sparse, scratch, out),
-            PolicyNet::Tract(t) => match t.run(dense) {
-                Ok((l, _)) => out.copy_from_slice(&l[..NUM_ACTIONS]),
+            PolicyNet::Tract(t) => match t.logits(dense) {
+                Ok(l) => out.copy_from_slice(&l[0]),
                 // A failing file plays Stop rather than ending the run.
                 Err(_) => {
                     out.fill(0.0);

@@ -187,11 +187,11 @@ fn a_tiny_run_checkpoints_stops_resumes_finishes_and_publishes() {
         latest,
         std::fs::read(dir.join("checkpoints/games_000192.onnx")).unwrap()
     );
-    let tract = trainer::onnx::TractPolicy::from_bytes(&latest).unwrap();
+    let tract = engine::agents::onnx::Policy::from_bytes("ppo:latest", &latest).unwrap();
     let (logits, value) = tract
-        .run(&vec![0.0; engine::features::NUM_FEATURES * 2])
+        .evaluate(&vec![0.0; engine::features::NUM_FEATURES * 2])
         .unwrap();
-    assert_eq!(logits.len(), 12);
+    assert_eq!(logits.len(), 2);
     assert_eq!(value.unwrap().len(), 2);
 
     // Published: each checkpoint PUT with the token; the refused first one did not stop
