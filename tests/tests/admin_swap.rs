@@ -27,10 +27,10 @@ async fn put(url: &str, token: Option<&str>, body: Vec<u8>) -> (u16, Value) {
     (r.status().as_u16(), r.json().await.expect("a JSON answer"))
 }
 
-async fn act(client: &reqwest::Client, url: &str, obs: &str) -> (u16, Value) {
+async fn act(client: &reqwest::Client, url: &str, agent: &str, obs: &str) -> (u16, Value) {
     let r = client
         .post(url)
-        .json(&json!({"agent": "ppo:tiny", "obs": obs}))
+        .json(&json!({"agent": agent, "obs": obs}))
         .send()
         .await
         .expect("POST /act");
@@ -66,7 +66,7 @@ async fn checkpoints_swap_in_under_load_without_a_failed_request() {
             let mut seen = Vec::new();
             let mut i = c;
             while !stop.load(Ordering::Relaxed) || seen.len() < 20 {
-                let (status, reply) = act(&client, &url, &obs[i % obs.len()]).await;
+                let (status, reply) = act(&client, &url, "ppo:tiny", &obs[i % obs.len()]).await;
                 assert_eq!(status, 200, "{reply}");
                 seen.push(reply["version"].as_str().unwrap().to_string());
                 i += 1;
@@ -137,7 +137,7 @@ async fn checkpoints_swap_in_under_load_without_a_failed_request() {
         let mut row = vec![0.0; NUM_FEATURES];
         featurize(&Observation::from_json(s).unwrap(), &mut row);
         let want = v3.compute_logits(&row);
-        let (status, reply) = act(&client, &server.url("/act"), s).await;
+        let (status, reply) = act(&client, &server.url("/act"), "ppo:tiny", s).await;
         assert_eq!(status, 200);
         assert_eq!(reply["version"], content_hash(&v3.to_bytes()));
         if margin(&want) > 1e-3 {
@@ -190,19 +190,8 @@ async fn a_new_name_is_hosted_and_without_a_token_the_admin_routes_are_off() {
     // A pinned version answers while it is hosted, and only then.
     let obs = &reference_observation_strings()[0];
     let pinned = format!("ppo:fresh@{}", content_hash(&model.to_bytes()));
-    let ask = |agent: String| {
-        let url = server.url("/act");
-        async move {
-            let r = reqwest::Client::new()
-                .post(url)
-                .json(&json!({"agent": agent, "obs": obs}))
-                .send()
-                .await
-                .unwrap();
-            (r.status().as_u16(), r.json::<Value>().await.unwrap())
-        }
-    };
-    let (status, reply) = ask(pinned.clone()).await;
+    let client = reqwest::Client::new();
+    let (status, reply) = act(&client, &server.url("/act"), &pinned, obs).await;
     assert_eq!(status, 200, "{reply}");
     let (status, _) = put(
         &server.url("/admin/policies/fresh"),
@@ -211,7 +200,7 @@ async fn a_new_name_is_hosted_and_without_a_token_the_admin_routes_are_off() {
     )
     .await;
     assert_eq!(status, 200);
-    let (status, reply) = ask(pinned).await;
+    let (status, reply) = act(&client, &server.url("/act"), &pinned, obs).await;
     assert_eq!(status, 404, "{reply}");
     assert!(
         reply["error"]
