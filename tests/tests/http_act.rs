@@ -420,8 +420,8 @@ async fn an_onnx_policy_plays_the_argmax_of_its_logits() {
 async fn sampling_follows_the_policy_distribution() {
     // A policy with no hidden layer and zero weights has uniform logits.
     let mut mlp = Mlp::random(NUM_FEATURES, &[], false, 3);
-    mlp.logits.weights.iter_mut().for_each(|w| *w = 0.0);
-    mlp.logits.bias = vec![0.0, 0.0, 0.0, 0.0, 0.0, 3.0];
+    mlp.logits_layer().weight.iter_mut().for_each(|w| *w = 0.0);
+    mlp.logits_layer().bias = vec![0.0, 0.0, 0.0, 0.0, 0.0, 3.0];
     let server = TestServer::start_with(|c| mlp.write(&c.policies.join("b.onnx")).unwrap()).await;
     let client = reqwest::Client::new();
     let o = &recorded("team_mixed.jsonl.gz", 1)[0].2;
@@ -667,4 +667,74 @@ async fn a_lone_client_does_not_wait_for_the_batch_window() {
     }
     // 20 windows would take 6 s.
     assert!(t.elapsed() < Duration::from_secs(3), "{:?}", t.elapsed());
+}
+
+#[tokio::test]
+async fn a_policy_trained_behind_the_action_filter_is_served_behind_it() {
+    // Zero weights and a bias on Stop: the policy always wants to stand still.
+    let mut stay = Mlp::random(NUM_FEATURES, &[], false, 5);
+    stay.logits_layer().weight.iter_mut().for_each(|w| *w = 0.0);
+    stay.logits_layer().bias = vec![4.0, 0.0, 0.0, 0.0, 0.0, -1.0];
+    let mut filtered = stay.clone();
+    filtered.action_filter = true;
+    let server = TestServer::start_with(|c| {
+        stay.write(&c.policies.join("stay.onnx")).unwrap();
+        filtered.write(&c.policies.join("stay_safe.onnx")).unwrap();
+    })
+    .await;
+    // Recorded observations where standing still is definitely suicidal, and some are not.
+    let all = recorded("team_mixed.jsonl.gz", 4000);
+    let parse = |o: &Value| Observation::from_json_value(o).unwrap();
+    let deadly: Vec<&Value> = all
+        .iter()
+        .map(|(_, _, o)| o)
+        .filter(|o| engine::agents::safety::is_suicidal(&parse(o), engine::Action::Stop))
+        .take(20)
+        .collect();
+    assert!(deadly.len() >= 5, "only {} such observations", deadly.len());
+    let client = reqwest::Client::new();
+    let url = server.url("/act");
+    for o in &deadly {
+        let (_, r) = post(&client, &url, &json!({"agent": "ppo:stay", "obs": o})).await;
+        assert_eq!(r["action"], 0, "unfiltered: Stop whatever happens");
+        let (_, r) = post(&client, &url, &json!({"agent": "ppo:stay_safe", "obs": o})).await;
+        let a = r["action"].as_u64().unwrap() as u8;
+        let mut logits = [4.0, 0.0, 0.0, 0.0, 0.0, -1.0];
+        let all_deadly = engine::agents::safety::block_suicidal(&parse(o), &mut logits) == 0;
+        assert_eq!(a as usize, argmax(&logits.map(|v| v as f64)), "{r}");
+        assert!(
+            all_deadly || a != 0,
+            "filtered: not Stop when Stop kills ({r})"
+        );
+    }
+    // The batch route and the hosted agent (as in matches) apply it too.
+    let obs: Vec<&Value> = deadly.clone();
+    let (_, r) = post(
+        &client,
+        &server.url("/act/batch"),
+        &json!({"agent": "ppo:stay_safe", "obs": obs}),
+    )
+    .await;
+    for (o, a) in deadly.iter().zip(r["actions"].as_array().unwrap()) {
+        let mut seat = server
+            .running
+            .state
+            .agents
+            .create("ppo:stay_safe", 0)
+            .unwrap();
+        assert_eq!(seat.act(&parse(o)).id() as u64, a.as_u64().unwrap());
+    }
+    // Where nothing is deadly, the filter changes nothing.
+    let calm = all
+        .iter()
+        .map(|(_, _, o)| o)
+        .find(|o| !engine::agents::safety::suicidal_actions(&parse(o)).contains(&true))
+        .expect("a calm observation");
+    let (_, r) = post(
+        &client,
+        &url,
+        &json!({"agent": "ppo:stay_safe", "obs": calm}),
+    )
+    .await;
+    assert_eq!(r["action"], 0);
 }

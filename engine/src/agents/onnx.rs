@@ -21,6 +21,14 @@ pub const NUM_ACTIONS: usize = 6;
 /// Logits over the six actions.
 pub type Logits = [f32; NUM_ACTIONS];
 
+/// The ONNX metadata key by which a policy file asks for an action filter, and the value
+/// naming the one there is: SmartSimple's, blocking definitely suicidal actions
+/// ([`crate::agents::safety::block_suicidal`]). A policy trained behind the filter must
+/// play behind it.
+pub const ACTION_FILTER_KEY: &str = "pommerman.action_filter";
+/// The value of [`ACTION_FILTER_KEY`] for SmartSimple's filter.
+pub const SUICIDAL_FILTER: &str = "suicidal";
+
 type Plan = Arc<TypedRunnableModel>;
 
 /// One loaded ONNX policy.
@@ -31,6 +39,7 @@ pub struct Policy {
     plan: Plan,
     logits_output: usize,
     value_output: Option<usize>,
+    action_filter: bool,
 }
 
 impl std::fmt::Debug for Policy {
@@ -86,6 +95,23 @@ impl Policy {
             ),
         };
         let value_output = outputs.iter().position(|l| l.as_deref() == Some("value"));
+        let action_filter = match model
+            .properties
+            .get(&format!("onnx.metadata_props.{ACTION_FILTER_KEY}"))
+        {
+            None => false,
+            Some(v) => {
+                let value = v
+                    .try_as_plain_ram()
+                    .and_then(|p| p.to_scalar::<String>().cloned());
+                match value.as_deref() {
+                    Ok(SUICIDAL_FILTER) => true,
+                    other => bail!(
+                        "metadata {ACTION_FILTER_KEY} is {other:?}; the filter there is '{SUICIDAL_FILTER}'"
+                    ),
+                }
+            }
+        };
         let batch = model.sym("N");
         model = model
             .with_input_fact(0, f32::fact([batch.to_dim(), NUM_FEATURES.to_dim()]).into())
@@ -101,6 +127,7 @@ impl Policy {
             plan,
             logits_output,
             value_output,
+            action_filter,
         };
         policy
             .check()
@@ -152,6 +179,19 @@ impl Policy {
     /// Whether the model has a `value` output.
     pub fn has_value(&self) -> bool {
         self.value_output.is_some()
+    }
+
+    /// Whether the file asks for SmartSimple's action filter ([`ACTION_FILTER_KEY`]).
+    pub fn action_filter(&self) -> bool {
+        self.action_filter
+    }
+
+    /// Applies the policy's action filter, if it has one, to the logits for `obs`: what
+    /// every caller does before choosing an action from them.
+    pub fn filter(&self, obs: &Observation, logits: &mut Logits) {
+        if self.action_filter {
+            crate::agents::safety::block_suicidal(obs, logits);
+        }
     }
 
     /// The logits of each row of `rows` (rows of [`NUM_FEATURES`] values, back to back), in
@@ -253,7 +293,8 @@ pub fn sample(logits: &Logits, rng: &mut impl Rng) -> u8 {
 }
 
 /// A greedy agent over an ONNX policy: featurizes each observation and plays the action of
-/// the largest logit (Stop if inference fails, which a loaded policy's check makes rare).
+/// the largest logit after the policy's action filter (Stop if inference fails, which a
+/// loaded policy's check makes rare).
 pub struct PolicyAgent {
     policy: Arc<Policy>,
     row: Box<[f32]>,
@@ -273,7 +314,10 @@ impl Agent for PolicyAgent {
     fn act(&mut self, obs: &Observation) -> Action {
         featurize(obs, &mut self.row);
         match self.policy.logits(&self.row) {
-            Ok(l) => Action::from_id(greedy(&l[0])).unwrap_or(Action::Stop),
+            Ok(mut l) => {
+                self.policy.filter(obs, &mut l[0]);
+                Action::from_id(greedy(&l[0])).unwrap_or(Action::Stop)
+            }
             Err(_) => Action::Stop,
         }
     }

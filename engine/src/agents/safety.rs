@@ -99,6 +99,30 @@ pub fn suicidal_actions(obs: &Observation) -> [bool; 6] {
     out
 }
 
+/// How much a blocked action's logit is lowered: enough that softmax gives it no mass
+/// (its exponential underflows to zero), yet finite, so log-probabilities and their
+/// gradients stay finite in training.
+pub const BLOCKED_LOGIT: f32 = -1e9;
+
+/// The action filter of SmartSimple applied to a policy: lowers the logit (one per action,
+/// in action order) of each definitely suicidal action by [`BLOCKED_LOGIT`], unless every
+/// action is suicidal (then the policy chooses as it would). Returns the blocked actions as
+/// bits (bit `a` for action `a`).
+pub fn block_suicidal(obs: &Observation, logits: &mut [f32]) -> u8 {
+    let blocked = suicidal_actions(obs);
+    if blocked.iter().all(|&b| b) {
+        return 0;
+    }
+    let mut bits = 0;
+    for (a, (&b, l)) in blocked.iter().zip(logits.iter_mut()).enumerate() {
+        if b {
+            *l += BLOCKED_LOGIT;
+            bits |= 1 << a;
+        }
+    }
+    bits
+}
+
 /// Whether `action` is definitely suicidal for the observer of `obs`.
 pub fn is_suicidal(obs: &Observation, action: Action) -> bool {
     // Nothing in view can hurt: only a bomb laid now could, and there is room to run from it
@@ -289,6 +313,54 @@ mod tests {
         .unwrap();
         assert!(!is_suicidal(&open.observation(0), Action::Bomb));
         assert!(!is_suicidal(&open.observation(0), Action::Stop));
+    }
+
+    #[test]
+    fn the_filter_blocks_suicidal_logits_unless_every_action_is_suicidal() {
+        let mut s = State::from_picture(
+            Config::ffa().rules,
+            &[
+                "# # # # # #",
+                "# . 0 . . #",
+                "# # # # . #",
+                "# . . . . #",
+                "# . . 1 . #",
+                "# # # # # #",
+            ],
+        )
+        .unwrap();
+        s.add_bomb(p(1, 2), 0, 3, 3);
+        let obs = s.observation(0);
+        let mut logits = [0.5; 6];
+        let bits = block_suicidal(&obs, &mut logits);
+        let stop = Action::Stop.id() as usize;
+        let right = Action::Right.id() as usize;
+        assert_ne!(bits & (1 << stop), 0, "standing on the bomb is blocked");
+        assert_eq!(bits & (1 << right), 0, "the escape is open");
+        for (a, &l) in logits.iter().enumerate() {
+            let blocked = bits & (1 << a) != 0;
+            assert_eq!(blocked, l < -1e8, "action {a}");
+            assert_eq!(
+                blocked,
+                is_suicidal(&obs, Action::from_id(a as u8).unwrap())
+            );
+        }
+        // Closed in with its own bomb: every action dies, so none is blocked.
+        let mut closed = State::from_picture(
+            Config::ffa().rules,
+            &[
+                "# # # # #",
+                "# 0 . # #",
+                "# # # # #",
+                "# . . 1 #",
+                "# # # # #",
+            ],
+        )
+        .unwrap();
+        closed.add_bomb(p(1, 1), 0, 2, 2);
+        let mut logits = [0.5; 6];
+        assert_eq!(block_suicidal(&closed.observation(0), &mut logits), 0);
+        assert_eq!(logits, [0.5; 6]);
     }
 
     #[test]

@@ -322,10 +322,11 @@ async fn act_one(s: &AppState, body: &[u8]) -> Result<(Vec<u8>, String), ApiErro
             let obs = parse_obs(raw_obs, "obs").map_err(ApiError::bad)?;
             let mut row = vec![0.0f32; NUM_FEATURES].into_boxed_slice();
             featurize(&obs, &mut row);
-            let logits = h
+            let mut logits = h
                 .logits(ticket, row)
                 .await
                 .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))?;
+            h.policy.filter(&obs, &mut logits);
             if c.sample {
                 policy::sample(&logits, &mut rand::rng())
             } else {
@@ -452,12 +453,14 @@ async fn act_many(s: &Arc<AppState>, body: Bytes) -> Result<(Vec<u8>, String), A
                 })?;
             let mut rng = rand::rng();
             logits
-                .iter()
-                .map(|l| {
+                .into_iter()
+                .zip(&obs)
+                .map(|(mut l, o)| {
+                    h.policy.filter(o, &mut l);
                     if c.sample {
-                        policy::sample(l, &mut rng)
+                        policy::sample(&l, &mut rng)
                     } else {
-                        policy::greedy(l)
+                        policy::greedy(&l)
                     }
                 })
                 .collect()

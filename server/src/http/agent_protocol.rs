@@ -309,10 +309,11 @@ async fn action(s: &AppState, slot: &Slot, body: Body) -> Result<Response, ApiEr
         };
         let mut row = vec![0.0f32; NUM_FEATURES].into_boxed_slice();
         featurize(&obs, &mut row);
-        let logits = hosted
+        let mut logits = hosted
             .logits(None, row)
             .await
             .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))?;
+        hosted.policy.filter(&obs, &mut logits);
         Ok(policy::greedy(&logits))
     }
     .await;
