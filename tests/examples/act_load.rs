@@ -193,15 +193,10 @@ fn main() {
     let tmp = tempfile::tempdir().expect("temp dir");
     let dir = tmp.path();
     let policies = dir.join("policies");
-    let mlp = onnx::Mlp::random(NUM_FEATURES, &a.hidden, true, 1);
+    let mlp = onnx::Mlp::random(NUM_FEATURES, &a.hidden, false, 1);
     mlp.write(&policies.join("bench.onnx"))
         .expect("write the policy");
-    let params: usize = mlp
-        .hidden
-        .iter()
-        .chain([&mlp.logits])
-        .map(|l| l.weights.len() + l.bias.len())
-        .sum();
+    let params = mlp.policy_parameters();
 
     let server_rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(a.server_threads)

@@ -184,6 +184,10 @@ pub struct Config {
     /// Start from this policy file (a trainer checkpoint directory's `policy.bpk`) instead
     /// of imitation.
     pub init_policy: Option<PathBuf>,
+    /// The learning team plays behind SmartSimple's action filter (definitely suicidal
+    /// actions blocked, in rollouts and in the update alike), and its checkpoints ask the
+    /// server for the same filter. Not in the paper (default off); see docs/trainer.md.
+    pub action_filter: bool,
     pub model: ModelConfig,
     pub reward: RewardConfig,
     pub imitation: ImitationConfig,
@@ -201,6 +205,7 @@ impl Default for Config {
             checkpoint_every: 5_000,
             ppo18_policy: None,
             init_policy: None,
+            action_filter: false,
             model: ModelConfig::default(),
             reward: RewardConfig::default(),
             imitation: ImitationConfig::default(),

@@ -141,6 +141,125 @@ pub fn markdown(results: &[OpponentResult]) -> String {
     s
 }
 
+/// The start settings of ablation A2: the default (ammo 1, blast 2), then ammo 3, 5, 8 and
+/// blast strength 5, 8 for the learning team only (the paper's Table "Win ratio … with
+/// different initial ammo and blast strength").
+pub const A2_SETTINGS: [(&str, Option<u8>, Option<u8>); 6] = [
+    ("default", None, None),
+    ("ammo 3", Some(3), None),
+    ("ammo 5", Some(5), None),
+    ("ammo 8", Some(8), None),
+    ("blast 5", None, Some(5)),
+    ("blast 8", None, Some(8)),
+];
+
+/// The learning team's start stats for an ammo and a blast strength (others default).
+pub fn start_stats(ammo: Option<u8>, blast: Option<u8>) -> Option<engine::StartStats> {
+    if ammo.is_none() && blast.is_none() {
+        return None;
+    }
+    let mut s = engine::StartStats::default();
+    if let Some(a) = ammo {
+        s.ammo = a;
+    }
+    if let Some(b) = blast {
+        s.blast_strength = b;
+    }
+    Some(s)
+}
+
+/// One policy under one start setting of ablation A2.
+#[derive(Clone, Debug, Serialize)]
+pub struct AblationCell {
+    pub policy: String,
+    pub setting: String,
+    /// Wins over all games against all opponents (the paper's average win ratio: the
+    /// same number of games against each opponent).
+    pub wins: Rate,
+    pub per_opponent: Vec<OpponentResult>,
+}
+
+/// Ablation A2: each named policy under each of [`A2_SETTINGS`], `spec.games` games against
+/// each of `spec.opponents` (`spec.start` is ignored: the settings replace it).
+pub fn ablation(
+    policies: &[(String, Arc<PolicyNet>)],
+    ppo18: Option<Arc<PolicyNet>>,
+    spec: &EvalSpec,
+) -> anyhow::Result<Vec<AblationCell>> {
+    let mut out = Vec::new();
+    for (name, net) in policies {
+        for (setting, ammo, blast) in A2_SETTINGS {
+            let spec = EvalSpec {
+                start: start_stats(ammo, blast),
+                ..spec.clone()
+            };
+            let per_opponent = evaluate(net.clone(), ppo18.clone(), &spec)?;
+            let wins: usize = per_opponent.iter().map(|r| r.wins.count).sum();
+            let games: u64 = per_opponent.iter().map(|r| r.games).sum();
+            out.push(AblationCell {
+                policy: name.clone(),
+                setting: setting.to_string(),
+                wins: Rate::of(wins, games as usize),
+                per_opponent,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// Ablation A2 as two Markdown tables: the average win ratio of each policy per setting
+/// (the paper's table), then each policy's win ratio per opponent per setting (the data
+/// of the paper's figure for Agent_0).
+pub fn ablation_markdown(cells: &[AblationCell]) -> String {
+    let settings: Vec<&str> = A2_SETTINGS.iter().map(|s| s.0).collect();
+    let header = |first: &str| {
+        format!(
+            "| {first} | {} |\n|---|{}\n",
+            settings.join(" | "),
+            "---|".repeat(settings.len())
+        )
+    };
+    let mut policies: Vec<&str> = cells.iter().map(|c| c.policy.as_str()).collect();
+    policies.dedup();
+    let cell = |p: &str, s: &str| cells.iter().find(|c| c.policy == p && c.setting == s);
+    let mut md = String::from("Average win ratio over all opponents [95% CI]:\n\n");
+    md += &header("policy");
+    for p in &policies {
+        md += &format!("| {p} |");
+        for s in &settings {
+            match cell(p, s) {
+                Some(c) => {
+                    md += &format!(
+                        " {:.3} [{:.3}, {:.3}] |",
+                        c.wins.rate, c.wins.low, c.wins.high
+                    )
+                }
+                None => md += " – |",
+            }
+        }
+        md += "\n";
+    }
+    for p in &policies {
+        md += &format!("\n{p}: win ratio per opponent:\n\n");
+        md += &header("opponent");
+        let opponents: Vec<String> = cell(p, settings[0])
+            .map(|c| c.per_opponent.iter().map(|r| r.opponent.clone()).collect())
+            .unwrap_or_default();
+        for o in &opponents {
+            md += &format!("| {o} |");
+            for s in &settings {
+                let r = cell(p, s).and_then(|c| c.per_opponent.iter().find(|r| &r.opponent == o));
+                match r {
+                    Some(r) => md += &format!(" {:.3} |", r.wins.rate),
+                    None => md += " – |",
+                }
+            }
+            md += "\n";
+        }
+    }
+    md
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -152,8 +271,9 @@ mod tests {
     fn a_table_per_opponent_whose_rates_add_up() {
         let device = Device::flex();
         device.seed(1);
-        let p = Arc::new(PolicyNet::Mlp(
+        let p = Arc::new(PolicyNet::mlp(
             Mlp::new(NUM_FEATURES, &[16], NUM_ACTIONS, &device).to_dense(),
+            false,
         ));
         let spec = EvalSpec {
             opponents: vec!["ST".into(), "smart_simple".into()],
@@ -177,5 +297,39 @@ mod tests {
             ..spec
         };
         assert!(evaluate(p, None, &bad).is_err());
+    }
+
+    #[test]
+    fn the_ablation_plays_every_setting_against_every_opponent() {
+        let device = Device::flex();
+        device.seed(4);
+        let p = Arc::new(PolicyNet::mlp(
+            Mlp::new(NUM_FEATURES, &[8], NUM_ACTIONS, &device).to_dense(),
+            true,
+        ));
+        let spec = EvalSpec {
+            opponents: vec!["static".into(), "smart_simple".into()],
+            games: 3,
+            seed: 9,
+            threads: 2,
+            greedy: true,
+            start: None,
+        };
+        let cells = ablation(&[("tiny".into(), p)], None, &spec).unwrap();
+        assert_eq!(cells.len(), A2_SETTINGS.len());
+        for c in &cells {
+            assert_eq!(c.per_opponent.len(), 2);
+            let wins: usize = c.per_opponent.iter().map(|r| r.wins.count).sum();
+            assert_eq!(c.wins.count, wins);
+        }
+        assert_eq!(start_stats(None, None), None);
+        let s = start_stats(Some(5), None).unwrap();
+        assert_eq!((s.ammo, s.blast_strength), (5, 2));
+        let s = start_stats(None, Some(8)).unwrap();
+        assert_eq!((s.ammo, s.blast_strength), (1, 8));
+        let md = ablation_markdown(&cells);
+        assert!(md.contains("| policy | default | ammo 3 | ammo 5 | ammo 8 | blast 5 | blast 8 |"));
+        assert!(md.contains("| tiny |"));
+        assert!(md.contains("| smart_simple |"));
     }
 }

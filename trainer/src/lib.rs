@@ -15,6 +15,7 @@
 //! - [`rollout`]: playing a cycle's games on worker threads.
 //! - [`run`]: the run directory, checkpoints, metrics, resume, publishing.
 //! - [`eval`]: win/loss/tie tables with intervals.
+//! - [`plot`]: PNG training curves from run directories (the paper's figures).
 
 pub mod config;
 pub mod curriculum;
@@ -22,6 +23,7 @@ pub mod eval;
 pub mod imitation;
 pub mod model;
 pub mod onnx;
+pub mod plot;
 pub mod ppo;
 pub mod reward;
 pub mod rollout;

@@ -1,4 +1,4 @@
-//! `trainer`: train, resume and evaluate policies (see the crate's NOTES.md).
+//! `trainer`: train, resume, evaluate and plot policies (see docs/trainer.md).
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -72,6 +72,9 @@ enum Command {
         /// Train on the environment reward only (ablation A1).
         #[arg(long)]
         env_reward: bool,
+        /// Play the learning team behind SmartSimple's action filter (not in the paper).
+        #[arg(long)]
+        action_filter: bool,
         #[command(flatten)]
         run: PublishArgs,
     },
@@ -109,6 +112,30 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Ablation A2: win ratios of policies when the learning team starts with ammo 3, 5, 8
+    /// or blast strength 5, 8 (opponents unchanged), against each opponent.
+    Ablation {
+        /// A policy to evaluate, as NAME=FILE.onnx (repeat for several).
+        #[arg(long = "policy", value_name = "NAME=FILE", required = true)]
+        policies: Vec<String>,
+        #[arg(long, default_value = "static,smart_simple,smart_simple_nobomb,ppo18")]
+        opponents: String,
+        /// Games against each opponent per setting.
+        #[arg(long, default_value_t = 500)]
+        games: u64,
+        #[arg(long)]
+        ppo18: Option<PathBuf>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Greedy actions instead of sampling from the policy.
+        #[arg(long)]
+        greedy: bool,
+        /// JSON instead of Markdown tables.
+        #[arg(long)]
+        json: bool,
+    },
     /// Print a curriculum's games per opponent per phase at a budget.
     Curriculum {
         #[arg(long, default_value = "agent0")]
@@ -117,6 +144,21 @@ enum Command {
         file: Option<PathBuf>,
         #[arg(long, default_value_t = 100_000)]
         budget: u64,
+    },
+    /// Draw PNG training curves (the paper's figures) from run directories' metrics.jsonl.
+    Plot {
+        /// Run directories, each with a metrics.jsonl (legend: the directory names).
+        #[arg(required = true)]
+        run_dirs: Vec<PathBuf>,
+        /// Where the PNGs go (default: RUN_DIR/plots when one run is given; required for several).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Moving-average window in games for rewards and win rate.
+        #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..))]
+        window: u64,
+        /// Moving-average window in games for the game length.
+        #[arg(long, default_value_t = 5000, value_parser = clap::value_parser!(u64).range(1..))]
+        length_window: u64,
     },
 }
 
@@ -159,6 +201,7 @@ fn real_main() -> anyhow::Result<()> {
             ppo18,
             init_policy,
             env_reward,
+            action_filter,
             run,
         } => {
             let mut c = match &config {
@@ -195,6 +238,9 @@ fn real_main() -> anyhow::Result<()> {
             if env_reward {
                 c.reward.mode = RewardMode::Env;
             }
+            if action_filter {
+                c.action_filter = true;
+            }
             c.validate()?;
             let report = trainer::run::train(&run_dir, c, options(&run)?)?;
             print_report(&report);
@@ -216,41 +262,43 @@ fn real_main() -> anyhow::Result<()> {
             json,
         } => {
             let net = Arc::new(trainer::rollout::PolicyNet::load(&policy)?);
-            let ppo18 = match ppo18 {
-                Some(p) => Some(Arc::new(trainer::rollout::PolicyNet::load(&p)?)),
-                None => None,
-            };
-            let start = if ammo.is_some() || blast.is_some() {
-                let mut s = engine::StartStats::default();
-                if let Some(a) = ammo {
-                    s.ammo = a;
-                }
-                if let Some(b) = blast {
-                    s.blast_strength = b;
-                }
-                Some(s)
-            } else {
-                None
-            };
+            let spec = eval_spec(&opponents, games, seed, threads, greedy)?;
             let spec = trainer::eval::EvalSpec {
-                opponents: opponents
-                    .split(',')
-                    .map(|s| s.trim().to_string())
-                    .filter(|s| !s.is_empty())
-                    .collect(),
-                games,
-                seed,
-                threads: threads
-                    .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
-                greedy,
-                start,
+                start: trainer::eval::start_stats(ammo, blast),
+                ..spec
             };
-            let results = trainer::eval::evaluate(net, ppo18, &spec)?;
+            let results = trainer::eval::evaluate(net, load_ppo18(ppo18)?, &spec)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&results)?);
             } else {
                 println!("{}", policy.display());
                 print!("{}", trainer::eval::markdown(&results));
+            }
+        }
+        Command::Ablation {
+            policies,
+            opponents,
+            games,
+            ppo18,
+            seed,
+            threads,
+            greedy,
+            json,
+        } => {
+            let mut nets = Vec::new();
+            for p in &policies {
+                let (name, file) = p
+                    .split_once('=')
+                    .ok_or_else(|| anyhow::anyhow!("--policy takes NAME=FILE.onnx, got '{p}'"))?;
+                let net = trainer::rollout::PolicyNet::load(std::path::Path::new(file))?;
+                nets.push((name.to_string(), Arc::new(net)));
+            }
+            let spec = eval_spec(&opponents, games, seed, threads, greedy)?;
+            let cells = trainer::eval::ablation(&nets, load_ppo18(ppo18)?, &spec)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&cells)?);
+            } else {
+                print!("{}", trainer::eval::ablation_markdown(&cells));
             }
         }
         Command::Curriculum {
@@ -268,8 +316,63 @@ fn real_main() -> anyhow::Result<()> {
             .scaled(budget);
             print!("{}", c.table());
         }
+        Command::Plot {
+            run_dirs,
+            out,
+            window,
+            length_window,
+        } => {
+            let out = match (out, run_dirs.as_slice()) {
+                (Some(out), _) => out,
+                (None, [one]) => one.join("plots"),
+                (None, _) => anyhow::bail!("--out DIR is required when plotting several runs"),
+            };
+            let options = trainer::plot::PlotOptions {
+                out,
+                window: window as usize,
+                length_window: length_window as usize,
+                size: trainer::plot::DEFAULT_SIZE,
+            };
+            for file in trainer::plot::plot(&run_dirs, &options)? {
+                println!("{}", file.display());
+            }
+        }
     }
     Ok(())
+}
+
+/// The evaluation settings shared by `eval` and `ablation`.
+fn eval_spec(
+    opponents: &str,
+    games: u64,
+    seed: u64,
+    threads: Option<usize>,
+    greedy: bool,
+) -> anyhow::Result<trainer::eval::EvalSpec> {
+    let opponents: Vec<String> = opponents
+        .split(',')
+        .map(|s| s.trim().to_string())
+        .filter(|s| !s.is_empty())
+        .collect();
+    if opponents.is_empty() {
+        anyhow::bail!("--opponents names no opponent");
+    }
+    Ok(trainer::eval::EvalSpec {
+        opponents,
+        games,
+        seed,
+        threads: threads
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+        greedy,
+        start: None,
+    })
+}
+
+fn load_ppo18(file: Option<PathBuf>) -> anyhow::Result<Option<Arc<trainer::rollout::PolicyNet>>> {
+    Ok(match file {
+        Some(p) => Some(Arc::new(trainer::rollout::PolicyNet::load(&p)?)),
+        None => None,
+    })
 }
 
 fn print_report(r: &trainer::run::RunReport) {

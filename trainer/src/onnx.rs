@@ -10,6 +10,7 @@
 
 use crate::model::{Dense, DenseMlp, NUM_ACTIONS};
 use anyhow::{anyhow, bail, Context};
+use engine::agents::onnx::{ACTION_FILTER_KEY, SUICIDAL_FILTER};
 use engine::features::NUM_FEATURES;
 use prost::Message;
 use std::collections::HashMap;
@@ -17,8 +18,9 @@ use std::path::Path;
 use tract_onnx::pb;
 
 /// The model of `policy` (logits) and, when given, `value`, as an ONNX `ModelProto`
-/// (opset 13).
-pub fn export(policy: &DenseMlp, value: Option<&DenseMlp>) -> pb::ModelProto {
+/// (opset 13). With `action_filter`, the file's metadata asks whoever plays it for
+/// SmartSimple's action filter ([`ACTION_FILTER_KEY`]), as the policy was trained behind it.
+pub fn export(policy: &DenseMlp, value: Option<&DenseMlp>, action_filter: bool) -> pb::ModelProto {
     let mut nodes = Vec::new();
     let mut inits = Vec::new();
     branch(&mut nodes, &mut inits, "pi", policy, "logits");
@@ -33,6 +35,14 @@ pub fn export(policy: &DenseMlp, value: Option<&DenseMlp>) -> pb::ModelProto {
             domain: String::new(),
             version: 13,
         }],
+        metadata_props: if action_filter {
+            vec![pb::StringStringEntryProto {
+                key: ACTION_FILTER_KEY.into(),
+                value: SUICIDAL_FILTER.into(),
+            }]
+        } else {
+            Vec::new()
+        },
         producer_name: "pommerman-trainer".into(),
         producer_version: env!("CARGO_PKG_VERSION").into(),
         graph: Some(pb::GraphProto {
@@ -48,13 +58,18 @@ pub fn export(policy: &DenseMlp, value: Option<&DenseMlp>) -> pb::ModelProto {
 }
 
 /// The encoded ONNX file of [`export`].
-pub fn export_bytes(policy: &DenseMlp, value: Option<&DenseMlp>) -> Vec<u8> {
-    export(policy, value).encode_to_vec()
+pub fn export_bytes(policy: &DenseMlp, value: Option<&DenseMlp>, action_filter: bool) -> Vec<u8> {
+    export(policy, value, action_filter).encode_to_vec()
 }
 
-/// Writes the ONNX file atomically (a temporary file renamed into place).
-pub fn write(path: &Path, policy: &DenseMlp, value: Option<&DenseMlp>) -> anyhow::Result<Vec<u8>> {
-    let bytes = export_bytes(policy, value);
+/// Writes the ONNX file of [`export`] atomically (a temporary file renamed into place).
+pub fn write(
+    path: &Path,
+    policy: &DenseMlp,
+    value: Option<&DenseMlp>,
+    action_filter: bool,
+) -> anyhow::Result<Vec<u8>> {
+    let bytes = export_bytes(policy, value, action_filter);
     crate::run::write_atomic(path, &bytes)?;
     Ok(bytes)
 }
@@ -153,6 +168,24 @@ fn floats(t: &pb::TensorProto) -> anyhow::Result<Vec<f32>> {
             .collect())
     } else {
         Ok(t.float_data.clone())
+    }
+}
+
+/// Whether an ONNX file asks for SmartSimple's action filter ([`ACTION_FILTER_KEY`]); an
+/// unknown filter is an error.
+pub fn action_filter(bytes: &[u8]) -> anyhow::Result<bool> {
+    let model = pb::ModelProto::decode(bytes).context("not an ONNX model")?;
+    match model
+        .metadata_props
+        .iter()
+        .find(|e| e.key == ACTION_FILTER_KEY)
+    {
+        None => Ok(false),
+        Some(e) if e.value == SUICIDAL_FILTER => Ok(true),
+        Some(e) => bail!(
+            "metadata {ACTION_FILTER_KEY} is '{}'; the filter there is '{SUICIDAL_FILTER}'",
+            e.value
+        ),
     }
 }
 
@@ -288,7 +321,7 @@ mod tests {
         device.seed(11);
         let policy = Mlp::new(NUM_FEATURES, &[48, 32], NUM_ACTIONS, &device);
         let value = Mlp::new(NUM_FEATURES, &[16], 1, &device);
-        let bytes = export_bytes(&policy.to_dense(), Some(&value.to_dense()));
+        let bytes = export_bytes(&policy.to_dense(), Some(&value.to_dense()), false);
         // Loaded as the server loads policies.
         let tract = engine::agents::onnx::Policy::from_bytes("ppo:test", &bytes).unwrap();
         let n = 64;
@@ -318,7 +351,8 @@ mod tests {
     fn the_declared_interface_is_the_contract() {
         let device = Device::flex();
         let policy = Mlp::new(NUM_FEATURES, &[8], NUM_ACTIONS, &device).to_dense();
-        let model = export(&policy, None);
+        let model = export(&policy, None, false);
+        assert!(model.metadata_props.is_empty(), "no filter asked for");
         let g = model.graph.unwrap();
         assert_eq!(g.input.len(), 1);
         assert_eq!(g.input[0].name, "obs");
@@ -347,11 +381,29 @@ mod tests {
     }
 
     #[test]
+    fn a_filtered_policy_says_so_to_both_loaders() {
+        let device = Device::flex();
+        let policy = Mlp::new(NUM_FEATURES, &[8], NUM_ACTIONS, &device).to_dense();
+        for filter in [false, true] {
+            let bytes = export_bytes(&policy, None, filter);
+            assert_eq!(action_filter(&bytes).unwrap(), filter);
+            let tract = engine::agents::onnx::Policy::from_bytes("ppo:f", &bytes).unwrap();
+            assert_eq!(tract.action_filter(), filter);
+        }
+        let mut model = export(&policy, None, true);
+        model.metadata_props[0].value = "something-else".into();
+        let bytes = model.encode_to_vec();
+        let err = action_filter(&bytes).unwrap_err().to_string();
+        assert!(err.contains("something-else"), "{err}");
+        assert!(engine::agents::onnx::Policy::from_bytes("ppo:f", &bytes).is_err());
+    }
+
+    #[test]
     fn files_that_are_not_policies_are_refused_with_a_reason() {
         assert!(import_policy(b"not onnx").is_err());
         let device = Device::flex();
         let wrong = Mlp::new(10, &[4], NUM_ACTIONS, &device).to_dense();
-        let err = import_policy(&export_bytes(&wrong, None))
+        let err = import_policy(&export_bytes(&wrong, None, false))
             .unwrap_err()
             .to_string();
         assert!(err.contains("10 inputs"), "{err}");

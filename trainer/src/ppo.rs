@@ -17,6 +17,7 @@ use burn::optim::grad_clipping::GradientClippingConfig;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::activation::{log_softmax, softmax};
 use burn::tensor::{Device, Int, Tensor, TensorData};
+use engine::agents::safety::BLOCKED_LOGIT;
 use engine::features::NUM_FEATURES;
 use rand::seq::SliceRandom;
 use rand::Rng;
@@ -159,7 +160,10 @@ pub struct UpdateStats {
 pub struct Batch {
     pub rows: RowStore,
     pub actions: Vec<u8>,
-    /// Log-probability of the action under the policy that played it.
+    /// The actions the action filter blocked at each step (bit `a` for action `a`; 0
+    /// without a filter): the update scores the policy behind the same filter.
+    pub blocked: Vec<u8>,
+    /// Log-probability of the action under the policy that played it (behind the filter).
     pub logp: Vec<f32>,
     /// The value network's estimate when it was played.
     pub values: Vec<f32>,
@@ -182,6 +186,7 @@ impl Batch {
     pub fn clear(&mut self) {
         self.rows.clear();
         self.actions.clear();
+        self.blocked.clear();
         self.logp.clear();
         self.values.clear();
         self.rewards.clear();
@@ -344,7 +349,10 @@ impl Learner {
                     }
                     let adv_t = Tensor::from_data(TensorData::new(a, [idx.len()]), device);
                     let old = gather(idx, &batch.logp, device);
-                    let logits = policy.forward(x);
+                    let mut logits = policy.forward(x);
+                    if idx.iter().any(|&i| batch.blocked[i] != 0) {
+                        logits = logits + blocked_offsets(batch, idx, device);
+                    }
                     let (loss, [e, k, c]) =
                         policy_loss(logits, actions, old, adv_t, cfg.clip, cfg.entropy_coef);
                     pl += loss.clone().into_scalar::<f32>();
@@ -507,6 +515,25 @@ fn dense_rows(batch: &Batch, idx: &[usize], buf: &mut Vec<f32>, device: &Device)
     )
 }
 
+/// `[n, 6]`: [`BLOCKED_LOGIT`] where the filter blocked an action when it was played, else
+/// 0 — added to the logits, it puts the update's policy behind the same filter.
+fn blocked_offsets(batch: &Batch, idx: &[usize], device: &Device) -> Tensor<2> {
+    let v: Vec<f32> = idx
+        .iter()
+        .flat_map(|&i| {
+            let bits = batch.blocked[i];
+            (0..NUM_ACTIONS).map(move |a| {
+                if bits & (1 << a) != 0 {
+                    BLOCKED_LOGIT
+                } else {
+                    0.0
+                }
+            })
+        })
+        .collect();
+    Tensor::from_data(TensorData::new(v, [idx.len(), NUM_ACTIONS]), device)
+}
+
 fn gather(idx: &[usize], src: &[f32], device: &Device) -> Tensor<1> {
     let v: Vec<f32> = idx.iter().map(|&i| src[i]).collect();
     Tensor::from_data(TensorData::new(v, [idx.len()]), device)
@@ -667,6 +694,42 @@ mod tests {
     }
 
     #[test]
+    fn blocked_actions_get_no_probability_in_the_loss() {
+        let device = Device::flex();
+        // Two samples: the first with Left and Bomb blocked, the second with nothing.
+        let batch = Batch {
+            actions: vec![0, 0],
+            blocked: vec![0b10_1000, 0],
+            ..Default::default()
+        };
+        let offsets = blocked_offsets(&batch, &[0, 1], &device);
+        let logits = Tensor::<2>::zeros([2, NUM_ACTIONS], &device) + offsets;
+        let lp = tensor_vec(log_softmax(logits.clone(), 1));
+        // Four actions left in the first row: each ln(1/4); all six in the second.
+        for a in 0..NUM_ACTIONS {
+            if a == 3 || a == 5 {
+                assert!(lp[a] < -1e8, "blocked action {a}: {}", lp[a]);
+            } else {
+                close(lp[a], 0.25f64.ln(), 1e-5);
+            }
+            close(lp[NUM_ACTIONS + a], (1.0f64 / 6.0).ln(), 1e-5);
+        }
+        let actions = Tensor::<2, Int>::from_data(TensorData::new(vec![0i64, 0], [2, 1]), &device);
+        let old = Tensor::<1>::from_data(
+            TensorData::new(vec![(0.25f32).ln(), (1.0f32 / 6.0).ln()], [2]),
+            &device,
+        );
+        let adv = Tensor::<1>::from_data(TensorData::new(vec![1.0f32, 1.0], [2]), &device);
+        let (loss, [entropy, kl, _]) = policy_loss(logits, actions, old, adv, 0.2, 0.0);
+        // The ratio is 1 for both: nothing moved once the filter is applied alike.
+        close(loss.into_scalar::<f32>(), -1.0, 1e-5);
+        close(kl.into_scalar::<f32>(), 0.0, 1e-6);
+        // Entropy: mean(ln 4, ln 6), finite although blocked logits are -1e9.
+        let h = entropy.into_scalar::<f32>();
+        close(h, (4.0f64.ln() + 6.0f64.ln()) / 2.0, 1e-5);
+    }
+
+    #[test]
     fn an_update_moves_towards_advantaged_actions_and_value_only_freezes_the_policy() {
         let cfg = PpoConfig {
             minibatch_size: 0,
@@ -688,6 +751,7 @@ mod tests {
             let lp = reference::log_softmax(&l.map(|v| v as f64));
             let a = r % NUM_ACTIONS;
             batch.actions.push(a as u8);
+            batch.blocked.push(0);
             batch.logp.push(lp[a] as f32);
             batch.values.push(0.0);
             // Action 5 (Bomb) is rewarded, everything else punished.

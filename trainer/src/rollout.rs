@@ -14,6 +14,7 @@ use crate::model::{argmax, sample, softmax, DenseMlp, Scratch, SparseRow, NUM_AC
 use crate::ppo::Batch;
 use crate::reward::Tracker;
 use engine::agents::onnx::Policy;
+use engine::agents::safety::block_suicidal;
 use engine::agents::{registry, Agent};
 use engine::battle::game_seed;
 use engine::features::{featurize, NUM_FEATURES};
@@ -33,19 +34,37 @@ pub const JITTER_BIN: usize = 50;
 pub const OPPONENT_SEATS: [usize; 2] = [1, 3];
 
 /// A policy network a seat can play: our MLP (fast sparse inference) or any ONNX file run
-/// by tract.
-pub enum PolicyNet {
+/// by tract, and whether it plays behind SmartSimple's action filter.
+pub struct PolicyNet {
+    net: Net,
+    /// Definitely suicidal actions are blocked before choosing
+    /// ([`engine::agents::safety::block_suicidal`]).
+    pub action_filter: bool,
+}
+
+enum Net {
     Mlp(DenseMlp),
     Tract(Policy),
 }
 
 impl PolicyNet {
-    /// A policy from ONNX bytes: as an MLP when it is a `Gemm`/`Relu` chain, else by tract.
-    pub fn from_onnx(bytes: &[u8]) -> anyhow::Result<PolicyNet> {
-        match crate::onnx::import_policy(bytes) {
-            Ok(m) => Ok(PolicyNet::Mlp(m)),
-            Err(_) => Ok(PolicyNet::Tract(Policy::from_bytes("ppo-18", bytes)?)),
+    /// Our MLP.
+    pub fn mlp(net: DenseMlp, action_filter: bool) -> PolicyNet {
+        PolicyNet {
+            net: Net::Mlp(net),
+            action_filter,
         }
+    }
+
+    /// A policy from ONNX bytes: as an MLP when it is a `Gemm`/`Relu` chain, else by tract;
+    /// with the action filter when the file asks for it.
+    pub fn from_onnx(bytes: &[u8]) -> anyhow::Result<PolicyNet> {
+        let action_filter = crate::onnx::action_filter(bytes)?;
+        let net = match crate::onnx::import_policy(bytes) {
+            Ok(m) => Net::Mlp(m),
+            Err(_) => Net::Tract(Policy::from_bytes("ppo-18", bytes)?),
+        };
+        Ok(PolicyNet { net, action_filter })
     }
 
     /// Loads an ONNX file.
@@ -56,10 +75,19 @@ impl PolicyNet {
             .map_err(|e| anyhow::anyhow!("policy {}: {e:#}", path.display()))
     }
 
-    fn logits(&self, dense: &[f32], sparse: &SparseRow, scratch: &mut Scratch, out: &mut [f32]) {
-        match self {
-            PolicyNet::Mlp(m) => m.forward(sparse, scratch, out),
-            PolicyNet::Tract(t) => match t.logits(dense) {
+    /// The logits for one observation (`dense` its features, `sparse` the same row), the
+    /// action filter applied when the policy has one; returns the blocked actions' bits.
+    fn logits(
+        &self,
+        obs: &Observation,
+        dense: &[f32],
+        sparse: &SparseRow,
+        scratch: &mut Scratch,
+        out: &mut [f32],
+    ) -> u8 {
+        match &self.net {
+            Net::Mlp(m) => m.forward(sparse, scratch, out),
+            Net::Tract(t) => match t.logits(dense) {
                 Ok(l) => out.copy_from_slice(&l[0]),
                 // A failing file plays Stop rather than ending the run.
                 Err(_) => {
@@ -67,6 +95,11 @@ impl PolicyNet {
                     out[0] = 1.0;
                 }
             },
+        }
+        if self.action_filter {
+            block_suicidal(obs, out)
+        } else {
+            0
         }
     }
 }
@@ -100,7 +133,7 @@ impl Agent for NetAgent {
         self.sparse.set(&self.dense);
         let mut l = [0.0; NUM_ACTIONS];
         self.net
-            .logits(&self.dense, &self.sparse, &mut self.scratch, &mut l);
+            .logits(obs, &self.dense, &self.sparse, &mut self.scratch, &mut l);
         let a = if self.greedy {
             argmax(&l)
         } else {
@@ -251,7 +284,9 @@ fn play_game(
             featurize(&obs[seat], &mut dense);
             sparse.set(&dense);
             let mut l = [0.0f32; NUM_ACTIONS];
-            players.policy.logits(&dense, &sparse, &mut scratch, &mut l);
+            let blocked = players
+                .policy
+                .logits(&obs[seat], &dense, &sparse, &mut scratch, &mut l);
             let a = if players.greedy {
                 argmax(&l)
             } else {
@@ -270,6 +305,7 @@ fn play_game(
                 let b = &mut trajs[k].batch;
                 b.rows.push(&sparse);
                 b.actions.push(a as u8);
+                b.blocked.push(blocked);
                 b.logp.push(l[a] - lse);
                 b.values.push(v[0]);
                 b.rewards.push(0.0);
@@ -364,6 +400,7 @@ fn play_game(
                     }
                     out.rows.extend(&b.rows);
                     out.actions.extend_from_slice(&b.actions);
+                    out.blocked.extend_from_slice(&b.blocked);
                     out.logp.extend_from_slice(&b.logp);
                     out.values.extend_from_slice(&b.values);
                     out.rewards.extend_from_slice(&b.rewards);
@@ -466,6 +503,7 @@ pub fn play(
             let base = batch.actions.len();
             batch.rows.extend(&b.rows);
             batch.actions.extend_from_slice(&b.actions);
+            batch.blocked.extend_from_slice(&b.blocked);
             batch.logp.extend_from_slice(&b.logp);
             batch.values.extend_from_slice(&b.values);
             batch.rewards.extend_from_slice(&b.rewards);
@@ -490,9 +528,9 @@ mod tests {
         let p = Mlp::new(NUM_FEATURES, &[32], NUM_ACTIONS, &device).to_dense();
         let v = Mlp::new(NUM_FEATURES, &[16], 1, &device).to_dense();
         Players {
-            policy: Arc::new(PolicyNet::Mlp(p.clone())),
+            policy: Arc::new(PolicyNet::mlp(p.clone(), false)),
             value: Some(Arc::new(v)),
-            ppo18: Some(Arc::new(PolicyNet::Mlp(p))),
+            ppo18: Some(Arc::new(PolicyNet::mlp(p, false))),
             greedy: false,
             ppo18_greedy: false,
             learner_start: None,

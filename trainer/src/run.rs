@@ -268,9 +268,10 @@ pub fn train(dir: &Path, config: Config, options: RunOptions) -> anyhow::Result<
         .clone()
         .save_file(dir.join("start_policy.bpk"))
         .map_err(|e| anyhow::anyhow!("saving the start policy: {e:?}"))?;
-    crate::onnx::write(&dir.join("start_policy.onnx"), &start_policy, None)?;
+    let filter = config.action_filter;
+    crate::onnx::write(&dir.join("start_policy.onnx"), &start_policy, None, filter)?;
     if config.ppo18_policy.is_none() && curriculum.opponents().iter().any(|o| o == "ppo18") {
-        crate::onnx::write(&dir.join("ppo18.onnx"), &start_policy, None)?;
+        crate::onnx::write(&dir.join("ppo18.onnx"), &start_policy, None, filter)?;
         bar.println(
             "PPO-18: no --ppo18 file given; a frozen copy of the start policy plays it (ppo18.onnx)",
         );
@@ -425,7 +426,10 @@ impl Run {
                 })
                 .collect();
             let players = Players {
-                policy: Arc::new(PolicyNet::Mlp(self.learner.policy.to_dense())),
+                policy: Arc::new(PolicyNet::mlp(
+                    self.learner.policy.to_dense(),
+                    self.config.action_filter,
+                )),
                 value: Some(Arc::new(self.learner.value.to_dense())),
                 ppo18: self.ppo18.clone(),
                 greedy: false,
@@ -551,7 +555,7 @@ impl Run {
         debug_assert_eq!(policy.outputs(), NUM_ACTIONS);
         let name = format!("games_{games:06}.onnx");
         let path = self.dir.join("checkpoints").join(&name);
-        let bytes = crate::onnx::write(&path, &policy, Some(&value))?;
+        let bytes = crate::onnx::write(&path, &policy, Some(&value), self.config.action_filter)?;
         write_atomic(&self.dir.join("latest.onnx"), &bytes)?;
         if !self.state.checkpoints.contains(&name) {
             self.state.checkpoints.push(name.clone());
@@ -604,5 +608,21 @@ impl Run {
         )?;
         self.metrics.flush()?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Publish;
+
+    #[test]
+    fn bad_publish_settings_are_refused_before_training() {
+        assert!(Publish::new("http://127.0.0.1:1", "ppo:x", None).is_err());
+        assert!(Publish::new("127.0.0.1:1", "ppo:x", Some("t".into())).is_err());
+        assert!(Publish::new("http://127.0.0.1:1", "ppo:a/b", Some("t".into())).is_err());
+        let p = Publish::new("http://127.0.0.1:1/", "ppo:x", Some("t".into())).unwrap();
+        assert_eq!(p.name, "x");
+        // Nothing listens there: an error, not a panic.
+        assert!(p.upload(b"bytes").is_err());
     }
 }

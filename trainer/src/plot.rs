@@ -1,0 +1,973 @@
+//! `trainer plot`: PNG training curves like the paper's figures, drawn from one or more run
+//! directories' `metrics.jsonl`.
+//!
+//! This module owns reading the metrics file for plotting (streamed line by line; a malformed
+//! line is an error naming the file and the line), the windowed statistics ([`moving_band`]),
+//! finding a font for the text at run time (plotters' `ab_glyph` backend ships none), and the
+//! figures themselves:
+//!
+//! | file | what | window |
+//! | --- | --- | --- |
+//! | `env_reward.png` | environment reward (the paper's Figure "training over 100k games") | `window` |
+//! | `total_reward.png` | total reward R (Eq. 1) | `window` |
+//! | `intermediate_reward.png` | intermediate reward T (tracking module) | `window` |
+//! | `game_length.png` | game length in steps | `length_window` |
+//! | `win_rate.png` | fraction of games won | `window` |
+//! | `exploration_reward.png` | exploration reward (new cells) | `window` |
+//! | `losses.png` | policy loss, value loss, entropy, approx. KL per update | none |
+//!
+//! The x axis is the game index of the RL phase (warm-up included), each run is one colored
+//! line (the trailing moving mean, starting once its window holds a tenth of the window's
+//! games) with a shaded 95% band (see [`moving_band`] for which band and why), the legend at
+//! the right names the run directories, and dashed vertical lines mark the first run's phase
+//! boundaries (where the `phase` field of its game lines changes), labelled with the phase
+//! names. Update statistics are drawn as they are, one point per update.
+
+use anyhow::{bail, Context};
+use plotters::prelude::*;
+use serde::Deserialize;
+use std::io::BufRead;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+/// The image size `trainer plot` draws (width, height in pixels).
+pub const DEFAULT_SIZE: (u32, u32) = (1200, 700);
+
+/// The environment variable naming a TrueType/OpenType font file for the plots' text.
+pub const FONT_ENV: &str = "POMMER_PLOT_FONT";
+
+/// Fonts tried, in order, when [`FONT_ENV`] is not set; then any `.ttf` under [`FONT_ROOT`].
+const FONT_CANDIDATES: [&str; 3] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+    "/usr/share/fonts/truetype/liberation2/LiberationSans-Regular.ttf",
+];
+
+/// Searched for any `.ttf` file when no candidate exists.
+const FONT_ROOT: &str = "/usr/share/fonts";
+
+/// Line colors, one per run (Tableau 10), reused in turn past ten runs.
+const COLORS: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+
+/// What [`plot`] draws and where.
+#[derive(Clone, Debug)]
+pub struct PlotOptions {
+    /// The folder the PNG files are written to (created if missing).
+    pub out: PathBuf,
+    /// Moving-average window in games for the rewards and the win rate (the paper: 2,000).
+    pub window: usize,
+    /// Moving-average window in games for the game length (the paper: 5,000).
+    pub length_window: usize,
+    /// Image size in pixels (width, height).
+    pub size: (u32, u32),
+}
+
+/// The moving mean of a trailing window and the half-width of its 95% band.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Band {
+    /// Mean of the values in the window.
+    pub mean: f64,
+    /// The band is `mean ± half_width`.
+    pub half_width: f64,
+}
+
+/// Moving mean and 95% band over a trailing window of `window` values, for every position.
+///
+/// At position `i` the window holds values `max(0, i + 1 - window) ..= i` (so the first
+/// `window - 1` positions average the `i + 1` values seen so far). The band is the 95%
+/// confidence interval of the window's mean, `mean ± 1.96 · s / √n`, with `s` the sample
+/// standard deviation (n − 1) of the `n` values in the window (0 when `n = 1`).
+///
+/// Why the interval of the mean and not the spread of single games (`mean ± 1.96 · s`): the
+/// paper says only "95% variance bounds within the moving window", without a formula. Its
+/// figures compare six agents' curves on one axis; single-game rewards are −1, 0 or +1, so a
+/// ±1.96·s band would cover most of the axis for every run and the curves could not be told
+/// apart, while the interval of the mean shows what the comparison needs: whether two moving
+/// averages differ by more than their noise.
+///
+/// O(n): running sums of the values and their squares, both taken relative to the first
+/// value so that large offsets (game lengths in the hundreds) lose no precision.
+///
+/// # Panics
+/// If `window` is 0.
+pub fn moving_band(values: &[f64], window: usize) -> Vec<Band> {
+    assert!(window > 0, "moving_band: window must be at least 1");
+    let shift = values.first().copied().unwrap_or(0.0);
+    let (mut sum, mut sum_sq) = (0.0f64, 0.0f64);
+    let mut out = Vec::with_capacity(values.len());
+    for (i, &v) in values.iter().enumerate() {
+        let d = v - shift;
+        sum += d;
+        sum_sq += d * d;
+        if i >= window {
+            let old = values[i - window] - shift;
+            sum -= old;
+            sum_sq -= old * old;
+        }
+        let n = (i + 1).min(window) as f64;
+        let mean = sum / n;
+        let half_width = if n > 1.0 {
+            let variance = ((sum_sq - sum * mean) / (n - 1.0)).max(0.0);
+            1.96 * (variance / n).sqrt()
+        } else {
+            0.0
+        };
+        out.push(Band {
+            mean: shift + mean,
+            half_width,
+        });
+    }
+    out
+}
+
+/// Draws every figure of the module doc for the runs in `run_dirs` (the first run's phase
+/// boundaries are marked) into `options.out`; returns the files written.
+///
+/// Every run is read before anything is drawn, so a bad metrics file fails before any PNG is
+/// written; a run without game lines is an error.
+pub fn plot(run_dirs: &[PathBuf], options: &PlotOptions) -> anyhow::Result<Vec<PathBuf>> {
+    if run_dirs.is_empty() {
+        bail!("no run directory given");
+    }
+    if options.window == 0 || options.length_window == 0 {
+        bail!("the moving-average windows must be at least 1 game");
+    }
+    let runs = run_dirs
+        .iter()
+        .map(|d| read_run(d))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    register_font()?;
+    std::fs::create_dir_all(&options.out)
+        .with_context(|| format!("creating {}", options.out.display()))?;
+
+    let w = options.window;
+    let figures: [(&str, &str, &str, usize, GameValue); 6] = [
+        (
+            "env_reward.png",
+            "Environment reward",
+            "environment reward",
+            w,
+            |g| g.env_reward,
+        ),
+        (
+            "total_reward.png",
+            "Total reward R (Eq. 1)",
+            "total reward",
+            w,
+            |g| g.total_reward,
+        ),
+        (
+            "intermediate_reward.png",
+            "Intermediate reward T",
+            "intermediate reward",
+            w,
+            |g| g.intermediate_reward,
+        ),
+        (
+            "game_length.png",
+            "Game length",
+            "steps per game",
+            options.length_window,
+            |g| g.length,
+        ),
+        (
+            "win_rate.png",
+            "Win rate",
+            "fraction of games won",
+            w,
+            |g| if g.result == "win" { 1.0 } else { 0.0 },
+        ),
+        (
+            "exploration_reward.png",
+            "Exploration reward (mean over both learning seats)",
+            "exploration reward",
+            w,
+            |g| g.explore_reward,
+        ),
+    ];
+    let max_points = 2 * options.size.0 as usize;
+    let phases = runs[0].phase_starts();
+    let mut written = Vec::new();
+    for (file, title, y_desc, window, value) in figures {
+        let curves: Vec<Curve> = runs
+            .iter()
+            .map(|r| {
+                let values: Vec<f64> = r.games.iter().map(value).collect();
+                // The first games' windows are too short to mean much (and their swings
+                // would set the y range): a curve starts where its window holds a tenth of
+                // `window` games, or at its last game for a shorter run.
+                let skip = (window / 10).max(1).min(values.len()) - 1;
+                let points: Vec<(f64, Band)> = r
+                    .games
+                    .iter()
+                    .map(|g| g.index as f64)
+                    .zip(moving_band(&values, window))
+                    .skip(skip)
+                    .collect();
+                Curve {
+                    name: &r.name,
+                    points: thin(&points, max_points),
+                }
+            })
+            .collect();
+        let path = options.out.join(file);
+        let title = format!("{title} (moving average over {window} games, 95% band)");
+        draw_bands(&path, &title, y_desc, &curves, &phases, options.size)
+            .with_context(|| format!("drawing {}", path.display()))?;
+        written.push(path);
+    }
+    let path = options.out.join("losses.png");
+    draw_losses(&path, &runs, options.size)
+        .with_context(|| format!("drawing {}", path.display()))?;
+    written.push(path);
+    Ok(written)
+}
+
+/// One `"kind":"game"` line: the fields the figures use (names as `rollout::GameSummary`).
+#[derive(Deserialize)]
+struct Game {
+    index: u64,
+    phase: String,
+    result: String,
+    length: f64,
+    env_reward: f64,
+    total_reward: f64,
+    intermediate_reward: f64,
+    explore_reward: f64,
+}
+
+/// One `"kind":"update"` line (names as `ppo::UpdateStats`, plus `games` from `run.rs`);
+/// `null` (how serde_json writes a NaN) is a missing point.
+#[derive(Deserialize)]
+struct Update {
+    games: u64,
+    /// A warm-up update: the policy was frozen, its statistics are placeholders (0).
+    #[serde(default)]
+    value_only: bool,
+    policy_loss: Option<f64>,
+    value_loss: Option<f64>,
+    entropy: Option<f64>,
+    approx_kl: Option<f64>,
+}
+
+/// What a band figure plots of each game.
+type GameValue = fn(&Game) -> f64;
+
+/// What a losses panel plots of each update (`None`: no point).
+type UpdateValue = fn(&Update) -> Option<f64>;
+
+/// A run's metrics, games in index order.
+struct Run {
+    /// The legend: the run directory's name.
+    name: String,
+    games: Vec<Game>,
+    updates: Vec<Update>,
+}
+
+impl Run {
+    /// Where each phase starts: (game index, phase name), the first phase included.
+    fn phase_starts(&self) -> Vec<(f64, &str)> {
+        let mut starts: Vec<(f64, &str)> = Vec::new();
+        for g in &self.games {
+            if starts.last().is_none_or(|&(_, p)| p != g.phase) {
+                starts.push((g.index as f64, &g.phase));
+            }
+        }
+        starts
+    }
+}
+
+/// Reads `dir/metrics.jsonl` line by line, keeping game and update lines.
+///
+/// A line that is not a JSON object with a string `kind`, or a game/update line without the
+/// fields above, is an error naming the file and the line number. Blank lines and other kinds
+/// (`checkpoint`) are skipped. A last line with no newline that does not parse is taken as
+/// still being written by a live run and ignored.
+fn read_run(dir: &Path) -> anyhow::Result<Run> {
+    let path = dir.join("metrics.jsonl");
+    let file = std::fs::File::open(&path).with_context(|| format!("opening {}", path.display()))?;
+    let mut reader = std::io::BufReader::new(file);
+    let (mut games, mut updates) = (Vec::new(), Vec::new());
+    let mut line = String::new();
+    let mut number = 0usize;
+    loop {
+        line.clear();
+        number += 1;
+        let read = reader
+            .read_line(&mut line)
+            .with_context(|| format!("{}: line {number}: reading", path.display()))?;
+        if read == 0 {
+            break;
+        }
+        let text = line.trim();
+        if text.is_empty() {
+            continue;
+        }
+        let value: serde_json::Value = match serde_json::from_str(text) {
+            Ok(v) => v,
+            Err(_) if !line.ends_with('\n') => break,
+            Err(e) => bail!("{}: line {number}: not valid JSON: {e}", path.display()),
+        };
+        let kind = value
+            .get("kind")
+            .and_then(|k| k.as_str())
+            .map(str::to_owned);
+        let what = |e: serde_json::Error, kind: &str| {
+            anyhow::anyhow!("{}: line {number}: bad {kind} line: {e}", path.display())
+        };
+        match kind.as_deref() {
+            Some("game") => {
+                games.push(serde_json::from_value::<Game>(value).map_err(|e| what(e, "game"))?)
+            }
+            Some("update") => updates
+                .push(serde_json::from_value::<Update>(value).map_err(|e| what(e, "update"))?),
+            Some(_) => {}
+            None => bail!(
+                "{}: line {number}: not a JSON object with a string \"kind\"",
+                path.display()
+            ),
+        }
+    }
+    if games.is_empty() {
+        bail!(
+            "{}: no game lines to plot (has the run reached its RL phase yet?)",
+            path.display()
+        );
+    }
+    games.sort_by_key(|g| g.index);
+    updates.sort_by_key(|u| u.games);
+    Ok(Run {
+        name: run_name(dir),
+        games,
+        updates,
+    })
+}
+
+/// The run directory's own name (`runs/agent0` → `agent0`; `.` → the current folder's name).
+fn run_name(dir: &Path) -> String {
+    dir.file_name()
+        .map(|n| n.to_owned())
+        .or_else(|| dir.canonicalize().ok()?.file_name().map(|n| n.to_owned()))
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| dir.display().to_string())
+}
+
+/// At most about `max` of `points`, evenly spaced, the last one always kept: a moving
+/// average over thousands of games has no detail finer than a pixel column.
+fn thin<T: Copy>(points: &[T], max: usize) -> Vec<T> {
+    let stride = points.len().div_ceil(max.max(1)).max(1);
+    let mut out: Vec<T> = points.iter().step_by(stride).copied().collect();
+    if let Some(&last) = points.last() {
+        if !(points.len() - 1).is_multiple_of(stride) {
+            out.push(last);
+        }
+    }
+    out
+}
+
+/// One run's line in a band figure.
+struct Curve<'a> {
+    name: &'a str,
+    points: Vec<(f64, Band)>,
+}
+
+/// The axis range covering `values`, padded by 5%; a point or nothing gets a unit range.
+fn padded_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+    if lo > hi {
+        return 0.0..1.0;
+    }
+    if hi - lo < 1e-12 {
+        return lo - 0.5..hi + 0.5;
+    }
+    let pad = 0.05 * (hi - lo);
+    lo - pad..hi + pad
+}
+
+/// The x range of games `xs` (no padding: the curves start and end at the frame).
+fn game_range(xs: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
+    let (lo, hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+        (lo.min(v), hi.max(v))
+    });
+    if lo > hi {
+        0.0..1.0
+    } else if hi - lo < 1.0 {
+        lo..lo + 1.0
+    } else {
+        lo..hi
+    }
+}
+
+/// The plotting canvas of every figure.
+type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+
+/// Splits `root` into the plot (left) and a legend strip (right) wide enough for `names`
+/// (at most a third of the width), and draws the legend: one colored line and name per run.
+fn with_legend<'a>(root: &Area<'a>, names: &[&str]) -> anyhow::Result<Area<'a>> {
+    let font: TextStyle = ("sans-serif", 16).into();
+    let widest = names
+        .iter()
+        .map(|n| root.estimate_text_size(n, &font).map(|s| s.0))
+        .collect::<Result<Vec<_>, _>>()?
+        .into_iter()
+        .max()
+        .unwrap_or(0);
+    let width = root.dim_in_pixel().0;
+    let strip = (widest + 56).min(width / 3);
+    let (plot, legend) = root.split_horizontally(width - strip);
+    for (i, name) in names.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        let y = 70 + 24 * i as i32;
+        legend.draw(&PathElement::new([(6, y), (32, y)], color.stroke_width(3)))?;
+        legend.draw(&Text::new(name.to_string(), (40, y - 9), font.clone()))?;
+    }
+    Ok(plot)
+}
+
+/// Tick labels for an axis spanning `span`: enough decimals for about ten ticks, and no
+/// "-0.0".
+fn tick_label(value: f64, span: f64) -> String {
+    let decimals = (-(span / 10.0).log10().floor()).clamp(0.0, 6.0) as usize;
+    let value = if value.abs() < 0.5 * 10f64.powi(-(decimals as i32)) {
+        0.0
+    } else {
+        value
+    };
+    format!("{value:.decimals$}")
+}
+
+/// A band figure: per curve a translucent band and its mean line; the phase starts as dashed
+/// vertical lines with their names (on two alternating rows, so close starts stay legible).
+fn draw_bands(
+    path: &Path,
+    title: &str,
+    y_desc: &str,
+    curves: &[Curve],
+    phases: &[(f64, &str)],
+    size: (u32, u32),
+) -> anyhow::Result<()> {
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    root.fill(&WHITE)?;
+    let names: Vec<&str> = curves.iter().map(|c| c.name).collect();
+    let area = with_legend(&root, &names)?;
+    let x_range = game_range(curves.iter().flat_map(|c| c.points.iter().map(|p| p.0)));
+    let y_range = padded_range(curves.iter().flat_map(|c| {
+        c.points
+            .iter()
+            .flat_map(|(_, b)| [b.mean - b.half_width, b.mean + b.half_width])
+    }));
+    let (y0, y1) = (y_range.start, y_range.end);
+    let mut chart = ChartBuilder::on(&area)
+        .caption(title, ("sans-serif", 24))
+        .margin(20)
+        .x_label_area_size(50)
+        .y_label_area_size(80)
+        .build_cartesian_2d(x_range, y_range)?;
+    let y_label = |v: &f64| tick_label(*v, y1 - y0);
+    chart
+        .configure_mesh()
+        .light_line_style(WHITE)
+        .x_desc("game (RL phase, warm-up included)")
+        .y_desc(y_desc)
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .y_label_formatter(&y_label)
+        .label_style(("sans-serif", 16))
+        .axis_desc_style(("sans-serif", 18))
+        .draw()?;
+    for (i, &(x, name)) in phases.iter().enumerate() {
+        if i > 0 {
+            chart.draw_series(DashedLineSeries::new(
+                [(x, y0), (x, y1)],
+                8,
+                6,
+                BLACK.mix(0.6).stroke_width(1),
+            ))?;
+        }
+        chart.draw_series(std::iter::once(
+            EmptyElement::at((x, y1))
+                + Text::new(
+                    name.to_string(),
+                    (4, 4 + 16 * (i as i32 % 2)),
+                    ("sans-serif", 14).into_font().color(&BLACK.mix(0.7)),
+                ),
+        ))?;
+    }
+    for (i, curve) in curves.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        if curve.points.len() > 1 {
+            let band: Vec<(f64, f64)> = curve
+                .points
+                .iter()
+                .map(|&(x, b)| (x, b.mean + b.half_width))
+                .chain(
+                    curve
+                        .points
+                        .iter()
+                        .rev()
+                        .map(|&(x, b)| (x, b.mean - b.half_width)),
+                )
+                .collect();
+            chart.draw_series(std::iter::once(Polygon::new(band, color.mix(0.2).filled())))?;
+        }
+        chart.draw_series(LineSeries::new(
+            curve.points.iter().map(|&(x, b)| (x, b.mean)),
+            color.stroke_width(2),
+        ))?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+/// Four panels (policy loss, value loss, entropy, approx. KL), one line per run, x = games
+/// played when the update ran; warm-up (value-only) updates have only a value loss.
+fn draw_losses(path: &Path, runs: &[Run], size: (u32, u32)) -> anyhow::Result<()> {
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    root.fill(&WHITE)?;
+    let root = root.titled("PPO updates", ("sans-serif", 24))?;
+    let names: Vec<&str> = runs.iter().map(|r| r.name.as_str()).collect();
+    let area = with_legend(&root, &names)?;
+    let panels: [(&str, UpdateValue); 4] = [
+        ("policy loss", |u| u.policy_loss.filter(|_| !u.value_only)),
+        ("value loss", |u| u.value_loss),
+        ("entropy", |u| u.entropy.filter(|_| !u.value_only)),
+        ("approx. KL", |u| u.approx_kl.filter(|_| !u.value_only)),
+    ];
+    for (panel, (name, value)) in area.split_evenly((2, 2)).iter().zip(panels) {
+        let series: Vec<Vec<(f64, f64)>> = runs
+            .iter()
+            .map(|r| {
+                r.updates
+                    .iter()
+                    .filter_map(|u| Some((u.games as f64, value(u).filter(|v| v.is_finite())?)))
+                    .collect()
+            })
+            .collect();
+        let x_range = game_range(series.iter().flatten().map(|p| p.0));
+        let y_range = padded_range(series.iter().flatten().map(|p| p.1));
+        let span = y_range.end - y_range.start;
+        let mut chart = ChartBuilder::on(panel)
+            .caption(name, ("sans-serif", 18))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(70)
+            .build_cartesian_2d(x_range, y_range)?;
+        let y_label = |v: &f64| tick_label(*v, span);
+        chart
+            .configure_mesh()
+            .light_line_style(WHITE)
+            .x_desc("games played")
+            .y_desc(name)
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_label_formatter(&y_label)
+            .label_style(("sans-serif", 13))
+            .axis_desc_style(("sans-serif", 14))
+            .draw()?;
+        for (i, points) in series.iter().enumerate() {
+            let color = COLORS[i % COLORS.len()];
+            chart.draw_series(LineSeries::new(
+                points.iter().copied(),
+                color.stroke_width(1),
+            ))?;
+        }
+    }
+    root.present()?;
+    Ok(())
+}
+
+/// Registers the plots' font with plotters (once per process; the first outcome sticks).
+fn register_font() -> anyhow::Result<()> {
+    static FONT: OnceLock<Result<PathBuf, String>> = OnceLock::new();
+    let outcome = FONT.get_or_init(|| {
+        let candidates: Vec<&Path> = FONT_CANDIDATES.iter().map(Path::new).collect();
+        let path = locate_font(
+            std::env::var_os(FONT_ENV).map(PathBuf::from),
+            &candidates,
+            Path::new(FONT_ROOT),
+        )
+        .map_err(|e| format!("{e:#}"))?;
+        let bytes = std::fs::read(&path).map_err(|e| format!("reading {}: {e}", path.display()))?;
+        // plotters keeps fonts for the whole process and wants `'static` bytes: leaked once.
+        let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+        plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).map_err(|_| {
+            format!(
+                "{}: not a TrueType/OpenType font (set {FONT_ENV} to a .ttf file)",
+                path.display()
+            )
+        })?;
+        Ok(path)
+    });
+    outcome
+        .as_ref()
+        .map(|_| ())
+        .map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+/// The font file for the plots: `override_path` (from [`FONT_ENV`]) if given, else the first
+/// existing `candidates` entry, else the first `.ttf` under `root` (in name order).
+fn locate_font(
+    override_path: Option<PathBuf>,
+    candidates: &[&Path],
+    root: &Path,
+) -> anyhow::Result<PathBuf> {
+    if let Some(p) = override_path {
+        if p.is_file() {
+            return Ok(p);
+        }
+        bail!("{FONT_ENV}={}: no such font file", p.display());
+    }
+    if let Some(p) = candidates.iter().find(|p| p.is_file()) {
+        return Ok(p.to_path_buf());
+    }
+    find_ttf(root).ok_or_else(|| {
+        anyhow::anyhow!(
+            "no font found for the plots' text (looked for {} and any .ttf under {}): install \
+             one (Debian: `apt-get install fonts-dejavu-core`) or set {FONT_ENV}=/path/to/font.ttf",
+            candidates
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
+            root.display()
+        )
+    })
+}
+
+/// The first `.ttf` file under `dir`, depth first in name order; unreadable folders are
+/// skipped.
+fn find_ttf(dir: &Path) -> Option<PathBuf> {
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+        .ok()?
+        .filter_map(|e| Some(e.ok()?.path()))
+        .collect();
+    entries.sort();
+    entries.into_iter().find_map(|p| {
+        if p.is_dir() {
+            find_ttf(&p)
+        } else if p.extension().is_some_and(|e| e.eq_ignore_ascii_case("ttf")) {
+            Some(p)
+        } else {
+            None
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn assert_band(b: Band, mean: f64, half_width: f64) {
+        assert!(
+            (b.mean - mean).abs() < 1e-12 && (b.half_width - half_width).abs() < 1e-12,
+            "{b:?} != mean {mean}, half-width {half_width}"
+        );
+    }
+
+    #[test]
+    fn moving_band_by_hand() {
+        let b = moving_band(&[1.0, 2.0, 3.0, 4.0, 5.0], 3);
+        assert_eq!(b.len(), 5);
+        assert_band(b[0], 1.0, 0.0);
+        // [1, 2]: s² = (0.25 + 0.25) / 1 = 0.5, half = 1.96·√(0.5/2) = 0.98.
+        assert_band(b[1], 1.5, 0.98);
+        // [1, 2, 3]: s² = (1 + 0 + 1) / 2 = 1, half = 1.96/√3.
+        assert_band(b[2], 2.0, 1.96 / 3f64.sqrt());
+        assert_band(b[3], 3.0, 1.96 / 3f64.sqrt());
+        assert_band(b[4], 4.0, 1.96 / 3f64.sqrt());
+        // Wins as 0/1: [1, 0, 1, 1] → p = 0.75, s² = (3·0.0625 + 0.5625)/3 = 0.25, half = 1.96·0.25.
+        assert_band(moving_band(&[1.0, 0.0, 1.0, 1.0], 4)[3], 0.75, 0.49);
+        // Window 1: the values themselves, no band; constants: no band.
+        for (b, v) in moving_band(&[3.0, -1.0, 7.5], 1)
+            .iter()
+            .zip([3.0, -1.0, 7.5])
+        {
+            assert_band(*b, v, 0.0);
+        }
+        assert!(moving_band(&[2.0; 10], 4).iter().all(|b| *b
+            == Band {
+                mean: 2.0,
+                half_width: 0.0
+            }));
+        assert!(moving_band(&[], 5).is_empty());
+    }
+
+    #[test]
+    fn moving_band_matches_direct_computation() {
+        // Large offset (game lengths) and many windows slid: running sums stay exact enough.
+        let mut x = 12345u64;
+        let values: Vec<f64> = (0..3000)
+            .map(|_| {
+                x = x
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                800.0 + (x >> 40) as f64 / (1u64 << 24) as f64 * 50.0
+            })
+            .collect();
+        let window = 200;
+        for (i, b) in moving_band(&values, window).iter().enumerate() {
+            let w = &values[(i + 1).saturating_sub(window)..=i];
+            let n = w.len() as f64;
+            let mean = w.iter().sum::<f64>() / n;
+            let half = if w.len() > 1 {
+                let var = w.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
+                1.96 * (var / n).sqrt()
+            } else {
+                0.0
+            };
+            assert!((b.mean - mean).abs() < 1e-9, "mean at {i}");
+            assert!((b.half_width - half).abs() < 1e-9, "half-width at {i}");
+        }
+    }
+
+    #[test]
+    fn thin_keeps_ends() {
+        let p: Vec<u32> = (0..10).collect();
+        assert_eq!(thin(&p, 100), p);
+        assert_eq!(thin(&p, 5), vec![0, 2, 4, 6, 8, 9]);
+        assert_eq!(thin(&p, 3), vec![0, 4, 8, 9]);
+        assert_eq!(thin(&p[..1], 3), vec![0]);
+        assert!(thin::<u32>(&[], 3).is_empty());
+    }
+
+    /// A synthetic run: `games` game lines in two phases ("warmup" then "phase1"), an
+    /// update line every 16 games (value-only in the warm-up; one with a NaN written as
+    /// null) and a checkpoint line.
+    fn write_run(dir: &Path, games: u64, seed: u64) {
+        use std::fmt::Write;
+        let mut s = String::new();
+        let mut x = seed;
+        let mut next = || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (x >> 33) as f64 / (1u64 << 31) as f64
+        };
+        for i in 0..games {
+            let phase = if i < games / 4 { "warmup" } else { "phase1" };
+            let r = next();
+            let result = if r < 0.4 {
+                "win"
+            } else if r < 0.8 {
+                "loss"
+            } else {
+                "tie"
+            };
+            let env = match result {
+                "win" => 1.0,
+                "loss" => -1.0,
+                _ => 0.0,
+            };
+            let explore = 0.01 * (50.0 + 100.0 * next());
+            writeln!(
+                s,
+                r#"{{"index":{i},"opponent":"static","result":"{result}","length":{},"env_reward":{env},"total_reward":{},"intermediate_reward":{explore},"kill_reward":0.0,"explore_reward":{explore},"powerup_reward":0.0,"wood_reward":0.0,"kills":0,"survivors":1,"kind":"game","phase":"{phase}"}}"#,
+                100 + (400.0 * next()) as u32,
+                env + explore,
+            )
+            .unwrap();
+            if i % 16 == 15 {
+                let policy = if i == 31 {
+                    "null".to_string()
+                } else {
+                    format!("{}", -0.01 * next())
+                };
+                writeln!(
+                    s,
+                    r#"{{"samples":5000,"minibatches":2,"policy_loss":{policy},"value_loss":{},"entropy":{},"approx_kl":{},"clip_fraction":0.1,"explained_variance":0.2,"value_only":{},"seconds":1.0,"kind":"update","games":{},"phase":"{phase}","cycle":{}}}"#,
+                    next(),
+                    1.7 - 0.001 * i as f64,
+                    0.01 * next(),
+                    i < games / 4,
+                    i + 1,
+                    i / 16 + 1,
+                )
+                .unwrap();
+            }
+        }
+        writeln!(
+            s,
+            r#"{{"kind":"checkpoint","games":{games},"file":"games_x.onnx","label":"end"}}"#
+        )
+        .unwrap();
+        std::fs::create_dir_all(dir).unwrap();
+        std::fs::write(dir.join("metrics.jsonl"), s).unwrap();
+    }
+
+    /// Width and height from a PNG's IHDR chunk, after checking the signature.
+    fn png_size(path: &Path) -> (u32, u32) {
+        let bytes = std::fs::read(path).unwrap();
+        assert!(bytes.len() > 24, "{}: too short", path.display());
+        assert_eq!(
+            &bytes[..8],
+            b"\x89PNG\r\n\x1a\n",
+            "{}: no PNG signature",
+            path.display()
+        );
+        assert_eq!(&bytes[12..16], b"IHDR", "{}", path.display());
+        let be = |b: &[u8]| u32::from_be_bytes(b.try_into().unwrap());
+        (be(&bytes[16..20]), be(&bytes[20..24]))
+    }
+
+    #[test]
+    fn plots_two_runs() {
+        let tmp = tempfile::tempdir().unwrap();
+        let runs = [tmp.path().join("agent0"), tmp.path().join("agent20")];
+        write_run(&runs[0], 400, 1);
+        write_run(&runs[1], 300, 2);
+        let out = tmp.path().join("plots");
+        let options = PlotOptions {
+            out: out.clone(),
+            window: 50,
+            length_window: 100,
+            size: (640, 400),
+        };
+        let files = plot(&runs, &options).unwrap();
+        let names: Vec<String> = files
+            .iter()
+            .map(|f| f.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(
+            names,
+            [
+                "env_reward.png",
+                "total_reward.png",
+                "intermediate_reward.png",
+                "game_length.png",
+                "win_rate.png",
+                "exploration_reward.png",
+                "losses.png"
+            ]
+        );
+        for f in &files {
+            assert_eq!(f.parent(), Some(out.as_path()));
+            assert_eq!(png_size(f), (640, 400), "{}", f.display());
+        }
+    }
+
+    #[test]
+    fn reads_runs_and_phases() {
+        let tmp = tempfile::tempdir().unwrap();
+        write_run(tmp.path(), 64, 3);
+        let run = read_run(tmp.path()).unwrap();
+        assert_eq!(run.games.len(), 64);
+        assert_eq!(run.updates.len(), 4);
+        assert_eq!(run.updates[1].policy_loss, None);
+        assert_eq!(
+            run.updates.iter().map(|u| u.value_only).collect::<Vec<_>>(),
+            [true, false, false, false]
+        );
+        assert_eq!(run.phase_starts(), [(0.0, "warmup"), (16.0, "phase1")]);
+        assert_eq!(run.name, tmp.path().file_name().unwrap().to_string_lossy());
+    }
+
+    #[test]
+    fn malformed_line_names_file_and_line() {
+        let tmp = tempfile::tempdir().unwrap();
+        write_run(tmp.path(), 8, 4);
+        let path = tmp.path().join("metrics.jsonl");
+        let good = std::fs::read_to_string(&path).unwrap();
+        let mut lines: Vec<&str> = good.lines().collect();
+        lines.insert(3, r#"{"kind":"game","index":3"#);
+        std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+        let e = format!(
+            "{:#}",
+            read_run(tmp.path()).err().expect("malformed line accepted")
+        );
+        assert!(e.contains("line 4") && e.contains("metrics.jsonl"), "{e}");
+
+        // A game line without a field the plots need.
+        lines[3] = r#"{"kind":"game","index":3,"phase":"warmup"}"#;
+        std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+        let e = format!(
+            "{:#}",
+            read_run(tmp.path())
+                .err()
+                .expect("incomplete game line accepted")
+        );
+        assert!(e.contains("line 4") && e.contains("missing field"), "{e}");
+
+        // A line without a kind.
+        lines[3] = "[1, 2]";
+        std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+        let e = format!(
+            "{:#}",
+            read_run(tmp.path())
+                .err()
+                .expect("line without kind accepted")
+        );
+        assert!(e.contains("line 4") && e.contains("kind"), "{e}");
+
+        // An unterminated last line is a live run's line being written: ignored.
+        std::fs::write(&path, good.clone() + r#"{"kind":"game","ind"#).unwrap();
+        assert_eq!(read_run(tmp.path()).unwrap().games.len(), 8);
+    }
+
+    #[test]
+    fn empty_run_is_an_error() {
+        let tmp = tempfile::tempdir().unwrap();
+        std::fs::write(
+            tmp.path().join("metrics.jsonl"),
+            "{\"kind\":\"checkpoint\",\"games\":0,\"file\":\"a.onnx\",\"label\":\"start\"}\n",
+        )
+        .unwrap();
+        let options = PlotOptions {
+            out: tmp.path().join("plots"),
+            window: 10,
+            length_window: 10,
+            size: DEFAULT_SIZE,
+        };
+        let e = format!(
+            "{:#}",
+            plot(&[tmp.path().to_path_buf()], &options).unwrap_err()
+        );
+        assert!(e.contains("no game lines"), "{e}");
+        assert!(!options.out.exists(), "nothing written for a failed run");
+
+        let missing = tmp.path().join("nope");
+        let e = format!("{:#}", plot(&[missing], &options).unwrap_err());
+        assert!(e.contains("nope") && e.contains("metrics.jsonl"), "{e}");
+    }
+
+    #[test]
+    fn font_lookup() {
+        let tmp = tempfile::tempdir().unwrap();
+        let e = format!(
+            "{:#}",
+            locate_font(Some(tmp.path().join("x.ttf")), &[], tmp.path()).unwrap_err()
+        );
+        assert!(e.contains(FONT_ENV) && e.contains("x.ttf"), "{e}");
+        let e = format!(
+            "{:#}",
+            locate_font(None, &[Path::new("/nonexistent/a.ttf")], tmp.path()).unwrap_err()
+        );
+        assert!(
+            e.contains("fonts-dejavu-core") && e.contains(FONT_ENV),
+            "{e}"
+        );
+        // The first candidate that exists, else any .ttf under the root (case-insensitive).
+        let nested = tmp.path().join("b/c");
+        std::fs::create_dir_all(&nested).unwrap();
+        std::fs::write(nested.join("Font.TTF"), b"x").unwrap();
+        std::fs::write(tmp.path().join("a.txt"), b"x").unwrap();
+        assert_eq!(
+            locate_font(None, &[], tmp.path()).unwrap(),
+            nested.join("Font.TTF")
+        );
+        let cand = tmp.path().join("a.txt");
+        assert_eq!(locate_font(None, &[&cand], tmp.path()).unwrap(), cand);
+    }
+}
