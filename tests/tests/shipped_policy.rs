@@ -1,0 +1,63 @@
+//! The trained policy shipped in `policies/agent0.onnx`: it loads as the server loads
+//! policies, asks for the action filter it was trained behind, and the server run from the
+//! repository root (its default `--policies ./policies`) hosts it as `ppo:agent0`.
+
+use engine::agents::onnx::{content_hash, Policy};
+use integration::{reference_observation_strings, TestServer};
+use serde_json::{json, Value};
+use std::path::PathBuf;
+
+fn policies_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join("policies")
+}
+
+#[test]
+fn the_shipped_policy_loads_with_its_filter_and_value() {
+    let path = policies_dir().join("agent0.onnx");
+    let policy = Policy::load("ppo:agent0", &path).expect("policies/agent0.onnx loads");
+    assert!(
+        policy.action_filter(),
+        "agent0 was trained behind the filter"
+    );
+    assert!(policy.has_value());
+    assert_eq!(
+        <server::ServerConfig as clap::Parser>::parse_from(["server"]).policies,
+        PathBuf::from("./policies"),
+        "the server's default policies directory is the repository's"
+    );
+}
+
+#[tokio::test]
+async fn the_server_hosts_the_shipped_policy_as_ppo_agent0() {
+    let dir = policies_dir();
+    let bytes = std::fs::read(dir.join("agent0.onnx")).unwrap();
+    let server = TestServer::start_with(|c| c.policies = dir.clone()).await;
+    let agents: Value = reqwest::get(server.url("/agents"))
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let agent0 = agents["agents"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|a| a["name"] == "ppo:agent0")
+        .unwrap_or_else(|| panic!("ppo:agent0 in {agents}"));
+    assert_eq!(agent0["version"], content_hash(&bytes).as_str());
+    let client = reqwest::Client::new();
+    for obs in reference_observation_strings().iter().take(10) {
+        let r: Value = client
+            .post(server.url("/act"))
+            .json(&json!({"agent": "ppo:agent0", "obs": obs}))
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        assert!(r["action"].as_u64().is_some_and(|a| a < 6), "{r}");
+    }
+}
