@@ -33,6 +33,23 @@ impl TestServer {
         format!("http://{}{path}", self.running.addr)
     }
 
+    /// `GET path`, its body as JSON.
+    pub async fn get_json(&self, path: &str) -> serde_json::Value {
+        let r = reqwest::get(self.url(path)).await.expect("GET");
+        r.json().await.expect("a JSON answer")
+    }
+
+    /// `POST path` with a JSON body, the answer's body as JSON.
+    pub async fn post_json(&self, path: &str, body: &serde_json::Value) -> serde_json::Value {
+        let r = reqwest::Client::new()
+            .post(self.url(path))
+            .json(body)
+            .send()
+            .await
+            .expect("POST");
+        r.json().await.expect("a JSON answer")
+    }
+
     /// `ws://ADDR/`, where the reference's client connects.
     pub fn ws_url(&self) -> String {
         format!("ws://{}/", self.running.addr)

@@ -4,7 +4,7 @@
 
 use engine::agents::onnx::{content_hash, Policy};
 use integration::{reference_observation_strings, TestServer};
-use serde_json::{json, Value};
+use serde_json::json;
 use std::path::PathBuf;
 
 fn policies_dir() -> PathBuf {
@@ -34,12 +34,7 @@ async fn the_server_hosts_the_shipped_policy_as_ppo_agent0() {
     let dir = policies_dir();
     let bytes = std::fs::read(dir.join("agent0.onnx")).unwrap();
     let server = TestServer::start_with(|c| c.policies = dir.clone()).await;
-    let agents: Value = reqwest::get(server.url("/agents"))
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let agents = server.get_json("/agents").await;
     let agent0 = agents["agents"]
         .as_array()
         .unwrap()
@@ -47,17 +42,10 @@ async fn the_server_hosts_the_shipped_policy_as_ppo_agent0() {
         .find(|a| a["name"] == "ppo:agent0")
         .unwrap_or_else(|| panic!("ppo:agent0 in {agents}"));
     assert_eq!(agent0["version"], content_hash(&bytes).as_str());
-    let client = reqwest::Client::new();
     for obs in reference_observation_strings().iter().take(10) {
-        let r: Value = client
-            .post(server.url("/act"))
-            .json(&json!({"agent": "ppo:agent0", "obs": obs}))
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+        let r = server
+            .post_json("/act", &json!({"agent": "ppo:agent0", "obs": obs}))
+            .await;
         assert!(r["action"].as_u64().is_some_and(|a| a < 6), "{r}");
     }
 }

@@ -88,12 +88,7 @@ async fn a_tiny_run_checkpoints_stops_resumes_finishes_and_publishes_to_the_serv
         let e = c["publish_error"].as_str().unwrap_or_else(|| panic!("{c}"));
         assert!(e.contains("401"), "{e}");
     }
-    let agents: Value = reqwest::get(server.url("/agents"))
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let agents = server.get_json("/agents").await;
     assert!(
         !agents.to_string().contains("ppo:tiny"),
         "nothing was swapped in: {agents}"
@@ -175,12 +170,7 @@ async fn a_tiny_run_checkpoints_stops_resumes_finishes_and_publishes_to_the_serv
         latest,
         "the server saved the checkpoint for its restarts"
     );
-    let agents: Value = reqwest::get(server.url("/agents"))
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let agents = server.get_json("/agents").await;
     let listed = agents["agents"]
         .as_array()
         .unwrap()
@@ -189,15 +179,9 @@ async fn a_tiny_run_checkpoints_stops_resumes_finishes_and_publishes_to_the_serv
         .unwrap_or_else(|| panic!("ppo:tiny in {agents}"));
     assert_eq!(listed["version"], version.as_str());
     let obs = &reference_observation_strings()[0];
-    let reply: Value = reqwest::Client::new()
-        .post(server.url("/act"))
-        .json(&json!({"agent": "ppo:tiny", "obs": obs}))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let reply = server
+        .post_json("/act", &json!({"agent": "ppo:tiny", "obs": obs}))
+        .await;
     assert_eq!(reply["version"], version.as_str(), "{reply}");
     assert!(reply["action"].as_u64().unwrap() < 6, "{reply}");
 }

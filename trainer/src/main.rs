@@ -33,6 +33,27 @@ struct PublishArgs {
     quiet: bool,
 }
 
+/// How `eval` and `ablation` play their games.
+#[derive(clap::Args)]
+struct EvalArgs {
+    /// Comma-separated: static, smart_simple, smart_simple_nobomb, ppo18 (or ST, SS, SS-NB, PPO-18).
+    #[arg(long, default_value = "static,smart_simple,smart_simple_nobomb,ppo18")]
+    opponents: String,
+    /// Games against each opponent (per setting, for `ablation`).
+    #[arg(long, default_value_t = 500)]
+    games: u64,
+    /// The PPO-18 opponent's ONNX file.
+    #[arg(long)]
+    ppo18: Option<PathBuf>,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Greedy actions instead of sampling from the policy.
+    #[arg(long)]
+    greedy: bool,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Start a run: imitation, then PPO over the curriculum.
@@ -88,20 +109,8 @@ enum Command {
     Eval {
         #[arg(long)]
         policy: PathBuf,
-        /// Comma-separated: static, smart_simple, smart_simple_nobomb, ppo18 (or ST, SS, SS-NB, PPO-18).
-        #[arg(long, default_value = "static,smart_simple,smart_simple_nobomb,ppo18")]
-        opponents: String,
-        #[arg(long, default_value_t = 500)]
-        games: u64,
-        #[arg(long)]
-        ppo18: Option<PathBuf>,
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        #[arg(long)]
-        threads: Option<usize>,
-        /// Greedy actions instead of sampling from the policy.
-        #[arg(long)]
-        greedy: bool,
+        #[command(flatten)]
+        eval: EvalArgs,
         /// The learning team's start ammo (ablation A2).
         #[arg(long)]
         ammo: Option<u8>,
@@ -118,20 +127,8 @@ enum Command {
         /// A policy to evaluate, as NAME=FILE.onnx (repeat for several).
         #[arg(long = "policy", value_name = "NAME=FILE", required = true)]
         policies: Vec<String>,
-        #[arg(long, default_value = "static,smart_simple,smart_simple_nobomb,ppo18")]
-        opponents: String,
-        /// Games against each opponent per setting.
-        #[arg(long, default_value_t = 500)]
-        games: u64,
-        #[arg(long)]
-        ppo18: Option<PathBuf>,
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        #[arg(long)]
-        threads: Option<usize>,
-        /// Greedy actions instead of sampling from the policy.
-        #[arg(long)]
-        greedy: bool,
+        #[command(flatten)]
+        eval: EvalArgs,
         /// JSON instead of Markdown tables.
         #[arg(long)]
         json: bool,
@@ -251,23 +248,18 @@ fn real_main() -> anyhow::Result<()> {
         }
         Command::Eval {
             policy,
-            opponents,
-            games,
-            ppo18,
-            seed,
-            threads,
-            greedy,
+            eval,
             ammo,
             blast,
             json,
         } => {
             let net = Arc::new(trainer::rollout::PolicyNet::load(&policy)?);
-            let spec = eval_spec(&opponents, games, seed, threads, greedy)?;
+            let (spec, ppo18) = eval_spec(&eval)?;
             let spec = trainer::eval::EvalSpec {
                 start: trainer::eval::start_stats(ammo, blast),
                 ..spec
             };
-            let results = trainer::eval::evaluate(net, load_ppo18(ppo18)?, &spec)?;
+            let results = trainer::eval::evaluate(net, ppo18, &spec)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&results)?);
             } else {
@@ -277,12 +269,7 @@ fn real_main() -> anyhow::Result<()> {
         }
         Command::Ablation {
             policies,
-            opponents,
-            games,
-            ppo18,
-            seed,
-            threads,
-            greedy,
+            eval,
             json,
         } => {
             let mut nets = Vec::new();
@@ -293,8 +280,8 @@ fn real_main() -> anyhow::Result<()> {
                 let net = trainer::rollout::PolicyNet::load(std::path::Path::new(file))?;
                 nets.push((name.to_string(), Arc::new(net)));
             }
-            let spec = eval_spec(&opponents, games, seed, threads, greedy)?;
-            let cells = trainer::eval::ablation(&nets, load_ppo18(ppo18)?, &spec)?;
+            let (spec, ppo18) = eval_spec(&eval)?;
+            let cells = trainer::eval::ablation(&nets, ppo18, &spec)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&cells)?);
             } else {
@@ -341,15 +328,15 @@ fn real_main() -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The evaluation settings shared by `eval` and `ablation`.
+/// The evaluation settings of `eval` and `ablation`, and the PPO-18 policy when given.
 fn eval_spec(
-    opponents: &str,
-    games: u64,
-    seed: u64,
-    threads: Option<usize>,
-    greedy: bool,
-) -> anyhow::Result<trainer::eval::EvalSpec> {
-    let opponents: Vec<String> = opponents
+    a: &EvalArgs,
+) -> anyhow::Result<(
+    trainer::eval::EvalSpec,
+    Option<Arc<trainer::rollout::PolicyNet>>,
+)> {
+    let opponents: Vec<String> = a
+        .opponents
         .split(',')
         .map(|s| s.trim().to_string())
         .filter(|s| !s.is_empty())
@@ -357,22 +344,21 @@ fn eval_spec(
     if opponents.is_empty() {
         anyhow::bail!("--opponents names no opponent");
     }
-    Ok(trainer::eval::EvalSpec {
-        opponents,
-        games,
-        seed,
-        threads: threads
-            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
-        greedy,
-        start: None,
-    })
-}
-
-fn load_ppo18(file: Option<PathBuf>) -> anyhow::Result<Option<Arc<trainer::rollout::PolicyNet>>> {
-    Ok(match file {
-        Some(p) => Some(Arc::new(trainer::rollout::PolicyNet::load(&p)?)),
+    let ppo18 = match &a.ppo18 {
+        Some(p) => Some(Arc::new(trainer::rollout::PolicyNet::load(p)?)),
         None => None,
-    })
+    };
+    let spec = trainer::eval::EvalSpec {
+        opponents,
+        games: a.games,
+        seed: a.seed,
+        threads: a
+            .threads
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+        greedy: a.greedy,
+        start: None,
+    };
+    Ok((spec, ppo18))
 }
 
 fn print_report(r: &trainer::run::RunReport) {

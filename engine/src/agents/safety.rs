@@ -257,9 +257,8 @@ mod tests {
         Position::new(r, c)
     }
 
-    #[test]
-    fn walking_into_a_dead_end_beside_ones_own_bomb_is_suicidal() {
-        // Agent 0 in a corridor closed at the left, on its bomb (3 steps left, reach 2).
+    /// Agent 0 in a corridor closed at the left, on its bomb (3 steps left, reach 2).
+    fn corridor_on_own_bomb() -> Observation {
         let mut s = State::from_picture(
             Config::ffa().rules,
             &[
@@ -273,7 +272,12 @@ mod tests {
         )
         .unwrap();
         s.add_bomb(p(1, 2), 0, 3, 3);
-        let obs = s.observation(0);
+        s.observation(0)
+    }
+
+    #[test]
+    fn walking_into_a_dead_end_beside_ones_own_bomb_is_suicidal() {
+        let obs = corridor_on_own_bomb();
         assert!(
             is_suicidal(&obs, Action::Left),
             "the dead end at (1, 1) is in the blast"
@@ -317,20 +321,7 @@ mod tests {
 
     #[test]
     fn the_filter_blocks_suicidal_logits_unless_every_action_is_suicidal() {
-        let mut s = State::from_picture(
-            Config::ffa().rules,
-            &[
-                "# # # # # #",
-                "# . 0 . . #",
-                "# # # # . #",
-                "# . . . . #",
-                "# . . 1 . #",
-                "# # # # # #",
-            ],
-        )
-        .unwrap();
-        s.add_bomb(p(1, 2), 0, 3, 3);
-        let obs = s.observation(0);
+        let obs = corridor_on_own_bomb();
         let mut logits = [0.5; 6];
         let bits = block_suicidal(&obs, &mut logits);
         let stop = Action::Stop.id() as usize;
