@@ -48,7 +48,13 @@ async fn swap(
     headers: &HeaderMap,
     body: Body,
 ) -> Result<Vec<u8>, ApiError> {
-    authorize(s.config.admin_token.as_deref(), headers)?;
+    if let Err(refused) = authorize(s.config.admin_token.as_deref(), headers) {
+        // Read (and drop) what the client is sending, up to the size limit, before
+        // answering: a server that answers mid-upload and closes makes the client fail on
+        // a broken pipe before it can read why.
+        let _ = read_body(body, s.config.max_policy_bytes).await;
+        return Err(refused);
+    }
     let bytes = read_body(body, s.config.max_policy_bytes).await?;
     let (state, name) = (s.clone(), name.to_string());
     // Loading and checking a model takes tens of milliseconds: off the async workers.
