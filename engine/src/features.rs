@@ -77,7 +77,7 @@ pub fn scalar_offset(name: &str) -> Option<usize> {
     SCALARS
         .iter()
         .position(|s| *s == name)
-        .map(|i| NUM_PLANES * PLANE_CELLS + i)
+        .map(|i| SCALAR_BASE + i)
 }
 
 const P_SELF: usize = 9;
@@ -95,91 +95,202 @@ const MAX_STEPS: f32 = 800.0;
 const STAT_SCALE: f32 = 10.0;
 const FLAME_LIFE_SCALE: f32 = 3.0;
 
-/// Writes the features of `obs` into `out`, which must hold exactly [`NUM_FEATURES`]
-/// values (every value is overwritten). Allocates nothing.
+/// Half-width of the [`Layout::Egocentric`] window: the view size of the partially
+/// observable environments, so the window holds everything such an agent sees.
+pub const EGO_RADIUS: usize = 4;
+/// Cells per side of an egocentric plane.
+pub const EGO_SIDE: usize = 2 * EGO_RADIUS + 1;
+/// Cells of one egocentric plane.
+pub const EGO_CELLS: usize = EGO_SIDE * EGO_SIDE;
+/// The scalars an egocentric row adds after [`SCALARS`]: where the window is on the
+/// board (row and column over `board size - 1`).
+pub const EGO_SCALARS: [&str; 2] = ["row_fraction", "col_fraction"];
+
+/// How an observation becomes a row: the layout a policy was trained on, named in its
+/// ONNX file's metadata under [`LAYOUT_KEY`] (a file without it is [`Layout::Board`], the
+/// first layout).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Layout {
+    /// [`NUM_PLANES`] planes of the whole 11×11 board at absolute positions, then
+    /// [`SCALARS`]: [`NUM_FEATURES`] values.
+    #[default]
+    Board,
+    /// The same planes over the [`EGO_SIDE`]×[`EGO_SIDE`] window centered on the observer
+    /// (cells off the board are 0 in every plane, `on_board` included), then [`SCALARS`]
+    /// and [`EGO_SCALARS`]. A rule learnt at one cell holds at every cell, and a row is a
+    /// third shorter. Boards are not rotated here either.
+    Egocentric,
+}
+
+/// The ONNX metadata key naming a policy's [`Layout`] (`board` or `egocentric`).
+pub const LAYOUT_KEY: &str = "pommerman.features";
+
+impl Layout {
+    /// Every layout, for messages and tests.
+    pub const ALL: [Layout; 2] = [Layout::Board, Layout::Egocentric];
+
+    /// Values per row.
+    pub const fn row_len(self) -> usize {
+        match self {
+            Layout::Board => NUM_FEATURES,
+            Layout::Egocentric => NUM_PLANES * EGO_CELLS + NUM_SCALARS + EGO_SCALARS.len(),
+        }
+    }
+
+    /// The name written under [`LAYOUT_KEY`].
+    pub const fn name(self) -> &'static str {
+        match self {
+            Layout::Board => "board",
+            Layout::Egocentric => "egocentric",
+        }
+    }
+
+    /// The layout called `name`, or an error listing the known ones.
+    pub fn from_name(name: &str) -> Result<Layout, String> {
+        Layout::ALL
+            .into_iter()
+            .find(|l| l.name() == name)
+            .ok_or_else(|| format!("unknown feature layout {name:?} (known: board, egocentric)"))
+    }
+
+    /// Cells per side of a plane.
+    pub const fn side(self) -> usize {
+        match self {
+            Layout::Board => PLANE_SIDE,
+            Layout::Egocentric => EGO_SIDE,
+        }
+    }
+
+    /// Offset in a row of plane `plane`'s cell at (`row`, `col`) of the plane's grid.
+    pub const fn plane_offset(self, plane: usize, row: usize, col: usize) -> usize {
+        let side = self.side();
+        plane * side * side + row * side + col
+    }
+
+    /// Offset in a row of the first scalar.
+    pub const fn scalar_base(self) -> usize {
+        NUM_PLANES * self.side() * self.side()
+    }
+
+    /// Writes the features of `obs` into `out`, which must hold exactly [`Layout::row_len`]
+    /// values (every value is overwritten). Allocates nothing.
+    ///
+    /// # Panics
+    /// When `out.len() != self.row_len()`.
+    pub fn featurize(self, obs: &Observation, out: &mut [f32]) {
+        assert_eq!(
+            out.len(),
+            self.row_len(),
+            "featurize: the buffer holds {} values, a {} row has {}",
+            out.len(),
+            self.name(),
+            self.row_len()
+        );
+        out.fill(0.0);
+        let size = obs.board.size() as usize;
+        let (r0, c0) = (obs.position.row as usize, obs.position.col as usize);
+        // A board cell's place in the plane grid, if the grid holds it.
+        let side = self.side();
+        let place = |row: usize, col: usize| -> Option<(usize, usize)> {
+            match self {
+                Layout::Board => Some((row, col)),
+                Layout::Egocentric => {
+                    let (r, c) = (row + EGO_RADIUS, col + EGO_RADIUS);
+                    (r >= r0 && c >= c0 && r - r0 < side && c - c0 < side).then(|| (r - r0, c - c0))
+                }
+            }
+        };
+        let mut set = |plane: usize, row: usize, col: usize, v: f32| {
+            if let Some((r, c)) = place(row, col) {
+                out[self.plane_offset(plane, r, c)] = v;
+            }
+        };
+
+        // Which agent items are whose, from the observer's side.
+        let me = Item::agent(obs.seat());
+        let mut side_of = [0usize; 16];
+        for e in &obs.enemies {
+            side_of[e.id() as usize] = P_ENEMIES;
+        }
+        if obs.teammate.agent_seat().is_some() {
+            side_of[obs.teammate.id() as usize] = P_TEAMMATE;
+        }
+        side_of[me.id() as usize] = P_SELF;
+
+        let cells = obs.board.cells();
+        for row in 0..size {
+            for col in 0..size {
+                let id = cells[row * size + col] as usize;
+                set(P_ON_BOARD, row, col, 1.0);
+                if id <= Item::Kick as usize {
+                    set(id, row, col, 1.0);
+                } else if side_of[id] != 0 {
+                    set(side_of[id], row, col, 1.0);
+                }
+            }
+        }
+        // The observer's own cell, from its position (the board shows it there too).
+        if r0 < size && c0 < size {
+            set(P_SELF, r0, c0, 1.0);
+        }
+
+        for f in &obs.flames {
+            let (r, c) = (f.position.row as usize, f.position.col as usize);
+            set(P_FLAME_LIFE, r, c, f.life as f32 / FLAME_LIFE_SCALE);
+        }
+        for b in &obs.bombs {
+            let (r, c) = (b.position.row as usize, b.position.col as usize);
+            set(P_BOMB_BLAST, r, c, b.blast_strength as f32 / STAT_SCALE);
+            set(P_BOMB_LIFE, r, c, b.life as f32 / DEFAULT_BOMB_LIFE as f32);
+            for d in 0..4 {
+                set(P_BOMB_MOVING_UP + d, r, c, 0.0);
+            }
+            if let Some(m) = b.moving {
+                if m.is_move() {
+                    let d = (m.id() - Action::Up.id()) as usize;
+                    set(P_BOMB_MOVING_UP + d, r, c, 1.0);
+                }
+            }
+        }
+
+        let s = &mut out[self.scalar_base()..];
+        s[0] = obs.ammo as f32 / STAT_SCALE;
+        s[1] = obs.blast_strength as f32 / STAT_SCALE;
+        s[2] = obs.can_kick as u8 as f32;
+        s[3] = obs.step_count as f32 / MAX_STEPS;
+        s[4] =
+            (obs.teammate.agent_seat().is_some() && obs.alive.contains(&obs.teammate)) as u8 as f32;
+        let (mut enemies, mut alive) = (0u8, 0u8);
+        for e in obs.enemies.iter().filter(|e| e.agent_seat().is_some()) {
+            enemies += 1;
+            alive += obs.alive.contains(e) as u8;
+        }
+        s[5] = if enemies == 0 {
+            0.0
+        } else {
+            alive as f32 / enemies as f32
+        };
+        s[6 + match obs.game_type {
+            GameType::Ffa => 0,
+            GameType::Team => 1,
+            GameType::OneVsOne => 2,
+        }] = 1.0;
+        if self == Layout::Egocentric {
+            let last = size.saturating_sub(1).max(1) as f32;
+            s[NUM_SCALARS] = r0 as f32 / last;
+            s[NUM_SCALARS + 1] = c0 as f32 / last;
+        }
+    }
+}
+
+/// Writes the [`Layout::Board`] features of `obs` into `out`, which must hold exactly
+/// [`NUM_FEATURES`] values (every value is overwritten). Allocates nothing.
 ///
 /// # Panics
 /// When `out.len() != NUM_FEATURES`.
 pub fn featurize(obs: &Observation, out: &mut [f32]) {
-    assert_eq!(
-        out.len(),
-        NUM_FEATURES,
-        "featurize: the buffer holds {} values, a row has NUM_FEATURES = {NUM_FEATURES}",
-        out.len()
-    );
-    out.fill(0.0);
-    let size = obs.board.size() as usize;
-    let cell = |plane: usize, row: usize, col: usize| plane * PLANE_CELLS + row * PLANE_SIDE + col;
-
-    // Which agent items are whose, from the observer's side.
-    let me = Item::agent(obs.seat());
-    let mut side = [0usize; 16];
-    for e in &obs.enemies {
-        side[e.id() as usize] = P_ENEMIES;
-    }
-    if obs.teammate.agent_seat().is_some() {
-        side[obs.teammate.id() as usize] = P_TEAMMATE;
-    }
-    side[me.id() as usize] = P_SELF;
-
-    let cells = obs.board.cells();
-    for row in 0..size {
-        for col in 0..size {
-            let id = cells[row * size + col] as usize;
-            out[cell(P_ON_BOARD, row, col)] = 1.0;
-            if id <= Item::Kick as usize {
-                out[cell(id, row, col)] = 1.0;
-            } else if side[id] != 0 {
-                out[cell(side[id], row, col)] = 1.0;
-            }
-        }
-    }
-    // The observer's own cell, from its position (the board shows it there too).
-    let (r, c) = (obs.position.row as usize, obs.position.col as usize);
-    if r < size && c < size {
-        out[cell(P_SELF, r, c)] = 1.0;
-    }
-
-    for f in &obs.flames {
-        let (r, c) = (f.position.row as usize, f.position.col as usize);
-        out[cell(P_FLAME_LIFE, r, c)] = f.life as f32 / FLAME_LIFE_SCALE;
-    }
-    for b in &obs.bombs {
-        let (r, c) = (b.position.row as usize, b.position.col as usize);
-        out[cell(P_BOMB_BLAST, r, c)] = b.blast_strength as f32 / STAT_SCALE;
-        out[cell(P_BOMB_LIFE, r, c)] = b.life as f32 / DEFAULT_BOMB_LIFE as f32;
-        for d in 0..4 {
-            out[cell(P_BOMB_MOVING_UP + d, r, c)] = 0.0;
-        }
-        if let Some(m) = b.moving {
-            if m.is_move() {
-                let d = (m.id() - Action::Up.id()) as usize;
-                out[cell(P_BOMB_MOVING_UP + d, r, c)] = 1.0;
-            }
-        }
-    }
-
-    let s = &mut out[SCALAR_BASE..];
-    s[0] = obs.ammo as f32 / STAT_SCALE;
-    s[1] = obs.blast_strength as f32 / STAT_SCALE;
-    s[2] = obs.can_kick as u8 as f32;
-    s[3] = obs.step_count as f32 / MAX_STEPS;
-    s[4] = (obs.teammate.agent_seat().is_some() && obs.alive.contains(&obs.teammate)) as u8 as f32;
-    let (mut enemies, mut alive) = (0u8, 0u8);
-    for e in obs.enemies.iter().filter(|e| e.agent_seat().is_some()) {
-        enemies += 1;
-        alive += obs.alive.contains(e) as u8;
-    }
-    s[5] = if enemies == 0 {
-        0.0
-    } else {
-        alive as f32 / enemies as f32
-    };
-    s[6 + match obs.game_type {
-        GameType::Ffa => 0,
-        GameType::Team => 1,
-        GameType::OneVsOne => 2,
-    }] = 1.0;
+    Layout::Board.featurize(obs, out)
 }
 
 #[cfg(test)]
@@ -362,6 +473,59 @@ mod tests {
     }
 
     #[test]
+    fn the_egocentric_window_is_the_board_around_the_observer() {
+        let ego = Layout::Egocentric;
+        assert_eq!(ego.row_len(), 20 * 81 + 11);
+        assert_eq!(Layout::Board.row_len(), NUM_FEATURES);
+        let mut board = vec![0.0; NUM_FEATURES];
+        let mut window = vec![f32::NAN; ego.row_len()];
+        for config in [Config::team(), Config::ffa(), Config::one_vs_one()] {
+            let size = config.board_size as isize;
+            for obs in random_game(config, 11) {
+                featurize(&obs, &mut board);
+                ego.featurize(&obs, &mut window);
+                let (r0, c0) = (obs.position.row as isize, obs.position.col as isize);
+                let center = EGO_RADIUS;
+                assert_eq!(window[ego.plane_offset(P_SELF, center, center)], 1.0);
+                for wr in 0..EGO_SIDE {
+                    for wc in 0..EGO_SIDE {
+                        let r = r0 + wr as isize - EGO_RADIUS as isize;
+                        let c = c0 + wc as isize - EGO_RADIUS as isize;
+                        let inside = (0..size).contains(&r) && (0..size).contains(&c);
+                        for p in 0..NUM_PLANES {
+                            let got = window[ego.plane_offset(p, wr, wc)];
+                            let want = if inside {
+                                board[Layout::Board.plane_offset(p, r as usize, c as usize)]
+                            } else {
+                                0.0
+                            };
+                            assert_eq!(got, want, "plane {} at window ({wr}, {wc})", PLANES[p]);
+                        }
+                    }
+                }
+                let (b, e) = (SCALAR_BASE, ego.scalar_base());
+                assert_eq!(board[b..], window[e..e + NUM_SCALARS]);
+                let last = (size - 1) as f32;
+                assert_eq!(window[e + NUM_SCALARS], r0 as f32 / last);
+                assert_eq!(window[e + NUM_SCALARS + 1], c0 as f32 / last);
+            }
+        }
+    }
+
+    #[test]
+    fn layouts_are_named_for_the_metadata() {
+        for l in Layout::ALL {
+            assert_eq!(Layout::from_name(l.name()), Ok(l));
+        }
+        let err = Layout::from_name("rotated").unwrap_err();
+        assert!(
+            err.contains("rotated") && err.contains("egocentric"),
+            "{err}"
+        );
+        assert_eq!(Layout::default(), Layout::Board, "files without the key");
+    }
+
+    #[test]
     fn a_buffer_is_fully_overwritten() {
         let obs = Game::new(Config::one_vs_one())
             .unwrap()
@@ -375,7 +539,7 @@ mod tests {
     }
 
     #[test]
-    #[should_panic(expected = "NUM_FEATURES")]
+    #[should_panic(expected = "a board row has 2429")]
     fn a_wrong_buffer_length_is_refused() {
         let obs = Observation::empty(11);
         featurize(&obs, &mut [0.0; 10]);

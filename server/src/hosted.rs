@@ -17,6 +17,20 @@ use std::time::{Duration, Instant};
 /// Prefix of the names of ONNX policies.
 pub const POLICY_PREFIX: &str = "ppo:";
 
+/// Suffix of a policy's name (before any `@VERSION`) that makes it play actions sampled
+/// from its distribution instead of its most likely one: `ppo:agent0+sample`. A policy
+/// trained with PPO is a stochastic policy; greedy play can be much weaker.
+pub const SAMPLE_SUFFIX: &str = "+sample";
+
+/// How a hosted policy picks its action from its (filtered) logits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Play {
+    /// The largest logit's action.
+    Greedy,
+    /// An action drawn from the softmax of the logits.
+    Sample,
+}
+
 /// Most `/act` sessions alive at once (an engine agent holds about 1.5 KB); a request that
 /// would open one more is refused.
 pub const MAX_SESSIONS: usize = 50_000;
@@ -38,8 +52,8 @@ pub struct AgentInfo {
 pub enum Resolved {
     /// One of the engine's agents (the registry's name).
     Builtin(&'static str),
-    /// An ONNX policy with its batcher.
-    Policy(Arc<policy::Hosted>),
+    /// An ONNX policy with its batcher, and how the name asks it to play.
+    Policy(Arc<policy::Hosted>, Play),
 }
 
 impl Resolved {
@@ -47,7 +61,7 @@ impl Resolved {
     pub fn version(&self) -> &str {
         match self {
             Resolved::Builtin(_) => BUILTIN_VERSION,
-            Resolved::Policy(h) => h.policy.version(),
+            Resolved::Policy(h, _) => h.policy.version(),
         }
     }
 }
@@ -216,13 +230,17 @@ impl AgentHost {
             Some((base, version)) => (base, Some(version)),
             None => (name, None),
         };
+        let (base, play) = match base.strip_suffix(SAMPLE_SUFFIX) {
+            Some(base) => (base, Play::Sample),
+            None => (base, Play::Greedy),
+        };
         let found = self.read().get(base).cloned();
         match (found, pinned) {
             (Some(h), Some(v)) if h.policy.version() != v => Err(format!(
                 "agent '{name}': version {v} of {base} is no longer hosted (now {})",
                 h.policy.version()
             )),
-            (Some(h), _) => Ok(Resolved::Policy(h)),
+            (Some(h), _) => Ok(Resolved::Policy(h, play)),
             (None, _) => Err(self.unknown(name)),
         }
     }
@@ -249,11 +267,15 @@ impl AgentHost {
     }
 
     /// A new agent of `name` for one game (or one `/act` session), seeded by `seed`. A
-    /// policy's agent is greedy and runs its own inference (no batching).
+    /// policy's agent is greedy (sampling, from `seed`, when the name ends in
+    /// [`SAMPLE_SUFFIX`]) and runs its own inference (no batching).
     pub fn create(&self, name: &str, seed: u64) -> Result<Box<dyn Agent>, String> {
         match self.resolve(name)? {
             Resolved::Builtin(n) => registry::create(n, seed).map_err(|e| e.to_string()),
-            Resolved::Policy(h) => Ok(Box::new(PolicyAgent::new(h.policy.clone()))),
+            Resolved::Policy(h, Play::Greedy) => Ok(Box::new(PolicyAgent::new(h.policy.clone()))),
+            Resolved::Policy(h, Play::Sample) => {
+                Ok(Box::new(PolicyAgent::sampling(h.policy.clone(), seed)))
+            }
         }
     }
 

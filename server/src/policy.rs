@@ -10,7 +10,6 @@
 //! that parse requests.
 
 use engine::agents::onnx::{Logits, Policy};
-use engine::features::NUM_FEATURES;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
@@ -35,6 +34,8 @@ pub struct Batcher {
     /// Requests announced (with [`Batcher::announce`]) and not yet answered.
     pending: Arc<AtomicUsize>,
     stats: Arc<BatchStats>,
+    /// Values per row of the policy's feature layout.
+    features: usize,
 }
 
 /// A request announced to a batcher: it will soon submit a row. The batcher does not close
@@ -64,7 +65,13 @@ impl Batcher {
             .name(format!("batch {}", policy.name()))
             .spawn(move || run_batches(&pol, &rx, window, max_batch, &p, &s))
             .expect("spawn the batching thread");
-        Batcher { tx, pending, stats }
+        let features = policy.layout().row_len();
+        Batcher {
+            tx,
+            pending,
+            stats,
+            features,
+        }
     }
 
     /// Announces a request that will submit a row soon (call it as early as possible).
@@ -78,7 +85,7 @@ impl Batcher {
 
     /// The logits of one featurized row, computed in a batch with concurrent requests.
     pub async fn logits(&self, mut ticket: Ticket, row: Box<[f32]>) -> Result<Logits, String> {
-        assert_eq!(row.len(), NUM_FEATURES);
+        assert_eq!(row.len(), self.features, "a row of the policy's layout");
         // From here the batching thread counts the request off.
         ticket.armed = false;
         let (reply, rx) = tokio::sync::oneshot::channel();
@@ -105,7 +112,7 @@ fn run_batches(
     stats: &BatchStats,
 ) {
     let mut batch: Vec<Job> = Vec::with_capacity(max_batch);
-    let mut rows: Vec<f32> = Vec::with_capacity(max_batch * NUM_FEATURES);
+    let mut rows: Vec<f32> = Vec::with_capacity(max_batch * policy.layout().row_len());
     loop {
         match rx.recv() {
             Ok(job) => batch.push(job),

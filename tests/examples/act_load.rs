@@ -218,7 +218,7 @@ fn main() {
     // Inference alone, one thread: what batching can gain at most.
     let policy = engine::agents::onnx::Policy::load("ppo:bench", &policies.join("bench.onnx"))
         .expect("policy");
-    let rows = engine::agents::onnx::sample_rows(64);
+    let rows = engine::agents::onnx::sample_rows(engine::features::Layout::Board, 64);
     let mut line = String::from("inference alone (one thread), us per batch / rows per s:");
     for n in [1, 4, 16, 64] {
         let batch = &rows[..n * NUM_FEATURES];

@@ -7,6 +7,7 @@
 //! symbolic batch dimension `N`, output `logits` `[N, 6]`, optional `value` `[N, 1]` (a
 //! second MLP from `obs`, as the trainer's value network).
 
+use engine::features::Layout;
 use rand::{Rng, SeedableRng};
 use std::path::Path;
 use trainer::model::{Dense, DenseMlp};
@@ -22,6 +23,8 @@ pub struct Mlp {
     pub value: Option<DenseMlp>,
     /// The file asks for SmartSimple's action filter (`engine::agents::onnx::ACTION_FILTER_KEY`).
     pub action_filter: bool,
+    /// The feature layout the file names (`engine::features::LAYOUT_KEY`).
+    pub layout: Layout,
 }
 
 fn random_layer(d_in: usize, d_out: usize, rng: &mut impl Rng) -> Dense {
@@ -71,15 +74,22 @@ fn compute(mlp: &DenseMlp, row: &[f32]) -> Vec<f64> {
 
 impl Mlp {
     /// Random weights from `seed`: `inputs` → each of `hidden` → 6 logits (and a value
-    /// network `inputs` → `hidden` → 1).
+    /// network `inputs` → `hidden` → 1). The file names the egocentric layout when `inputs`
+    /// is its row length, else the board layout.
     pub fn random(inputs: usize, hidden: &[usize], with_value: bool, seed: u64) -> Mlp {
         let mut rng = rand::rngs::SmallRng::seed_from_u64(seed);
         let policy = random_mlp(inputs, hidden, NUM_ACTIONS, &mut rng);
         let value = with_value.then(|| random_mlp(inputs, hidden, 1, &mut rng));
+        let layout = if inputs == Layout::Egocentric.row_len() {
+            Layout::Egocentric
+        } else {
+            Layout::Board
+        };
         Mlp {
             policy,
             value,
             action_filter: false,
+            layout,
         }
     }
 
@@ -111,7 +121,11 @@ impl Mlp {
 
     /// The encoded ONNX file.
     pub fn to_bytes(&self) -> Vec<u8> {
-        trainer::onnx::export_bytes(&self.policy, self.value.as_ref(), self.action_filter)
+        let meta = trainer::onnx::Meta {
+            layout: self.layout,
+            action_filter: self.action_filter,
+        };
+        trainer::onnx::export_bytes(&self.policy, self.value.as_ref(), meta)
     }
 
     /// Writes the ONNX file to `path`, creating its directory.

@@ -4,7 +4,7 @@
 
 use engine::agents::registry;
 use engine::conform::read_traces;
-use engine::features::{featurize, NUM_FEATURES};
+use engine::features::{Layout, NUM_FEATURES};
 use engine::Observation;
 use integration::onnx::{argmax, margin, Mlp};
 use integration::{fixtures, reference_observation_strings, TestServer};
@@ -59,13 +59,21 @@ async fn post_raw(client: &reqwest::Client, url: &str, body: &str) -> (u16, Valu
 }
 
 fn tiny_mlp(with_value: bool) -> Mlp {
-    Mlp::random(NUM_FEATURES, &[64, 32], with_value, 11)
+    tiny_mlp_in(Layout::Board, with_value)
+}
+
+fn tiny_mlp_in(layout: Layout, with_value: bool) -> Mlp {
+    Mlp::random(layout.row_len(), &[64, 32], with_value, 11)
 }
 
 fn features(obs: &Value) -> Vec<f32> {
+    features_in(Layout::Board, obs)
+}
+
+fn features_in(layout: Layout, obs: &Value) -> Vec<f32> {
     let o = Observation::from_json_value(obs).unwrap();
-    let mut row = vec![0.0; NUM_FEATURES];
-    featurize(&o, &mut row);
+    let mut row = vec![0.0; layout.row_len()];
+    layout.featurize(&o, &mut row);
     row
 }
 
@@ -346,7 +354,18 @@ async fn malformed_requests_get_a_clear_4xx_and_the_server_keeps_serving() {
 
 #[tokio::test]
 async fn an_onnx_policy_plays_the_argmax_of_its_logits() {
-    let mlp = tiny_mlp(true);
+    argmax_of_the_logits_of_a_policy_in(Layout::Board).await;
+}
+
+#[tokio::test]
+async fn an_egocentric_policy_reads_the_layout_its_file_names() {
+    argmax_of_the_logits_of_a_policy_in(Layout::Egocentric).await;
+}
+
+/// A policy of `layout` hosted by the server answers `/act`, `/act/batch` and match seats
+/// with the argmax of its logits computed here from that layout's features.
+async fn argmax_of_the_logits_of_a_policy_in(layout: Layout) {
+    let mlp = tiny_mlp_in(layout, true);
     let server = TestServer::start_with(|c| {
         c.batch_window_us = 0;
         mlp.write(&c.policies.join("tiny.onnx")).unwrap();
@@ -370,12 +389,14 @@ async fn an_onnx_policy_plays_the_argmax_of_its_logits() {
 
     let hosted = server.running.state.agents.policy("ppo:tiny").unwrap();
     assert!(hosted.policy.has_value());
+    assert_eq!(hosted.policy.layout(), layout);
     let mut checked = 0;
+    let mut clear = Vec::new();
     for (_, _, o) in recorded("team_mixed.jsonl.gz", 150)
         .into_iter()
         .chain(recorded("one_vs_one.jsonl.gz", 50))
     {
-        let row = features(&o);
+        let row = features_in(layout, &o);
         let want = mlp.compute_logits(&row);
         // tract's logits agree with the plain computation.
         let (got, values) = hosted.policy.evaluate(&row).unwrap();
@@ -395,6 +416,9 @@ async fn an_onnx_policy_plays_the_argmax_of_its_logits() {
         if margin(&want) > 1e-3 {
             assert_eq!(reply["action"], argmax(&want), "logits {want:?}");
             checked += 1;
+            if clear.len() < 20 {
+                clear.push((o.clone(), argmax(&want)));
+            }
         }
         // Sampled actions are actions.
         let (_, reply) = post(
@@ -406,10 +430,21 @@ async fn an_onnx_policy_plays_the_argmax_of_its_logits() {
         assert!(reply["action"].as_u64().unwrap() < 6);
     }
     assert!(checked >= 190, "{checked} observations with a clear argmax");
+    // The batch route featurizes in the policy's layout too.
+    let obs: Vec<&Value> = clear.iter().map(|(o, _)| o).collect();
+    let (status, reply) = post(
+        &client,
+        &server.url("/act/batch"),
+        &json!({"agent": "ppo:tiny", "obs": obs}),
+    )
+    .await;
+    assert_eq!(status, 200, "{reply}");
+    let want: Vec<usize> = clear.iter().map(|(_, a)| *a).collect();
+    assert_eq!(reply["actions"], json!(want));
     // A match seat created by name plays the same greedy action.
     let o = &recorded("team_mixed.jsonl.gz", 1)[0].2;
     let mut seat = server.running.state.agents.create("ppo:tiny", 0).unwrap();
-    let want = argmax(&mlp.compute_logits(&features(o)));
+    let want = argmax(&mlp.compute_logits(&features_in(layout, o)));
     assert_eq!(
         seat.act(&Observation::from_json_value(o).unwrap()).id() as usize,
         want
@@ -445,6 +480,53 @@ async fn sampling_follows_the_policy_distribution() {
     )
     .await;
     assert_eq!(r["action"], 5);
+
+    // `ppo:b+sample` samples by default (an explicit `sample` still decides), also pinned
+    // to its version, and its match seats sample too, from their seed.
+    let version = engine::agents::onnx::content_hash(&mlp.to_bytes());
+    let bombs = |counts: &[usize; 6]| counts[5];
+    let mut counts = [0usize; 6];
+    for i in 0..300 {
+        let agent = if i % 2 == 0 {
+            "ppo:b+sample".to_string()
+        } else {
+            format!("ppo:b+sample@{version}")
+        };
+        let (status, r) = post(
+            &client,
+            &server.url("/act"),
+            &json!({"agent": agent, "obs": o}),
+        )
+        .await;
+        assert_eq!(status, 200, "{r}");
+        counts[r["action"].as_u64().unwrap() as usize] += 1;
+    }
+    assert!((200..=280).contains(&bombs(&counts)), "{counts:?}");
+    let (_, r) = post(
+        &client,
+        &server.url("/act"),
+        &json!({"agent": "ppo:b+sample", "obs": o, "sample": false}),
+    )
+    .await;
+    assert_eq!(r["action"], 5);
+    let (status, _) = post(
+        &client,
+        &server.url("/act"),
+        &json!({"agent": "ppo:b+sample@0000000000000000", "obs": o}),
+    )
+    .await;
+    assert_eq!(status, 404);
+    let obs = Observation::from_json_value(o).unwrap();
+    let agents = &server.running.state.agents;
+    let mut sampled = agents.create("ppo:b+sample", 7).unwrap();
+    let mut greedy = agents.create("ppo:b", 7).unwrap();
+    let mut counts = [0usize; 6];
+    for _ in 0..300 {
+        counts[sampled.act(&obs).id() as usize] += 1;
+        assert_eq!(greedy.act(&obs).id(), 5);
+    }
+    assert!((200..=280).contains(&bombs(&counts)), "{counts:?}");
+    assert!(counts[..5].iter().any(|&c| c > 0), "{counts:?}");
 }
 
 #[tokio::test]

@@ -6,6 +6,7 @@
 //! Unknown fields are refused with their name, so a typo never silently trains with a
 //! default.
 
+use engine::features::Layout;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -62,6 +63,9 @@ impl Default for RewardConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ModelConfig {
+    /// The feature layout both networks read (`egocentric` or `board`, see
+    /// `engine::features::Layout`), written into every checkpoint's metadata.
+    pub features: Layout,
     /// Hidden layer widths of the policy MLP (ReLU after each).
     pub policy_hidden: Vec<usize>,
     /// Hidden layer widths of the value MLP.
@@ -71,6 +75,7 @@ pub struct ModelConfig {
 impl Default for ModelConfig {
     fn default() -> Self {
         ModelConfig {
+            features: Layout::Egocentric,
             policy_hidden: vec![128, 128],
             value_hidden: vec![64, 64],
         }
@@ -100,7 +105,7 @@ impl Default for ImitationConfig {
         ImitationConfig {
             games: 50_000,
             holdout_fraction: 0.02,
-            keep_probability: 0.25,
+            keep_probability: 0.5,
             epochs: 1,
             batch_size: 512,
             learning_rate: 0.001,
@@ -274,6 +279,14 @@ impl Config {
             bail!("hidden layer widths must be at least 1");
         }
         Ok(())
+    }
+
+    /// What the run's checkpoints say to whoever plays them: layout and action filter.
+    pub fn meta(&self) -> crate::onnx::Meta {
+        crate::onnx::Meta {
+            layout: self.model.features,
+            action_filter: self.action_filter,
+        }
     }
 
     /// Worker threads to use.

@@ -264,16 +264,22 @@ pub fn ablation_markdown(cells: &[AblationCell]) -> String {
 mod tests {
     use super::*;
     use crate::model::{Mlp, NUM_ACTIONS};
+    use crate::onnx::Meta;
     use burn::tensor::Device;
-    use engine::features::NUM_FEATURES;
+    use engine::features::Layout;
+
+    const EGO: Meta = Meta {
+        layout: Layout::Egocentric,
+        action_filter: false,
+    };
 
     #[test]
     fn a_table_per_opponent_whose_rates_add_up() {
         let device = Device::flex();
         device.seed(1);
         let p = Arc::new(PolicyNet::mlp(
-            Mlp::new(NUM_FEATURES, &[16], NUM_ACTIONS, &device).to_dense(),
-            false,
+            Mlp::new(EGO.layout.row_len(), &[16], NUM_ACTIONS, &device).to_dense(),
+            EGO,
         ));
         let spec = EvalSpec {
             opponents: vec!["ST".into(), "smart_simple".into()],
@@ -304,8 +310,11 @@ mod tests {
         let device = Device::flex();
         device.seed(4);
         let p = Arc::new(PolicyNet::mlp(
-            Mlp::new(NUM_FEATURES, &[8], NUM_ACTIONS, &device).to_dense(),
-            true,
+            Mlp::new(EGO.layout.row_len(), &[8], NUM_ACTIONS, &device).to_dense(),
+            Meta {
+                action_filter: true,
+                ..EGO
+            },
         ));
         let spec = EvalSpec {
             opponents: vec!["static".into(), "smart_simple".into()],

@@ -12,7 +12,7 @@ use crate::rollout::LEARNING_SEATS;
 use crate::store::RowStore;
 use engine::agents::{registry, Agent};
 use engine::battle::game_seed;
-use engine::features::{featurize, NUM_FEATURES};
+use engine::features::Layout;
 use engine::{Action, Config, Game, Observation};
 use rand::rngs::SmallRng;
 use rand::seq::SliceRandom;
@@ -57,9 +57,10 @@ pub struct ImitationReport {
     pub train_seconds: f64,
 }
 
-/// Plays SimpleAgent games `indices` and records the learning seats' samples, each kept
-/// with probability `keep`.
+/// Plays SimpleAgent games `indices` and records the learning seats' samples (rows in
+/// `layout`), each kept with probability `keep`.
 pub fn record_games(
+    layout: Layout,
     indices: std::ops::Range<u64>,
     seed: u64,
     keep: f64,
@@ -71,14 +72,14 @@ pub fn record_games(
     std::thread::scope(|scope| {
         for _ in 0..threads.max(1) {
             scope.spawn(|| {
-                let mut dense = vec![0.0; NUM_FEATURES];
+                let mut dense = vec![0.0; layout.row_len()];
                 loop {
                     let i = next.fetch_add(1, Ordering::Relaxed);
                     if i >= indices.end {
                         break;
                     }
-                    let s =
-                        record_game(&game, game_seed(seed ^ SALT, i as usize), keep, &mut dense);
+                    let seed = game_seed(seed ^ SALT, i as usize);
+                    let s = record_game(&game, layout, seed, keep, &mut dense);
                     out.lock().expect("no poisoned lock").push((i, s));
                 }
             });
@@ -93,7 +94,7 @@ pub fn record_games(
     all
 }
 
-fn record_game(game: &Game, seed: u64, keep: f64, dense: &mut [f32]) -> Samples {
+fn record_game(game: &Game, layout: Layout, seed: u64, keep: f64, dense: &mut [f32]) -> Samples {
     let mut state = game.new_initial_state(seed);
     let mut agents: Vec<Box<dyn Agent>> = (0..4)
         .map(|seat| registry::create("simple", game_seed(seed, seat + 1)).expect("simple exists"))
@@ -110,7 +111,7 @@ fn record_game(game: &Game, seed: u64, keep: f64, dense: &mut [f32]) -> Samples 
             state.observe_into(seat, &mut obs);
             actions[seat] = agents[seat].act(&obs);
             if LEARNING_SEATS.contains(&seat) && (keep >= 1.0 || rng.random::<f64>() < keep) {
-                featurize(&obs, dense);
+                layout.featurize(&obs, dense);
                 samples.rows.push_dense(dense);
                 samples.actions.push(actions[seat].id());
             }
@@ -132,12 +133,12 @@ pub fn accuracy(learner: &Learner, samples: &Samples) -> (f64, f64) {
     let mut start = 0;
     while start < n {
         let end = (start + chunk).min(n);
-        let mut rows = vec![0.0; (end - start) * NUM_FEATURES];
+        let f = learner.layout.row_len();
+        let mut rows = vec![0.0; (end - start) * f];
         for i in start..end {
-            samples.rows.write_dense(
-                i,
-                &mut rows[(i - start) * NUM_FEATURES..(i - start + 1) * NUM_FEATURES],
-            );
+            samples
+                .rows
+                .write_dense(i, &mut rows[(i - start) * f..(i - start + 1) * f]);
         }
         let pred = learner.greedy(rows);
         right += pred
@@ -171,13 +172,15 @@ pub fn run(
         holdout_games: holdout,
         ..Default::default()
     };
+    let layout = learner.layout;
+    let f = layout.row_len();
     let mut rng = SmallRng::seed_from_u64(game_seed(seed ^ SALT, usize::MAX));
     let mut buf: Vec<f32> = Vec::new();
     let mut start = 0;
     while start < train_games {
         let end = (start + cfg.chunk_games).min(train_games);
         let t = Instant::now();
-        let chunk = record_games(start..end, seed, cfg.keep_probability, threads);
+        let chunk = record_games(layout, start..end, seed, cfg.keep_probability, threads);
         report.play_seconds += t.elapsed().as_secs_f64();
         report.train_samples += chunk.actions.len() as u64;
         let t = Instant::now();
@@ -187,12 +190,10 @@ pub fn run(
             order.shuffle(&mut rng);
             for mb in order.chunks(cfg.batch_size) {
                 buf.clear();
-                buf.resize(mb.len() * NUM_FEATURES, 0.0);
+                buf.resize(mb.len() * f, 0.0);
                 let mut targets = Vec::with_capacity(mb.len());
                 for (k, &i) in mb.iter().enumerate() {
-                    chunk
-                        .rows
-                        .write_dense(i, &mut buf[k * NUM_FEATURES..(k + 1) * NUM_FEATURES]);
+                    chunk.rows.write_dense(i, &mut buf[k * f..(k + 1) * f]);
                     targets.push(chunk.actions[i]);
                 }
                 loss_sum +=
@@ -210,7 +211,13 @@ pub fn run(
     }
     if holdout > 0 {
         let t = Instant::now();
-        let held = record_games(train_games..cfg.games, seed, cfg.keep_probability, threads);
+        let held = record_games(
+            layout,
+            train_games..cfg.games,
+            seed,
+            cfg.keep_probability,
+            threads,
+        );
         report.play_seconds += t.elapsed().as_secs_f64();
         report.holdout_samples = held.actions.len() as u64;
         let (acc, majority) = accuracy(learner, &held);
@@ -236,7 +243,7 @@ mod tests {
             learning_rate: 0.001,
             chunk_games: 50,
         };
-        let mut learner = Learner::new(&PpoConfig::default(), &[64], &[8], 5);
+        let mut learner = Learner::new(&PpoConfig::default(), Layout::Egocentric, &[64], &[8], 5);
         let mut calls = 0;
         let report = run(&mut learner, &cfg, 3, 2, &mut |_, _| calls += 1);
         assert_eq!(calls, 2);
@@ -250,8 +257,8 @@ mod tests {
 
     #[test]
     fn recorded_games_do_not_depend_on_threads() {
-        let a = record_games(0..6, 1, 0.5, 1);
-        let b = record_games(0..6, 1, 0.5, 3);
+        let a = record_games(Layout::Egocentric, 0..6, 1, 0.5, 1);
+        let b = record_games(Layout::Egocentric, 0..6, 1, 0.5, 3);
         assert_eq!(a.actions, b.actions);
         assert_eq!(a.rows.len(), a.actions.len());
     }

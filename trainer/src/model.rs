@@ -4,7 +4,8 @@
 //! - [`Mlp`], a burn module on the flex CPU backend, trained with autodiff (batched, dense
 //!   input rows);
 //! - [`DenseMlp`], the same weights as plain `Vec<f32>`, run by the rollout workers one row
-//!   at a time. A feature row is mostly zeros (about 200 of its 2429 values are not), so
+//!   at a time. A feature row is mostly zeros (about 200 of its 1631 or 2429 values are
+//!   not), so
 //!   the first layer sums only the weight rows of the non-zero inputs ([`SparseRow`]); this
 //!   makes inference cheap enough to run inside every game thread without batching.
 //!
@@ -15,7 +16,6 @@ use burn::module::Module;
 use burn::nn::{Linear, LinearConfig};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor, TensorData};
-use engine::features::NUM_FEATURES;
 
 /// Actions a policy scores (Stop, Up, Down, Left, Right, Bomb).
 pub const NUM_ACTIONS: usize = 6;
@@ -96,10 +96,10 @@ pub fn tensor_vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     }
 }
 
-/// A batch `[n, NUM_FEATURES]` tensor from back-to-back rows.
-pub fn rows_tensor(rows: Vec<f32>, device: &Device) -> Tensor<2> {
-    let n = rows.len() / NUM_FEATURES;
-    Tensor::from_data(TensorData::new(rows, [n, NUM_FEATURES]), device)
+/// A batch `[n, features]` tensor from back-to-back rows of `features` values.
+pub fn rows_tensor(rows: Vec<f32>, features: usize, device: &Device) -> Tensor<2> {
+    let n = rows.len() / features;
+    Tensor::from_data(TensorData::new(rows, [n, features]), device)
 }
 
 /// One dense layer `y = x W + b`, `W` row-major `[d_in, d_out]`.
@@ -261,21 +261,21 @@ pub fn sample(probs: &[f32], u: f32) -> usize {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use engine::features::featurize;
+    use engine::features::Layout;
     use engine::{Action, Config, Game, ALL_ACTIONS};
     use rand::{Rng, SeedableRng};
 
-    /// Feature rows from a random Team game.
-    pub(crate) fn game_rows(seed: u64, max: usize) -> Vec<f32> {
+    /// Feature rows (in `layout`) from a random Team game.
+    pub(crate) fn game_rows(layout: Layout, seed: u64, max: usize) -> Vec<f32> {
         let game = Game::new(Config::team()).unwrap();
         let mut state = game.new_initial_state(seed);
         let mut rng = rand::rngs::SmallRng::seed_from_u64(seed);
         let mut rows = Vec::new();
-        let mut buf = vec![0.0; NUM_FEATURES];
-        while rows.len() < max * NUM_FEATURES {
+        let mut buf = vec![0.0; layout.row_len()];
+        while rows.len() < max * layout.row_len() {
             for seat in 0..4 {
                 if state.agents[seat].alive {
-                    featurize(&state.observation(seat), &mut buf);
+                    layout.featurize(&state.observation(seat), &mut buf);
                     rows.extend_from_slice(&buf);
                 }
             }
@@ -287,23 +287,24 @@ pub(crate) mod tests {
                 state = game.new_initial_state(rng.random());
             }
         }
-        rows.truncate(max * NUM_FEATURES);
+        rows.truncate(max * layout.row_len());
         rows
     }
 
     #[test]
     fn sparse_inference_matches_burn() {
+        let f = Layout::Egocentric.row_len();
         let device = Device::flex();
         device.seed(3);
-        let mlp = Mlp::new(NUM_FEATURES, &[64, 32], NUM_ACTIONS, &device);
-        assert_eq!(mlp.widths(), vec![NUM_FEATURES, 64, 32, NUM_ACTIONS]);
+        let mlp = Mlp::new(f, &[64, 32], NUM_ACTIONS, &device);
+        assert_eq!(mlp.widths(), vec![f, 64, 32, NUM_ACTIONS]);
         let dense = mlp.to_dense();
         dense.validate().unwrap();
         let n = 40;
-        let rows = game_rows(5, n);
-        let burn_out = tensor_vec(mlp.forward(rows_tensor(rows.clone(), &device)));
+        let rows = game_rows(Layout::Egocentric, 5, n);
+        let burn_out = tensor_vec(mlp.forward(rows_tensor(rows.clone(), f, &device)));
         for r in 0..n {
-            let ours = dense.forward_dense(&rows[r * NUM_FEATURES..(r + 1) * NUM_FEATURES]);
+            let ours = dense.forward_dense(&rows[r * f..(r + 1) * f]);
             for (a, b) in ours
                 .iter()
                 .zip(&burn_out[r * NUM_ACTIONS..(r + 1) * NUM_ACTIONS])

@@ -1,5 +1,6 @@
 //! ONNX files of the networks, exactly as `docs/model.md` asks: one input `obs`
-//! `[N, 2429]` float32 with `N` symbolic, output `logits` `[N, 6]`, optional second output
+//! `[N, features]` float32 with `N` symbolic (the row length of the feature layout named in
+//! the metadata, [`Meta`]), output `logits` `[N, 6]`, optional second output
 //! `value` `[N, 1]`. Written node by node as a `tract_onnx::pb::ModelProto` (prost), each
 //! layer a `Gemm` (weights `[d_in, d_out]`, so no `transB`) with raw little-endian float32
 //! initializers, `Relu` between layers; the value network is a second branch from `obs`.
@@ -11,16 +12,26 @@
 use crate::model::{Dense, DenseMlp, NUM_ACTIONS};
 use anyhow::{anyhow, bail, Context};
 use engine::agents::onnx::{ACTION_FILTER_KEY, SUICIDAL_FILTER};
-use engine::features::NUM_FEATURES;
+use engine::features::{Layout, LAYOUT_KEY};
 use prost::Message;
 use std::collections::HashMap;
 use std::path::Path;
 use tract_onnx::pb;
 
+/// What a policy file's metadata tells whoever plays it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Meta {
+    /// The feature layout of its input rows ([`LAYOUT_KEY`]; a file without it is
+    /// [`Layout::Board`]).
+    pub layout: Layout,
+    /// It was trained behind SmartSimple's action filter and must play behind it
+    /// ([`ACTION_FILTER_KEY`]).
+    pub action_filter: bool,
+}
+
 /// The model of `policy` (logits) and, when given, `value`, as an ONNX `ModelProto`
-/// (opset 13). With `action_filter`, the file's metadata asks whoever plays it for
-/// SmartSimple's action filter ([`ACTION_FILTER_KEY`]), as the policy was trained behind it.
-pub fn export(policy: &DenseMlp, value: Option<&DenseMlp>, action_filter: bool) -> pb::ModelProto {
+/// (opset 13), with `meta` in its metadata.
+pub fn export(policy: &DenseMlp, value: Option<&DenseMlp>, meta: Meta) -> pb::ModelProto {
     let mut nodes = Vec::new();
     let mut inits = Vec::new();
     branch(&mut nodes, &mut inits, "pi", policy, "logits");
@@ -35,13 +46,16 @@ pub fn export(policy: &DenseMlp, value: Option<&DenseMlp>, action_filter: bool) 
             domain: String::new(),
             version: 13,
         }],
-        metadata_props: if action_filter {
-            vec![pb::StringStringEntryProto {
-                key: ACTION_FILTER_KEY.into(),
-                value: SUICIDAL_FILTER.into(),
-            }]
-        } else {
-            Vec::new()
+        metadata_props: {
+            let entry = |key: &str, value: &str| pb::StringStringEntryProto {
+                key: key.into(),
+                value: value.into(),
+            };
+            let mut m = vec![entry(LAYOUT_KEY, meta.layout.name())];
+            if meta.action_filter {
+                m.push(entry(ACTION_FILTER_KEY, SUICIDAL_FILTER));
+            }
+            m
         },
         producer_name: "pommerman-trainer".into(),
         producer_version: env!("CARGO_PKG_VERSION").into(),
@@ -58,8 +72,8 @@ pub fn export(policy: &DenseMlp, value: Option<&DenseMlp>, action_filter: bool) 
 }
 
 /// The encoded ONNX file of [`export`].
-pub fn export_bytes(policy: &DenseMlp, value: Option<&DenseMlp>, action_filter: bool) -> Vec<u8> {
-    export(policy, value, action_filter).encode_to_vec()
+pub fn export_bytes(policy: &DenseMlp, value: Option<&DenseMlp>, meta: Meta) -> Vec<u8> {
+    export(policy, value, meta).encode_to_vec()
 }
 
 /// Writes the ONNX file of [`export`] atomically (a temporary file renamed into place).
@@ -67,9 +81,9 @@ pub fn write(
     path: &Path,
     policy: &DenseMlp,
     value: Option<&DenseMlp>,
-    action_filter: bool,
+    meta: Meta,
 ) -> anyhow::Result<Vec<u8>> {
-    let bytes = export_bytes(policy, value, action_filter);
+    let bytes = export_bytes(policy, value, meta);
     crate::run::write_atomic(path, &bytes)?;
     Ok(bytes)
 }
@@ -171,22 +185,34 @@ fn floats(t: &pb::TensorProto) -> anyhow::Result<Vec<f32>> {
     }
 }
 
-/// Whether an ONNX file asks for SmartSimple's action filter ([`ACTION_FILTER_KEY`]); an
-/// unknown filter is an error.
-pub fn action_filter(bytes: &[u8]) -> anyhow::Result<bool> {
-    let model = pb::ModelProto::decode(bytes).context("not an ONNX model")?;
-    match model
-        .metadata_props
-        .iter()
-        .find(|e| e.key == ACTION_FILTER_KEY)
-    {
-        None => Ok(false),
-        Some(e) if e.value == SUICIDAL_FILTER => Ok(true),
-        Some(e) => bail!(
-            "metadata {ACTION_FILTER_KEY} is '{}'; the filter there is '{SUICIDAL_FILTER}'",
-            e.value
+/// The [`Meta`] of an ONNX file; an unknown filter or layout is an error.
+pub fn read_meta(bytes: &[u8]) -> anyhow::Result<Meta> {
+    meta_of(&pb::ModelProto::decode(bytes).context("not an ONNX model")?)
+}
+
+fn meta_of(model: &pb::ModelProto) -> anyhow::Result<Meta> {
+    let get = |key: &str| {
+        model
+            .metadata_props
+            .iter()
+            .find(|e| e.key == key)
+            .map(|e| e.value.as_str())
+    };
+    let action_filter = match get(ACTION_FILTER_KEY) {
+        None => false,
+        Some(SUICIDAL_FILTER) => true,
+        Some(other) => bail!(
+            "metadata {ACTION_FILTER_KEY} is '{other}'; the filter there is '{SUICIDAL_FILTER}'"
         ),
-    }
+    };
+    let layout = match get(LAYOUT_KEY) {
+        None => Layout::Board,
+        Some(name) => Layout::from_name(name).map_err(|e| anyhow!("metadata {LAYOUT_KEY}: {e}"))?,
+    };
+    Ok(Meta {
+        layout,
+        action_filter,
+    })
 }
 
 /// The policy branch of an ONNX file that is a chain of `Gemm` and `Relu` nodes from its
@@ -194,6 +220,7 @@ pub fn action_filter(bytes: &[u8]) -> anyhow::Result<bool> {
 /// refused (run them with `engine::agents::onnx::Policy`).
 pub fn import_policy(bytes: &[u8]) -> anyhow::Result<DenseMlp> {
     let model = pb::ModelProto::decode(bytes).context("not an ONNX model")?;
+    let features = meta_of(&model)?.layout.row_len();
     let graph = model
         .graph
         .ok_or_else(|| anyhow!("the model has no graph"))?;
@@ -299,9 +326,9 @@ pub fn import_policy(bytes: &[u8]) -> anyhow::Result<DenseMlp> {
     layers.reverse();
     let mlp = DenseMlp { layers };
     mlp.validate().map_err(|e| anyhow!(e))?;
-    if mlp.inputs() != NUM_FEATURES || mlp.outputs() != NUM_ACTIONS {
+    if mlp.inputs() != features || mlp.outputs() != NUM_ACTIONS {
         bail!(
-            "the policy maps {} inputs to {} outputs, not {NUM_FEATURES} to {NUM_ACTIONS}",
+            "the policy maps {} inputs to {} outputs, not {features} to {NUM_ACTIONS}",
             mlp.inputs(),
             mlp.outputs()
         );
@@ -315,22 +342,40 @@ mod tests {
     use crate::model::{rows_tensor, tensor_vec, Mlp};
     use burn::tensor::Device;
 
+    const BOARD: Meta = Meta {
+        layout: Layout::Board,
+        action_filter: false,
+    };
+    const N: usize = Layout::Board.row_len();
+
     #[test]
     fn the_onnx_file_gives_the_burn_networks_outputs() {
+        for layout in Layout::ALL {
+            the_onnx_file_gives_the_burn_networks_outputs_in(layout);
+        }
+    }
+
+    fn the_onnx_file_gives_the_burn_networks_outputs_in(layout: Layout) {
         let device = Device::flex();
         device.seed(11);
-        let policy = Mlp::new(NUM_FEATURES, &[48, 32], NUM_ACTIONS, &device);
-        let value = Mlp::new(NUM_FEATURES, &[16], 1, &device);
-        let bytes = export_bytes(&policy.to_dense(), Some(&value.to_dense()), false);
+        let f = layout.row_len();
+        let policy = Mlp::new(f, &[48, 32], NUM_ACTIONS, &device);
+        let value = Mlp::new(f, &[16], 1, &device);
+        let meta = Meta {
+            layout,
+            action_filter: false,
+        };
+        let bytes = export_bytes(&policy.to_dense(), Some(&value.to_dense()), meta);
         // Loaded as the server loads policies.
         let tract = engine::agents::onnx::Policy::from_bytes("ppo:test", &bytes).unwrap();
+        assert_eq!(tract.layout(), layout);
         let n = 64;
-        let rows = crate::model::tests::game_rows(9, n);
+        let rows = crate::model::tests::game_rows(layout, 9, n);
         let (logits, values) = tract.evaluate(&rows).unwrap();
         let logits: Vec<f32> = logits.concat();
         let values = values.expect("a value output");
-        let burn_logits = tensor_vec(policy.forward(rows_tensor(rows.clone(), &device)));
-        let burn_values = tensor_vec(value.forward(rows_tensor(rows.clone(), &device)));
+        let burn_logits = tensor_vec(policy.forward(rows_tensor(rows.clone(), f, &device)));
+        let burn_values = tensor_vec(value.forward(rows_tensor(rows.clone(), f, &device)));
         assert_eq!(logits.len(), burn_logits.len());
         for (a, b) in logits.iter().zip(&burn_logits) {
             assert!((a - b).abs() < 1e-5, "{a} vs {b}");
@@ -339,7 +384,7 @@ mod tests {
             assert!((a - b).abs() < 1e-5, "{a} vs {b}");
         }
         // A batch of one, as the server runs single requests.
-        let one = tract.logits(&rows[..NUM_FEATURES]).unwrap();
+        let one = tract.logits(&rows[..f]).unwrap();
         for (a, b) in one[0].iter().zip(&burn_logits[..NUM_ACTIONS]) {
             assert!((a - b).abs() < 1e-5);
         }
@@ -350,9 +395,11 @@ mod tests {
     #[test]
     fn the_declared_interface_is_the_contract() {
         let device = Device::flex();
-        let policy = Mlp::new(NUM_FEATURES, &[8], NUM_ACTIONS, &device).to_dense();
-        let model = export(&policy, None, false);
-        assert!(model.metadata_props.is_empty(), "no filter asked for");
+        let policy = Mlp::new(N, &[8], NUM_ACTIONS, &device).to_dense();
+        let model = export(&policy, None, BOARD);
+        assert_eq!(model.metadata_props.len(), 1, "the layout, no filter");
+        assert_eq!(model.metadata_props[0].key, LAYOUT_KEY);
+        assert_eq!(model.metadata_props[0].value, "board");
         let g = model.graph.unwrap();
         assert_eq!(g.input.len(), 1);
         assert_eq!(g.input[0].name, "obs");
@@ -375,7 +422,7 @@ mod tests {
             dims,
             vec![
                 Some(Value::DimParam("N".into())),
-                Some(Value::DimValue(NUM_FEATURES as i64))
+                Some(Value::DimValue(N as i64))
             ]
         );
     }
@@ -383,19 +430,35 @@ mod tests {
     #[test]
     fn a_filtered_policy_says_so_to_both_loaders() {
         let device = Device::flex();
-        let policy = Mlp::new(NUM_FEATURES, &[8], NUM_ACTIONS, &device).to_dense();
-        for filter in [false, true] {
-            let bytes = export_bytes(&policy, None, filter);
-            assert_eq!(action_filter(&bytes).unwrap(), filter);
+        let policy = Mlp::new(N, &[8], NUM_ACTIONS, &device).to_dense();
+        for action_filter in [false, true] {
+            let meta = Meta {
+                action_filter,
+                ..BOARD
+            };
+            let bytes = export_bytes(&policy, None, meta);
+            assert_eq!(read_meta(&bytes).unwrap(), meta);
             let tract = engine::agents::onnx::Policy::from_bytes("ppo:f", &bytes).unwrap();
-            assert_eq!(tract.action_filter(), filter);
+            assert_eq!(tract.action_filter(), action_filter);
         }
-        let mut model = export(&policy, None, true);
-        model.metadata_props[0].value = "something-else".into();
-        let bytes = model.encode_to_vec();
-        let err = action_filter(&bytes).unwrap_err().to_string();
-        assert!(err.contains("something-else"), "{err}");
-        assert!(engine::agents::onnx::Policy::from_bytes("ppo:f", &bytes).is_err());
+        // An unknown filter or layout is refused by both loaders, naming the value.
+        for key in [ACTION_FILTER_KEY, LAYOUT_KEY] {
+            let mut model = export(
+                &policy,
+                None,
+                Meta {
+                    action_filter: true,
+                    ..BOARD
+                },
+            );
+            let entry = model.metadata_props.iter_mut().find(|e| e.key == key);
+            entry.unwrap().value = "something-else".into();
+            let bytes = model.encode_to_vec();
+            let err = read_meta(&bytes).unwrap_err().to_string();
+            assert!(err.contains("something-else") && err.contains(key), "{err}");
+            let err = engine::agents::onnx::Policy::from_bytes("ppo:f", &bytes).unwrap_err();
+            assert!(format!("{err:#}").contains("something-else"), "{err:#}");
+        }
     }
 
     #[test]
@@ -403,9 +466,27 @@ mod tests {
         assert!(import_policy(b"not onnx").is_err());
         let device = Device::flex();
         let wrong = Mlp::new(10, &[4], NUM_ACTIONS, &device).to_dense();
-        let err = import_policy(&export_bytes(&wrong, None, false))
+        let err = import_policy(&export_bytes(&wrong, None, BOARD))
             .unwrap_err()
             .to_string();
         assert!(err.contains("10 inputs"), "{err}");
+        // A board-sized network that says it reads egocentric rows.
+        let board = Mlp::new(N, &[4], NUM_ACTIONS, &device).to_dense();
+        let ego = Meta {
+            layout: Layout::Egocentric,
+            ..BOARD
+        };
+        let err = import_policy(&export_bytes(&board, None, ego))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains(&format!("not {}", Layout::Egocentric.row_len())),
+            "{err}"
+        );
+        assert!(engine::agents::onnx::Policy::from_bytes(
+            "ppo:e",
+            &export_bytes(&board, None, ego)
+        )
+        .is_err());
     }
 }

@@ -9,7 +9,7 @@
 //!   `value_only` (the warm-up) the policy is frozen and only the value network steps.
 
 use crate::config::PpoConfig;
-use crate::model::{tensor_vec, Mlp, NUM_ACTIONS};
+use crate::model::{rows_tensor, tensor_vec, Mlp, NUM_ACTIONS};
 use crate::store::RowStore;
 use anyhow::Context;
 use burn::module::Module;
@@ -18,7 +18,7 @@ use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::activation::{log_softmax, softmax};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use engine::agents::safety::BLOCKED_LOGIT;
-use engine::features::NUM_FEATURES;
+use engine::features::Layout;
 use rand::seq::SliceRandom;
 use rand::Rng;
 use serde::Serialize;
@@ -230,6 +230,8 @@ pub struct Learner {
     policy_opt: ModuleOptimizer,
     value_opt: ModuleOptimizer,
     pub cfg: PpoConfig,
+    /// The feature layout both networks read.
+    pub layout: Layout,
     policy_hidden: Vec<usize>,
     value_hidden: Vec<usize>,
 }
@@ -238,6 +240,7 @@ impl Learner {
     /// New networks with weights from `seed`.
     pub fn new(
         cfg: &PpoConfig,
+        layout: Layout,
         policy_hidden: &[usize],
         value_hidden: &[usize],
         seed: u64,
@@ -245,11 +248,12 @@ impl Learner {
         let device = Device::flex().autodiff();
         device.seed(seed);
         Learner {
-            policy: Mlp::new(NUM_FEATURES, policy_hidden, NUM_ACTIONS, &device),
-            value: Mlp::new(NUM_FEATURES, value_hidden, 1, &device),
+            policy: Mlp::new(layout.row_len(), policy_hidden, NUM_ACTIONS, &device),
+            value: Mlp::new(layout.row_len(), value_hidden, 1, &device),
             policy_opt: adam(cfg.max_grad_norm),
             value_opt: adam(cfg.max_grad_norm),
             cfg: cfg.clone(),
+            layout,
             device,
             policy_hidden: policy_hidden.to_vec(),
             value_hidden: value_hidden.to_vec(),
@@ -307,8 +311,10 @@ impl Learner {
             value,
             policy_opt,
             value_opt,
+            layout,
             ..
         } = self;
+        let features = layout.row_len();
         let device: &Device = device;
         let value_job = |value: &mut Mlp, opt: &mut ModuleOptimizer, stop_at: Option<usize>| {
             let (mut sum, mut steps) = (0.0f32, 0usize);
@@ -318,7 +324,7 @@ impl Learner {
                     break;
                 }
                 for idx in list {
-                    let x = dense_rows(batch, idx, &mut buf, device);
+                    let x = dense_rows(batch, idx, features, &mut buf, device);
                     let returns = gather(idx, &ret, device);
                     let v = value.forward(x).reshape([idx.len()]);
                     let loss = value_loss(v, returns, cfg.value_coef);
@@ -339,7 +345,7 @@ impl Learner {
                 epochs_run += 1;
                 let (mut epoch_kl, mut epoch_steps) = (0.0f32, 0usize);
                 for idx in list {
-                    let x = dense_rows(batch, idx, &mut buf, device);
+                    let x = dense_rows(batch, idx, features, &mut buf, device);
                     let a: Vec<i64> = idx.iter().map(|&i| batch.actions[i] as i64).collect();
                     let actions =
                         Tensor::<2, Int>::from_data(TensorData::new(a, [idx.len(), 1]), device);
@@ -407,7 +413,7 @@ impl Learner {
     /// One supervised step of the policy towards `targets` (imitation). Returns the loss.
     pub fn supervised_step(&mut self, rows: Vec<f32>, targets: &[u8], lr: f64) -> f32 {
         let n = targets.len();
-        let x = Tensor::from_data(TensorData::new(rows, [n, NUM_FEATURES]), &self.device);
+        let x = rows_tensor(rows, self.layout.row_len(), &self.device);
         let t: Vec<i64> = targets.iter().map(|&a| a as i64).collect();
         let t = Tensor::<2, Int>::from_data(TensorData::new(t, [n, 1]), &self.device);
         let loss = cross_entropy(self.policy.forward(x), t);
@@ -419,9 +425,9 @@ impl Learner {
 
     /// Greedy actions of the policy for rows (batched, for accuracy measurements).
     pub fn greedy(&self, rows: Vec<f32>) -> Vec<u8> {
-        let n = rows.len() / NUM_FEATURES;
-        let x = Tensor::from_data(
-            TensorData::new(rows, [n, NUM_FEATURES]),
+        let x = rows_tensor(
+            rows,
+            self.layout.row_len(),
             &self.device.clone().without_autodiff(),
         );
         let policy = self.policy.valid();
@@ -460,7 +466,13 @@ impl Learner {
     /// Loads what [`save`](Self::save) wrote (networks of the same widths).
     pub fn load(&mut self, dir: &Path) -> anyhow::Result<()> {
         let e = |what: &str| format!("loading {what} from {}", dir.display());
-        let fresh = Learner::new(&self.cfg, &self.policy_hidden, &self.value_hidden, 0);
+        let fresh = Learner::new(
+            &self.cfg,
+            self.layout,
+            &self.policy_hidden,
+            &self.value_hidden,
+            0,
+        );
         self.policy = fresh
             .policy
             .try_load_file(dir.join("policy.bpk"))
@@ -490,7 +502,13 @@ impl Learner {
 
     /// Loads only the policy network from a `policy.bpk` file.
     pub fn load_policy(&mut self, file: &Path) -> anyhow::Result<()> {
-        let fresh = Learner::new(&self.cfg, &self.policy_hidden, &self.value_hidden, 0);
+        let fresh = Learner::new(
+            &self.cfg,
+            self.layout,
+            &self.policy_hidden,
+            &self.value_hidden,
+            0,
+        );
         self.policy = fresh
             .policy
             .try_load_file(file)
@@ -500,19 +518,22 @@ impl Learner {
     }
 }
 
-/// Dense `[idx.len(), NUM_FEATURES]` rows of the batch.
-fn dense_rows(batch: &Batch, idx: &[usize], buf: &mut Vec<f32>, device: &Device) -> Tensor<2> {
+/// Dense `[idx.len(), features]` rows of the batch.
+fn dense_rows(
+    batch: &Batch,
+    idx: &[usize],
+    features: usize,
+    buf: &mut Vec<f32>,
+    device: &Device,
+) -> Tensor<2> {
     buf.clear();
-    buf.resize(idx.len() * NUM_FEATURES, 0.0);
+    buf.resize(idx.len() * features, 0.0);
     for (k, &i) in idx.iter().enumerate() {
         batch
             .rows
-            .write_dense(i, &mut buf[k * NUM_FEATURES..(k + 1) * NUM_FEATURES]);
+            .write_dense(i, &mut buf[k * features..(k + 1) * features]);
     }
-    Tensor::from_data(
-        TensorData::new(std::mem::take(buf), [idx.len(), NUM_FEATURES]),
-        device,
-    )
+    rows_tensor(std::mem::take(buf), features, device)
 }
 
 /// `[n, 6]`: [`BLOCKED_LOGIT`] where the filter blocked an action when it was played, else
@@ -736,14 +757,15 @@ mod tests {
             epochs: 4,
             ..PpoConfig::default()
         };
-        let mut learner = Learner::new(&cfg, &[16], &[8], 1);
-        let rows = crate::model::tests::game_rows(2, 32);
+        let mut learner = Learner::new(&cfg, Layout::Egocentric, &[16], &[8], 1);
+        let f = Layout::Egocentric.row_len();
+        let rows = crate::model::tests::game_rows(Layout::Egocentric, 2, 32);
         let mut batch = Batch::default();
         let policy0 = learner.policy.to_dense();
         let mut scratch = crate::model::Scratch::default();
         let mut sparse = crate::model::SparseRow::default();
         for r in 0..32 {
-            let row = &rows[r * NUM_FEATURES..(r + 1) * NUM_FEATURES];
+            let row = &rows[r * f..(r + 1) * f];
             batch.rows.push_dense(row);
             sparse.set(row);
             let mut l = [0.0; NUM_ACTIONS];
@@ -773,7 +795,7 @@ mod tests {
         let mut mean_logp = |p: &crate::model::DenseMlp| {
             let mut s = 0.0;
             for r in 0..32 {
-                sparse.set(&rows[r * NUM_FEATURES..(r + 1) * NUM_FEATURES]);
+                sparse.set(&rows[r * f..(r + 1) * f]);
                 let mut l = [0.0; NUM_ACTIONS];
                 p.forward(&sparse, &mut scratch, &mut l);
                 s += reference::log_softmax(&l.map(|v| v as f64))[5];

@@ -11,13 +11,13 @@
 
 use crate::config::RewardConfig;
 use crate::model::{argmax, sample, softmax, DenseMlp, Scratch, SparseRow, NUM_ACTIONS};
+use crate::onnx::Meta;
 use crate::ppo::Batch;
 use crate::reward::Tracker;
 use engine::agents::onnx::Policy;
 use engine::agents::safety::block_suicidal;
 use engine::agents::{registry, Agent};
 use engine::battle::game_seed;
-use engine::features::{featurize, NUM_FEATURES};
 use engine::{Action, Config, Game, GameResult, Observation, ALL_ACTIONS};
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
@@ -37,9 +37,9 @@ pub const OPPONENT_SEATS: [usize; 2] = [1, 3];
 /// by tract, and whether it plays behind SmartSimple's action filter.
 pub struct PolicyNet {
     net: Net,
-    /// Definitely suicidal actions are blocked before choosing
-    /// ([`engine::agents::safety::block_suicidal`]).
-    pub action_filter: bool,
+    /// Its input layout, and whether definitely suicidal actions are blocked before
+    /// choosing ([`engine::agents::safety::block_suicidal`]).
+    pub meta: Meta,
 }
 
 enum Net {
@@ -49,22 +49,22 @@ enum Net {
 
 impl PolicyNet {
     /// Our MLP.
-    pub fn mlp(net: DenseMlp, action_filter: bool) -> PolicyNet {
+    pub fn mlp(net: DenseMlp, meta: Meta) -> PolicyNet {
         PolicyNet {
             net: Net::Mlp(net),
-            action_filter,
+            meta,
         }
     }
 
     /// A policy from ONNX bytes: as an MLP when it is a `Gemm`/`Relu` chain, else by tract;
-    /// with the action filter when the file asks for it.
+    /// with the layout and action filter its metadata names.
     pub fn from_onnx(bytes: &[u8]) -> anyhow::Result<PolicyNet> {
-        let action_filter = crate::onnx::action_filter(bytes)?;
+        let meta = crate::onnx::read_meta(bytes)?;
         let net = match crate::onnx::import_policy(bytes) {
             Ok(m) => Net::Mlp(m),
             Err(_) => Net::Tract(Policy::from_bytes("ppo-18", bytes)?),
         };
-        Ok(PolicyNet { net, action_filter })
+        Ok(PolicyNet { net, meta })
     }
 
     /// Loads an ONNX file.
@@ -96,7 +96,7 @@ impl PolicyNet {
                 }
             },
         }
-        if self.action_filter {
+        if self.meta.action_filter {
             block_suicidal(obs, out)
         } else {
             0
@@ -117,10 +117,10 @@ pub struct NetAgent {
 impl NetAgent {
     pub fn new(net: Arc<PolicyNet>, greedy: bool, seed: u64) -> NetAgent {
         NetAgent {
+            dense: vec![0.0; net.meta.layout.row_len()],
             net,
             greedy,
             rng: SmallRng::seed_from_u64(seed),
-            dense: vec![0.0; NUM_FEATURES],
             sparse: SparseRow::default(),
             scratch: Scratch::default(),
         }
@@ -129,7 +129,7 @@ impl NetAgent {
 
 impl Agent for NetAgent {
     fn act(&mut self, obs: &Observation) -> Action {
-        featurize(obs, &mut self.dense);
+        self.net.meta.layout.featurize(obs, &mut self.dense);
         self.sparse.set(&self.dense);
         let mut l = [0.0; NUM_ACTIONS];
         self.net
@@ -268,7 +268,8 @@ fn play_game(
         trackers[k].reset(&obs[seat]);
     }
     let mut trajs: [Trajectory; 2] = Default::default();
-    let mut dense = vec![0.0; NUM_FEATURES];
+    let layout = players.policy.meta.layout;
+    let mut dense = vec![0.0; layout.row_len()];
     let mut sparse = SparseRow::default();
     let mut scratch = Scratch::default();
     let mut positions: [Vec<(u8, u8)>; 2] = Default::default();
@@ -281,7 +282,7 @@ fn play_game(
             if !state.agents[seat].alive {
                 continue;
             }
-            featurize(&obs[seat], &mut dense);
+            layout.featurize(&obs[seat], &mut dense);
             sparse.set(&dense);
             let mut l = [0.0f32; NUM_ACTIONS];
             let blocked = players
@@ -525,12 +526,17 @@ mod tests {
     fn players(seed: u64) -> Players {
         let device = Device::flex();
         device.seed(seed);
-        let p = Mlp::new(NUM_FEATURES, &[32], NUM_ACTIONS, &device).to_dense();
-        let v = Mlp::new(NUM_FEATURES, &[16], 1, &device).to_dense();
+        let layout = engine::features::Layout::Egocentric;
+        let p = Mlp::new(layout.row_len(), &[32], NUM_ACTIONS, &device).to_dense();
+        let v = Mlp::new(layout.row_len(), &[16], 1, &device).to_dense();
+        let meta = Meta {
+            layout,
+            action_filter: false,
+        };
         Players {
-            policy: Arc::new(PolicyNet::mlp(p.clone(), false)),
+            policy: Arc::new(PolicyNet::mlp(p.clone(), meta)),
             value: Some(Arc::new(v)),
-            ppo18: Some(Arc::new(PolicyNet::mlp(p, false))),
+            ppo18: Some(Arc::new(PolicyNet::mlp(p, meta))),
             greedy: false,
             ppo18_greedy: false,
             learner_start: None,

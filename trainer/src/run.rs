@@ -226,6 +226,7 @@ pub fn train(dir: &Path, config: Config, options: RunOptions) -> anyhow::Result<
     let threads = config.worker_threads();
     let mut learner = Learner::new(
         &config.ppo,
+        config.model.features,
         &config.model.policy_hidden,
         &config.model.value_hidden,
         config.seed,
@@ -268,10 +269,10 @@ pub fn train(dir: &Path, config: Config, options: RunOptions) -> anyhow::Result<
         .clone()
         .save_file(dir.join("start_policy.bpk"))
         .map_err(|e| anyhow::anyhow!("saving the start policy: {e:?}"))?;
-    let filter = config.action_filter;
-    crate::onnx::write(&dir.join("start_policy.onnx"), &start_policy, None, filter)?;
+    let meta = config.meta();
+    crate::onnx::write(&dir.join("start_policy.onnx"), &start_policy, None, meta)?;
     if config.ppo18_policy.is_none() && curriculum.opponents().iter().any(|o| o == "ppo18") {
-        crate::onnx::write(&dir.join("ppo18.onnx"), &start_policy, None, filter)?;
+        crate::onnx::write(&dir.join("ppo18.onnx"), &start_policy, None, meta)?;
         bar.println(
             "PPO-18: no --ppo18 file given; a frozen copy of the start policy plays it (ppo18.onnx)",
         );
@@ -340,6 +341,7 @@ pub fn resume(dir: &Path, options: RunOptions) -> anyhow::Result<RunReport> {
     let curriculum = curriculum_of(&config)?;
     let mut learner = Learner::new(
         &config.ppo,
+        config.model.features,
         &config.model.policy_hidden,
         &config.model.value_hidden,
         config.seed,
@@ -428,7 +430,7 @@ impl Run {
             let players = Players {
                 policy: Arc::new(PolicyNet::mlp(
                     self.learner.policy.to_dense(),
-                    self.config.action_filter,
+                    self.config.meta(),
                 )),
                 value: Some(Arc::new(self.learner.value.to_dense())),
                 ppo18: self.ppo18.clone(),
@@ -555,7 +557,7 @@ impl Run {
         debug_assert_eq!(policy.outputs(), NUM_ACTIONS);
         let name = format!("games_{games:06}.onnx");
         let path = self.dir.join("checkpoints").join(&name);
-        let bytes = crate::onnx::write(&path, &policy, Some(&value), self.config.action_filter)?;
+        let bytes = crate::onnx::write(&path, &policy, Some(&value), self.config.meta())?;
         write_atomic(&self.dir.join("latest.onnx"), &bytes)?;
         if !self.state.checkpoints.contains(&name) {
             self.state.checkpoints.push(name.clone());

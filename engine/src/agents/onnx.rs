@@ -1,13 +1,13 @@
 //! PPO policies from ONNX files (run with tract), as agents: the model contract of
-//! `docs/model.md`. A policy file has one input, `[N, NUM_FEATURES]` float32 rows from
-//! [`crate::features::featurize`] with the batch dimension symbolic, an output `logits`
-//! `[N, 6]` over the actions 0-5 and optionally `value` `[N, 1]`. Its version is a short
-//! hash of the file's bytes. Behind the engine's `onnx` feature, so the game itself builds
-//! without tract.
+//! `docs/model.md`. A policy file has one input, `[N, len]` float32 rows of the feature
+//! [`Layout`] its metadata names ([`LAYOUT_KEY`]; none: [`Layout::Board`]) with the batch
+//! dimension symbolic, an output `logits` `[N, 6]` over the actions 0-5 and optionally
+//! `value` `[N, 1]`. Its version is a short hash of the file's bytes. Behind the engine's
+//! `onnx` feature, so the game itself builds without tract.
 
 use crate::action::Action;
 use crate::agents::Agent;
-use crate::features::{featurize, NUM_FEATURES};
+use crate::features::{Layout, LAYOUT_KEY};
 use crate::observation::Observation;
 use anyhow::{anyhow, bail, Context};
 use rand::Rng;
@@ -40,6 +40,7 @@ pub struct Policy {
     logits_output: usize,
     value_output: Option<usize>,
     action_filter: bool,
+    layout: Layout,
 }
 
 impl std::fmt::Debug for Policy {
@@ -79,7 +80,7 @@ impl Policy {
             .context("not a readable ONNX model")?;
         let inputs = model.input_outlets()?.len();
         if inputs != 1 {
-            bail!("the model has {inputs} inputs; a policy has one, [N, {NUM_FEATURES}] float32");
+            bail!("the model has {inputs} inputs; a policy has one, [N, features] float32");
         }
         let outputs: Vec<Option<String>> = model
             .output_outlets()?
@@ -95,30 +96,32 @@ impl Policy {
             ),
         };
         let value_output = outputs.iter().position(|l| l.as_deref() == Some("value"));
-        let action_filter = match model
-            .properties
-            .get(&format!("onnx.metadata_props.{ACTION_FILTER_KEY}"))
-        {
+        let action_filter = match metadata(&model, ACTION_FILTER_KEY)?.as_deref() {
             None => false,
-            Some(v) => {
-                let value = v
-                    .try_as_plain_ram()
-                    .and_then(|p| p.to_scalar::<String>().cloned());
-                match value.as_deref() {
-                    Ok(SUICIDAL_FILTER) => true,
-                    other => bail!(
-                        "metadata {ACTION_FILTER_KEY} is {other:?}; the filter there is '{SUICIDAL_FILTER}'"
-                    ),
-                }
+            Some(SUICIDAL_FILTER) => true,
+            Some(other) => bail!(
+                "metadata {ACTION_FILTER_KEY} is {other:?}; the filter there is '{SUICIDAL_FILTER}'"
+            ),
+        };
+        let layout = match metadata(&model, LAYOUT_KEY)? {
+            None => Layout::Board,
+            Some(name) => {
+                Layout::from_name(&name).map_err(|e| anyhow!("metadata {LAYOUT_KEY}: {e}"))?
             }
         };
+        let features = layout.row_len();
         let batch = model.sym("N");
         model = model
-            .with_input_fact(0, f32::fact([batch.to_dim(), NUM_FEATURES.to_dim()]).into())
-            .context("the input does not take [N, NUM_FEATURES] float32")?;
+            .with_input_fact(0, f32::fact([batch.to_dim(), features.to_dim()]).into())
+            .with_context(|| format!("the input does not take [N, {features}] float32"))?;
         let plan = model
             .into_optimized()
-            .context("the model does not take [N, NUM_FEATURES] float32 rows")?
+            .with_context(|| {
+                format!(
+                    "the model does not take [N, {features}] float32 rows ({} features)",
+                    layout.name()
+                )
+            })?
             .into_runnable()?;
         let policy = Policy {
             name: name.to_string(),
@@ -128,6 +131,7 @@ impl Policy {
             logits_output,
             value_output,
             action_filter,
+            layout,
         };
         policy
             .check()
@@ -138,9 +142,9 @@ impl Policy {
     /// Runs the policy on sample observations (batches of one and of three) and checks the
     /// shapes and that every logit is finite.
     fn check(&self) -> anyhow::Result<()> {
-        let samples = sample_rows(3);
+        let samples = sample_rows(self.layout, 3);
         for n in [1, 3] {
-            let (logits, values) = self.evaluate(&samples[..n * NUM_FEATURES])?;
+            let (logits, values) = self.evaluate(&samples[..n * self.layout.row_len()])?;
             if logits.len() != n {
                 bail!("{} rows of logits for {n} observations", logits.len());
             }
@@ -186,6 +190,18 @@ impl Policy {
         self.action_filter
     }
 
+    /// The feature layout the policy reads ([`LAYOUT_KEY`]).
+    pub fn layout(&self) -> Layout {
+        self.layout
+    }
+
+    /// A fresh row of the policy's features of `obs`.
+    pub fn row(&self, obs: &Observation) -> Box<[f32]> {
+        let mut row = vec![0.0; self.layout.row_len()].into_boxed_slice();
+        self.layout.featurize(obs, &mut row);
+        row
+    }
+
     /// Applies the policy's action filter, if it has one, to the logits for `obs`: what
     /// every caller does before choosing an action from them.
     pub fn filter(&self, obs: &Observation, logits: &mut Logits) {
@@ -194,7 +210,7 @@ impl Policy {
         }
     }
 
-    /// The logits of each row of `rows` (rows of [`NUM_FEATURES`] values, back to back), in
+    /// The logits of each row of `rows` (rows of the layout's length, back to back), in
     /// one inference.
     pub fn logits(&self, rows: &[f32]) -> anyhow::Result<Vec<Logits>> {
         Ok(self.evaluate(rows)?.0)
@@ -202,14 +218,16 @@ impl Policy {
 
     /// Logits and, when the model has one, values of each row, in one inference.
     pub fn evaluate(&self, rows: &[f32]) -> anyhow::Result<(Vec<Logits>, Option<Vec<f32>>)> {
-        if rows.is_empty() || rows.len() % NUM_FEATURES != 0 {
+        let features = self.layout.row_len();
+        if rows.is_empty() || rows.len() % features != 0 {
             bail!(
-                "{} values are not whole rows of NUM_FEATURES = {NUM_FEATURES}",
-                rows.len()
+                "{} values are not whole rows of {features} ({} features)",
+                rows.len(),
+                self.layout.name()
             );
         }
-        let n = rows.len() / NUM_FEATURES;
-        let input = Tensor::from_shape(&[n, NUM_FEATURES], rows)?;
+        let n = rows.len() / features;
+        let input = Tensor::from_shape(&[n, features], rows)?;
         let out = self.plan.run(tvec!(input.into()))?;
         let logits = out
             .get(self.logits_output)
@@ -244,13 +262,26 @@ impl Policy {
     }
 }
 
-/// Featurized observations from the start of seeded team games, for checks and tests.
-pub fn sample_rows(n: usize) -> Vec<f32> {
+/// The value of ONNX metadata `key`, if the file has it.
+fn metadata(model: &InferenceModel, key: &str) -> anyhow::Result<Option<String>> {
+    match model.properties.get(&format!("onnx.metadata_props.{key}")) {
+        None => Ok(None),
+        Some(v) => v
+            .try_as_plain_ram()
+            .and_then(|p| p.to_scalar::<String>().cloned())
+            .map(Some)
+            .with_context(|| format!("metadata {key} is not a string")),
+    }
+}
+
+/// Observations from the start of seeded team games, featurized in `layout`, for checks
+/// and tests.
+pub fn sample_rows(layout: Layout, n: usize) -> Vec<f32> {
     let game = crate::Game::new(crate::Config::team()).expect("team config");
-    let mut rows = vec![0.0; n * NUM_FEATURES];
-    for (i, row) in rows.chunks_exact_mut(NUM_FEATURES).enumerate() {
+    let mut rows = vec![0.0; n * layout.row_len()];
+    for (i, row) in rows.chunks_exact_mut(layout.row_len()).enumerate() {
         let obs = game.new_initial_state(i as u64).observation(i % 4);
-        featurize(&obs, row);
+        layout.featurize(&obs, row);
     }
     rows
 }
@@ -292,31 +323,47 @@ pub fn sample(logits: &Logits, rng: &mut impl Rng) -> u8 {
     p.iter().rposition(|&pi| pi > 0.0).unwrap_or(0) as u8
 }
 
-/// A greedy agent over an ONNX policy: featurizes each observation and plays the action of
-/// the largest logit after the policy's action filter (Stop if inference fails, which a
-/// loaded policy's check makes rare).
+/// An agent over an ONNX policy: featurizes each observation and plays, after the policy's
+/// action filter, the action of the largest logit or one drawn from their softmax (Stop if
+/// inference fails, which a loaded policy's check makes rare).
 pub struct PolicyAgent {
     policy: Arc<Policy>,
     row: Box<[f32]>,
+    /// Draws the sampled actions; `None` plays greedily.
+    rng: Option<crate::agents::FastRng>,
 }
 
 impl PolicyAgent {
-    /// An agent playing `policy`.
+    /// A greedy agent playing `policy`.
     pub fn new(policy: Arc<Policy>) -> PolicyAgent {
         PolicyAgent {
+            row: vec![0.0; policy.layout().row_len()].into_boxed_slice(),
             policy,
-            row: vec![0.0; NUM_FEATURES].into_boxed_slice(),
+            rng: None,
+        }
+    }
+
+    /// An agent playing actions sampled from `policy`, drawn from `seed`.
+    pub fn sampling(policy: Arc<Policy>, seed: u64) -> PolicyAgent {
+        use rand::SeedableRng;
+        PolicyAgent {
+            rng: Some(crate::agents::FastRng::seed_from_u64(seed)),
+            ..PolicyAgent::new(policy)
         }
     }
 }
 
 impl Agent for PolicyAgent {
     fn act(&mut self, obs: &Observation) -> Action {
-        featurize(obs, &mut self.row);
+        self.policy.layout().featurize(obs, &mut self.row);
         match self.policy.logits(&self.row) {
             Ok(mut l) => {
                 self.policy.filter(obs, &mut l[0]);
-                Action::from_id(greedy(&l[0])).unwrap_or(Action::Stop)
+                let a = match &mut self.rng {
+                    Some(rng) => sample(&l[0], rng),
+                    None => greedy(&l[0]),
+                };
+                Action::from_id(a).unwrap_or(Action::Stop)
             }
             Err(_) => Action::Stop,
         }

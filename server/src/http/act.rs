@@ -20,7 +20,7 @@
 //! Bad input is answered 4xx with `{"error": "..."}` naming the field (`obs.board[3]: ...`);
 //! an unknown agent (404) lists the hosted ones.
 
-use crate::hosted::{Resolved, SessionError};
+use crate::hosted::{Play, Resolved, SessionError};
 use crate::metrics::label;
 use crate::AppState;
 use axum::body::{Body, Bytes};
@@ -30,7 +30,6 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::post;
 use axum::Router;
 use engine::agents::onnx as policy;
-use engine::features::{featurize, NUM_FEATURES};
 use engine::json::JsonError;
 use engine::Observation;
 use serde::Deserialize;
@@ -232,7 +231,9 @@ fn common<'a>(s: &AppState, f: &Fields<'a>) -> Result<Common<'a>, ApiError> {
         .agents
         .resolve(&agent)
         .map_err(|e| ApiError::new(StatusCode::NOT_FOUND, e))?;
-    let sample = typed(f.sample, "sample", "true or false")?.unwrap_or(false);
+    // A `+sample` name samples unless the request says otherwise.
+    let sample = typed(f.sample, "sample", "true or false")?
+        .unwrap_or(matches!(resolved, Resolved::Policy(_, Play::Sample)));
     let seed = typed(f.seed, "seed", "a whole number 0..2^64")?;
     Ok(Common {
         agent,
@@ -316,12 +317,11 @@ async fn act_one(s: &AppState, body: &[u8]) -> Result<(Vec<u8>, String), ApiErro
                 }
             }
         }
-        Resolved::Policy(h) => {
+        Resolved::Policy(h, _) => {
             // Tell the batcher early that a row is coming, so it waits for it.
             let ticket = h.announce();
             let obs = parse_obs(raw_obs, "obs").map_err(ApiError::bad)?;
-            let mut row = vec![0.0f32; NUM_FEATURES].into_boxed_slice();
-            featurize(&obs, &mut row);
+            let row = h.policy.row(&obs);
             let mut logits = h
                 .logits(ticket, row)
                 .await
@@ -436,10 +436,11 @@ async fn act_many(s: &Arc<AppState>, body: Bytes) -> Result<(Vec<u8>, String), A
                 })??
             }
         }
-        Resolved::Policy(h) => {
-            let mut rows = vec![0.0f32; obs.len() * NUM_FEATURES];
-            for (o, row) in obs.iter().zip(rows.chunks_exact_mut(NUM_FEATURES)) {
-                featurize(o, row);
+        Resolved::Policy(h, _) => {
+            let layout = h.policy.layout();
+            let mut rows = vec![0.0f32; obs.len() * layout.row_len()];
+            for (o, row) in obs.iter().zip(rows.chunks_exact_mut(layout.row_len())) {
+                layout.featurize(o, row);
             }
             let p = h.policy.clone();
             let logits = tokio::task::spawn_blocking(move || p.logits(&rows))

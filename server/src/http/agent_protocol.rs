@@ -16,7 +16,7 @@
 //! field. Plain numbers (not JSON strings) are accepted for `id`, `game_type` and `reward`,
 //! and an object for `obs`.
 
-use crate::hosted::Resolved;
+use crate::hosted::{Play, Resolved};
 use crate::http::act::{error_response, kind_of, parse_obs, read_body, scan, ApiError};
 use crate::metrics::label;
 use crate::policy::Hosted;
@@ -29,7 +29,6 @@ use axum::routing::{get, post};
 use axum::Router;
 use engine::agents::onnx as policy;
 use engine::agents::Agent;
-use engine::features::{featurize, NUM_FEATURES};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
@@ -156,8 +155,8 @@ struct SlotState {
 enum SlotAgent {
     /// An engine agent, stateful across the steps of a game.
     Builtin(Box<dyn Agent>),
-    /// A policy (stateless), greedy, through its batcher.
-    Policy(Arc<Hosted>),
+    /// A policy (stateless), through its batcher, greedy or sampling as its name says.
+    Policy(Arc<Hosted>, Play),
 }
 
 impl Slot {
@@ -175,7 +174,7 @@ impl Slot {
 
 fn new_agent(s: &AppState, name: &str, seed: u64) -> Result<SlotAgent, ApiError> {
     match s.agents.resolve(name) {
-        Ok(Resolved::Policy(h)) => Ok(SlotAgent::Policy(h)),
+        Ok(Resolved::Policy(h, play)) => Ok(SlotAgent::Policy(h, play)),
         Ok(Resolved::Builtin(_)) => s
             .agents
             .create(name, seed)
@@ -297,24 +296,26 @@ async fn action(s: &AppState, slot: &Slot, body: Body) -> Result<Response, ApiEr
             ApiError::bad("obs: missing (the observation as a JSON string, as HttpAgent sends it)")
         })?;
         let obs = parse_obs(raw, "obs").map_err(ApiError::bad)?;
-        let hosted = {
+        let (hosted, play) = {
             let mut st = slot.lock();
             if st.agent.is_none() {
                 st.agent = Some(new_agent(s, &slot.name, 0)?);
             }
             match st.agent.as_mut().expect("created above") {
                 SlotAgent::Builtin(a) => return Ok(a.act(&obs).id()),
-                SlotAgent::Policy(h) => h.clone(),
+                SlotAgent::Policy(h, play) => (h.clone(), *play),
             }
         };
-        let mut row = vec![0.0f32; NUM_FEATURES].into_boxed_slice();
-        featurize(&obs, &mut row);
+        let row = hosted.policy.row(&obs);
         let mut logits = hosted
             .logits(None, row)
             .await
             .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))?;
         hosted.policy.filter(&obs, &mut logits);
-        Ok(policy::greedy(&logits))
+        Ok(match play {
+            Play::Greedy => policy::greedy(&logits),
+            Play::Sample => policy::sample(&logits, &mut rand::rng()),
+        })
     }
     .await;
     r.map(|a| flask(format!("{{\"action\":{a}}}\n").into_bytes()))
