@@ -1,6 +1,7 @@
 //! The trained policy shipped in `policies/agent0.onnx`: it loads as the server loads
-//! policies, asks for the action filter it was trained behind, and the server run from the
-//! repository root (its default `--policies ./policies`) hosts it as `ppo:agent0`.
+//! policies, reads the egocentric layout and asks for the action filter it was trained
+//! behind, and the server run from the repository root (its default `--policies
+//! ./policies`) hosts it as `ppo:agent0` (and sampled, `ppo:agent0+sample`).
 
 use engine::agents::onnx::{content_hash, Policy};
 use integration::{reference_observation_strings, TestServer};
@@ -22,6 +23,7 @@ fn the_shipped_policy_loads_with_its_filter_and_value() {
         "agent0 was trained behind the filter"
     );
     assert!(policy.has_value());
+    assert_eq!(policy.layout(), engine::features::Layout::Egocentric);
     assert_eq!(
         <server::ServerConfig as clap::Parser>::parse_from(["server"]).policies,
         PathBuf::from("./policies"),
@@ -43,9 +45,11 @@ async fn the_server_hosts_the_shipped_policy_as_ppo_agent0() {
         .unwrap_or_else(|| panic!("ppo:agent0 in {agents}"));
     assert_eq!(agent0["version"], content_hash(&bytes).as_str());
     for obs in reference_observation_strings().iter().take(10) {
-        let r = server
-            .post_json("/act", &json!({"agent": "ppo:agent0", "obs": obs}))
-            .await;
-        assert!(r["action"].as_u64().is_some_and(|a| a < 6), "{r}");
+        for agent in ["ppo:agent0", "ppo:agent0+sample"] {
+            let r = server
+                .post_json("/act", &json!({"agent": agent, "obs": obs}))
+                .await;
+            assert!(r["action"].as_u64().is_some_and(|a| a < 6), "{r}");
+        }
     }
 }
