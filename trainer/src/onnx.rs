@@ -185,9 +185,14 @@ fn floats(t: &pb::TensorProto) -> anyhow::Result<Vec<f32>> {
     }
 }
 
-/// The [`Meta`] of an ONNX file; an unknown filter or layout is an error.
-pub fn read_meta(bytes: &[u8]) -> anyhow::Result<Meta> {
-    meta_of(&pb::ModelProto::decode(bytes).context("not an ONNX model")?)
+/// An ONNX file decoded once: its [`Meta`] (an unknown filter or layout is an error), and
+/// its policy as a [`DenseMlp`] when it is a `Gemm`/`Relu` chain of the layout's width
+/// (else why not, for callers that then run it with `engine::agents::onnx::Policy`).
+pub fn import(bytes: &[u8]) -> anyhow::Result<(Meta, anyhow::Result<DenseMlp>)> {
+    let model = pb::ModelProto::decode(bytes).context("not an ONNX model")?;
+    let meta = meta_of(&model)?;
+    let mlp = mlp_of(&model, meta.layout.row_len());
+    Ok((meta, mlp))
 }
 
 fn meta_of(model: &pb::ModelProto) -> anyhow::Result<Meta> {
@@ -219,10 +224,14 @@ fn meta_of(model: &pb::ModelProto) -> anyhow::Result<Meta> {
 /// input to `logits` (or its only output), as a [`DenseMlp`]. Files of other shapes are
 /// refused (run them with `engine::agents::onnx::Policy`).
 pub fn import_policy(bytes: &[u8]) -> anyhow::Result<DenseMlp> {
-    let model = pb::ModelProto::decode(bytes).context("not an ONNX model")?;
-    let features = meta_of(&model)?.layout.row_len();
+    import(bytes)?.1
+}
+
+/// [`import_policy`] of a decoded model whose rows have `features` values.
+fn mlp_of(model: &pb::ModelProto, features: usize) -> anyhow::Result<DenseMlp> {
     let graph = model
         .graph
+        .as_ref()
         .ok_or_else(|| anyhow!("the model has no graph"))?;
     let inits: HashMap<&str, &pb::TensorProto> = graph
         .initializer
@@ -437,7 +446,7 @@ mod tests {
                 ..BOARD
             };
             let bytes = export_bytes(&policy, None, meta);
-            assert_eq!(read_meta(&bytes).unwrap(), meta);
+            assert_eq!(import(&bytes).unwrap().0, meta);
             let tract = engine::agents::onnx::Policy::from_bytes("ppo:f", &bytes).unwrap();
             assert_eq!(tract.action_filter(), action_filter);
         }
@@ -454,7 +463,7 @@ mod tests {
             let entry = model.metadata_props.iter_mut().find(|e| e.key == key);
             entry.unwrap().value = "something-else".into();
             let bytes = model.encode_to_vec();
-            let err = read_meta(&bytes).unwrap_err().to_string();
+            let err = import(&bytes).unwrap_err().to_string();
             assert!(err.contains("something-else") && err.contains(key), "{err}");
             let err = engine::agents::onnx::Policy::from_bytes("ppo:f", &bytes).unwrap_err();
             assert!(format!("{err:#}").contains("something-else"), "{err:#}");

@@ -59,8 +59,8 @@ impl PolicyNet {
     /// A policy from ONNX bytes: as an MLP when it is a `Gemm`/`Relu` chain, else by tract;
     /// with the layout and action filter its metadata names.
     pub fn from_onnx(bytes: &[u8]) -> anyhow::Result<PolicyNet> {
-        let meta = crate::onnx::read_meta(bytes)?;
-        let net = match crate::onnx::import_policy(bytes) {
+        let (meta, mlp) = crate::onnx::import(bytes)?;
+        let net = match mlp {
             Ok(m) => Net::Mlp(m),
             Err(_) => Net::Tract(Policy::from_bytes("ppo-18", bytes)?),
         };

@@ -289,11 +289,10 @@ mod tests {
         assert!(is_suicidal(&obs, Action::Stop));
     }
 
-    #[test]
-    fn a_bomb_in_a_closed_pocket_is_suicidal_and_in_the_open_is_not() {
-        let rules = Config::ffa().rules;
-        let closed = State::from_picture(
-            rules,
+    /// Agent 0 in a two-cell pocket walled in on every side.
+    fn closed_pocket() -> State {
+        State::from_picture(
+            Config::ffa().rules,
             &[
                 "# # # # #",
                 "# 0 . # #",
@@ -302,7 +301,13 @@ mod tests {
                 "# # # # #",
             ],
         )
-        .unwrap();
+        .unwrap()
+    }
+
+    #[test]
+    fn a_bomb_in_a_closed_pocket_is_suicidal_and_in_the_open_is_not() {
+        let rules = Config::ffa().rules;
+        let closed = closed_pocket();
         assert!(is_suicidal(&closed.observation(0), Action::Bomb));
         let open = State::from_picture(
             rules,
@@ -337,17 +342,7 @@ mod tests {
             );
         }
         // Closed in with its own bomb: every action dies, so none is blocked.
-        let mut closed = State::from_picture(
-            Config::ffa().rules,
-            &[
-                "# # # # #",
-                "# 0 . # #",
-                "# # # # #",
-                "# . . 1 #",
-                "# # # # #",
-            ],
-        )
-        .unwrap();
+        let mut closed = closed_pocket();
         closed.add_bomb(p(1, 1), 0, 2, 2);
         let mut logits = [0.5; 6];
         assert_eq!(block_suicidal(&closed.observation(0), &mut logits), 0);
