@@ -1,9 +1,10 @@
 //! ONNX files of the networks, exactly as `docs/model.md` asks: one input `obs`
 //! `[N, features]` float32 with `N` symbolic (the row length of the feature layout named in
-//! the metadata, [`Meta`]), output `logits` `[N, 6]`, optional second output
-//! `value` `[N, 1]`. Written node by node as a `tract_onnx::pb::ModelProto` (prost), each
-//! layer a `Gemm` (weights `[d_in, d_out]`, so no `transB`) with raw little-endian float32
-//! initializers, `Relu` between layers; the value network is a second branch from `obs`.
+//! the metadata, [`Meta`], whose keys the engine defines), output `logits` `[N, 6]`,
+//! optional second output `value` `[N, 1]`. Written node by node as a
+//! `tract_onnx::pb::ModelProto` (prost), each layer a `Gemm` (weights `[d_in, d_out]`, so
+//! no `transB`) with raw little-endian float32 initializers, `Relu` between layers; the
+//! value network is a second branch from `obs`.
 //!
 //! Also reads such files back: [`import_policy`] turns a `Gemm`/`Relu` chain (ours, or
 //! any with `transB` 0 or 1) into a [`DenseMlp`] for fast opponents; any other policy
@@ -11,23 +12,11 @@
 
 use crate::model::{Dense, DenseMlp, NUM_ACTIONS};
 use anyhow::{anyhow, bail, Context};
-use engine::agents::onnx::{ACTION_FILTER_KEY, SUICIDAL_FILTER};
-use engine::features::{Layout, LAYOUT_KEY};
+pub use engine::agents::onnx::Meta;
 use prost::Message;
 use std::collections::HashMap;
 use std::path::Path;
 use tract_onnx::pb;
-
-/// What a policy file's metadata tells whoever plays it.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct Meta {
-    /// The feature layout of its input rows ([`LAYOUT_KEY`]; a file without it is
-    /// [`Layout::Board`]).
-    pub layout: Layout,
-    /// It was trained behind SmartSimple's action filter and must play behind it
-    /// ([`ACTION_FILTER_KEY`]).
-    pub action_filter: bool,
-}
 
 /// The model of `policy` (logits) and, when given, `value`, as an ONNX `ModelProto`
 /// (opset 13), with `meta` in its metadata.
@@ -46,17 +35,14 @@ pub fn export(policy: &DenseMlp, value: Option<&DenseMlp>, meta: Meta) -> pb::Mo
             domain: String::new(),
             version: 13,
         }],
-        metadata_props: {
-            let entry = |key: &str, value: &str| pb::StringStringEntryProto {
+        metadata_props: meta
+            .entries()
+            .into_iter()
+            .map(|(key, value)| pb::StringStringEntryProto {
                 key: key.into(),
                 value: value.into(),
-            };
-            let mut m = vec![entry(LAYOUT_KEY, meta.layout.name())];
-            if meta.action_filter {
-                m.push(entry(ACTION_FILTER_KEY, SUICIDAL_FILTER));
-            }
-            m
-        },
+            })
+            .collect(),
         producer_name: "pommerman-trainer".into(),
         producer_version: env!("CARGO_PKG_VERSION").into(),
         graph: Some(pb::GraphProto {
@@ -196,27 +182,12 @@ pub fn import(bytes: &[u8]) -> anyhow::Result<(Meta, anyhow::Result<DenseMlp>)> 
 }
 
 fn meta_of(model: &pb::ModelProto) -> anyhow::Result<Meta> {
-    let get = |key: &str| {
-        model
+    Meta::read(|key| {
+        Ok(model
             .metadata_props
             .iter()
             .find(|e| e.key == key)
-            .map(|e| e.value.as_str())
-    };
-    let action_filter = match get(ACTION_FILTER_KEY) {
-        None => false,
-        Some(SUICIDAL_FILTER) => true,
-        Some(other) => bail!(
-            "metadata {ACTION_FILTER_KEY} is '{other}'; the filter there is '{SUICIDAL_FILTER}'"
-        ),
-    };
-    let layout = match get(LAYOUT_KEY) {
-        None => Layout::Board,
-        Some(name) => Layout::from_name(name).map_err(|e| anyhow!("metadata {LAYOUT_KEY}: {e}"))?,
-    };
-    Ok(Meta {
-        layout,
-        action_filter,
+            .map(|e| e.value.clone()))
     })
 }
 
@@ -350,6 +321,8 @@ mod tests {
     use super::*;
     use crate::model::{rows_tensor, tensor_vec, Mlp};
     use burn::tensor::Device;
+    use engine::agents::onnx::ACTION_FILTER_KEY;
+    use engine::features::{Layout, LAYOUT_KEY};
 
     const BOARD: Meta = Meta {
         layout: Layout::Board,

@@ -29,6 +29,52 @@ pub const ACTION_FILTER_KEY: &str = "pommerman.action_filter";
 /// The value of [`ACTION_FILTER_KEY`] for SmartSimple's filter.
 pub const SUICIDAL_FILTER: &str = "suicidal";
 
+/// What a policy file's metadata tells whoever plays it: the one reading and writing of
+/// [`LAYOUT_KEY`] and [`ACTION_FILTER_KEY`], for the loader here and the trainer's writer.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Meta {
+    /// The feature layout of its input rows (a file without [`LAYOUT_KEY`] is
+    /// [`Layout::Board`]).
+    pub layout: Layout,
+    /// It was trained behind SmartSimple's action filter and must play behind it.
+    pub action_filter: bool,
+}
+
+impl Meta {
+    /// Reads the keys through `get` (a key's value, if the file has it); an unknown layout
+    /// or filter is an error naming the key.
+    pub fn read(
+        mut get: impl FnMut(&str) -> anyhow::Result<Option<String>>,
+    ) -> anyhow::Result<Meta> {
+        let action_filter = match get(ACTION_FILTER_KEY)?.as_deref() {
+            None => false,
+            Some(SUICIDAL_FILTER) => true,
+            Some(other) => bail!(
+                "metadata {ACTION_FILTER_KEY} is {other:?}; the filter there is '{SUICIDAL_FILTER}'"
+            ),
+        };
+        let layout = match get(LAYOUT_KEY)? {
+            None => Layout::Board,
+            Some(name) => {
+                Layout::from_name(&name).map_err(|e| anyhow!("metadata {LAYOUT_KEY}: {e}"))?
+            }
+        };
+        Ok(Meta {
+            layout,
+            action_filter,
+        })
+    }
+
+    /// The (key, value) pairs a file of this policy carries; the layout is always written.
+    pub fn entries(&self) -> Vec<(&'static str, &'static str)> {
+        let mut entries = vec![(LAYOUT_KEY, self.layout.name())];
+        if self.action_filter {
+            entries.push((ACTION_FILTER_KEY, SUICIDAL_FILTER));
+        }
+        entries
+    }
+}
+
 type Plan = Arc<TypedRunnableModel>;
 
 /// One loaded ONNX policy.
@@ -39,8 +85,7 @@ pub struct Policy {
     plan: Plan,
     logits_output: usize,
     value_output: Option<usize>,
-    action_filter: bool,
-    layout: Layout,
+    meta: Meta,
 }
 
 impl std::fmt::Debug for Policy {
@@ -96,19 +141,8 @@ impl Policy {
             ),
         };
         let value_output = outputs.iter().position(|l| l.as_deref() == Some("value"));
-        let action_filter = match metadata(&model, ACTION_FILTER_KEY)?.as_deref() {
-            None => false,
-            Some(SUICIDAL_FILTER) => true,
-            Some(other) => bail!(
-                "metadata {ACTION_FILTER_KEY} is {other:?}; the filter there is '{SUICIDAL_FILTER}'"
-            ),
-        };
-        let layout = match metadata(&model, LAYOUT_KEY)? {
-            None => Layout::Board,
-            Some(name) => {
-                Layout::from_name(&name).map_err(|e| anyhow!("metadata {LAYOUT_KEY}: {e}"))?
-            }
-        };
+        let meta = Meta::read(|key| metadata(&model, key))?;
+        let layout = meta.layout;
         let features = layout.row_len();
         let batch = model.sym("N");
         model = model
@@ -130,8 +164,7 @@ impl Policy {
             plan,
             logits_output,
             value_output,
-            action_filter,
-            layout,
+            meta,
         };
         policy
             .check()
@@ -142,9 +175,9 @@ impl Policy {
     /// Runs the policy on sample observations (batches of one and of three) and checks the
     /// shapes and that every logit is finite.
     fn check(&self) -> anyhow::Result<()> {
-        let samples = sample_rows(self.layout, 3);
+        let samples = sample_rows(self.meta.layout, 3);
         for n in [1, 3] {
-            let (logits, values) = self.evaluate(&samples[..n * self.layout.row_len()])?;
+            let (logits, values) = self.evaluate(&samples[..n * self.meta.layout.row_len()])?;
             if logits.len() != n {
                 bail!("{} rows of logits for {n} observations", logits.len());
             }
@@ -187,25 +220,25 @@ impl Policy {
 
     /// Whether the file asks for SmartSimple's action filter ([`ACTION_FILTER_KEY`]).
     pub fn action_filter(&self) -> bool {
-        self.action_filter
+        self.meta.action_filter
     }
 
     /// The feature layout the policy reads ([`LAYOUT_KEY`]).
     pub fn layout(&self) -> Layout {
-        self.layout
+        self.meta.layout
     }
 
     /// A fresh row of the policy's features of `obs`.
     pub fn row(&self, obs: &Observation) -> Box<[f32]> {
-        let mut row = vec![0.0; self.layout.row_len()].into_boxed_slice();
-        self.layout.featurize(obs, &mut row);
+        let mut row = vec![0.0; self.meta.layout.row_len()].into_boxed_slice();
+        self.meta.layout.featurize(obs, &mut row);
         row
     }
 
     /// Applies the policy's action filter, if it has one, to the logits for `obs`: what
     /// every caller does before choosing an action from them.
     pub fn filter(&self, obs: &Observation, logits: &mut Logits) {
-        if self.action_filter {
+        if self.meta.action_filter {
             crate::agents::safety::block_suicidal(obs, logits);
         }
     }
@@ -218,12 +251,12 @@ impl Policy {
 
     /// Logits and, when the model has one, values of each row, in one inference.
     pub fn evaluate(&self, rows: &[f32]) -> anyhow::Result<(Vec<Logits>, Option<Vec<f32>>)> {
-        let features = self.layout.row_len();
+        let features = self.meta.layout.row_len();
         if rows.is_empty() || rows.len() % features != 0 {
             bail!(
                 "{} values are not whole rows of {features} ({} features)",
                 rows.len(),
-                self.layout.name()
+                self.meta.layout.name()
             );
         }
         let n = rows.len() / features;
