@@ -278,6 +278,10 @@ async fn a_restarted_server_still_lists_old_matches_and_serves_their_replays() {
     .await;
     let done = m["id"].as_str().unwrap().to_string();
     let before = finished(&first, &done).await;
+    assert!(
+        before.get("step").is_none(),
+        "a finished record has no live step: {before}"
+    );
     let (_, w) = post(
         &first,
         r#"{"seats": ["remote", "static", "static", "static"]}"#,

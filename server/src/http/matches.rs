@@ -224,9 +224,12 @@ async fn list(
     }
 }
 
-/// The record as JSON, with the current step of a running match.
+/// The record as JSON, with the current step of a running match. A match's live entry
+/// outlives its `finished` record by a moment, so only a running record shows a step.
 fn with_live(state: &AppState, m: crate::db::MatchRecord) -> Value {
-    let step = state.arena.live_step(&m.id);
+    let step = (m.status == "running")
+        .then(|| state.arena.live_step(&m.id))
+        .flatten();
     let mut v = serde_json::to_value(m).expect("plain fields");
     if let Some(step) = step {
         v["step"] = json!(step);
