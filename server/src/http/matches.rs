@@ -226,7 +226,7 @@ async fn list(
 
 /// The record as JSON, with the current step of a running match. A match's live entry
 /// outlives its `finished` record by a moment, so only a running record shows a step.
-fn with_live(state: &AppState, m: crate::db::MatchRecord) -> Value {
+pub(crate) fn with_live(state: &AppState, m: crate::db::MatchRecord) -> Value {
     let step = (m.status == "running")
         .then(|| state.arena.live_step(&m.id))
         .flatten();

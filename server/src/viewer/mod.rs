@@ -80,14 +80,7 @@ async fn spectate(
 
 async fn record_json(state: &AppState, id: &str) -> Result<Option<serde_json::Value>, String> {
     match state.db.get_match(id).await {
-        Ok(m) => Ok(m.map(|m| {
-            let step = state.arena.live_step(&m.id);
-            let mut v = serde_json::to_value(m).expect("plain fields");
-            if let Some(step) = step {
-                v["step"] = json!(step);
-            }
-            v
-        })),
+        Ok(m) => Ok(m.map(|m| crate::http::matches::with_live(state, m))),
         Err(e) => Err(format!("{e:#}")),
     }
 }
