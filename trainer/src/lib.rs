@@ -15,12 +15,14 @@
 //! - [`rollout`]: playing a cycle's games on worker threads.
 //! - [`run`]: the run directory, checkpoints, metrics, resume, publishing.
 //! - [`eval`]: win/loss/tie tables with intervals.
+//! - [`metrics`]: a run's metrics.jsonl read back; training win rates per opponent.
 //! - [`plot`]: PNG training curves from run directories (the paper's figures).
 
 pub mod config;
 pub mod curriculum;
 pub mod eval;
 pub mod imitation;
+pub mod metrics;
 pub mod model;
 pub mod onnx;
 pub mod plot;

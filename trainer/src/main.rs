@@ -157,6 +157,16 @@ enum Command {
         #[arg(long, default_value_t = 5000, value_parser = clap::value_parser!(u64).range(1..))]
         length_window: u64,
     },
+    /// Print training win rates per opponent in bins of games, from run directories'
+    /// metrics.jsonl (a live run's too).
+    Winrates {
+        /// Run directories, each with a metrics.jsonl.
+        #[arg(required = true)]
+        run_dirs: Vec<PathBuf>,
+        /// Games per bin.
+        #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..))]
+        every: u64,
+    },
 }
 
 fn options(a: &PublishArgs) -> anyhow::Result<RunOptions> {
@@ -322,6 +332,15 @@ fn real_main() -> anyhow::Result<()> {
             };
             for file in trainer::plot::plot(&run_dirs, &options)? {
                 println!("{}", file.display());
+            }
+        }
+        Command::Winrates { run_dirs, every } => {
+            for (i, dir) in run_dirs.iter().enumerate() {
+                let run = trainer::metrics::read(dir)?;
+                if i > 0 {
+                    println!();
+                }
+                print!("{}", trainer::metrics::win_table(&run, every)?);
             }
         }
     }

@@ -1,10 +1,9 @@
 //! `trainer plot`: PNG training curves like the paper's figures, drawn from one or more run
 //! directories' `metrics.jsonl`.
 //!
-//! This module owns reading the metrics file for plotting (streamed line by line; a malformed
-//! line is an error naming the file and the line), the windowed statistics ([`moving_band`]),
-//! finding a font for the text at run time (plotters' `ab_glyph` backend ships none), and the
-//! figures themselves:
+//! This module owns the windowed statistics ([`moving_band`]), finding a font for the text
+//! at run time (plotters' `ab_glyph` backend ships none), and the figures themselves (the
+//! metrics file is read by [`crate::metrics`]):
 //!
 //! | file | what | window |
 //! | --- | --- | --- |
@@ -23,10 +22,9 @@
 //! boundaries (where the `phase` field of its game lines changes), labelled with the phase
 //! names. Update statistics are drawn as they are, one point per update.
 
+use crate::metrics::{self, Game, Run, Update};
 use anyhow::{bail, Context};
 use plotters::prelude::*;
-use serde::Deserialize;
-use std::io::BufRead;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -145,7 +143,7 @@ pub fn plot(run_dirs: &[PathBuf], options: &PlotOptions) -> anyhow::Result<Vec<P
     }
     let runs = run_dirs
         .iter()
-        .map(|d| read_run(d))
+        .map(|d| metrics::read(d))
         .collect::<anyhow::Result<Vec<_>>>()?;
     register_font()?;
     std::fs::create_dir_all(&options.out)
@@ -234,134 +232,11 @@ pub fn plot(run_dirs: &[PathBuf], options: &PlotOptions) -> anyhow::Result<Vec<P
     Ok(written)
 }
 
-/// One `"kind":"game"` line: the fields the figures use (names as `rollout::GameSummary`).
-#[derive(Deserialize)]
-struct Game {
-    index: u64,
-    phase: String,
-    result: String,
-    length: f64,
-    env_reward: f64,
-    total_reward: f64,
-    intermediate_reward: f64,
-    explore_reward: f64,
-}
-
-/// One `"kind":"update"` line (names as `ppo::UpdateStats`, plus `games` from `run.rs`);
-/// `null` (how serde_json writes a NaN) is a missing point.
-#[derive(Deserialize)]
-struct Update {
-    games: u64,
-    /// A warm-up update: the policy was frozen, its statistics are placeholders (0).
-    #[serde(default)]
-    value_only: bool,
-    policy_loss: Option<f64>,
-    value_loss: Option<f64>,
-    entropy: Option<f64>,
-    approx_kl: Option<f64>,
-}
-
 /// What a band figure plots of each game.
 type GameValue = fn(&Game) -> f64;
 
 /// What a losses panel plots of each update (`None`: no point).
 type UpdateValue = fn(&Update) -> Option<f64>;
-
-/// A run's metrics, games in index order.
-struct Run {
-    /// The legend: the run directory's name.
-    name: String,
-    games: Vec<Game>,
-    updates: Vec<Update>,
-}
-
-impl Run {
-    /// Where each phase starts: (game index, phase name), the first phase included.
-    fn phase_starts(&self) -> Vec<(f64, &str)> {
-        let mut starts: Vec<(f64, &str)> = Vec::new();
-        for g in &self.games {
-            if starts.last().is_none_or(|&(_, p)| p != g.phase) {
-                starts.push((g.index as f64, &g.phase));
-            }
-        }
-        starts
-    }
-}
-
-/// Reads `dir/metrics.jsonl` line by line, keeping game and update lines.
-///
-/// A line that is not a JSON object with a string `kind`, or a game/update line without the
-/// fields above, is an error naming the file and the line number. Blank lines and other kinds
-/// (`checkpoint`) are skipped. A last line with no newline that does not parse is taken as
-/// still being written by a live run and ignored.
-fn read_run(dir: &Path) -> anyhow::Result<Run> {
-    let path = dir.join("metrics.jsonl");
-    let file = std::fs::File::open(&path).with_context(|| format!("opening {}", path.display()))?;
-    let mut reader = std::io::BufReader::new(file);
-    let (mut games, mut updates) = (Vec::new(), Vec::new());
-    let mut line = String::new();
-    let mut number = 0usize;
-    loop {
-        line.clear();
-        number += 1;
-        let read = reader
-            .read_line(&mut line)
-            .with_context(|| format!("{}: line {number}: reading", path.display()))?;
-        if read == 0 {
-            break;
-        }
-        let text = line.trim();
-        if text.is_empty() {
-            continue;
-        }
-        let value: serde_json::Value = match serde_json::from_str(text) {
-            Ok(v) => v,
-            Err(_) if !line.ends_with('\n') => break,
-            Err(e) => bail!("{}: line {number}: not valid JSON: {e}", path.display()),
-        };
-        let kind = value
-            .get("kind")
-            .and_then(|k| k.as_str())
-            .map(str::to_owned);
-        let what = |e: serde_json::Error, kind: &str| {
-            anyhow::anyhow!("{}: line {number}: bad {kind} line: {e}", path.display())
-        };
-        match kind.as_deref() {
-            Some("game") => {
-                games.push(serde_json::from_value::<Game>(value).map_err(|e| what(e, "game"))?)
-            }
-            Some("update") => updates
-                .push(serde_json::from_value::<Update>(value).map_err(|e| what(e, "update"))?),
-            Some(_) => {}
-            None => bail!(
-                "{}: line {number}: not a JSON object with a string \"kind\"",
-                path.display()
-            ),
-        }
-    }
-    if games.is_empty() {
-        bail!(
-            "{}: no game lines to plot (has the run reached its RL phase yet?)",
-            path.display()
-        );
-    }
-    games.sort_by_key(|g| g.index);
-    updates.sort_by_key(|u| u.games);
-    Ok(Run {
-        name: run_name(dir),
-        games,
-        updates,
-    })
-}
-
-/// The run directory's own name (`runs/agent0` → `agent0`; `.` → the current folder's name).
-fn run_name(dir: &Path) -> String {
-    dir.file_name()
-        .map(|n| n.to_owned())
-        .or_else(|| dir.canonicalize().ok()?.file_name().map(|n| n.to_owned()))
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| dir.display().to_string())
-}
 
 /// At most about `max` of `points`, evenly spaced, the last one always kept: a moving
 /// average over thousands of games has no detail finer than a pixel column.
@@ -669,6 +544,7 @@ fn find_ttf(dir: &Path) -> Option<PathBuf> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::metrics::tests::write_run;
 
     fn assert_band(b: Band, mean: f64, half_width: f64) {
         assert!(
@@ -743,70 +619,6 @@ mod tests {
         assert!(thin::<u32>(&[], 3).is_empty());
     }
 
-    /// A synthetic run: `games` game lines in two phases ("warmup" then "phase1"), an
-    /// update line every 16 games (value-only in the warm-up; one with a NaN written as
-    /// null) and a checkpoint line.
-    fn write_run(dir: &Path, games: u64, seed: u64) {
-        use std::fmt::Write;
-        let mut s = String::new();
-        let mut x = seed;
-        let mut next = || {
-            x = x
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (x >> 33) as f64 / (1u64 << 31) as f64
-        };
-        for i in 0..games {
-            let phase = if i < games / 4 { "warmup" } else { "phase1" };
-            let r = next();
-            let result = if r < 0.4 {
-                "win"
-            } else if r < 0.8 {
-                "loss"
-            } else {
-                "tie"
-            };
-            let env = match result {
-                "win" => 1.0,
-                "loss" => -1.0,
-                _ => 0.0,
-            };
-            let explore = 0.01 * (50.0 + 100.0 * next());
-            writeln!(
-                s,
-                r#"{{"index":{i},"opponent":"static","result":"{result}","length":{},"env_reward":{env},"total_reward":{},"intermediate_reward":{explore},"kill_reward":0.0,"explore_reward":{explore},"powerup_reward":0.0,"wood_reward":0.0,"kills":0,"survivors":1,"kind":"game","phase":"{phase}"}}"#,
-                100 + (400.0 * next()) as u32,
-                env + explore,
-            )
-            .unwrap();
-            if i % 16 == 15 {
-                let policy = if i == 31 {
-                    "null".to_string()
-                } else {
-                    format!("{}", -0.01 * next())
-                };
-                writeln!(
-                    s,
-                    r#"{{"samples":5000,"minibatches":2,"policy_loss":{policy},"value_loss":{},"entropy":{},"approx_kl":{},"clip_fraction":0.1,"explained_variance":0.2,"value_only":{},"seconds":1.0,"kind":"update","games":{},"phase":"{phase}","cycle":{}}}"#,
-                    next(),
-                    1.7 - 0.001 * i as f64,
-                    0.01 * next(),
-                    i < games / 4,
-                    i + 1,
-                    i / 16 + 1,
-                )
-                .unwrap();
-            }
-        }
-        writeln!(
-            s,
-            r#"{{"kind":"checkpoint","games":{games},"file":"games_x.onnx","label":"end"}}"#
-        )
-        .unwrap();
-        std::fs::create_dir_all(dir).unwrap();
-        std::fs::write(dir.join("metrics.jsonl"), s).unwrap();
-    }
-
     /// Width and height from a PNG's IHDR chunk, after checking the signature.
     fn png_size(path: &Path) -> (u32, u32) {
         let bytes = std::fs::read(path).unwrap();
@@ -856,64 +668,6 @@ mod tests {
             assert_eq!(f.parent(), Some(out.as_path()));
             assert_eq!(png_size(f), (640, 400), "{}", f.display());
         }
-    }
-
-    #[test]
-    fn reads_runs_and_phases() {
-        let tmp = tempfile::tempdir().unwrap();
-        write_run(tmp.path(), 64, 3);
-        let run = read_run(tmp.path()).unwrap();
-        assert_eq!(run.games.len(), 64);
-        assert_eq!(run.updates.len(), 4);
-        assert_eq!(run.updates[1].policy_loss, None);
-        assert_eq!(
-            run.updates.iter().map(|u| u.value_only).collect::<Vec<_>>(),
-            [true, false, false, false]
-        );
-        assert_eq!(run.phase_starts(), [(0.0, "warmup"), (16.0, "phase1")]);
-        assert_eq!(run.name, tmp.path().file_name().unwrap().to_string_lossy());
-    }
-
-    #[test]
-    fn malformed_line_names_file_and_line() {
-        let tmp = tempfile::tempdir().unwrap();
-        write_run(tmp.path(), 8, 4);
-        let path = tmp.path().join("metrics.jsonl");
-        let good = std::fs::read_to_string(&path).unwrap();
-        let mut lines: Vec<&str> = good.lines().collect();
-        lines.insert(3, r#"{"kind":"game","index":3"#);
-        std::fs::write(&path, lines.join("\n") + "\n").unwrap();
-        let e = format!(
-            "{:#}",
-            read_run(tmp.path()).err().expect("malformed line accepted")
-        );
-        assert!(e.contains("line 4") && e.contains("metrics.jsonl"), "{e}");
-
-        // A game line without a field the plots need.
-        lines[3] = r#"{"kind":"game","index":3,"phase":"warmup"}"#;
-        std::fs::write(&path, lines.join("\n") + "\n").unwrap();
-        let e = format!(
-            "{:#}",
-            read_run(tmp.path())
-                .err()
-                .expect("incomplete game line accepted")
-        );
-        assert!(e.contains("line 4") && e.contains("missing field"), "{e}");
-
-        // A line without a kind.
-        lines[3] = "[1, 2]";
-        std::fs::write(&path, lines.join("\n") + "\n").unwrap();
-        let e = format!(
-            "{:#}",
-            read_run(tmp.path())
-                .err()
-                .expect("line without kind accepted")
-        );
-        assert!(e.contains("line 4") && e.contains("kind"), "{e}");
-
-        // An unterminated last line is a live run's line being written: ignored.
-        std::fs::write(&path, good.clone() + r#"{"kind":"game","ind"#).unwrap();
-        assert_eq!(read_run(tmp.path()).unwrap().games.len(), 8);
     }
 
     #[test]
