@@ -37,6 +37,9 @@ pub struct OpponentResult {
     pub kills_per_game: f64,
     /// Fraction of the learning seats' steps that were jitter, per 50-step bin.
     pub jitter: Vec<f64>,
+    /// Per 50-step bin: the learning seats' steps that were jitter, and all their steps
+    /// (what `jitter` is the ratio of; pooled over opponents by [`jitter_markdown`]).
+    pub jitter_steps: Vec<[u64; 2]>,
     pub seconds: f64,
 }
 
@@ -102,16 +105,8 @@ pub fn evaluate(
             wood_reward: mean(&|s| s.wood_reward as f64),
             powerup_reward: mean(&|s| s.powerup_reward as f64),
             kills_per_game: mean(&|s| s.kills as f64),
-            jitter: bins
-                .iter()
-                .map(|b| {
-                    if b[1] == 0 {
-                        0.0
-                    } else {
-                        b[0] as f64 / b[1] as f64
-                    }
-                })
-                .collect(),
+            jitter: bins.iter().map(|&b| jitter_fraction(b)).collect(),
+            jitter_steps: bins,
             seconds: t.elapsed().as_secs_f64(),
         });
     }
@@ -139,6 +134,56 @@ pub fn markdown(results: &[OpponentResult]) -> String {
         );
     }
     s
+}
+
+/// Jitter steps over steps (0 for an empty bin).
+fn jitter_fraction([jitter, steps]: [u64; 2]) -> f64 {
+    if steps == 0 {
+        0.0
+    } else {
+        jitter as f64 / steps as f64
+    }
+}
+
+/// Ablation A3 as a Markdown table: the fraction of the learning seats' steps that were
+/// jitter (alternating between two cells, or standing still over 40 steps), per 50-step bin
+/// of the game, one row per opponent and a row `all` pooling the steps of every game (the
+/// data of the paper's figure, which averages over 2,000 games, 500 per opponent). A bin no
+/// game of a row reached shows `–`.
+pub fn jitter_markdown(results: &[OpponentResult]) -> String {
+    let bins = results
+        .iter()
+        .map(|r| r.jitter_steps.len())
+        .max()
+        .unwrap_or(0);
+    let mut md = String::from("| opponent |");
+    for b in 0..bins {
+        let start = b * rollout::JITTER_BIN;
+        md += &format!(" {}–{} |", start, start + rollout::JITTER_BIN - 1);
+    }
+    md += &format!("\n|---|{}\n", "---|".repeat(bins));
+    let mut all = vec![[0u64; 2]; bins];
+    let mut row = |name: &str, steps: &[[u64; 2]]| {
+        md += &format!("| {name} |");
+        for b in 0..bins {
+            match steps.get(b) {
+                Some(&c) if c[1] > 0 => md += &format!(" {:.3} |", jitter_fraction(c)),
+                _ => md += " – |",
+            }
+        }
+        md += "\n";
+    };
+    for r in results {
+        row(&r.opponent, &r.jitter_steps);
+        for (a, c) in all.iter_mut().zip(&r.jitter_steps) {
+            a[0] += c[0];
+            a[1] += c[1];
+        }
+    }
+    if results.len() > 1 {
+        row("all", &all);
+    }
+    md
 }
 
 /// The start settings of ablation A2: the default (ammo 1, blast 2), then ammo 3, 5, 8 and
@@ -298,11 +343,48 @@ mod tests {
             assert!(!o.jitter.is_empty());
         }
         assert!(markdown(&r).contains("| static | 6 |"));
+        for o in &r {
+            assert_eq!(o.jitter.len(), o.jitter_steps.len());
+            let steps: u64 = o.jitter_steps.iter().map(|b| b[1]).sum();
+            // Every step of both learning seats while alive is in a bin; games are at least
+            // one step long.
+            assert!(steps >= 6 * 2, "{steps}");
+        }
         let bad = EvalSpec {
             opponents: vec!["ppo18".into()],
             ..spec
         };
         assert!(evaluate(p, None, &bad).is_err());
+    }
+
+    #[test]
+    fn jitter_table_pools_opponents_by_steps() {
+        let result = |opponent: &str, jitter_steps: Vec<[u64; 2]>| OpponentResult {
+            opponent: opponent.into(),
+            games: 1,
+            wins: Rate::of(0, 1),
+            losses: Rate::of(0, 1),
+            ties: Rate::of(1, 1),
+            mean_length: 0.0,
+            explore_reward: 0.0,
+            wood_reward: 0.0,
+            powerup_reward: 0.0,
+            kills_per_game: 0.0,
+            jitter: Vec::new(),
+            jitter_steps,
+            seconds: 0.0,
+        };
+        let r = [
+            result("static", vec![[10, 100]]),
+            result("smart_simple", vec![[30, 100], [25, 50]]),
+        ];
+        assert_eq!(
+            jitter_markdown(&r),
+            "| opponent | 0–49 | 50–99 |\n|---|---|---|\n\
+             | static | 0.100 | – |\n\
+             | smart_simple | 0.300 | 0.500 |\n\
+             | all | 0.200 | 0.500 |\n"
+        );
     }
 
     #[test]

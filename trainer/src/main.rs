@@ -275,6 +275,10 @@ fn real_main() -> anyhow::Result<()> {
             } else {
                 println!("{}", policy.display());
                 print!("{}", trainer::eval::markdown(&results));
+                println!(
+                    "\nJitter (ablation A3): fraction of the learning seats' steps per 50-step bin\n"
+                );
+                print!("{}", trainer::eval::jitter_markdown(&results));
             }
         }
         Command::Ablation {
