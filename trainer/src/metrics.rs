@@ -367,7 +367,7 @@ pub(crate) mod tests {
         std::fs::write(&path, lines.join("\n") + "\n").unwrap();
         let e = format!(
             "{:#}",
-            read(tmp.path()).err().expect("malformed line accepted")
+            read(tmp.path()).expect_err("malformed line accepted")
         );
         assert!(e.contains("line 4") && e.contains("metrics.jsonl"), "{e}");
 
@@ -376,9 +376,7 @@ pub(crate) mod tests {
         std::fs::write(&path, lines.join("\n") + "\n").unwrap();
         let e = format!(
             "{:#}",
-            read(tmp.path())
-                .err()
-                .expect("incomplete game line accepted")
+            read(tmp.path()).expect_err("incomplete game line accepted")
         );
         assert!(e.contains("line 4") && e.contains("missing field"), "{e}");
 
@@ -387,7 +385,7 @@ pub(crate) mod tests {
         std::fs::write(&path, lines.join("\n") + "\n").unwrap();
         let e = format!(
             "{:#}",
-            read(tmp.path()).err().expect("line without kind accepted")
+            read(tmp.path()).expect_err("line without kind accepted")
         );
         assert!(e.contains("line 4") && e.contains("kind"), "{e}");
 
