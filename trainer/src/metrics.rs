@@ -189,7 +189,7 @@ impl Tally {
 pub struct WinBin {
     /// The first game index of the bin.
     pub start: u64,
-    /// Per opponent, in the order of [`opponent_order`].
+    /// Per opponent, in the order of [`WinRates::opponents`].
     pub by_opponent: Vec<Tally>,
     /// All opponents together.
     pub all: Tally,
@@ -214,12 +214,21 @@ pub fn opponent_order(run: &Run) -> Vec<String> {
     seen
 }
 
+/// [`win_rates`]: the opponents (a table's columns) and the bins (its rows).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct WinRates {
+    /// The opponents, in [`opponent_order`].
+    pub opponents: Vec<String>,
+    /// The bins in game order.
+    pub bins: Vec<WinBin>,
+}
+
 /// Training win rates per opponent, in bins of `every` games by game index (the last bin
 /// may be partial; bins with no games are left out).
 ///
 /// # Errors
 /// If `every` is 0.
-pub fn win_rates(run: &Run, every: u64) -> anyhow::Result<Vec<WinBin>> {
+pub fn win_rates(run: &Run, every: u64) -> anyhow::Result<WinRates> {
     if every == 0 {
         bail!("the bin size must be at least 1 game");
     }
@@ -240,24 +249,26 @@ pub fn win_rates(run: &Run, every: u64) -> anyhow::Result<Vec<WinBin>> {
         bin.by_opponent[k].add(won);
         bin.all.add(won);
     }
-    Ok(bins.into_values().collect())
+    Ok(WinRates {
+        opponents: order,
+        bins: bins.into_values().collect(),
+    })
 }
 
 /// [`win_rates`] as a Markdown section: the run's name, then one row per bin with each
 /// opponent's win rate and games in parentheses.
 pub fn win_table(run: &Run, every: u64) -> anyhow::Result<String> {
     use std::fmt::Write;
-    let order = opponent_order(run);
-    let bins = win_rates(run, every)?;
+    let rates = win_rates(run, every)?;
     let mut s = String::new();
     let _ = writeln!(
         s,
         "{}: training win rate per opponent (games in parentheses), by {every} games\n",
         run.name
     );
-    let _ = writeln!(s, "| games | {} | all |", order.join(" | "));
-    let _ = writeln!(s, "|---|{}---|", "---|".repeat(order.len()));
-    for b in &bins {
+    let _ = writeln!(s, "| games | {} | all |", rates.opponents.join(" | "));
+    let _ = writeln!(s, "|---|{}---|", "---|".repeat(rates.opponents.len()));
+    for b in &rates.bins {
         let last = b.start + every - 1;
         let cells: Vec<String> = b.by_opponent.iter().map(|t| t.cell()).collect();
         let _ = writeln!(
@@ -431,9 +442,10 @@ pub(crate) mod tests {
             opponent_order(&run),
             ["static", "smart_simple_nobomb", "random"]
         );
+        assert_eq!(win_rates(&run, 4).unwrap().opponents, opponent_order(&run));
         let t = |wins, games| Tally { wins, games };
         assert_eq!(
-            win_rates(&run, 4).unwrap(),
+            win_rates(&run, 4).unwrap().bins,
             [
                 WinBin {
                     start: 0,
