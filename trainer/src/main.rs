@@ -276,7 +276,8 @@ fn real_main() -> anyhow::Result<()> {
                 println!("{}", policy.display());
                 print!("{}", trainer::eval::markdown(&results));
                 println!(
-                    "\nJitter (ablation A3): fraction of the learning seats' steps per 50-step bin\n"
+                    "\nJitter (ablation A3): fraction of the learning seats' steps per {}-step bin\n",
+                    trainer::rollout::JITTER_BIN
                 );
                 print!("{}", trainer::eval::jitter_markdown(&results));
             }
