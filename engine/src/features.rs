@@ -12,6 +12,7 @@
 use crate::action::Action;
 use crate::config::{GameType, DEFAULT_BOMB_LIFE, MAX_BOARD_SIZE, MAX_CELLS};
 use crate::item::Item;
+use crate::memory::Memory;
 use crate::observation::Observation;
 
 /// Cells per side of every plane (boards smaller than this are padded with zeros).
@@ -106,6 +107,22 @@ pub const EGO_CELLS: usize = EGO_SIDE * EGO_SIDE;
 /// board (row and column over `board size - 1`).
 pub const EGO_SCALARS: [&str; 2] = ["row_fraction", "col_fraction"];
 
+/// Enemy slots of a [`Layout::EgocentricMemory`] row: one per entry of the observation's
+/// `enemies` list (three in FFA), each [`MEMORY_SCALARS`] long.
+pub const MEMORY_SLOTS: usize = 3;
+/// The scalars of one enemy slot, after [`EGO_SCALARS`]: whether the enemy is alive and
+/// has been seen this game, the offset from the observer to where it was last seen (rows
+/// and columns over 10), and how long ago (steps over [`MEMORY_AGE_SCALE`], at most 1).
+/// All are 0 for an enemy never seen, dead, or missing from the game.
+pub const MEMORY_SCALARS: [&str; 4] = [
+    "enemy_seen",
+    "enemy_row_offset",
+    "enemy_col_offset",
+    "enemy_age",
+];
+/// Steps after which a sighting counts as old (its age scalar stops growing at 1).
+pub const MEMORY_AGE_SCALE: f32 = 100.0;
+
 /// How an observation becomes a row: the layout a policy was trained on, named in its
 /// ONNX file's metadata under [`LAYOUT_KEY`] (a file without it is [`Layout::Board`], the
 /// first layout).
@@ -121,21 +138,38 @@ pub enum Layout {
     /// and [`EGO_SCALARS`]. A rule learnt at one cell holds at every cell, and a row is a
     /// third shorter. Boards are not rotated here either.
     Egocentric,
+    /// [`Layout::Egocentric`], then per enemy where it was last seen and when
+    /// ([`MEMORY_SLOTS`] × [`MEMORY_SCALARS`]), from the observer's [`Memory`]: featurize
+    /// with [`Layout::featurize_remembering`], one observation per step.
+    EgocentricMemory,
 }
 
-/// The ONNX metadata key naming a policy's [`Layout`] (`board` or `egocentric`).
+/// The ONNX metadata key naming a policy's [`Layout`] (`board`, `egocentric` or
+/// `egocentric_memory`).
 pub const LAYOUT_KEY: &str = "pommerman.features";
 
 impl Layout {
     /// Every layout, for messages and tests.
-    pub const ALL: [Layout; 2] = [Layout::Board, Layout::Egocentric];
+    pub const ALL: [Layout; 3] = [Layout::Board, Layout::Egocentric, Layout::EgocentricMemory];
 
     /// Values per row.
     pub const fn row_len(self) -> usize {
         match self {
             Layout::Board => NUM_FEATURES,
             Layout::Egocentric => NUM_PLANES * EGO_CELLS + NUM_SCALARS + EGO_SCALARS.len(),
+            Layout::EgocentricMemory => {
+                Layout::Egocentric.row_len() + MEMORY_SLOTS * MEMORY_SCALARS.len()
+            }
         }
+    }
+
+    /// Whether rows of this layout carry a [`Memory`] of earlier observations.
+    pub const fn uses_memory(self) -> bool {
+        matches!(self, Layout::EgocentricMemory)
+    }
+
+    const fn egocentric(self) -> bool {
+        !matches!(self, Layout::Board)
     }
 
     /// The name written under [`LAYOUT_KEY`].
@@ -143,6 +177,7 @@ impl Layout {
         match self {
             Layout::Board => "board",
             Layout::Egocentric => "egocentric",
+            Layout::EgocentricMemory => "egocentric_memory",
         }
     }
 
@@ -151,14 +186,20 @@ impl Layout {
         Layout::ALL
             .into_iter()
             .find(|l| l.name() == name)
-            .ok_or_else(|| format!("unknown feature layout {name:?} (known: board, egocentric)"))
+            .ok_or_else(|| {
+                let known: Vec<&str> = Layout::ALL.iter().map(|l| l.name()).collect();
+                format!(
+                    "unknown feature layout {name:?} (known: {})",
+                    known.join(", ")
+                )
+            })
     }
 
     /// Cells per side of a plane.
     pub const fn side(self) -> usize {
         match self {
             Layout::Board => PLANE_SIDE,
-            Layout::Egocentric => EGO_SIDE,
+            Layout::Egocentric | Layout::EgocentricMemory => EGO_SIDE,
         }
     }
 
@@ -174,11 +215,25 @@ impl Layout {
     }
 
     /// Writes the features of `obs` into `out`, which must hold exactly [`Layout::row_len`]
-    /// values (every value is overwritten). Allocates nothing.
+    /// values (every value is overwritten). Allocates nothing. A layout that
+    /// [uses memory](Layout::uses_memory) remembers nothing here but what `obs` shows; use
+    /// [`Layout::featurize_remembering`] along a game.
     ///
     /// # Panics
     /// When `out.len() != self.row_len()`.
     pub fn featurize(self, obs: &Observation, out: &mut [f32]) {
+        self.featurize_remembering(obs, &mut Memory::new(), out)
+    }
+
+    /// [`Layout::featurize`] for the next observation of one observer's game: `memory`
+    /// takes `obs` in first (see [`Memory::observe`]), and a memory layout reads it.
+    ///
+    /// # Panics
+    /// When `out.len() != self.row_len()`.
+    pub fn featurize_remembering(self, obs: &Observation, memory: &mut Memory, out: &mut [f32]) {
+        if self.uses_memory() {
+            memory.observe(obs);
+        }
         assert_eq!(
             out.len(),
             self.row_len(),
@@ -193,12 +248,11 @@ impl Layout {
         // A board cell's place in the plane grid, if the grid holds it.
         let side = self.side();
         let place = |row: usize, col: usize| -> Option<(usize, usize)> {
-            match self {
-                Layout::Board => Some((row, col)),
-                Layout::Egocentric => {
-                    let (r, c) = (row + EGO_RADIUS, col + EGO_RADIUS);
-                    (r >= r0 && c >= c0 && r - r0 < side && c - c0 < side).then(|| (r - r0, c - c0))
-                }
+            if self.egocentric() {
+                let (r, c) = (row + EGO_RADIUS, col + EGO_RADIUS);
+                (r >= r0 && c >= c0 && r - r0 < side && c - c0 < side).then(|| (r - r0, c - c0))
+            } else {
+                Some((row, col))
             }
         };
         let mut set = |plane: usize, row: usize, col: usize, v: f32| {
@@ -276,10 +330,23 @@ impl Layout {
             GameType::Team => 1,
             GameType::OneVsOne => 2,
         }] = 1.0;
-        if self == Layout::Egocentric {
+        if self.egocentric() {
             let last = size.saturating_sub(1).max(1) as f32;
             s[NUM_SCALARS] = r0 as f32 / last;
             s[NUM_SCALARS + 1] = c0 as f32 / last;
+        }
+        if self.uses_memory() {
+            let slots = s[NUM_SCALARS + EGO_SCALARS.len()..].chunks_exact_mut(MEMORY_SCALARS.len());
+            for (e, slot) in obs.enemies.iter().zip(slots) {
+                let Some(seen) = e.agent_seat().and_then(|seat| memory.last_seen(seat)) else {
+                    continue;
+                };
+                let age = obs.step_count.saturating_sub(seen.step) as f32;
+                slot[0] = 1.0;
+                slot[1] = (seen.position.row as f32 - r0 as f32) / STAT_SCALE;
+                slot[2] = (seen.position.col as f32 - c0 as f32) / STAT_SCALE;
+                slot[3] = (age / MEMORY_AGE_SCALE).min(1.0);
+            }
         }
     }
 }
@@ -510,6 +577,86 @@ mod tests {
                 assert_eq!(window[e + NUM_SCALARS + 1], c0 as f32 / last);
             }
         }
+    }
+
+    #[test]
+    fn the_memory_layout_adds_where_each_enemy_was_last_seen() {
+        let mem = Layout::EgocentricMemory;
+        let ego = Layout::Egocentric;
+        assert_eq!(mem.row_len(), ego.row_len() + 12);
+        let game = Game::new(Config::team()).unwrap();
+        let mut rng = rand::rngs::SmallRng::seed_from_u64(4);
+        let (mut in_view, mut out_of_view) = (0, 0);
+        for seed in 0..6 {
+            let mut state: State = game.new_initial_state(seed);
+            let mut memory = Memory::new();
+            // Seat 0's own record of its sightings: (row, col, step) per enemy slot.
+            let mut last: [Option<(u8, u8, u32)>; 2] = [None; 2];
+            let (mut row, mut plain) = (vec![f32::NAN; mem.row_len()], vec![0.0; ego.row_len()]);
+            while state.agents[0].alive {
+                let obs = state.observation(0);
+                mem.featurize_remembering(&obs, &mut memory, &mut row);
+                ego.featurize(&obs, &mut plain);
+                assert_eq!(
+                    row[..ego.row_len()],
+                    plain[..],
+                    "the egocentric part is unchanged"
+                );
+                // A team game's list ends with the AgentDummy, whose slot stays zero.
+                for (k, e) in obs.enemies.iter().take(2).enumerate() {
+                    let seat = e.agent_seat().unwrap();
+                    let p = state.agents[seat].position;
+                    if !state.agents[seat].alive {
+                        last[k] = None;
+                    } else if obs.board.get(p) == *e {
+                        last[k] = Some((p.row, p.col, obs.step_count));
+                        in_view += 1;
+                    } else if last[k].is_some() {
+                        out_of_view += 1;
+                    }
+                    let slot = &row[ego.row_len() + 4 * k..ego.row_len() + 4 * k + 4];
+                    let want = match last[k] {
+                        None => [0.0; 4],
+                        Some((r, c, step)) => [
+                            1.0,
+                            (r as f32 - obs.position.row as f32) / 10.0,
+                            (c as f32 - obs.position.col as f32) / 10.0,
+                            ((obs.step_count - step) as f32 / MEMORY_AGE_SCALE).min(1.0),
+                        ],
+                    };
+                    assert_eq!(
+                        slot, want,
+                        "seed {seed}, step {}, enemy {k}",
+                        obs.step_count
+                    );
+                }
+                assert_eq!(
+                    row[ego.row_len() + 8..],
+                    [0.0; 4],
+                    "no third enemy in a team game"
+                );
+                let mut actions = [Action::Stop; 4];
+                for a in &mut actions {
+                    *a = ALL_ACTIONS[rng.random_range(0..ALL_ACTIONS.len())];
+                }
+                if state.step(&actions).done {
+                    break;
+                }
+            }
+        }
+        assert!(
+            in_view > 0 && out_of_view > 0,
+            "{in_view} sightings, {out_of_view} remembered"
+        );
+        // Without a memory, only what is in view now.
+        let obs = game.new_initial_state(0).observation(0);
+        let mut row = vec![0.0; mem.row_len()];
+        mem.featurize(&obs, &mut row);
+        assert_eq!(
+            row[ego.row_len()..],
+            [0.0; 12],
+            "no enemy in view at the start"
+        );
     }
 
     #[test]

@@ -13,6 +13,8 @@
 //! - [`boardgen`]: new boards and hidden items.
 //! - [`observation`]: what each agent sees (fog, visible bombs and flames).
 //! - [`json`]: the reference's state and observation JSON.
+//! - [`features`]: observations as a policy's input rows; [`memory`]: what an observer
+//!   remembers between steps, for the layouts that use it.
 //! - [`conform`]: replaying games recorded from the reference.
 //! - [`agents`]: Static, Random, SimpleAgent, SmartSimple and the registry of names.
 //! - [`battle`]: many games between named agents, with statistics; [`replay`]: their JSON.
@@ -28,6 +30,7 @@ pub mod features;
 pub mod forward;
 pub mod item;
 pub mod json;
+pub mod memory;
 mod obs_wire;
 pub mod observation;
 pub mod outcome;

@@ -1,11 +1,13 @@
 //! Hosted agents by name: the engine's agents (through its registry) and one `ppo:<name>`
 //! agent per ONNX policy file; and the `/act` sessions that keep a stateful agent (the
-//! SimpleAgent remembers where it has been) across the requests of one game.
+//! SimpleAgent remembers where it has been) or a policy's [`Memory`] (for a feature layout
+//! that uses one) across the requests of one game.
 
 use crate::config::ServerConfig;
 use crate::policy;
 use engine::agents::onnx::{self, Policy, PolicyAgent};
 use engine::agents::{registry, Agent};
+use engine::memory::Memory;
 use engine::{Action, Observation};
 use serde::Serialize;
 use std::collections::{BTreeMap, HashMap};
@@ -289,10 +291,36 @@ impl AgentHost {
         obs: &Observation,
     ) -> Result<Action, SessionError> {
         let entry = self.sessions.get_or_open(session, agent, || {
-            registry::create(agent, seed()).expect("a registry name creates an agent")
+            Held::Agent(registry::create(agent, seed()).expect("a registry name creates an agent"))
         })?;
-        let mut a = entry.agent.lock().unwrap_or_else(|p| p.into_inner());
-        Ok(a.act(obs))
+        let mut held = entry.held.lock().unwrap_or_else(|p| p.into_inner());
+        match &mut *held {
+            Held::Agent(a) => Ok(a.act(obs)),
+            Held::Memory(_) => Err(entry.wrong_agent(session, agent)),
+        }
+    }
+
+    /// The features of `obs` for `policy` (hosted as `agent`), with the memory of session
+    /// `session` when the policy's layout uses one: the memory takes `obs` in and is kept
+    /// for the session's next request. A stateless layout opens no session.
+    pub fn row_in_session(
+        &self,
+        session: &str,
+        agent: &str,
+        policy: &Policy,
+        obs: &Observation,
+    ) -> Result<Box<[f32]>, SessionError> {
+        if !policy.layout().uses_memory() {
+            return Ok(policy.row(obs));
+        }
+        let entry = self
+            .sessions
+            .get_or_open(session, agent, || Held::Memory(Memory::new()))?;
+        let mut held = entry.held.lock().unwrap_or_else(|p| p.into_inner());
+        match &mut *held {
+            Held::Memory(m) => Ok(policy.row_remembering(obs, m)),
+            Held::Agent(_) => Err(entry.wrong_agent(session, agent)),
+        }
     }
 
     /// Sessions alive now (expired ones count until swept).
@@ -310,11 +338,30 @@ impl AgentHost {
 // Sessions
 // ---------------------------------------------------------------------------------------
 
+/// What a session keeps between requests.
+enum Held {
+    /// An engine agent, which plays the requests itself.
+    Agent(Box<dyn Agent>),
+    /// A policy's memory of the game so far.
+    Memory(Memory),
+}
+
 struct Session {
-    agent_name: &'static str,
+    /// The agent the session plays (the same name always makes the same kind of [`Held`]).
+    agent_name: Box<str>,
     /// Milliseconds since the store's start at the last use.
     last_used: AtomicU64,
-    agent: Mutex<Box<dyn Agent>>,
+    held: Mutex<Held>,
+}
+
+impl Session {
+    fn wrong_agent(&self, session: &str, asked: &str) -> SessionError {
+        SessionError::WrongAgent {
+            session: session.to_string(),
+            owner: self.agent_name.to_string(),
+            asked: asked.to_string(),
+        }
+    }
 }
 
 struct Sessions {
@@ -343,8 +390,8 @@ impl Sessions {
     fn get_or_open(
         &self,
         id: &str,
-        agent: &'static str,
-        make: impl FnOnce() -> Box<dyn Agent>,
+        agent: &str,
+        make: impl FnOnce() -> Held,
     ) -> Result<Arc<Session>, SessionError> {
         if id.is_empty() || id.len() > MAX_SESSION_ID {
             return Err(SessionError::BadId);
@@ -353,12 +400,8 @@ impl Sessions {
         let mut map = self.map.lock().unwrap_or_else(|p| p.into_inner());
         if let Some(s) = map.get(id) {
             if !self.expired(s, now) {
-                if s.agent_name != agent {
-                    return Err(SessionError::WrongAgent {
-                        session: id.to_string(),
-                        owner: s.agent_name.to_string(),
-                        asked: agent.to_string(),
-                    });
+                if &*s.agent_name != agent {
+                    return Err(s.wrong_agent(id, agent));
                 }
                 s.last_used.store(now, Ordering::Relaxed);
                 return Ok(s.clone());
@@ -373,9 +416,9 @@ impl Sessions {
             }
         }
         let s = Arc::new(Session {
-            agent_name: agent,
+            agent_name: agent.into(),
             last_used: AtomicU64::new(now),
-            agent: Mutex::new(make()),
+            held: Mutex::new(make()),
         });
         map.insert(id.to_string(), s.clone());
         Ok(s)
@@ -451,7 +494,7 @@ mod tests {
     #[test]
     fn sessions_keep_their_agent_refuse_another_and_expire() {
         let sessions = Sessions::new(Duration::from_millis(300));
-        let make = |name: &str| registry::create(name, 1).unwrap();
+        let make = |name: &str| Held::Agent(registry::create(name, 1).unwrap());
         let a = sessions
             .get_or_open("a", "simple", || make("simple"))
             .unwrap();

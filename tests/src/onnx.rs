@@ -74,23 +74,36 @@ fn compute(mlp: &DenseMlp, row: &[f32]) -> Vec<f64> {
 
 impl Mlp {
     /// Random weights from `seed`: `inputs` → each of `hidden` → 6 logits (and a value
-    /// network `inputs` → `hidden` → 1). The file names the egocentric layout when `inputs`
-    /// is its row length, else the board layout.
+    /// network `inputs` → `hidden` → 1). The file names the layout whose rows are `inputs`
+    /// long (the board layout when none is).
     pub fn random(inputs: usize, hidden: &[usize], with_value: bool, seed: u64) -> Mlp {
         let mut rng = rand::rngs::SmallRng::seed_from_u64(seed);
         let policy = random_mlp(inputs, hidden, NUM_ACTIONS, &mut rng);
         let value = with_value.then(|| random_mlp(inputs, hidden, 1, &mut rng));
-        let layout = if inputs == Layout::Egocentric.row_len() {
-            Layout::Egocentric
-        } else {
-            Layout::Board
-        };
+        let layout = Layout::ALL
+            .into_iter()
+            .find(|l| l.row_len() == inputs)
+            .unwrap_or(Layout::Board);
         Mlp {
             policy,
             value,
             action_filter: false,
             layout,
         }
+    }
+
+    /// A linear policy in the `egocentric_memory` layout that plays Up while it remembers
+    /// the first enemy of its observation (alive and seen this game) and Stop otherwise:
+    /// its answers show whether a server kept the memory.
+    pub fn remembering_the_first_enemy() -> Mlp {
+        let layout = Layout::EgocentricMemory;
+        let mut mlp = Mlp::random(layout.row_len(), &[], false, 3);
+        let seen = Layout::Egocentric.row_len(); // slot 0's `enemy_seen`
+        let l = mlp.logits_layer();
+        l.weight.iter_mut().for_each(|w| *w = 0.0);
+        l.bias = vec![1.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        l.weight[seen * l.d_out + 1] = 2.0;
+        mlp
     }
 
     /// The last (logits) layer, to set weights by hand.

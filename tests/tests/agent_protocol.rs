@@ -281,3 +281,39 @@ async fn a_policy_plays_greedily_through_the_protocol() {
     }
     assert!(checked > 30);
 }
+
+#[tokio::test]
+async fn a_memory_policy_remembers_along_the_game_of_its_route() {
+    let mlp = Mlp::remembering_the_first_enemy();
+    let layout = engine::features::Layout::EgocentricMemory;
+    let server = TestServer::start_with(|c| mlp.write(&c.policies.join("m.onnx")).unwrap()).await;
+    let client = reqwest::Client::new();
+    let base = server.url("/agents/ppo:m");
+    let (mut remembered, mut steps) = (0, 0);
+    // Two games in a row on one route: the second starts with nothing remembered.
+    for seed in [1, 2] {
+        let mut memory = engine::memory::Memory::new();
+        for obs in integration::simple_game_seen_by_seat_0(seed, 300) {
+            let o = Observation::from_json(&obs).unwrap();
+            let mut row = vec![0.0; layout.row_len()];
+            layout.featurize_remembering(&o, &mut memory, &mut row);
+            let want = argmax(&mlp.compute_logits(&row)) as u8;
+            layout.featurize(&o, &mut row);
+            remembered += (want != argmax(&mlp.compute_logits(&row)) as u8) as usize;
+            let (status, _, body) =
+                send(&client, &format!("{base}/action"), Some(&action_body(&obs))).await;
+            assert_eq!(status, 200);
+            assert_eq!(
+                body,
+                action_bytes(want),
+                "game {seed}, step {}",
+                o.step_count
+            );
+            steps += 1;
+        }
+    }
+    assert!(
+        remembered > 0 && remembered < steps,
+        "{remembered} of {steps}"
+    );
+}

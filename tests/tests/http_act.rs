@@ -820,3 +820,71 @@ async fn a_policy_trained_behind_the_action_filter_is_served_behind_it() {
     .await;
     assert_eq!(r["action"], 0);
 }
+
+#[tokio::test]
+async fn a_memory_policy_remembers_enemies_out_of_view_within_a_session() {
+    let mlp = Mlp::remembering_the_first_enemy();
+    let server = TestServer::start_with(|c| {
+        c.batch_window_us = 0;
+        mlp.write(&c.policies.join("memo.onnx")).unwrap();
+    })
+    .await;
+    let client = reqwest::Client::new();
+    let (mut remembered, mut checked) = (0, 0);
+    for g in 0..4 {
+        let mut memory = engine::memory::Memory::new();
+        let session = format!("game-{g}");
+        for o in integration::simple_game_seen_by_seat_0(g, 300) {
+            let parsed = Observation::from_json(&o).unwrap();
+            let o = Value::String(o);
+            let mut row = vec![0.0; Layout::EgocentricMemory.row_len()];
+            Layout::EgocentricMemory.featurize_remembering(&parsed, &mut memory, &mut row);
+            let want = argmax(&mlp.compute_logits(&row));
+            Layout::EgocentricMemory.featurize(&parsed, &mut row);
+            let in_view = argmax(&mlp.compute_logits(&row));
+            remembered += (want != in_view) as usize;
+            // Odd games go through the batch route, one observation per request.
+            let (status, reply) = if g % 2 == 0 {
+                let body = json!({"agent": "ppo:memo", "obs": o, "session": session});
+                post(&client, &server.url("/act"), &body).await
+            } else {
+                let body = json!({"agent": "ppo:memo", "obs": [o], "sessions": [session]});
+                let (status, mut reply) = post(&client, &server.url("/act/batch"), &body).await;
+                reply["action"] = reply["actions"][0].clone();
+                (status, reply)
+            };
+            assert_eq!(status, 200, "{reply}");
+            assert_eq!(
+                reply["action"], want,
+                "game {g}, step {}",
+                parsed.step_count
+            );
+            // Without a session only what is in view counts.
+            let (_, reply) = post(
+                &client,
+                &server.url("/act"),
+                &json!({"agent": "ppo:memo", "obs": o}),
+            )
+            .await;
+            assert_eq!(
+                reply["action"], in_view,
+                "game {g}, step {}",
+                parsed.step_count
+            );
+            checked += 1;
+        }
+    }
+    assert!(
+        remembered > 0 && remembered < checked,
+        "{remembered} of {checked} steps played on memory alone"
+    );
+    // A memory session is the policy's: an engine agent may not take it over.
+    let o = &integration::simple_game_seen_by_seat_0(0, 1)[0];
+    let (status, reply) = post(
+        &client,
+        &server.url("/act"),
+        &json!({"agent": "simple", "obs": o, "session": "game-0"}),
+    )
+    .await;
+    assert_eq!(status, 409, "{reply}");
+}

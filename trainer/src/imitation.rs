@@ -13,6 +13,7 @@ use crate::store::RowStore;
 use engine::agents::{registry, Agent};
 use engine::battle::game_seed;
 use engine::features::Layout;
+use engine::memory::Memory;
 use engine::{Action, Config, Game, Observation};
 use rand::rngs::SmallRng;
 use rand::seq::SliceRandom;
@@ -102,6 +103,7 @@ fn record_game(game: &Game, layout: Layout, seed: u64, keep: f64, dense: &mut [f
     let mut rng = SmallRng::seed_from_u64(game_seed(seed, 99));
     let mut obs = Observation::empty(state.board.size());
     let mut samples = Samples::default();
+    let mut memories = [Memory::new(); 4];
     loop {
         let mut actions = [Action::Stop; 4];
         for seat in 0..4 {
@@ -110,10 +112,15 @@ fn record_game(game: &Game, layout: Layout, seed: u64, keep: f64, dense: &mut [f
             }
             state.observe_into(seat, &mut obs);
             actions[seat] = agents[seat].act(&obs);
-            if LEARNING_SEATS.contains(&seat) && (keep >= 1.0 || rng.random::<f64>() < keep) {
-                layout.featurize(&obs, dense);
-                samples.rows.push_dense(dense);
-                samples.actions.push(actions[seat].id());
+            if LEARNING_SEATS.contains(&seat) {
+                if keep >= 1.0 || rng.random::<f64>() < keep {
+                    layout.featurize_remembering(&obs, &mut memories[seat], dense);
+                    samples.rows.push_dense(dense);
+                    samples.actions.push(actions[seat].id());
+                } else if layout.uses_memory() {
+                    // Steps not kept still go into the memory, as they do in play.
+                    memories[seat].observe(&obs);
+                }
             }
         }
         if state.step(&actions).done {

@@ -18,6 +18,7 @@ use engine::agents::onnx::Policy;
 use engine::agents::safety::block_suicidal;
 use engine::agents::{registry, Agent};
 use engine::battle::game_seed;
+use engine::memory::Memory;
 use engine::{Action, Config, Game, GameResult, Observation, ALL_ACTIONS};
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
@@ -112,6 +113,7 @@ pub struct NetAgent {
     dense: Vec<f32>,
     sparse: SparseRow,
     scratch: Scratch,
+    memory: Memory,
 }
 
 impl NetAgent {
@@ -123,13 +125,17 @@ impl NetAgent {
             rng: SmallRng::seed_from_u64(seed),
             sparse: SparseRow::default(),
             scratch: Scratch::default(),
+            memory: Memory::new(),
         }
     }
 }
 
 impl Agent for NetAgent {
     fn act(&mut self, obs: &Observation) -> Action {
-        self.net.meta.layout.featurize(obs, &mut self.dense);
+        self.net
+            .meta
+            .layout
+            .featurize_remembering(obs, &mut self.memory, &mut self.dense);
         self.sparse.set(&self.dense);
         let mut l = [0.0; NUM_ACTIONS];
         self.net
@@ -272,6 +278,7 @@ fn play_game(
     let mut dense = vec![0.0; layout.row_len()];
     let mut sparse = SparseRow::default();
     let mut scratch = Scratch::default();
+    let mut memories = [Memory::new(); 2];
     let mut positions: [Vec<(u8, u8)>; 2] = Default::default();
     let mut jitter_flags: [Vec<bool>; 2] = Default::default();
 
@@ -282,7 +289,7 @@ fn play_game(
             if !state.agents[seat].alive {
                 continue;
             }
-            layout.featurize(&obs[seat], &mut dense);
+            layout.featurize_remembering(&obs[seat], &mut memories[k], &mut dense);
             sparse.set(&dense);
             let mut l = [0.0f32; NUM_ACTIONS];
             let blocked = players

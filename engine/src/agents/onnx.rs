@@ -8,6 +8,7 @@
 use crate::action::Action;
 use crate::agents::Agent;
 use crate::features::{Layout, LAYOUT_KEY};
+use crate::memory::Memory;
 use crate::observation::Observation;
 use anyhow::{anyhow, bail, Context};
 use rand::Rng;
@@ -228,10 +229,18 @@ impl Policy {
         self.meta.layout
     }
 
-    /// A fresh row of the policy's features of `obs`.
+    /// A fresh row of the policy's features of `obs` (nothing remembered but `obs`).
     pub fn row(&self, obs: &Observation) -> Box<[f32]> {
+        self.row_remembering(obs, &mut Memory::new())
+    }
+
+    /// A fresh row of the policy's features of `obs`, the next observation of the game
+    /// `memory` has seen so far ([`Layout::featurize_remembering`]).
+    pub fn row_remembering(&self, obs: &Observation, memory: &mut Memory) -> Box<[f32]> {
         let mut row = vec![0.0; self.meta.layout.row_len()].into_boxed_slice();
-        self.meta.layout.featurize(obs, &mut row);
+        self.meta
+            .layout
+            .featurize_remembering(obs, memory, &mut row);
         row
     }
 
@@ -362,6 +371,8 @@ pub fn sample(logits: &Logits, rng: &mut impl Rng) -> u8 {
 pub struct PolicyAgent {
     policy: Arc<Policy>,
     row: Box<[f32]>,
+    /// What the agent has seen this game, for a layout that uses it.
+    memory: Memory,
     /// Draws the sampled actions; `None` plays greedily.
     rng: Option<crate::agents::FastRng>,
 }
@@ -372,6 +383,7 @@ impl PolicyAgent {
         PolicyAgent {
             row: vec![0.0; policy.layout().row_len()].into_boxed_slice(),
             policy,
+            memory: Memory::new(),
             rng: None,
         }
     }
@@ -388,7 +400,9 @@ impl PolicyAgent {
 
 impl Agent for PolicyAgent {
     fn act(&mut self, obs: &Observation) -> Action {
-        self.policy.layout().featurize(obs, &mut self.row);
+        self.policy
+            .layout()
+            .featurize_remembering(obs, &mut self.memory, &mut self.row);
         match self.policy.logits(&self.row) {
             Ok(mut l) => {
                 self.policy.filter(obs, &mut l[0]);

@@ -7,8 +7,10 @@
 //! With a `session`, an engine agent keeps its state across requests (until it is idle for
 //! `--session-idle-s`; a session plays one agent, another on it is a 409); without one,
 //! each request gets a fresh agent. `seed` seeds a fresh agent (a session's when it is
-//! opened; random when absent). Policies are stateless: `session` changes nothing for them,
-//! and concurrent requests are batched into one inference (`--batch-window-us`).
+//! opened; random when absent). A policy keeps only the memory its feature layout reads
+//! (`egocentric_memory`: where each enemy was last seen) in a session, and without a
+//! session it remembers nothing but the one observation; other layouts are stateless.
+//! Concurrent policy requests are batched into one inference (`--batch-window-us`).
 //! `sample` draws a policy's action from the softmax of its logits instead of taking the
 //! largest (engine agents ignore it).
 //!
@@ -321,7 +323,10 @@ async fn act_one(s: &AppState, body: &[u8]) -> Result<(Vec<u8>, String), ApiErro
             // Tell the batcher early that a row is coming, so it waits for it.
             let ticket = h.announce();
             let obs = parse_obs(raw_obs, "obs").map_err(ApiError::bad)?;
-            let row = h.policy.row(&obs);
+            let row = match &session {
+                Some(id) => s.agents.row_in_session(id, &c.agent, &h.policy, &obs)?,
+                None => h.policy.row(&obs),
+            };
             let mut logits = h
                 .logits(ticket, row)
                 .await
@@ -439,8 +444,17 @@ async fn act_many(s: &Arc<AppState>, body: Bytes) -> Result<(Vec<u8>, String), A
         Resolved::Policy(h, _) => {
             let layout = h.policy.layout();
             let mut rows = vec![0.0f32; obs.len() * layout.row_len()];
-            for (o, row) in obs.iter().zip(rows.chunks_exact_mut(layout.row_len())) {
-                layout.featurize(o, row);
+            for (i, (o, row)) in obs
+                .iter()
+                .zip(rows.chunks_exact_mut(layout.row_len()))
+                .enumerate()
+            {
+                match sessions.as_ref().and_then(|v| v[i].as_deref()) {
+                    Some(id) => {
+                        row.copy_from_slice(&s.agents.row_in_session(id, &c.agent, &h.policy, o)?)
+                    }
+                    None => layout.featurize(o, row),
+                }
             }
             let p = h.policy.clone();
             let logits = tokio::task::spawn_blocking(move || p.logits(&rows))

@@ -29,6 +29,7 @@ use axum::routing::{get, post};
 use axum::Router;
 use engine::agents::onnx as policy;
 use engine::agents::Agent;
+use engine::memory::Memory;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
@@ -155,8 +156,9 @@ struct SlotState {
 enum SlotAgent {
     /// An engine agent, stateful across the steps of a game.
     Builtin(Box<dyn Agent>),
-    /// A policy (stateless), through its batcher, greedy or sampling as its name says.
-    Policy(Arc<Hosted>, Play),
+    /// A policy, through its batcher, greedy or sampling as its name says, with the
+    /// memory of the game its feature layout may read.
+    Policy(Arc<Hosted>, Play, Memory),
 }
 
 impl Slot {
@@ -174,7 +176,7 @@ impl Slot {
 
 fn new_agent(s: &AppState, name: &str, seed: u64) -> Result<SlotAgent, ApiError> {
     match s.agents.resolve(name) {
-        Ok(Resolved::Policy(h, play)) => Ok(SlotAgent::Policy(h, play)),
+        Ok(Resolved::Policy(h, play)) => Ok(SlotAgent::Policy(h, play, Memory::new())),
         Ok(Resolved::Builtin(_)) => s
             .agents
             .create(name, seed)
@@ -296,17 +298,18 @@ async fn action(s: &AppState, slot: &Slot, body: Body) -> Result<Response, ApiEr
             ApiError::bad("obs: missing (the observation as a JSON string, as HttpAgent sends it)")
         })?;
         let obs = parse_obs(raw, "obs").map_err(ApiError::bad)?;
-        let (hosted, play) = {
+        let (hosted, play, row) = {
             let mut st = slot.lock();
             if st.agent.is_none() {
                 st.agent = Some(new_agent(s, &slot.name, 0)?);
             }
             match st.agent.as_mut().expect("created above") {
                 SlotAgent::Builtin(a) => return Ok(a.act(&obs).id()),
-                SlotAgent::Policy(h, play) => (h.clone(), *play),
+                SlotAgent::Policy(h, play, memory) => {
+                    (h.clone(), *play, h.policy.row_remembering(&obs, memory))
+                }
             }
         };
-        let row = hosted.policy.row(&obs);
         let mut logits = hosted
             .logits(None, row)
             .await
