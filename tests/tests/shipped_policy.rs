@@ -1,6 +1,6 @@
 //! The trained policy shipped in `policies/agent0.onnx`: it loads as the server loads
-//! policies, reads the egocentric layout and asks for the action filter it was trained
-//! behind, and the server run from the repository root (its default `--policies
+//! policies, reads the egocentric memory layout and asks for the action filter it was
+//! trained behind, and the server run from the repository root (its default `--policies
 //! ./policies`) hosts it as `ppo:agent0` (and sampled, `ppo:agent0+sample`).
 
 use engine::agents::onnx::{content_hash, Policy};
@@ -23,7 +23,7 @@ fn the_shipped_policy_loads_with_its_filter_and_value() {
         "agent0 was trained behind the filter"
     );
     assert!(policy.has_value());
-    assert_eq!(policy.layout(), engine::features::Layout::Egocentric);
+    assert_eq!(policy.layout(), engine::features::Layout::EgocentricMemory);
     assert_eq!(
         <server::ServerConfig as clap::Parser>::parse_from(["server"]).policies,
         PathBuf::from("./policies"),
@@ -46,10 +46,16 @@ async fn the_server_hosts_the_shipped_policy_as_ppo_agent0() {
     assert_eq!(agent0["version"], content_hash(&bytes).as_str());
     for obs in reference_observation_strings().iter().take(10) {
         for agent in ["ppo:agent0", "ppo:agent0+sample"] {
-            let r = server
-                .post_json("/act", &json!({"agent": agent, "obs": obs}))
-                .await;
-            assert!(r["action"].as_u64().is_some_and(|a| a < 6), "{r}");
+            // With a session (its memory kept, as a game's seat plays it) and without.
+            for session in [Some(format!("{agent}-seat")), None] {
+                let r = server
+                    .post_json(
+                        "/act",
+                        &json!({"agent": agent, "obs": obs, "session": session}),
+                    )
+                    .await;
+                assert!(r["action"].as_u64().is_some_and(|a| a < 6), "{r}");
+            }
         }
     }
 }

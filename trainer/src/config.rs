@@ -63,8 +63,10 @@ impl Default for RewardConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ModelConfig {
-    /// The feature layout both networks read (`egocentric` or `board`, see
-    /// `engine::features::Layout`), written into every checkpoint's metadata.
+    /// The feature layout both networks read (`egocentric_memory`, `egocentric` or `board`,
+    /// see `engine::features::Layout`), written into every checkpoint's metadata. The
+    /// default remembers where enemies were last seen: against SmartSimple-NoBomb it won
+    /// 0.548 where `egocentric` won 0.438 (docs/trainer.md).
     pub features: Layout,
     /// Hidden layer widths of the policy MLP (ReLU after each).
     pub policy_hidden: Vec<usize>,
@@ -75,7 +77,7 @@ pub struct ModelConfig {
 impl Default for ModelConfig {
     fn default() -> Self {
         ModelConfig {
-            features: Layout::Egocentric,
+            features: Layout::EgocentricMemory,
             policy_hidden: vec![128, 128],
             value_hidden: vec![64, 64],
         }

@@ -269,4 +269,37 @@ mod tests {
         assert_eq!(a.actions, b.actions);
         assert_eq!(a.rows.len(), a.actions.len());
     }
+
+    #[test]
+    fn a_memory_row_kept_remembers_the_steps_not_kept() {
+        // Keeping half the samples must not change what a kept one remembers: its row is
+        // the row of the same step when every sample is kept.
+        let layout = Layout::EgocentricMemory;
+        let all = record_games(layout, 0..2, 1, 1.0, 1);
+        let half = record_games(layout, 0..2, 1, 0.5, 1);
+        let dense = |s: &Samples, i: usize| {
+            let mut row = vec![0.0; layout.row_len()];
+            s.rows.write_dense(i, &mut row);
+            row
+        };
+        let memory = layout.row_len() - 12..layout.row_len();
+        let (mut j, mut remembered) = (0, 0);
+        for i in 0..half.actions.len() {
+            let row = dense(&half, i);
+            while j < all.actions.len() && dense(&all, j) != row {
+                j += 1;
+            }
+            assert!(
+                j < all.actions.len(),
+                "kept sample {i} is no step of the full record"
+            );
+            remembered += row[memory.clone()].iter().any(|&v| v != 0.0) as usize;
+            j += 1;
+        }
+        assert!(
+            half.actions.len() * 3 < all.actions.len() * 2,
+            "about half kept"
+        );
+        assert!(remembered > 0, "some kept rows remember an enemy");
+    }
 }

@@ -513,7 +513,17 @@ impl Learner {
             .policy
             .try_load_file(file)
             .map_err(|x| anyhow::anyhow!("{x:?}"))
-            .with_context(|| format!("loading the policy from {}", file.display()))?;
+            .with_context(|| {
+                format!(
+                    "loading the policy from {} (this run's networks read the {} layout, {} \
+                     features, and have hidden widths {:?}: the file must be of a run with \
+                     the same [model])",
+                    file.display(),
+                    self.layout.name(),
+                    self.layout.row_len(),
+                    self.policy_hidden
+                )
+            })?;
         Ok(())
     }
 }

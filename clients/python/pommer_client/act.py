@@ -48,7 +48,7 @@ class ActClient:
     def act(self, agent, obs, session=None, sample=False):
         """The action of hosted `agent` for observation `obs` (a dict as the reference's
         HTTP agents get it, or its JSON string). `session` keeps a stateful agent's memory
-        across calls of one game."""
+        (an engine agent's, or a memory-layout policy's) across calls of one game."""
         body = {"agent": agent, "obs": obs}
         if session is not None:
             body["session"] = session
