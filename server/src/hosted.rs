@@ -7,6 +7,7 @@ use crate::config::ServerConfig;
 use crate::policy;
 use engine::agents::onnx::{self, Policy, PolicyAgent};
 use engine::agents::{registry, Agent};
+use engine::features::Layout;
 use engine::memory::Memory;
 use engine::{Action, Observation};
 use serde::Serialize;
@@ -300,25 +301,31 @@ impl AgentHost {
         }
     }
 
-    /// The features of `obs` for `policy` (hosted as `agent`), with the memory of session
-    /// `session` when the policy's layout uses one: the memory takes `obs` in and is kept
-    /// for the session's next request. A stateless layout opens no session.
-    pub fn row_in_session(
+    /// Writes the `layout` features of `obs` for the policy hosted as `agent` into `out`,
+    /// with the memory of `session` when there is one and the layout uses it: the memory
+    /// takes `obs` in and is kept for the session's next request. Without a session, or
+    /// for a stateless layout, nothing is remembered and no session is opened.
+    pub fn featurize_in_session(
         &self,
-        session: &str,
+        session: Option<&str>,
         agent: &str,
-        policy: &Policy,
+        layout: Layout,
         obs: &Observation,
-    ) -> Result<Box<[f32]>, SessionError> {
-        if !policy.layout().uses_memory() {
-            return Ok(policy.row(obs));
-        }
+        out: &mut [f32],
+    ) -> Result<(), SessionError> {
+        let Some(session) = session.filter(|_| layout.uses_memory()) else {
+            layout.featurize(obs, out);
+            return Ok(());
+        };
         let entry = self
             .sessions
             .get_or_open(session, agent, || Held::Memory(Memory::new()))?;
         let mut held = entry.held.lock().unwrap_or_else(|p| p.into_inner());
         match &mut *held {
-            Held::Memory(m) => Ok(policy.row_remembering(obs, m)),
+            Held::Memory(m) => {
+                layout.featurize_remembering(obs, m, out);
+                Ok(())
+            }
             Held::Agent(_) => Err(entry.wrong_agent(session, agent)),
         }
     }

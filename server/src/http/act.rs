@@ -323,10 +323,10 @@ async fn act_one(s: &AppState, body: &[u8]) -> Result<(Vec<u8>, String), ApiErro
             // Tell the batcher early that a row is coming, so it waits for it.
             let ticket = h.announce();
             let obs = parse_obs(raw_obs, "obs").map_err(ApiError::bad)?;
-            let row = match &session {
-                Some(id) => s.agents.row_in_session(id, &c.agent, &h.policy, &obs)?,
-                None => h.policy.row(&obs),
-            };
+            let layout = h.policy.layout();
+            let mut row = vec![0.0; layout.row_len()].into_boxed_slice();
+            s.agents
+                .featurize_in_session(session.as_deref(), &c.agent, layout, &obs, &mut row)?;
             let mut logits = h
                 .logits(ticket, row)
                 .await
@@ -449,12 +449,9 @@ async fn act_many(s: &Arc<AppState>, body: Bytes) -> Result<(Vec<u8>, String), A
                 .zip(rows.chunks_exact_mut(layout.row_len()))
                 .enumerate()
             {
-                match sessions.as_ref().and_then(|v| v[i].as_deref()) {
-                    Some(id) => {
-                        row.copy_from_slice(&s.agents.row_in_session(id, &c.agent, &h.policy, o)?)
-                    }
-                    None => layout.featurize(o, row),
-                }
+                let session = sessions.as_ref().and_then(|v| v[i].as_deref());
+                s.agents
+                    .featurize_in_session(session, &c.agent, layout, o, row)?;
             }
             let p = h.policy.clone();
             let logits = tokio::task::spawn_blocking(move || p.logits(&rows))
