@@ -229,11 +229,6 @@ impl Policy {
         self.meta.layout
     }
 
-    /// A fresh row of the policy's features of `obs` (nothing remembered but `obs`).
-    pub fn row(&self, obs: &Observation) -> Box<[f32]> {
-        self.row_remembering(obs, &mut Memory::new())
-    }
-
     /// A fresh row of the policy's features of `obs`, the next observation of the game
     /// `memory` has seen so far ([`Layout::featurize_remembering`]).
     pub fn row_remembering(&self, obs: &Observation, memory: &mut Memory) -> Box<[f32]> {
