@@ -21,11 +21,11 @@ use crate::metrics::label;
 use crate::ws::lobby::Lobby;
 use crate::ws::protocol;
 use crate::AppState;
+use agents::battle::game_seed;
+use agents::Agent;
 use axum::body::Bytes;
-use engine::agents::Agent;
-use engine::battle::game_seed;
-use engine::replay::Replay;
-use engine::{Action, Config, Game, Observation, MAX_AGENTS};
+use rules::replay::Replay;
+use rules::{Action, Config, Game, Observation, MAX_AGENTS};
 use serde::Serialize;
 use serde_json::json;
 use std::collections::HashMap;
@@ -460,7 +460,7 @@ async fn play(
     let mut gs = game.new_initial_state(spec.seed);
     let names: Vec<String> = spec.seats.iter().map(|s| s.name().to_string()).collect();
     let mut replay = Replay::new(game.config(), &gs, names);
-    let publish = |gs: &engine::State| {
+    let publish = |gs: &rules::State| {
         if live.view.receiver_count() > 0 {
             live.view
                 .send_replace(Some(Arc::new(crate::viewer::view::state(gs))));

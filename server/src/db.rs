@@ -105,7 +105,7 @@ pub struct Finished {
     pub steps: u32,
     pub finished_at_ms: i64,
     pub timings: Value,
-    /// The `engine::replay::Replay` as JSON.
+    /// The `rules::replay::Replay` as JSON.
     pub replay_json: String,
 }
 

@@ -1,15 +1,13 @@
 //! Hosted agents by name: the engine's agents (through its registry) and one `ppo:<name>`
 //! agent per ONNX policy file; and the `/act` sessions that keep a stateful agent (the
-//! SimpleAgent remembers where it has been) or a policy's [`Memory`] (for a feature layout
-//! that uses one) across the requests of one game.
+//! SimpleAgent remembers where it has been) or a policy's [`Seat`] (its memory, for a
+//! feature layout that uses one, and its sampling generator) across the requests of one game.
 
+use crate::batcher::{Batcher, Hosted};
 use crate::config::ServerConfig;
-use crate::policy;
-use engine::agents::onnx::{self, Policy, PolicyAgent};
-use engine::agents::{registry, Agent};
-use engine::features::Layout;
-use engine::memory::Memory;
-use engine::{Action, Observation};
+use agents::{registry, Agent};
+use policy::{Pick, Policy, PolicyAgent, Seat};
+use rules::{Action, Observation};
 use serde::Serialize;
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
@@ -24,15 +22,6 @@ pub const POLICY_PREFIX: &str = "ppo:";
 /// from its distribution instead of its most likely one: `ppo:agent0+sample`. A policy
 /// trained with PPO is a stochastic policy; greedy play can be much weaker.
 pub const SAMPLE_SUFFIX: &str = "+sample";
-
-/// How a hosted policy picks its action from its (filtered) logits.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Play {
-    /// The largest logit's action.
-    Greedy,
-    /// An action drawn from the softmax of the logits.
-    Sample,
-}
 
 /// Most `/act` sessions alive at once (an engine agent holds about 1.5 KB); a request that
 /// would open one more is refused.
@@ -56,7 +45,7 @@ pub enum Resolved {
     /// One of the engine's agents (the registry's name).
     Builtin(&'static str),
     /// An ONNX policy with its batcher, and how the name asks it to play.
-    Policy(Arc<policy::Hosted>, Play),
+    Policy(Arc<Hosted>, Pick),
 }
 
 impl Resolved {
@@ -91,7 +80,7 @@ pub const BUILTIN_VERSION: &str = env!("CARGO_PKG_VERSION");
 pub struct AgentHost {
     /// The policies by agent name. A swap replaces one entry; requests that resolved the
     /// old one keep it (and its batcher) until they finish.
-    policies: RwLock<BTreeMap<String, Arc<policy::Hosted>>>,
+    policies: RwLock<BTreeMap<String, Arc<Hosted>>>,
     window: Duration,
     max_batch: usize,
     sessions: Arc<Sessions>,
@@ -132,7 +121,7 @@ impl AgentHost {
             max_batch: config.max_batch,
             sessions,
         };
-        for p in onnx::load_dir(&config.policies)? {
+        for p in policy::load_dir(&config.policies)? {
             tracing::info!(name = p.name(), version = p.version(), path = %p.path().display(), "policy loaded");
             host.install(p);
         }
@@ -141,18 +130,18 @@ impl AgentHost {
 
     /// Hosts `p` under its name (with a batcher when batching is on), replacing what was
     /// there; returns the replaced one.
-    fn install(&self, p: Policy) -> Option<Arc<policy::Hosted>> {
+    fn install(&self, p: Policy) -> Option<Arc<Hosted>> {
         let p = Arc::new(p);
         let batcher = (!self.window.is_zero() && self.max_batch > 1)
-            .then(|| policy::Batcher::new(p.clone(), self.window, self.max_batch));
-        let hosted = Arc::new(policy::Hosted { policy: p, batcher });
+            .then(|| Batcher::new(p.clone(), self.window, self.max_batch));
+        let hosted = Arc::new(Hosted { policy: p, batcher });
         self.policies
             .write()
             .unwrap_or_else(|e| e.into_inner())
             .insert(hosted.policy.name().to_string(), hosted)
     }
 
-    fn read(&self) -> std::sync::RwLockReadGuard<'_, BTreeMap<String, Arc<policy::Hosted>>> {
+    fn read(&self) -> std::sync::RwLockReadGuard<'_, BTreeMap<String, Arc<Hosted>>> {
         self.policies.read().unwrap_or_else(|e| e.into_inner())
     }
 
@@ -234,8 +223,8 @@ impl AgentHost {
             None => (name, None),
         };
         let (base, play) = match base.strip_suffix(SAMPLE_SUFFIX) {
-            Some(base) => (base, Play::Sample),
-            None => (base, Play::Greedy),
+            Some(base) => (base, Pick::Sample),
+            None => (base, Pick::Greedy),
         };
         let found = self.read().get(base).cloned();
         match (found, pinned) {
@@ -260,7 +249,7 @@ impl AgentHost {
     }
 
     /// The policy hosted as `name` (`ppo:<stem>`) now.
-    pub fn policy(&self, name: &str) -> Option<Arc<policy::Hosted>> {
+    pub fn policy(&self, name: &str) -> Option<Arc<Hosted>> {
         self.read().get(name).cloned()
     }
 
@@ -275,9 +264,8 @@ impl AgentHost {
     pub fn create(&self, name: &str, seed: u64) -> Result<Box<dyn Agent>, String> {
         match self.resolve(name)? {
             Resolved::Builtin(n) => registry::create(n, seed).map_err(|e| e.to_string()),
-            Resolved::Policy(h, Play::Greedy) => Ok(Box::new(PolicyAgent::new(h.policy.clone()))),
-            Resolved::Policy(h, Play::Sample) => {
-                Ok(Box::new(PolicyAgent::sampling(h.policy.clone(), seed)))
+            Resolved::Policy(h, pick) => {
+                Ok(Box::new(PolicyAgent::new(h.policy.clone(), pick, seed)))
             }
         }
     }
@@ -294,40 +282,34 @@ impl AgentHost {
         let entry = self.sessions.get_or_open(session, agent, || {
             Held::Agent(registry::create(agent, seed()).expect("a registry name creates an agent"))
         })?;
-        let mut held = entry.held.lock().unwrap_or_else(|p| p.into_inner());
+        let mut held = entry.lock();
         match &mut *held {
             Held::Agent(a) => Ok(a.act(obs)),
-            Held::Memory(_) => Err(entry.wrong_agent(session, agent)),
+            Held::Seat(_) => Err(entry.wrong_agent(session, agent)),
         }
     }
 
-    /// Writes the `layout` features of `obs` for the policy hosted as `agent` into `out`,
-    /// with the memory of `session` when there is one and the layout uses it: the memory
-    /// takes `obs` in and is kept for the session's next request. Without a session, or
-    /// for a stateless layout, nothing is remembered and no session is opened.
-    pub fn featurize_in_session(
+    /// The seat that plays policy `agent` for `session`: the session's own (opened with
+    /// `make` when new), kept for its next request, when there is a session and the
+    /// policy's layout remembers; otherwise a fresh one from `make`, and no session is
+    /// opened.
+    pub fn policy_seat(
         &self,
         session: Option<&str>,
         agent: &str,
-        layout: Layout,
-        obs: &Observation,
-        out: &mut [f32],
-    ) -> Result<(), SessionError> {
-        let Some(session) = session.filter(|_| layout.uses_memory()) else {
-            layout.featurize(obs, out);
-            return Ok(());
+        make: impl FnOnce() -> Seat,
+    ) -> Result<SessionSeat, SessionError> {
+        let fresh = make();
+        let Some(session) = session.filter(|_| fresh.layout().uses_memory()) else {
+            return Ok(SessionSeat::Fresh(fresh));
         };
         let entry = self
             .sessions
-            .get_or_open(session, agent, || Held::Memory(Memory::new()))?;
-        let mut held = entry.held.lock().unwrap_or_else(|p| p.into_inner());
-        match &mut *held {
-            Held::Memory(m) => {
-                layout.featurize_remembering(obs, m, out);
-                Ok(())
-            }
-            Held::Agent(_) => Err(entry.wrong_agent(session, agent)),
+            .get_or_open(session, agent, || Held::Seat(fresh))?;
+        if matches!(*entry.lock(), Held::Agent(_)) {
+            return Err(entry.wrong_agent(session, agent));
         }
+        Ok(SessionSeat::Kept(entry))
     }
 
     /// Sessions alive now (expired ones count until swept).
@@ -349,11 +331,31 @@ impl AgentHost {
 enum Held {
     /// An engine agent, which plays the requests itself.
     Agent(Box<dyn Agent>),
-    /// A policy's memory of the game so far.
-    Memory(Memory),
+    /// A policy's seat: its memory of the game so far and its sampling generator.
+    Seat(Seat),
 }
 
-struct Session {
+/// A policy seat for one request: a session's, or a fresh one for this request only.
+pub enum SessionSeat {
+    Fresh(Seat),
+    Kept(Arc<Session>),
+}
+
+impl SessionSeat {
+    /// Runs `f` on the seat (under the session's lock for a kept one).
+    pub fn with<R>(&mut self, f: impl FnOnce(&mut Seat) -> R) -> R {
+        match self {
+            SessionSeat::Fresh(seat) => f(seat),
+            SessionSeat::Kept(session) => match &mut *session.lock() {
+                Held::Seat(seat) => f(seat),
+                Held::Agent(_) => unreachable!("policy_seat returns only policy sessions"),
+            },
+        }
+    }
+}
+
+/// One `/act` session.
+pub struct Session {
     /// The agent the session plays (the same name always makes the same kind of [`Held`]).
     agent_name: Box<str>,
     /// Milliseconds since the store's start at the last use.
@@ -362,6 +364,10 @@ struct Session {
 }
 
 impl Session {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Held> {
+        self.held.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
     fn wrong_agent(&self, session: &str, asked: &str) -> SessionError {
         SessionError::WrongAgent {
             session: session.to_string(),
@@ -534,7 +540,7 @@ mod tests {
     #[test]
     fn a_host_plays_in_sessions() {
         let h = host(|_| {});
-        let obs = engine::Game::new(engine::Config::team())
+        let obs = rules::Game::new(rules::Config::team())
             .unwrap()
             .new_initial_state(1)
             .observation(0);

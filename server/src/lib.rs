@@ -6,8 +6,8 @@
 //! - [`config`]: flags and environment variables.
 //! - [`app`]: the shared state and the router that joins every handler.
 //! - [`hosted`]: agents by name (engine agents and `ppo:<name>` policies), `/act` sessions.
-//! - [`policy`]: the dynamic batching of ONNX policy inference (policies themselves are
-//!   `engine::agents::onnx`).
+//! - [`batcher`]: the dynamic batching of ONNX policy inference (policies themselves are
+//!   the `policy` crate's).
 //! - [`arena`]: matches — seats, the step loop with deadlines, results.
 //! - [`ws`]: the reference's WebSocket match protocol, rooms and matchmaking.
 //! - [`ladder`]: ladder entrants, team ratings and the scheduler of ladder matches.
@@ -18,13 +18,13 @@
 
 pub mod app;
 pub mod arena;
+pub mod batcher;
 pub mod config;
 pub mod db;
 pub mod hosted;
 pub mod http;
 pub mod ladder;
 pub mod metrics;
-pub mod policy;
 pub mod viewer;
 pub mod ws;
 

@@ -19,9 +19,9 @@
 //! reference (`tests/fixtures/conformance/team_simple.jsonl.gz`). Client and server share
 //! the machine's cores.
 
-use engine::features::NUM_FEATURES;
-use engine::Observation;
+use features::NUM_FEATURES;
 use integration::onnx;
+use rules::Observation;
 use serde_json::{json, Value};
 use server::ServerConfig;
 use std::net::SocketAddr;
@@ -76,7 +76,7 @@ fn args() -> Args {
 /// Recorded observations (alive seats only) as parsed JSON values.
 fn observations(n: usize) -> Vec<Value> {
     let path = integration::fixtures().join("conformance/team_simple.jsonl.gz");
-    let traces = engine::conform::read_traces(&path).expect("fixture traces");
+    let traces = rules::conform::read_traces(&path).expect("fixture traces");
     let mut out = Vec::new();
     for t in &traces {
         for step in &t.steps {
@@ -216,9 +216,8 @@ fn main() {
     let batched = start(a.window_us, "batched");
 
     // Inference alone, one thread: what batching can gain at most.
-    let policy = engine::agents::onnx::Policy::load("ppo:bench", &policies.join("bench.onnx"))
-        .expect("policy");
-    let rows = engine::agents::onnx::sample_rows(engine::features::Layout::Board, 64);
+    let policy = policy::Policy::load("ppo:bench", &policies.join("bench.onnx")).expect("policy");
+    let rows = policy::sample_rows(features::Layout::Board, 64);
     let mut line = String::from("inference alone (one thread), us per batch / rows per s:");
     for n in [1, 4, 16, 64] {
         let batch = &rows[..n * NUM_FEATURES];
@@ -246,7 +245,7 @@ fn main() {
             obs.iter()
                 .map(|o| {
                     let s = Observation::from_json_value(o).unwrap().to_json();
-                    let body = engine::json::to_py_string(&json!({"obs": s, "action_space": "6"}));
+                    let body = rules::json::to_py_string(&json!({"obs": s, "action_space": "6"}));
                     request(&format!("/agents/{agent}/action"), &body)
                 })
                 .collect(),

@@ -12,8 +12,8 @@
 //! and the clients run in this process on their own tokio runtimes and share the cores.
 //! Also times building one observation frame (JSON and gzip) alone.
 
-use engine::{Action, Config, Game};
 use futures_util::{SinkExt, StreamExt};
+use rules::{Action, Config, Game};
 use server::arena::{self, NewMatch, Seat};
 use server::ServerConfig;
 use std::io::Read;
@@ -126,7 +126,7 @@ fn main() {
         let game = Game::new(Config::team()).unwrap();
         let mut st = game.new_initial_state(1);
         let mut agents: Vec<_> = (0..4)
-            .map(|s| engine::agents::registry::create("simple", s).unwrap())
+            .map(|s| agents::registry::create("simple", s).unwrap())
             .collect();
         for _ in 0..60 {
             let mut acts = [Action::Stop; 4];

@@ -83,15 +83,15 @@ pub fn reference_observation_strings() -> Vec<String> {
 /// seeded `seed`, while it lives, at most `steps`: long runs of one seat's view, which the
 /// recorded fixtures hold only in part.
 pub fn simple_game_seen_by_seat_0(seed: u64, steps: usize) -> Vec<String> {
-    let game = engine::Game::new(engine::Config::team()).expect("the team config is valid");
+    let game = rules::Game::new(rules::Config::team()).expect("the team config is valid");
     let mut state = game.new_initial_state(seed);
     let mut agents: Vec<_> = (0..4)
-        .map(|seat| engine::agents::registry::create("simple", seed * 4 + seat).expect("simple"))
+        .map(|seat| agents::registry::create("simple", seed * 4 + seat).expect("simple"))
         .collect();
     let mut out = Vec::new();
     while out.len() < steps && state.agents[0].alive {
         out.push(state.observation(0).to_json());
-        let mut actions = [engine::Action::Stop; 4];
+        let mut actions = [rules::Action::Stop; 4];
         for (seat, a) in actions.iter_mut().enumerate() {
             if state.agents[seat].alive {
                 *a = agents[seat].act(&state.observation(seat));

@@ -7,7 +7,7 @@
 //! symbolic batch dimension `N`, output `logits` `[N, 6]`, optional `value` `[N, 1]` (a
 //! second MLP from `obs`, as the trainer's value network).
 
-use engine::features::Layout;
+use features::Layout;
 use rand::{Rng, SeedableRng};
 use std::path::Path;
 use trainer::model::{Dense, DenseMlp};
@@ -21,9 +21,9 @@ pub const NUM_ACTIONS: usize = 6;
 pub struct Mlp {
     pub policy: DenseMlp,
     pub value: Option<DenseMlp>,
-    /// The file asks for SmartSimple's action filter (`engine::agents::onnx::ACTION_FILTER_KEY`).
+    /// The file asks for SmartSimple's action filter (`policy::ACTION_FILTER_KEY`).
     pub action_filter: bool,
-    /// The feature layout the file names (`engine::features::LAYOUT_KEY`).
+    /// The feature layout the file names (`features::LAYOUT_KEY`).
     pub layout: Layout,
 }
 

@@ -316,9 +316,9 @@ pub fn team1_suicides(t: &Turn) -> Move {
 }
 
 /// A policy that plays an engine agent on the observations it gets.
-pub fn engine_policy(mut agent: Box<dyn engine::agents::Agent>) -> impl FnMut(&Turn) -> Move {
+pub fn engine_policy(mut agent: Box<dyn agents::Agent>) -> impl FnMut(&Turn) -> Move {
     move |t: &Turn| {
-        let obs = engine::Observation::from_json(t.obs_text)
+        let obs = rules::Observation::from_json(t.obs_text)
             .unwrap_or_else(|e| panic!("observation does not parse: {e}"));
         Move::Act(agent.act(&obs).id())
     }

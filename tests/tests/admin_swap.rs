@@ -2,11 +2,11 @@
 //! clients keep asking the policy; no request fails, answers say which version played, a
 //! bad model or a wrong token changes nothing, and a restart hosts the last version.
 
-use engine::agents::onnx::content_hash;
-use engine::features::{featurize, NUM_FEATURES};
-use engine::Observation;
+use features::{featurize, NUM_FEATURES};
 use integration::onnx::{argmax, margin, Mlp};
 use integration::{reference_observation_strings, TestServer};
+use policy::content_hash;
+use rules::Observation;
 use serde_json::{json, Value};
 use std::collections::BTreeSet;
 use std::sync::atomic::{AtomicBool, Ordering};

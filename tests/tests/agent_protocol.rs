@@ -2,13 +2,13 @@
 //! `HttpAgent` sends them, answers byte for byte as Flask's `jsonify` writes them, one
 //! stateful agent per route, under `/agents/<name>/` and at the root of an extra port.
 
-use engine::agents::registry;
-use engine::conform::read_traces;
-use engine::features::{featurize, NUM_FEATURES};
-use engine::json::to_py_string;
-use engine::Observation;
+use agents::registry;
+use features::{featurize, NUM_FEATURES};
 use integration::onnx::{argmax, margin, Mlp};
 use integration::{fixtures, reference_observation_strings, TestServer};
+use rules::conform::read_traces;
+use rules::json::to_py_string;
+use rules::Observation;
 use serde_json::{json, Value};
 
 const SUCCESS: &[u8] = b"{\"success\":true}\n";
@@ -285,14 +285,14 @@ async fn a_policy_plays_greedily_through_the_protocol() {
 #[tokio::test]
 async fn a_memory_policy_remembers_along_the_game_of_its_route() {
     let mlp = Mlp::remembering_the_first_enemy();
-    let layout = engine::features::Layout::EgocentricMemory;
+    let layout = features::Layout::EgocentricMemory;
     let server = TestServer::start_with(|c| mlp.write(&c.policies.join("m.onnx")).unwrap()).await;
     let client = reqwest::Client::new();
     let base = server.url("/agents/ppo:m");
     let (mut remembered, mut steps) = (0, 0);
     // Two games in a row on one route: the second starts with nothing remembered.
     for seed in [1, 2] {
-        let mut memory = engine::memory::Memory::new();
+        let mut memory = features::memory::Memory::new();
         for obs in integration::simple_game_seen_by_seat_0(seed, 300) {
             let o = Observation::from_json(&obs).unwrap();
             let mut row = vec![0.0; layout.row_len()];

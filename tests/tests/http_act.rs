@@ -2,12 +2,12 @@
 //! engine's agents do, sessions keep SimpleAgent state and expire, ONNX policies answer the
 //! argmax of independently computed logits (batched or not), bad input gets a clear 4xx.
 
-use engine::agents::registry;
-use engine::conform::read_traces;
-use engine::features::{Layout, NUM_FEATURES};
-use engine::Observation;
+use agents::registry;
+use features::{Layout, NUM_FEATURES};
 use integration::onnx::{argmax, margin, Mlp};
 use integration::{fixtures, reference_observation_strings, TestServer};
+use rules::conform::read_traces;
+use rules::Observation;
 use serde_json::{json, Value};
 use std::sync::Arc;
 use std::time::Duration;
@@ -384,7 +384,7 @@ async fn argmax_of_the_logits_of_a_policy_in(layout: Layout) {
         .expect("ppo:tiny listed")
         .clone();
     assert_eq!(listed["kind"], "onnx");
-    let version = engine::agents::onnx::content_hash(&mlp.to_bytes());
+    let version = policy::content_hash(&mlp.to_bytes());
     assert_eq!(listed["version"], version);
 
     let hosted = server.running.state.agents.policy("ppo:tiny").unwrap();
@@ -483,7 +483,7 @@ async fn sampling_follows_the_policy_distribution() {
 
     // `ppo:b+sample` samples by default (an explicit `sample` still decides), also pinned
     // to its version, and its match seats sample too, from their seed.
-    let version = engine::agents::onnx::content_hash(&mlp.to_bytes());
+    let version = policy::content_hash(&mlp.to_bytes());
     let bombs = |counts: &[usize; 6]| counts[5];
     let mut counts = [0usize; 6];
     for i in 0..300 {
@@ -675,8 +675,8 @@ async fn concurrent_requests_with_batching_give_the_same_answers() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn announced_requests_are_gathered_into_one_inference() {
-    use engine::agents::onnx::Policy;
-    use server::policy::Batcher;
+    use policy::Policy;
+    use server::batcher::Batcher;
     use std::sync::atomic::Ordering::Relaxed;
     let mlp = tiny_mlp(false);
     let policy = Arc::new(Policy::from_bytes("ppo:tiny", &mlp.to_bytes()).unwrap());
@@ -770,7 +770,7 @@ async fn a_policy_trained_behind_the_action_filter_is_served_behind_it() {
     let deadly: Vec<&Value> = all
         .iter()
         .map(|(_, _, o)| o)
-        .filter(|o| engine::agents::safety::is_suicidal(&parse(o), engine::Action::Stop))
+        .filter(|o| agents::safety::is_suicidal(&parse(o), rules::Action::Stop))
         .take(20)
         .collect();
     assert!(deadly.len() >= 5, "only {} such observations", deadly.len());
@@ -782,7 +782,7 @@ async fn a_policy_trained_behind_the_action_filter_is_served_behind_it() {
         let (_, r) = post(&client, &url, &json!({"agent": "ppo:stay_safe", "obs": o})).await;
         let a = r["action"].as_u64().unwrap() as u8;
         let mut logits = [4.0, 0.0, 0.0, 0.0, 0.0, -1.0];
-        let all_deadly = engine::agents::safety::block_suicidal(&parse(o), &mut logits) == 0;
+        let all_deadly = agents::safety::block_suicidal(&parse(o), &mut logits) == 0;
         assert_eq!(a as usize, argmax(&logits.map(|v| v as f64)), "{r}");
         assert!(
             all_deadly || a != 0,
@@ -810,7 +810,7 @@ async fn a_policy_trained_behind_the_action_filter_is_served_behind_it() {
     let calm = all
         .iter()
         .map(|(_, _, o)| o)
-        .find(|o| !engine::agents::safety::suicidal_actions(&parse(o)).contains(&true))
+        .find(|o| !agents::safety::suicidal_actions(&parse(o)).contains(&true))
         .expect("a calm observation");
     let (_, r) = post(
         &client,
@@ -832,7 +832,7 @@ async fn a_memory_policy_remembers_enemies_out_of_view_within_a_session() {
     let client = reqwest::Client::new();
     let (mut remembered, mut checked) = (0, 0);
     for g in 0..4 {
-        let mut memory = engine::memory::Memory::new();
+        let mut memory = features::memory::Memory::new();
         let session = format!("game-{g}");
         for o in integration::simple_game_seen_by_seat_0(g, 300) {
             let parsed = Observation::from_json(&o).unwrap();

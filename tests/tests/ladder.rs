@@ -151,7 +151,7 @@ async fn a_registered_remote_entrant_plays_ladder_matches_over_websocket() {
                 let reply = c.join(Some(&room)).await;
                 assert_eq!(reply["intent"], 13, "{reply}");
                 let id = c.wait_start().await;
-                let agent = engine::agents::registry::create("smart_simple", 1).unwrap();
+                let agent = agents::registry::create("smart_simple", 1).unwrap();
                 let end = c.play(ws_client::engine_policy(agent)).await;
                 ends.push((id, end.reward.expect("match_end"), end.agent.unwrap()));
             }
@@ -396,7 +396,7 @@ async fn the_viewer_pages_are_served() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn each_version_of_a_hot_swapped_policy_is_its_own_entrant() {
-    use engine::features::NUM_FEATURES;
+    use features::NUM_FEATURES;
     use integration::onnx::Mlp;
     let (v1, v2) = (
         Mlp::random(NUM_FEATURES, &[16], true, 1),
@@ -409,10 +409,7 @@ async fn each_version_of_a_hot_swapped_policy_is_its_own_entrant() {
         v1.write(&c.policies.join("tiny.onnx")).unwrap();
     })
     .await;
-    let first = format!(
-        "ppo:tiny@{}",
-        engine::agents::onnx::content_hash(&v1.to_bytes())
-    );
+    let first = format!("ppo:tiny@{}", policy::content_hash(&v1.to_bytes()));
     ladder_until(&s, 30, |l| {
         l["entrants"]
             .as_array()
@@ -429,10 +426,7 @@ async fn each_version_of_a_hot_swapped_policy_is_its_own_entrant() {
         .await
         .unwrap();
     assert_eq!(r.status().as_u16(), 200);
-    let second = format!(
-        "ppo:tiny@{}",
-        engine::agents::onnx::content_hash(&v2.to_bytes())
-    );
+    let second = format!("ppo:tiny@{}", policy::content_hash(&v2.to_bytes()));
     let l = ladder_until(&s, 30, |l| {
         l["entrants"]
             .as_array()
@@ -446,10 +440,7 @@ async fn each_version_of_a_hot_swapped_policy_is_its_own_entrant() {
     assert_eq!(old["agent"], "ppo:tiny");
     let new = entrant(&l, &second);
     assert_eq!(new["active"], true, "{new}");
-    assert_eq!(
-        new["version"],
-        engine::agents::onnx::content_hash(&v2.to_bytes())
-    );
+    assert_eq!(new["version"], policy::content_hash(&v2.to_bytes()));
     // The old version plays no more: its games stay as they were.
     let games = old["games"].as_u64().unwrap();
     tokio::time::sleep(Duration::from_millis(300)).await;

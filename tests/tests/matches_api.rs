@@ -2,10 +2,10 @@
 //! real server: hosted matches that finish and store their replays, remote seats filled
 //! over WebSocket, errors that name the bad field, and a restart on the same data.
 
-use engine::replay::Replay;
-use engine::{Config, Game};
 use integration::ws_client::{self, Client};
 use integration::TestServer;
+use rules::replay::Replay;
+use rules::{Config, Game};
 use serde_json::{json, Value};
 use std::time::Duration;
 

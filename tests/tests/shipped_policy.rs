@@ -3,8 +3,8 @@
 //! trained behind, and the server run from the repository root (its default `--policies
 //! ./policies`) hosts it as `ppo:agent0` (and sampled, `ppo:agent0+sample`).
 
-use engine::agents::onnx::{content_hash, Policy};
 use integration::{reference_observation_strings, TestServer};
+use policy::{content_hash, Policy};
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -23,7 +23,7 @@ fn the_shipped_policy_loads_with_its_filter_and_value() {
         "agent0 was trained behind the filter"
     );
     assert!(policy.has_value());
-    assert_eq!(policy.layout(), engine::features::Layout::EgocentricMemory);
+    assert_eq!(policy.layout(), features::Layout::EgocentricMemory);
     assert_eq!(
         <server::ServerConfig as clap::Parser>::parse_from(["server"]).policies,
         PathBuf::from("./policies"),

@@ -4,8 +4,8 @@
 //! refused while the token is wrong (training goes on), then swapped in, listed in
 //! `/agents` and playing `/act` with the version of the run's latest checkpoint.
 
-use engine::agents::onnx::content_hash;
 use integration::{reference_observation_strings, TestServer};
+use policy::content_hash;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use trainer::config::Config;

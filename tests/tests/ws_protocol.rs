@@ -5,10 +5,10 @@
 //! `cargo test --release -p integration --test ws_protocol -- --nocapture` also prints the
 //! speed of a match of four clients that answer at once.
 
-use engine::replay::Replay;
-use engine::{Config, State};
 use integration::ws_client::{self, Client, Frame, MatchEnd, Move, Turn};
 use integration::TestServer;
+use rules::replay::Replay;
+use rules::{Config, State};
 use serde_json::{json, Value};
 use server::ws::protocol;
 use std::time::{Duration, Instant};
@@ -35,7 +35,7 @@ fn fnv(bytes: &[u8]) -> u64 {
 fn as_reference_server_writes(py: &str) -> String {
     fn name(id: &Value) -> Value {
         let id = id.as_u64().unwrap() as u8;
-        Value::from(engine::Item::from_id(id).unwrap().name())
+        Value::from(rules::Item::from_id(id).unwrap().name())
     }
     let mut v: Value = serde_json::from_str(py).unwrap();
     v["teammate"] = name(&v["teammate"]);
@@ -135,7 +135,7 @@ fn check_frame(t: &Turn) {
     );
     assert_eq!(t.turn_id.len(), 5);
     assert!(t.turn_id.bytes().all(|b| b.is_ascii_hexdigit()));
-    let obs = engine::Observation::from_json(t.obs_text).expect("the engine reads it");
+    let obs = rules::Observation::from_json(t.obs_text).expect("the engine reads it");
     assert_eq!(protocol::obs_frame_json(&obs, t.turn_id), t.raw);
 }
 
@@ -322,7 +322,7 @@ async fn a_team_room_seats_two_clients_as_teammates_against_hosted_agents() {
             let id = c.wait_start().await;
             // The client plays the engine's SimpleAgent on the frames it gets.
             let mut simple =
-                ws_client::engine_policy(engine::agents::registry::create("simple", 1).unwrap());
+                ws_client::engine_policy(agents::registry::create("simple", 1).unwrap());
             let mut seat = None;
             let end = c
                 .play(|t| {

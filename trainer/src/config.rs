@@ -6,7 +6,7 @@
 //! Unknown fields are refused with their name, so a typo never silently trains with a
 //! default.
 
-use engine::features::Layout;
+use features::Layout;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -64,7 +64,7 @@ impl Default for RewardConfig {
 #[serde(default, deny_unknown_fields)]
 pub struct ModelConfig {
     /// The feature layout both networks read (`egocentric_memory`, `egocentric` or `board`,
-    /// see `engine::features::Layout`), written into every checkpoint's metadata. The
+    /// see `features::Layout`), written into every checkpoint's metadata. The
     /// default remembers where enemies were last seen: against SmartSimple-NoBomb it won
     /// 0.548 where `egocentric` won 0.438 (docs/trainer.md).
     pub features: Layout,

@@ -32,13 +32,10 @@ pub fn canonical_opponent(name: &str) -> Result<String, String> {
         "ss-nb" | "ss_nb" | "ssnb" | "smart_simple_nobomb" => "smart_simple_nobomb",
         "ppo-18" | "ppo18" | "ppo_18" => "ppo18",
         other => {
-            if engine::agents::registry::AGENTS
-                .iter()
-                .any(|(n, _)| *n == other)
-            {
+            if agents::registry::AGENTS.iter().any(|(n, _)| *n == other) {
                 other
             } else {
-                let known: Vec<&str> = engine::agents::registry::AGENTS
+                let known: Vec<&str> = agents::registry::AGENTS
                     .iter()
                     .map(|(n, _)| *n)
                     .chain(["ppo18"])

@@ -5,7 +5,8 @@
 use crate::config::RewardConfig;
 use crate::curriculum::canonical_opponent;
 use crate::rollout::{self, GameSpec, Players, PolicyNet};
-use engine::battle::Rate;
+use agents::battle::Rate;
+use policy::Pick;
 use serde::Serialize;
 use std::sync::Arc;
 
@@ -16,10 +17,10 @@ pub struct EvalSpec {
     pub games: u64,
     pub seed: u64,
     pub threads: usize,
-    /// Greedy (argmax) actions for the evaluated policy; else sampled.
-    pub greedy: bool,
+    /// How the evaluated policy picks its actions.
+    pub pick: Pick,
     /// The learning team's start stats (ablation A2).
-    pub start: Option<engine::StartStats>,
+    pub start: Option<rules::StartStats>,
 }
 
 /// The results against one opponent.
@@ -54,8 +55,8 @@ pub fn evaluate(
         policy,
         value: None,
         ppo18,
-        greedy: spec.greedy,
-        ppo18_greedy: false,
+        pick: spec.pick,
+        ppo18_pick: Pick::Sample,
         learner_start: spec.start,
     };
     for name in &spec.opponents {
@@ -199,11 +200,11 @@ pub const A2_SETTINGS: [(&str, Option<u8>, Option<u8>); 6] = [
 ];
 
 /// The learning team's start stats for an ammo and a blast strength (others default).
-pub fn start_stats(ammo: Option<u8>, blast: Option<u8>) -> Option<engine::StartStats> {
+pub fn start_stats(ammo: Option<u8>, blast: Option<u8>) -> Option<rules::StartStats> {
     if ammo.is_none() && blast.is_none() {
         return None;
     }
-    let mut s = engine::StartStats::default();
+    let mut s = rules::StartStats::default();
     if let Some(a) = ammo {
         s.ammo = a;
     }
@@ -311,7 +312,7 @@ mod tests {
     use crate::model::{Mlp, NUM_ACTIONS};
     use crate::onnx::Meta;
     use burn::tensor::Device;
-    use engine::features::Layout;
+    use features::Layout;
 
     const EGO: Meta = Meta {
         layout: Layout::Egocentric,
@@ -331,7 +332,7 @@ mod tests {
             games: 6,
             seed: 2,
             threads: 2,
-            greedy: false,
+            pick: Pick::Sample,
             start: None,
         };
         let r = evaluate(p.clone(), None, &spec).unwrap();
@@ -403,7 +404,7 @@ mod tests {
             games: 3,
             seed: 9,
             threads: 2,
-            greedy: true,
+            pick: Pick::Greedy,
             start: None,
         };
         let cells = ablation(&[("tiny".into(), p)], None, &spec).unwrap();

@@ -379,7 +379,11 @@ fn eval_spec(
         threads: a
             .threads
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
-        greedy: a.greedy,
+        pick: if a.greedy {
+            policy::Pick::Greedy
+        } else {
+            policy::Pick::Sample
+        },
         start: None,
     };
     Ok((spec, ppo18))

@@ -222,48 +222,12 @@ fn axpy(a: f32, x: &[f32], y: &mut [f32]) {
     }
 }
 
-/// Softmax of logits, in place.
-pub fn softmax(logits: &mut [f32]) {
-    let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-    let mut sum = 0.0;
-    for l in logits.iter_mut() {
-        *l = (*l - max).exp();
-        sum += *l;
-    }
-    for l in logits.iter_mut() {
-        *l /= sum;
-    }
-}
-
-/// The greedy action: the largest logit, the first of equal ones (NaN never wins).
-pub fn argmax(logits: &[f32]) -> usize {
-    let mut best = 0;
-    for (i, &l) in logits.iter().enumerate() {
-        if l > logits[best] || logits[best].is_nan() {
-            best = i;
-        }
-    }
-    best
-}
-
-/// Draws an index from `probs` with a uniform `u` in [0, 1).
-pub fn sample(probs: &[f32], u: f32) -> usize {
-    let mut acc = 0.0;
-    for (i, &p) in probs.iter().enumerate() {
-        acc += p;
-        if u < acc {
-            return i;
-        }
-    }
-    probs.len() - 1
-}
-
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use engine::features::Layout;
-    use engine::{Action, Config, Game, ALL_ACTIONS};
+    use features::Layout;
     use rand::{Rng, SeedableRng};
+    use rules::{Action, Config, Game, ALL_ACTIONS};
 
     /// Feature rows (in `layout`) from a random Team game.
     pub(crate) fn game_rows(layout: Layout, seed: u64, max: usize) -> Vec<f32> {
@@ -312,17 +276,5 @@ pub(crate) mod tests {
                 assert!((a - b).abs() < 1e-5, "row {r}: {a} vs {b}");
             }
         }
-    }
-
-    #[test]
-    fn softmax_argmax_and_sampling() {
-        let mut l = [1.0, 2.0, 2.0, f32::NAN, 0.0, -1.0];
-        assert_eq!(argmax(&l), 1);
-        l[3] = 0.0;
-        softmax(&mut l);
-        assert!((l.iter().sum::<f32>() - 1.0).abs() < 1e-6);
-        assert_eq!(sample(&[0.0, 0.5, 0.5], 0.0), 1);
-        assert_eq!(sample(&[0.0, 0.5, 0.5], 0.75), 2);
-        assert_eq!(sample(&[0.2, 0.3, 0.5], 0.9999999), 2);
     }
 }

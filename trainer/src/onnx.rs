@@ -8,11 +8,11 @@
 //!
 //! Also reads such files back: [`import_policy`] turns a `Gemm`/`Relu` chain (ours, or
 //! any with `transB` 0 or 1) into a [`DenseMlp`] for fast opponents; any other policy
-//! file runs with `engine::agents::onnx::Policy`, the loader the server uses.
+//! file runs with `policy::Policy`, the loader the server uses.
 
 use crate::model::{Dense, DenseMlp, NUM_ACTIONS};
 use anyhow::{anyhow, bail, Context};
-pub use engine::agents::onnx::Meta;
+pub use policy::Meta;
 use prost::Message;
 use std::collections::HashMap;
 use std::path::Path;
@@ -173,7 +173,7 @@ fn floats(t: &pb::TensorProto) -> anyhow::Result<Vec<f32>> {
 
 /// An ONNX file decoded once: its [`Meta`] (an unknown filter or layout is an error), and
 /// its policy as a [`DenseMlp`] when it is a `Gemm`/`Relu` chain of the layout's width
-/// (else why not, for callers that then run it with `engine::agents::onnx::Policy`).
+/// (else why not, for callers that then run it with `policy::Policy`).
 pub fn import(bytes: &[u8]) -> anyhow::Result<(Meta, anyhow::Result<DenseMlp>)> {
     let model = pb::ModelProto::decode(bytes).context("not an ONNX model")?;
     let meta = meta_of(&model)?;
@@ -193,7 +193,7 @@ fn meta_of(model: &pb::ModelProto) -> anyhow::Result<Meta> {
 
 /// The policy branch of an ONNX file that is a chain of `Gemm` and `Relu` nodes from its
 /// input to `logits` (or its only output), as a [`DenseMlp`]. Files of other shapes are
-/// refused (run them with `engine::agents::onnx::Policy`).
+/// refused (run them with `policy::Policy`).
 pub fn import_policy(bytes: &[u8]) -> anyhow::Result<DenseMlp> {
     import(bytes)?.1
 }
@@ -321,8 +321,8 @@ mod tests {
     use super::*;
     use crate::model::{rows_tensor, tensor_vec, Mlp};
     use burn::tensor::Device;
-    use engine::agents::onnx::ACTION_FILTER_KEY;
-    use engine::features::{Layout, LAYOUT_KEY};
+    use features::{Layout, LAYOUT_KEY};
+    use policy::ACTION_FILTER_KEY;
 
     const BOARD: Meta = Meta {
         layout: Layout::Board,
@@ -349,7 +349,7 @@ mod tests {
         };
         let bytes = export_bytes(&policy.to_dense(), Some(&value.to_dense()), meta);
         // Loaded as the server loads policies.
-        let tract = engine::agents::onnx::Policy::from_bytes("ppo:test", &bytes).unwrap();
+        let tract = policy::Policy::from_bytes("ppo:test", &bytes).unwrap();
         assert_eq!(tract.layout(), layout);
         let n = 64;
         let rows = crate::model::tests::game_rows(layout, 9, n);
@@ -420,7 +420,7 @@ mod tests {
             };
             let bytes = export_bytes(&policy, None, meta);
             assert_eq!(import(&bytes).unwrap().0, meta);
-            let tract = engine::agents::onnx::Policy::from_bytes("ppo:f", &bytes).unwrap();
+            let tract = policy::Policy::from_bytes("ppo:f", &bytes).unwrap();
             assert_eq!(tract.action_filter(), action_filter);
         }
         // An unknown filter or layout is refused by both loaders, naming the value.
@@ -438,7 +438,7 @@ mod tests {
             let bytes = model.encode_to_vec();
             let err = import(&bytes).unwrap_err().to_string();
             assert!(err.contains("something-else") && err.contains(key), "{err}");
-            let err = engine::agents::onnx::Policy::from_bytes("ppo:f", &bytes).unwrap_err();
+            let err = policy::Policy::from_bytes("ppo:f", &bytes).unwrap_err();
             assert!(format!("{err:#}").contains("something-else"), "{err:#}");
         }
     }
@@ -465,10 +465,6 @@ mod tests {
             err.contains(&format!("not {}", Layout::Egocentric.row_len())),
             "{err}"
         );
-        assert!(engine::agents::onnx::Policy::from_bytes(
-            "ppo:e",
-            &export_bytes(&board, None, ego)
-        )
-        .is_err());
+        assert!(policy::Policy::from_bytes("ppo:e", &export_bytes(&board, None, ego)).is_err());
     }
 }

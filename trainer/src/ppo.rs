@@ -11,14 +11,14 @@
 use crate::config::PpoConfig;
 use crate::model::{rows_tensor, tensor_vec, Mlp, NUM_ACTIONS};
 use crate::store::RowStore;
+use agents::safety::BLOCKED_LOGIT;
 use anyhow::Context;
 use burn::module::Module;
 use burn::optim::grad_clipping::GradientClippingConfig;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::activation::{log_softmax, softmax};
 use burn::tensor::{Device, Int, Tensor, TensorData};
-use engine::agents::safety::BLOCKED_LOGIT;
-use engine::features::Layout;
+use features::Layout;
 use rand::seq::SliceRandom;
 use rand::Rng;
 use serde::Serialize;
@@ -434,7 +434,11 @@ impl Learner {
         let logits = tensor_vec(policy.forward(x));
         logits
             .chunks_exact(NUM_ACTIONS)
-            .map(|l| crate::model::argmax(l) as u8)
+            .map(|l| {
+                let l: &policy::Logits = l.try_into().expect("six logits");
+                // A NaN row (never from a trained net) counts as Stop, a wrong answer.
+                policy::decision::greedy(l).unwrap_or(0) as u8
+            })
             .collect()
     }
 

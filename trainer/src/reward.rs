@@ -15,8 +15,8 @@
 
 use crate::config::{RewardConfig, RewardMode};
 use arrayvec::ArrayVec;
-use engine::item::Item;
-use engine::{Action, Observation, Position, MAX_CELLS};
+use rules::item::Item;
+use rules::{Action, Observation, Position, MAX_CELLS};
 
 /// What a tracked seat earned in a game, by kind (for metrics; unweighted counts).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -217,7 +217,7 @@ impl Tracker {
     fn follow(&self, b: &TrackedBomb, obs: &Observation) -> Follow {
         let size = obs.board.size();
         let life = b.life.saturating_sub(1);
-        let same = |o: &engine::ObsBomb| o.life == life && o.blast_strength == b.blast_strength;
+        let same = |o: &rules::ObsBomb| o.life == life && o.blast_strength == b.blast_strength;
         // Where it would be: one cell on while it slides, else where it was.
         let mut candidates: ArrayVec<(Position, bool), 6> = ArrayVec::new();
         if let Some(d) = b.moving {
@@ -346,7 +346,7 @@ enum Follow {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use engine::{Config, State};
+    use rules::{Config, State};
 
     const EPS: f32 = 1e-6;
 

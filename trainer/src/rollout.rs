@@ -10,18 +10,14 @@
 //! depend on threads or on a resume.
 
 use crate::config::RewardConfig;
-use crate::model::{argmax, sample, softmax, DenseMlp, Scratch, SparseRow, NUM_ACTIONS};
+use crate::model::{DenseMlp, Scratch, SparseRow, NUM_ACTIONS};
 use crate::onnx::Meta;
 use crate::ppo::Batch;
 use crate::reward::Tracker;
-use engine::agents::onnx::Policy;
-use engine::agents::safety::block_suicidal;
-use engine::agents::{registry, Agent};
-use engine::battle::game_seed;
-use engine::memory::Memory;
-use engine::{Action, Config, Game, GameResult, Observation, ALL_ACTIONS};
-use rand::rngs::SmallRng;
-use rand::{Rng, SeedableRng};
+use agents::battle::game_seed;
+use agents::{registry, Agent};
+use policy::{Choice, Pick, Policy, Seat};
+use rules::{Action, Config, Game, GameResult, Observation};
 use serde::Serialize;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
@@ -39,7 +35,7 @@ pub const OPPONENT_SEATS: [usize; 2] = [1, 3];
 pub struct PolicyNet {
     net: Net,
     /// Its input layout, and whether definitely suicidal actions are blocked before
-    /// choosing ([`engine::agents::safety::block_suicidal`]).
+    /// choosing ([`agents::safety::block_suicidal`]).
     pub meta: Meta,
 }
 
@@ -76,77 +72,86 @@ impl PolicyNet {
             .map_err(|e| anyhow::anyhow!("policy {}: {e:#}", path.display()))
     }
 
-    /// The logits for one observation (`dense` its features, `sparse` the same row), the
-    /// action filter applied when the policy has one; returns the blocked actions' bits.
-    fn logits(
+    /// The logits of one row (`dense`), written into `out`; `sparse` is set to the same row.
+    fn score(
         &self,
-        obs: &Observation,
         dense: &[f32],
-        sparse: &SparseRow,
+        sparse: &mut SparseRow,
         scratch: &mut Scratch,
-        out: &mut [f32],
-    ) -> u8 {
+        out: &mut [f32; NUM_ACTIONS],
+    ) -> anyhow::Result<()> {
+        sparse.set(dense);
         match &self.net {
             Net::Mlp(m) => m.forward(sparse, scratch, out),
-            Net::Tract(t) => match t.logits(dense) {
-                Ok(l) => out.copy_from_slice(&l[0]),
-                // A failing file plays Stop rather than ending the run.
-                Err(_) => {
-                    out.fill(0.0);
-                    out[0] = 1.0;
-                }
-            },
+            Net::Tract(t) => t.score(dense, out)?,
         }
-        if self.meta.action_filter {
-            block_suicidal(obs, out)
-        } else {
-            0
-        }
+        Ok(())
     }
 }
 
-/// A seat played by a policy network, as an engine [`Agent`].
-pub struct NetAgent {
-    net: Arc<PolicyNet>,
-    greedy: bool,
-    rng: SmallRng,
+/// One seat playing a [`PolicyNet`]: the one decision of a policy ([`Seat`]: featurize
+/// with the seat's memory, score, filter, pick), with this network's buffers.
+pub struct NetSeat {
+    seat: Seat,
     dense: Vec<f32>,
     sparse: SparseRow,
     scratch: Scratch,
-    memory: Memory,
+}
+
+impl NetSeat {
+    /// A seat of `net`, picking by `pick`, its samples drawn from `seed`.
+    pub fn new(net: &PolicyNet, pick: Pick, seed: u64) -> NetSeat {
+        NetSeat {
+            seat: Seat::new(net.meta, pick, seed),
+            dense: vec![0.0; net.meta.layout.row_len()],
+            sparse: SparseRow::default(),
+            scratch: Scratch::default(),
+        }
+    }
+
+    /// The seat's decision for `obs`, the next observation of its game.
+    pub fn decide(&mut self, net: &PolicyNet, obs: &Observation) -> anyhow::Result<Choice> {
+        let (sparse, scratch) = (&mut self.sparse, &mut self.scratch);
+        self.seat.decide(obs, &mut self.dense, |row, out| {
+            net.score(row, sparse, scratch, out)
+        })
+    }
+
+    /// The row of the last decision.
+    pub fn row(&self) -> &SparseRow {
+        &self.sparse
+    }
+
+    /// The value of the last decision's row under `value`.
+    pub fn value(&mut self, value: &DenseMlp) -> f32 {
+        let mut v = [0.0f32];
+        value.forward(&self.sparse, &mut self.scratch, &mut v);
+        v[0]
+    }
+}
+
+/// A seat played by a policy network, as an engine [`Agent`] (an opponent). A decision
+/// that fails (a tract inference error, NaN logits) plays Stop rather than ending the run.
+pub struct NetAgent {
+    net: Arc<PolicyNet>,
+    seat: NetSeat,
 }
 
 impl NetAgent {
-    pub fn new(net: Arc<PolicyNet>, greedy: bool, seed: u64) -> NetAgent {
+    /// An agent playing `net`, picking by `pick`, its samples drawn from `seed`.
+    pub fn new(net: Arc<PolicyNet>, pick: Pick, seed: u64) -> NetAgent {
         NetAgent {
-            dense: vec![0.0; net.meta.layout.row_len()],
+            seat: NetSeat::new(&net, pick, seed),
             net,
-            greedy,
-            rng: SmallRng::seed_from_u64(seed),
-            sparse: SparseRow::default(),
-            scratch: Scratch::default(),
-            memory: Memory::new(),
         }
     }
 }
 
 impl Agent for NetAgent {
     fn act(&mut self, obs: &Observation) -> Action {
-        self.net
-            .meta
-            .layout
-            .featurize_remembering(obs, &mut self.memory, &mut self.dense);
-        self.sparse.set(&self.dense);
-        let mut l = [0.0; NUM_ACTIONS];
-        self.net
-            .logits(obs, &self.dense, &self.sparse, &mut self.scratch, &mut l);
-        let a = if self.greedy {
-            argmax(&l)
-        } else {
-            softmax(&mut l);
-            sample(&l, self.rng.random())
-        };
-        ALL_ACTIONS[a]
+        self.seat
+            .decide(&self.net, obs)
+            .map_or(Action::Stop, |c| c.action)
     }
 }
 
@@ -159,12 +164,12 @@ pub struct Players {
     pub value: Option<Arc<DenseMlp>>,
     /// The PPO-18 opponent, when a game names `ppo18`.
     pub ppo18: Option<Arc<PolicyNet>>,
-    /// The learning team plays its most likely action instead of sampling.
-    pub greedy: bool,
-    /// PPO-18 plays greedily.
-    pub ppo18_greedy: bool,
+    /// How the learning team picks its actions (sampled in training).
+    pub pick: Pick,
+    /// How PPO-18 picks its actions.
+    pub ppo18_pick: Pick,
     /// The learning team's starting stats (the paper's ablation A2), when not the default.
-    pub learner_start: Option<engine::StartStats>,
+    pub learner_start: Option<rules::StartStats>,
 }
 
 /// One game to play.
@@ -256,12 +261,13 @@ fn play_game(
                 .ppo18
                 .clone()
                 .ok_or_else(|| anyhow::anyhow!("a game against ppo18 but no PPO-18 policy"))?;
-            Box::new(NetAgent::new(net, players.ppo18_greedy, s))
+            Box::new(NetAgent::new(net, players.ppo18_pick, s))
         } else {
             registry::create(&spec.opponent, s).map_err(|e| anyhow::anyhow!("{e}"))?
         });
     }
-    let mut rngs = LEARNING_SEATS.map(|seat| SmallRng::seed_from_u64(game_seed(seed, 100 + seat)));
+    let mut seats = LEARNING_SEATS
+        .map(|seat| NetSeat::new(&players.policy, players.pick, game_seed(seed, 100 + seat)));
     let mut trackers = [Tracker::new(reward), Tracker::new(reward)];
     let mut obs = [
         Observation::empty(state.board.size()),
@@ -274,11 +280,6 @@ fn play_game(
         trackers[k].reset(&obs[seat]);
     }
     let mut trajs: [Trajectory; 2] = Default::default();
-    let layout = players.policy.meta.layout;
-    let mut dense = vec![0.0; layout.row_len()];
-    let mut sparse = SparseRow::default();
-    let mut scratch = Scratch::default();
-    let mut memories = [Memory::new(); 2];
     let mut positions: [Vec<(u8, u8)>; 2] = Default::default();
     let mut jitter_flags: [Vec<bool>; 2] = Default::default();
 
@@ -289,33 +290,16 @@ fn play_game(
             if !state.agents[seat].alive {
                 continue;
             }
-            layout.featurize_remembering(&obs[seat], &mut memories[k], &mut dense);
-            sparse.set(&dense);
-            let mut l = [0.0f32; NUM_ACTIONS];
-            let blocked = players
-                .policy
-                .logits(&obs[seat], &dense, &sparse, &mut scratch, &mut l);
-            let a = if players.greedy {
-                argmax(&l)
-            } else {
-                let mut p = l;
-                softmax(&mut p);
-                sample(&p, rngs[k].random())
-            };
-            actions[seat] = ALL_ACTIONS[a];
+            let choice = seats[k].decide(&players.policy, &obs[seat])?;
+            actions[seat] = choice.action;
             if record {
-                let max = l.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-                let lse = max + l.iter().map(|x| (x - max).exp()).sum::<f32>().ln();
-                let mut v = [0.0f32];
-                if let Some(value) = &players.value {
-                    value.forward(&sparse, &mut scratch, &mut v);
-                }
+                let value = players.value.as_ref().map_or(0.0, |v| seats[k].value(v));
                 let b = &mut trajs[k].batch;
-                b.rows.push(&sparse);
-                b.actions.push(a as u8);
-                b.blocked.push(blocked);
-                b.logp.push(l[a] - lse);
-                b.values.push(v[0]);
+                b.rows.push(seats[k].row());
+                b.actions.push(choice.action.id());
+                b.blocked.push(choice.blocked);
+                b.logp.push(choice.log_prob());
+                b.values.push(value);
                 b.rewards.push(0.0);
             }
         }
@@ -533,7 +517,7 @@ mod tests {
     fn players(seed: u64) -> Players {
         let device = Device::flex();
         device.seed(seed);
-        let layout = engine::features::Layout::Egocentric;
+        let layout = features::Layout::Egocentric;
         let p = Mlp::new(layout.row_len(), &[32], NUM_ACTIONS, &device).to_dense();
         let v = Mlp::new(layout.row_len(), &[16], 1, &device).to_dense();
         let meta = Meta {
@@ -544,8 +528,8 @@ mod tests {
             policy: Arc::new(PolicyNet::mlp(p.clone(), meta)),
             value: Some(Arc::new(v)),
             ppo18: Some(Arc::new(PolicyNet::mlp(p, meta))),
-            greedy: false,
-            ppo18_greedy: false,
+            pick: Pick::Sample,
+            ppo18_pick: Pick::Sample,
             learner_start: None,
         }
     }

@@ -23,9 +23,9 @@ use crate::imitation;
 use crate::model::NUM_ACTIONS;
 use crate::ppo::{Learner, UpdateStats};
 use crate::rollout::{self, GameSpec, Players, PolicyNet};
+use agents::battle::game_seed;
 use anyhow::{bail, Context};
 use burn::module::Module;
-use engine::battle::game_seed;
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::rngs::SmallRng;
 use rand::SeedableRng;
@@ -434,8 +434,8 @@ impl Run {
                 )),
                 value: Some(Arc::new(self.learner.value.to_dense())),
                 ppo18: self.ppo18.clone(),
-                greedy: false,
-                ppo18_greedy: false,
+                pick: policy::Pick::Sample,
+                ppo18_pick: policy::Pick::Sample,
                 learner_start: None,
             };
             let t = Instant::now();

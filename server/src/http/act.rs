@@ -7,9 +7,10 @@
 //! With a `session`, an engine agent keeps its state across requests (until it is idle for
 //! `--session-idle-s`; a session plays one agent, another on it is a 409); without one,
 //! each request gets a fresh agent. `seed` seeds a fresh agent (a session's when it is
-//! opened; random when absent). A policy keeps only the memory its feature layout reads
-//! (`egocentric_memory`: where each enemy was last seen) in a session, and without a
-//! session it remembers nothing but the one observation; other layouts are stateless.
+//! opened; random when absent). A policy plays through a `policy::Seat`, the decision the
+//! trainer plays too: in a session whose layout remembers (`egocentric_memory`: where each
+//! enemy was last seen) the seat — its memory and its sampling generator — is kept; without
+//! one, or for a stateless layout, each request gets a fresh seat.
 //! Concurrent policy requests are batched into one inference (`--batch-window-us`).
 //! `sample` draws a policy's action from the softmax of its logits instead of taking the
 //! largest (engine agents ignore it).
@@ -22,7 +23,7 @@
 //! Bad input is answered 4xx with `{"error": "..."}` naming the field (`obs.board[3]: ...`);
 //! an unknown agent (404) lists the hosted ones.
 
-use crate::hosted::{Play, Resolved, SessionError};
+use crate::hosted::{Resolved, SessionError};
 use crate::metrics::label;
 use crate::AppState;
 use axum::body::{Body, Bytes};
@@ -31,9 +32,9 @@ use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::routing::post;
 use axum::Router;
-use engine::agents::onnx as policy;
-use engine::json::JsonError;
-use engine::Observation;
+use policy::{NoAction, Pick};
+use rules::json::JsonError;
+use rules::Observation;
 use serde::Deserialize;
 use std::sync::Arc;
 use std::time::Instant;
@@ -226,6 +227,22 @@ struct Common<'a> {
     seed: Option<u64>,
 }
 
+impl Common<'_> {
+    /// How a policy picks for this request.
+    fn pick(&self) -> Pick {
+        if self.sample {
+            Pick::Sample
+        } else {
+            Pick::Greedy
+        }
+    }
+}
+
+/// The answer when a policy's logits give no action (all NaN).
+fn no_action(e: NoAction) -> ApiError {
+    ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string())
+}
+
 fn common<'a>(s: &AppState, f: &Fields<'a>) -> Result<Common<'a>, ApiError> {
     let agent: std::borrow::Cow<'a, str> = typed(f.agent, "agent", "a string (an agent name)")?
         .ok_or_else(|| ApiError::bad("agent: missing (an agent name, see GET /agents)"))?;
@@ -235,7 +252,7 @@ fn common<'a>(s: &AppState, f: &Fields<'a>) -> Result<Common<'a>, ApiError> {
         .map_err(|e| ApiError::new(StatusCode::NOT_FOUND, e))?;
     // A `+sample` name samples unless the request says otherwise.
     let sample = typed(f.sample, "sample", "true or false")?
-        .unwrap_or(matches!(resolved, Resolved::Policy(_, Play::Sample)));
+        .unwrap_or(matches!(resolved, Resolved::Policy(_, Pick::Sample)));
     let seed = typed(f.seed, "seed", "a whole number 0..2^64")?;
     Ok(Common {
         agent,
@@ -313,7 +330,7 @@ async fn act_one(s: &AppState, body: &[u8]) -> Result<(Vec<u8>, String), ApiErro
             match &session {
                 Some(id) => s.agents.act_in_session(id, name, seed, &obs)?.id(),
                 None => {
-                    let mut a = engine::agents::registry::create(name, seed())
+                    let mut a = agents::registry::create(name, seed())
                         .expect("a resolved name creates an agent");
                     a.act(&obs).id()
                 }
@@ -323,20 +340,20 @@ async fn act_one(s: &AppState, body: &[u8]) -> Result<(Vec<u8>, String), ApiErro
             // Tell the batcher early that a row is coming, so it waits for it.
             let ticket = h.announce();
             let obs = parse_obs(raw_obs, "obs").map_err(ApiError::bad)?;
-            let layout = h.policy.layout();
-            let mut row = vec![0.0; layout.row_len()].into_boxed_slice();
-            s.agents
-                .featurize_in_session(session.as_deref(), &c.agent, layout, &obs, &mut row)?;
-            let mut logits = h
+            let seed = c.seed.unwrap_or_else(rand::random);
+            let mut seat = s.agents.policy_seat(session.as_deref(), &c.agent, || {
+                h.policy.seat(c.pick(), seed)
+            })?;
+            let mut row = vec![0.0; h.policy.layout().row_len()].into_boxed_slice();
+            seat.with(|seat| seat.featurize(&obs, &mut row));
+            let logits = h
                 .logits(ticket, row)
                 .await
                 .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))?;
-            h.policy.filter(&obs, &mut logits);
-            if c.sample {
-                policy::sample(&logits, &mut rand::rng())
-            } else {
-                policy::greedy(&logits)
-            }
+            seat.with(|seat| seat.choose(&obs, logits))
+                .map_err(no_action)?
+                .action
+                .id()
         }
     };
     let version = c.resolved.version();
@@ -425,7 +442,7 @@ async fn act_many(s: &Arc<AppState>, body: Bytes) -> Result<(Vec<u8>, String), A
                     let id = sessions.as_ref().and_then(|v| v[i].as_deref());
                     let a = match id {
                         Some(id) => state.agents.act_in_session(id, name, || seed, o)?,
-                        None => engine::agents::registry::create(name, seed)
+                        None => agents::registry::create(name, seed)
                             .expect("a resolved name creates an agent")
                             .act(o),
                     };
@@ -444,14 +461,19 @@ async fn act_many(s: &Arc<AppState>, body: Bytes) -> Result<(Vec<u8>, String), A
         Resolved::Policy(h, _) => {
             let layout = h.policy.layout();
             let mut rows = vec![0.0f32; obs.len() * layout.row_len()];
+            let mut seats = Vec::with_capacity(obs.len());
             for (i, (o, row)) in obs
                 .iter()
                 .zip(rows.chunks_exact_mut(layout.row_len()))
                 .enumerate()
             {
                 let session = sessions.as_ref().and_then(|v| v[i].as_deref());
-                s.agents
-                    .featurize_in_session(session, &c.agent, layout, o, row)?;
+                let seed = base_seed.wrapping_add(i as u64);
+                let mut seat = s
+                    .agents
+                    .policy_seat(session, &c.agent, || h.policy.seat(c.pick(), seed))?;
+                seat.with(|seat| seat.featurize(o, row));
+                seats.push(seat);
             }
             let p = h.policy.clone();
             let logits = tokio::task::spawn_blocking(move || p.logits(&rows))
@@ -463,19 +485,16 @@ async fn act_many(s: &Arc<AppState>, body: Bytes) -> Result<(Vec<u8>, String), A
                         format!("inference failed: {e:#}"),
                     )
                 })?;
-            let mut rng = rand::rng();
             logits
                 .into_iter()
                 .zip(&obs)
-                .map(|(mut l, o)| {
-                    h.policy.filter(o, &mut l);
-                    if c.sample {
-                        policy::sample(&l, &mut rng)
-                    } else {
-                        policy::greedy(&l)
-                    }
+                .zip(&mut seats)
+                .map(|((l, o), seat)| {
+                    seat.with(|seat| seat.choose(o, l))
+                        .map(|c| c.action.id())
+                        .map_err(no_action)
                 })
-                .collect()
+                .collect::<Result<_, _>>()?
         }
     };
     let version = c.resolved.version();

@@ -16,20 +16,20 @@
 //! field. Plain numbers (not JSON strings) are accepted for `id`, `game_type` and `reward`,
 //! and an object for `obs`.
 
-use crate::hosted::{Play, Resolved};
+use crate::batcher::Hosted;
+use crate::hosted::Resolved;
 use crate::http::act::{error_response, kind_of, parse_obs, read_body, scan, ApiError};
 use crate::metrics::label;
-use crate::policy::Hosted;
 use crate::AppState;
+use agents::Agent;
 use axum::body::{Body, Bytes};
 use axum::extract::{Path, State};
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::Router;
-use engine::agents::onnx as policy;
-use engine::agents::Agent;
-use engine::memory::Memory;
+use policy;
+use policy::Seat;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
@@ -156,9 +156,9 @@ struct SlotState {
 enum SlotAgent {
     /// An engine agent, stateful across the steps of a game.
     Builtin(Box<dyn Agent>),
-    /// A policy, through its batcher, greedy or sampling as its name says, with the
-    /// memory of the game its feature layout may read.
-    Policy(Arc<Hosted>, Play, Memory),
+    /// A policy, through its batcher, on a seat (greedy or sampling as its name says,
+    /// with the memory of the game its feature layout may read).
+    Policy(Arc<Hosted>, Seat),
 }
 
 impl Slot {
@@ -176,7 +176,10 @@ impl Slot {
 
 fn new_agent(s: &AppState, name: &str, seed: u64) -> Result<SlotAgent, ApiError> {
     match s.agents.resolve(name) {
-        Ok(Resolved::Policy(h, play)) => Ok(SlotAgent::Policy(h, play, Memory::new())),
+        Ok(Resolved::Policy(h, pick)) => {
+            let seat = h.policy.seat(pick, seed);
+            Ok(SlotAgent::Policy(h, seat))
+        }
         Ok(Resolved::Builtin(_)) => s
             .agents
             .create(name, seed)
@@ -298,27 +301,34 @@ async fn action(s: &AppState, slot: &Slot, body: Body) -> Result<Response, ApiEr
             ApiError::bad("obs: missing (the observation as a JSON string, as HttpAgent sends it)")
         })?;
         let obs = parse_obs(raw, "obs").map_err(ApiError::bad)?;
-        let (hosted, play, row) = {
+        let (hosted, row) = {
             let mut st = slot.lock();
             if st.agent.is_none() {
                 st.agent = Some(new_agent(s, &slot.name, 0)?);
             }
             match st.agent.as_mut().expect("created above") {
                 SlotAgent::Builtin(a) => return Ok(a.act(&obs).id()),
-                SlotAgent::Policy(h, play, memory) => {
-                    (h.clone(), *play, h.policy.row_remembering(&obs, memory))
+                SlotAgent::Policy(h, seat) => {
+                    let mut row = vec![0.0; seat.layout().row_len()].into_boxed_slice();
+                    seat.featurize(&obs, &mut row);
+                    (h.clone(), row)
                 }
             }
         };
-        let mut logits = hosted
+        let logits = hosted
             .logits(None, row)
             .await
             .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))?;
-        hosted.policy.filter(&obs, &mut logits);
-        Ok(match play {
-            Play::Greedy => policy::greedy(&logits),
-            Play::Sample => policy::sample(&logits, &mut rand::rng()),
-        })
+        let mut st = slot.lock();
+        let Some(SlotAgent::Policy(_, seat)) = st.agent.as_mut() else {
+            return Err(ApiError::new(
+                StatusCode::CONFLICT,
+                "the agent was shut down or re-initialised during this action",
+            ));
+        };
+        seat.choose(&obs, logits)
+            .map(|c| c.action.id())
+            .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))
     }
     .await;
     r.map(|a| flask(format!("{{\"action\":{a}}}\n").into_bytes()))
@@ -332,8 +342,10 @@ async fn episode_end(s: &AppState, slot: &Slot, body: Body) -> Result<Response, 
             json_int(raw, "reward")?;
         }
         let mut st = slot.lock();
-        if let Some(SlotAgent::Builtin(a)) = st.agent.as_mut() {
-            a.reset();
+        match st.agent.as_mut() {
+            Some(SlotAgent::Builtin(a)) => a.reset(),
+            Some(SlotAgent::Policy(_, seat)) => seat.reset(),
+            None => {}
         }
         st.episodes += 1;
         Ok(())

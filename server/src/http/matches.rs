@@ -9,7 +9,7 @@
 //! - `GET /matches?limit=N&offset=M`: recorded matches, most recent first (`limit` 50 by
 //!   default, at most 1000).
 //! - `GET /matches/<id>`: one match (a running one with its current `step`).
-//! - `GET /replays/<id>`: the replay of a finished match (`engine::replay::Replay` JSON).
+//! - `GET /replays/<id>`: the replay of a finished match (`rules::replay::Replay` JSON).
 //! - `GET /replays/<id>/states`: the replay played again, every state as the viewer
 //!   draws it (`{"match_id", "agents", "mode", "result", "winners", "states": [VIEW...]}`,
 //!   see [`crate::viewer::view`]).
@@ -25,7 +25,7 @@ use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use axum::{Json, Router};
-use engine::Config;
+use rules::Config;
 use serde_json::{json, Value};
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -270,7 +270,7 @@ async fn replay_states(State(state): State<Arc<AppState>>, Path(id): Path<String
         Err(e) => return error(StatusCode::INTERNAL_SERVER_ERROR, None, format!("{e:#}")),
     };
     let made = tokio::task::spawn_blocking(move || {
-        let r: engine::replay::Replay =
+        let r: rules::replay::Replay =
             serde_json::from_str(&text).map_err(|e| format!("the stored replay: {e}"))?;
         let states = crate::viewer::view::replay_states(&r)?;
         Ok::<_, String>(json!({

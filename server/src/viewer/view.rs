@@ -7,8 +7,8 @@
 //! reference numbers them: 0 passage, 1 rigid, 2 wood, 3 bomb, 4 flames, 6-8 power-ups,
 //! 10-13 agents).
 
-use engine::replay::Replay;
-use engine::{Action, State, MAX_AGENTS};
+use rules::replay::Replay;
+use rules::{Action, State, MAX_AGENTS};
 use serde_json::{json, Value};
 
 /// The view of `gs` as a JSON value.
@@ -65,7 +65,7 @@ pub fn state(gs: &State) -> String {
 /// The view of every state of a replay, the initial one first; the error names the bad
 /// field of the replay.
 pub fn replay_states(replay: &Replay) -> Result<Vec<Value>, String> {
-    let config = engine::Config::by_name(&replay.mode).map_err(|e| format!("mode: {e}"))?;
+    let config = rules::Config::by_name(&replay.mode).map_err(|e| format!("mode: {e}"))?;
     let mut gs = State::from_json_value(Value::Object(replay.initial_state.clone()), config.rules)
         .map_err(|e| format!("initial_state: {e}"))?;
     let mut out = Vec::with_capacity(replay.actions.len() + 1);
@@ -88,7 +88,7 @@ mod tests {
 
     #[test]
     fn views_show_the_board_agents_and_bombs_and_replays_play_again() {
-        let game = engine::Game::new(engine::Config::team()).unwrap();
+        let game = rules::Game::new(rules::Config::team()).unwrap();
         let mut gs = game.new_initial_state(3);
         let mut replay = Replay::new(game.config(), &gs, vec!["a".into(); 4]);
         let acts = [Action::Bomb, Action::Stop, Action::Stop, Action::Stop];

@@ -16,7 +16,7 @@
 use crate::arena::{self, MatchSpec, Remote, Seat, DEFAULT_ENV};
 use crate::config::ServerConfig;
 use crate::{db, AppState};
-use engine::Config;
+use rules::Config;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;

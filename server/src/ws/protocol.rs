@@ -3,10 +3,10 @@
 //! writes them: JSON in `rapidjson.dumps`' compact form, observation frames and replays
 //! gzip-compressed in binary frames, everything else as text frames.
 
-use engine::json::ItemNames;
-use engine::{Action, Observation};
 use flate2::write::GzEncoder;
 use flate2::{Compress, Compression, Crc, FlushCompress, Status};
+use rules::json::ItemNames;
+use rules::{Action, Observation};
 use serde_json::Value;
 use std::io::Write;
 

@@ -1,0 +1,45 @@
+//! The reference's baseline agents and the paper's opponents, behind one [`Agent`] trait
+//! that matches, the server and the trainer use, created by name from [`registry`].
+
+pub mod basic;
+pub mod battle;
+pub mod conform;
+pub mod pyrandom;
+pub mod registry;
+pub mod safety;
+pub mod simple;
+pub mod smart;
+
+use rules::{Action, Observation};
+
+/// Something that picks an action from an observation, once per step of a game.
+pub trait Agent: Send {
+    /// The action for this step. Called only while the agent is alive.
+    fn act(&mut self, obs: &Observation) -> Action;
+
+    /// Forgets everything about the previous game (called before a new one).
+    fn reset(&mut self) {}
+}
+
+/// A source of randomness for agents, with the two draws the reference's agents make
+/// through Python's `random` module.
+pub trait AgentRng: Send {
+    /// A float uniform in [0, 1) (`random.random()`).
+    fn random(&mut self) -> f64;
+    /// An index uniform in `0..n`, `n > 0` (what `random.choice` draws).
+    fn below(&mut self, n: usize) -> usize;
+}
+
+/// The fast generator agents use outside tests.
+pub type FastRng = rand::rngs::SmallRng;
+
+impl AgentRng for FastRng {
+    #[inline]
+    fn random(&mut self) -> f64 {
+        rand::Rng::random(self)
+    }
+    #[inline]
+    fn below(&mut self, n: usize) -> usize {
+        rand::Rng::random_range(self, 0..n)
+    }
+}

@@ -1,0 +1,429 @@
+//! `pommer`: the engine's command-line tool — play a game, check conformance with the
+//! reference, measure speed.
+
+use agents::battle::{self, BattleSpec};
+use agents::conform::{replay_simple_agents, AgentTally};
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+use rand::{Rng, SeedableRng};
+use rules::conform::{read_traces, replay, Tally};
+use rules::{Action, Config, Game, Observation, State, ALL_ACTIONS, MAX_AGENTS};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// `println!` that ends the program quietly when stdout is closed (`pommer ... | head`).
+macro_rules! say {
+    ($($t:tt)*) => {{
+        use std::io::Write;
+        if let Err(e) = writeln!(std::io::stdout(), $($t)*) {
+            stdout_failed(e);
+        }
+    }};
+}
+
+/// `print!` with the same care as `say!`.
+macro_rules! say_raw {
+    ($($t:tt)*) => {{
+        use std::io::Write;
+        if let Err(e) = write!(std::io::stdout(), $($t)*) {
+            stdout_failed(e);
+        }
+    }};
+}
+
+fn stdout_failed(e: std::io::Error) -> ! {
+    if e.kind() == std::io::ErrorKind::BrokenPipe {
+        std::process::exit(0);
+    }
+    eprintln!("error: cannot write to stdout: {e}");
+    std::process::exit(2);
+}
+
+#[derive(Parser)]
+#[command(
+    name = "pommer",
+    version,
+    about = "Pommerman, exactly as the reference plays it"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Replay games recorded from the reference and compare every state, reward, done,
+    /// info and observation. Exits 1 on the first mismatch of any game.
+    Conform {
+        /// Trace files (JSON Lines, `.gz` allowed).
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// Check the recorded SimpleAgent decisions instead: drive our SimpleAgent with the
+        /// observations and RNG seeds it was given and compare every action.
+        #[arg(long)]
+        agents: bool,
+    },
+    /// Play one game and print the board after every step.
+    Play {
+        /// team, ffa or 1v1 (or a reference env id).
+        #[arg(long, default_value = "team")]
+        env: String,
+        /// Seed of the board and of the agents' moves.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// What the agents do.
+        #[arg(long, value_enum, default_value_t = Mover::Random)]
+        agents: Mover,
+        /// Print only the final board and result.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Play many games between named agents and print wins, ties, lengths and suicides.
+    Battle {
+        #[arg(long, default_value = "team")]
+        env: String,
+        /// Agent name per seat, comma-separated (static, random, simple, smart_simple,
+        /// smart_simple_nobomb).
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "simple,simple,simple,simple"
+        )]
+        agents: Vec<String>,
+        #[arg(long, default_value_t = 100)]
+        games: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Worker threads (games are spread over them; results do not depend on it).
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
+        /// Print the summary as JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Write each game's replay as `DIR/game-<index>.json`.
+        #[arg(long)]
+        replays: Option<PathBuf>,
+    },
+    /// Measure steps per second of random-action games on one core.
+    Bench {
+        #[arg(long, default_value = "team")]
+        env: String,
+        /// Steps to time per measurement.
+        #[arg(long, default_value_t = 2_000_000)]
+        steps: u64,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Mover {
+    /// Uniform over the six actions.
+    Random,
+    /// Always Stop.
+    Static,
+}
+
+fn main() {
+    if let Err(e) = run(Cli::parse()) {
+        eprintln!("error: {e:#}");
+        std::process::exit(2);
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Conform {
+            files,
+            agents: false,
+        } => conform(&files),
+        Command::Conform {
+            files,
+            agents: true,
+        } => conform_agents(&files),
+        Command::Play {
+            env,
+            seed,
+            agents,
+            quiet,
+        } => play(&env, seed, agents, quiet),
+        Command::Bench { env, steps, seed } => bench(&env, steps, seed),
+        Command::Battle {
+            env,
+            agents,
+            games,
+            seed,
+            threads,
+            json,
+            replays,
+        } => battle(&env, agents, games, seed, threads, json, replays),
+    }
+}
+
+fn conform(files: &[PathBuf]) -> Result<()> {
+    let mut total = Tally::default();
+    let mut failed = false;
+    for file in files {
+        let traces = read_traces(file)?;
+        let mut tally = Tally::default();
+        for trace in &traces {
+            let (t, result) = replay(trace);
+            tally.add(&t);
+            if let Err(m) = result {
+                failed = true;
+                say!("MISMATCH {m}");
+            }
+        }
+        say!(
+            "{}: {} games, {}/{} steps, {}/{} observations match",
+            file.display(),
+            tally.games,
+            tally.steps_matched,
+            tally.steps,
+            tally.observations_matched,
+            tally.observations
+        );
+        total.add(&tally);
+    }
+    say!(
+        "conform: {}/{} steps, {}/{} observations match",
+        total.steps_matched,
+        total.steps,
+        total.observations_matched,
+        total.observations
+    );
+    if failed || !total.all_match() {
+        std::process::exit(1);
+    }
+    Ok(())
+}
+
+fn battle(
+    env: &str,
+    agents: Vec<String>,
+    games: usize,
+    seed: u64,
+    threads: usize,
+    json: bool,
+    replays: Option<PathBuf>,
+) -> Result<()> {
+    let game = game(env)?;
+    if agents.len() != game.num_agents() {
+        bail!(
+            "{} needs {} agents, --agents names {}",
+            game.config().env_id,
+            game.num_agents(),
+            agents.len()
+        );
+    }
+    if let Some(dir) = &replays {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let spec = BattleSpec {
+        game,
+        agents,
+        games,
+        seed,
+        threads,
+        replays: replays.is_some(),
+    };
+    let bar = indicatif::ProgressBar::new(games as u64).with_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} games  {per_sec}  eta {eta}")
+            .expect("valid template"),
+    );
+    let (summary, _, replay_list) = battle::run(&spec, &|done| bar.set_position(done as u64))?;
+    bar.finish_and_clear();
+    if let Some(dir) = &replays {
+        for (i, r) in replay_list.iter().enumerate() {
+            let path = dir.join(format!("game-{i:06}.json"));
+            std::fs::write(&path, serde_json::to_vec(r)?)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+        }
+    }
+    if json {
+        say!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        say_raw!("{}", summary.table());
+    }
+    Ok(())
+}
+
+fn conform_agents(files: &[PathBuf]) -> Result<()> {
+    let mut total = AgentTally::default();
+    for file in files {
+        let mut tally = AgentTally::default();
+        for trace in read_traces(file)? {
+            tally.add(replay_simple_agents(&trace).map_err(anyhow::Error::msg)?);
+        }
+        for m in &tally.mismatches {
+            say!("MISMATCH {m}");
+        }
+        say!(
+            "{}: {}/{} SimpleAgent actions match",
+            file.display(),
+            tally.matched,
+            tally.decisions
+        );
+        total.add(tally);
+    }
+    say!(
+        "conform agents: {}/{} SimpleAgent actions match",
+        total.matched,
+        total.decisions
+    );
+    if !total.mismatches.is_empty() {
+        std::process::exit(1);
+    }
+    Ok(())
+}
+
+fn game(env: &str) -> Result<Game> {
+    let config: Config = env.parse()?;
+    Game::new(config).map_err(anyhow::Error::msg)
+}
+
+fn play(env: &str, seed: u64, mover: Mover, quiet: bool) -> Result<()> {
+    let game = game(env)?;
+    let mut rng = rules::GameRng::seed_from_u64(seed);
+    let mut state = game.new_initial_state_with(&mut rng);
+    say!(
+        "{} seed {seed}: {}",
+        game.config().env_id,
+        rules::render::LEGEND
+    );
+    if !quiet {
+        say_raw!("{}", rules::render::render(&state));
+    }
+    loop {
+        let mut actions = [Action::Stop; MAX_AGENTS];
+        if let Mover::Random = mover {
+            for a in actions.iter_mut().take(game.num_agents()) {
+                *a = ALL_ACTIONS[rng.random_range(0..6)];
+            }
+        }
+        let outcome = state.step(&actions);
+        if !quiet {
+            let names: Vec<&str> = actions[..game.num_agents()]
+                .iter()
+                .map(|a| a.name())
+                .collect();
+            say!("\nactions {}", names.join(" "));
+            say_raw!("{}", rules::render::render(&state));
+        }
+        if outcome.done {
+            if quiet {
+                say_raw!("{}", rules::render::render(&state));
+            }
+            let winners: Vec<String> = outcome.info.winners.iter().map(u8::to_string).collect();
+            say!(
+                "\ndone after {} steps: {}{}  rewards {:?}",
+                state.step_count,
+                outcome.info.result.name(),
+                if winners.is_empty() {
+                    String::new()
+                } else {
+                    format!(" (winners {})", winners.join(", "))
+                },
+                outcome.rewards()
+            );
+            return Ok(());
+        }
+    }
+}
+
+/// Plays random-action games for `steps` steps; `observe` is called after every step.
+fn time_steps(game: &Game, steps: u64, seed: u64, mut observe: impl FnMut(&State)) -> (f64, u64) {
+    let mut rng = rules::GameRng::seed_from_u64(seed);
+    let n = game.num_agents();
+    let mut state = game.new_initial_state_with(&mut rng);
+    let mut games = 0u64;
+    let start = Instant::now();
+    for _ in 0..steps {
+        let bits: u32 = rng.random();
+        let mut actions = [Action::Stop; MAX_AGENTS];
+        for (seat, a) in actions.iter_mut().enumerate().take(n) {
+            // 8 bits per seat; the modulo bias (256 = 42*6 + 4) is irrelevant for a benchmark.
+            *a = ALL_ACTIONS[((bits >> (8 * seat)) & 0xff) as usize % 6];
+        }
+        let outcome = state.step(&actions);
+        observe(&state);
+        if outcome.done {
+            games += 1;
+            game.reset(&mut state, &mut rng);
+        }
+    }
+    (start.elapsed().as_secs_f64(), games)
+}
+
+fn bench(env: &str, steps: u64, seed: u64) -> Result<()> {
+    let game = game(env)?;
+    if steps == 0 {
+        bail!("--steps must be positive");
+    }
+    let n = game.num_agents();
+    say!(
+        "{}: random actions, one core, {steps} steps per row (new games included)",
+        game.config().env_id
+    );
+    let report = |label: &str, secs: f64, steps: u64, games: u64| {
+        say!(
+            "{label:<46} {:>12.0} steps/s  {:>8.1} ns/step  ({games} games)",
+            steps as f64 / secs,
+            secs * 1e9 / steps as f64
+        );
+    };
+    let boards = (steps / 20).max(1);
+    let mut rng = rules::GameRng::seed_from_u64(seed);
+    let start = Instant::now();
+    let mut state = game.new_initial_state_with(&mut rng);
+    for _ in 0..boards {
+        game.reset(&mut state, &mut rng);
+        std::hint::black_box(&state);
+    }
+    let secs = start.elapsed().as_secs_f64();
+    say!(
+        "{:<46} {:>12.0} games/s   {:>8.1} ns/game",
+        "new game (board, items, agents)",
+        boards as f64 / secs,
+        secs * 1e9 / boards as f64
+    );
+    let (secs, games) = time_steps(&game, steps, seed, |_| {});
+    report("step", secs, steps, games);
+
+    let mut obs: Vec<Observation> = (0..n)
+        .map(|_| Observation::empty(game.config().board_size))
+        .collect();
+    let (secs, games) = time_steps(&game, steps, seed, |s| s.observe_all(&mut obs));
+    report("step + all observations (compact)", secs, steps, games);
+    std::hint::black_box(&obs);
+
+    let dense_steps = (steps / 20).max(1);
+    let mut sink = 0u64;
+    let (secs, games) = time_steps(&game, dense_steps, seed, |s| {
+        s.observe_all(&mut obs);
+        for o in &obs {
+            sink += o.to_dense().bomb_life[0] as u64;
+        }
+    });
+    report(
+        "step + all observations + dense arrays",
+        secs,
+        dense_steps,
+        games,
+    );
+    let json_steps = (steps / 200).max(1);
+    let (secs, games) = time_steps(&game, json_steps, seed, |s| {
+        s.observe_all(&mut obs);
+        for o in &obs {
+            sink += o.to_json().len() as u64;
+        }
+    });
+    report(
+        "step + all observations as reference JSON",
+        secs,
+        json_steps,
+        games,
+    );
+    std::hint::black_box(sink);
+    Ok(())
+}

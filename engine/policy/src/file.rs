@@ -1,0 +1,359 @@
+//! Policy files: ONNX models run with tract, by the model contract of
+//! `docs/model.md`. A policy file has one input, `[N, len]` float32 rows of the feature
+//! [`Layout`] its metadata names ([`LAYOUT_KEY`]; none: [`Layout::Board`]) with the batch
+//! dimension symbolic, an output `logits` `[N, 6]` over the actions 0-5 and optionally
+//! `value` `[N, 1]`. Its version is a short hash of the file's bytes.
+
+use crate::decision::{Logits, Pick, Seat, NUM_ACTIONS};
+use anyhow::{anyhow, bail, Context};
+use features::{Layout, LAYOUT_KEY};
+use std::path::{Path, PathBuf};
+use tract_onnx::prelude::*;
+
+/// The ONNX metadata key by which a policy file asks for an action filter, and the value
+/// naming the one there is: SmartSimple's, blocking definitely suicidal actions
+/// ([`agents::safety::block_suicidal`]). A policy trained behind the filter must
+/// play behind it.
+pub const ACTION_FILTER_KEY: &str = "pommerman.action_filter";
+/// The value of [`ACTION_FILTER_KEY`] for SmartSimple's filter.
+pub const SUICIDAL_FILTER: &str = "suicidal";
+
+/// What a policy file's metadata tells whoever plays it: the one reading and writing of
+/// [`LAYOUT_KEY`] and [`ACTION_FILTER_KEY`], for the loader here and the trainer's writer.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Meta {
+    /// The feature layout of its input rows (a file without [`LAYOUT_KEY`] is
+    /// [`Layout::Board`]).
+    pub layout: Layout,
+    /// It was trained behind SmartSimple's action filter and must play behind it.
+    pub action_filter: bool,
+}
+
+impl Meta {
+    /// Reads the keys through `get` (a key's value, if the file has it); an unknown layout
+    /// or filter is an error naming the key.
+    pub fn read(
+        mut get: impl FnMut(&str) -> anyhow::Result<Option<String>>,
+    ) -> anyhow::Result<Meta> {
+        let action_filter = match get(ACTION_FILTER_KEY)?.as_deref() {
+            None => false,
+            Some(SUICIDAL_FILTER) => true,
+            Some(other) => bail!(
+                "metadata {ACTION_FILTER_KEY} is {other:?}; the filter there is '{SUICIDAL_FILTER}'"
+            ),
+        };
+        let layout = match get(LAYOUT_KEY)? {
+            None => Layout::Board,
+            Some(name) => {
+                Layout::from_name(&name).map_err(|e| anyhow!("metadata {LAYOUT_KEY}: {e}"))?
+            }
+        };
+        Ok(Meta {
+            layout,
+            action_filter,
+        })
+    }
+
+    /// The (key, value) pairs a file of this policy carries; the layout is always written.
+    pub fn entries(&self) -> Vec<(&'static str, &'static str)> {
+        let mut entries = vec![(LAYOUT_KEY, self.layout.name())];
+        if self.action_filter {
+            entries.push((ACTION_FILTER_KEY, SUICIDAL_FILTER));
+        }
+        entries
+    }
+}
+
+type Plan = Arc<TypedRunnableModel>;
+
+/// One loaded ONNX policy.
+pub struct Policy {
+    name: String,
+    version: String,
+    path: PathBuf,
+    plan: Plan,
+    logits_output: usize,
+    value_output: Option<usize>,
+    meta: Meta,
+}
+
+impl std::fmt::Debug for Policy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Policy")
+            .field("name", &self.name)
+            .field("version", &self.version)
+            .field("path", &self.path)
+            .finish()
+    }
+}
+
+/// A short hash of a file's bytes (64-bit FNV-1a, 16 hex digits): the policy's version.
+pub fn content_hash(bytes: &[u8]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+impl Policy {
+    /// Loads the policy at `path` as agent `name` and checks it on sample observations.
+    pub fn load(name: &str, path: &Path) -> anyhow::Result<Policy> {
+        let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+        let mut policy = Policy::from_bytes(name, &bytes)
+            .with_context(|| format!("policy {}", path.display()))?;
+        policy.path = path.to_path_buf();
+        Ok(policy)
+    }
+
+    /// A policy from the bytes of an ONNX file, checked on sample observations.
+    pub fn from_bytes(name: &str, bytes: &[u8]) -> anyhow::Result<Policy> {
+        let mut model = tract_onnx::onnx()
+            .model_for_read(&mut &*bytes)
+            .context("not a readable ONNX model")?;
+        let inputs = model.input_outlets()?.len();
+        if inputs != 1 {
+            bail!("the model has {inputs} inputs; a policy has one, [N, features] float32");
+        }
+        let outputs: Vec<Option<String>> = model
+            .output_outlets()?
+            .iter()
+            .map(|&o| model.outlet_label(o).map(str::to_string))
+            .collect();
+        let logits_output = match outputs.iter().position(|l| l.as_deref() == Some("logits")) {
+            Some(i) => i,
+            None if outputs.len() == 1 => 0,
+            None => bail!(
+                "no output named 'logits' among {:?}",
+                outputs.iter().flatten().collect::<Vec<_>>()
+            ),
+        };
+        let value_output = outputs.iter().position(|l| l.as_deref() == Some("value"));
+        let meta = Meta::read(|key| metadata(&model, key))?;
+        let layout = meta.layout;
+        let features = layout.row_len();
+        let batch = model.sym("N");
+        model = model
+            .with_input_fact(0, f32::fact([batch.to_dim(), features.to_dim()]).into())
+            .with_context(|| format!("the input does not take [N, {features}] float32"))?;
+        let plan = model
+            .into_optimized()
+            .with_context(|| {
+                format!(
+                    "the model does not take [N, {features}] float32 rows ({} features)",
+                    layout.name()
+                )
+            })?
+            .into_runnable()?;
+        let policy = Policy {
+            name: name.to_string(),
+            version: content_hash(bytes),
+            path: PathBuf::new(),
+            plan,
+            logits_output,
+            value_output,
+            meta,
+        };
+        policy
+            .check()
+            .context("the check on sample observations failed")?;
+        Ok(policy)
+    }
+
+    /// Runs the policy on sample observations (batches of one and of three) and checks the
+    /// shapes and that every logit is finite.
+    fn check(&self) -> anyhow::Result<()> {
+        let samples = sample_rows(self.meta.layout, 3);
+        for n in [1, 3] {
+            let (logits, values) = self.evaluate(&samples[..n * self.meta.layout.row_len()])?;
+            if logits.len() != n {
+                bail!("{} rows of logits for {n} observations", logits.len());
+            }
+            if logits.iter().flatten().any(|v| !v.is_finite()) {
+                bail!("logits not finite: {logits:?}");
+            }
+            if let Some(v) = values {
+                if v.len() != n {
+                    bail!("{} values for {n} observations", v.len());
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The agent name, `ppo:<file stem>`.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The version: a short hash of the file's bytes.
+    pub fn version(&self) -> &str {
+        &self.version
+    }
+
+    /// The file it was loaded from (empty for [`Policy::from_bytes`]).
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Records the file the policy's bytes were saved to.
+    pub fn set_path(&mut self, path: &Path) {
+        self.path = path.to_path_buf();
+    }
+
+    /// Whether the model has a `value` output.
+    pub fn has_value(&self) -> bool {
+        self.value_output.is_some()
+    }
+
+    /// Whether the file asks for SmartSimple's action filter ([`ACTION_FILTER_KEY`]).
+    pub fn action_filter(&self) -> bool {
+        self.meta.action_filter
+    }
+
+    /// The feature layout the policy reads ([`LAYOUT_KEY`]).
+    pub fn layout(&self) -> Layout {
+        self.meta.layout
+    }
+
+    /// What the file's metadata tells whoever plays it.
+    pub fn meta(&self) -> Meta {
+        self.meta
+    }
+
+    /// A new seat playing this policy ([`Seat`]: the one decision), picking by `pick`, its
+    /// samples drawn from `seed`.
+    pub fn seat(&self, pick: Pick, seed: u64) -> Seat {
+        Seat::new(self.meta, pick, seed)
+    }
+
+    /// The logits of one row, written into `out`.
+    pub fn score(&self, row: &[f32], out: &mut Logits) -> anyhow::Result<()> {
+        *out = self.logits(row)?[0];
+        Ok(())
+    }
+
+    /// The logits of each row of `rows` (rows of the layout's length, back to back), in
+    /// one inference.
+    pub fn logits(&self, rows: &[f32]) -> anyhow::Result<Vec<Logits>> {
+        Ok(self.evaluate(rows)?.0)
+    }
+
+    /// Logits and, when the model has one, values of each row, in one inference.
+    pub fn evaluate(&self, rows: &[f32]) -> anyhow::Result<(Vec<Logits>, Option<Vec<f32>>)> {
+        let features = self.meta.layout.row_len();
+        if rows.is_empty() || rows.len() % features != 0 {
+            bail!(
+                "{} values are not whole rows of {features} ({} features)",
+                rows.len(),
+                self.meta.layout.name()
+            );
+        }
+        let n = rows.len() / features;
+        let input = Tensor::from_shape(&[n, features], rows)?;
+        let out = self.plan.run(tvec!(input.into()))?;
+        let logits = out
+            .get(self.logits_output)
+            .ok_or_else(|| anyhow!("the model gave no logits output"))?;
+        let view = logits.try_as_plain_ram()?;
+        let flat = view.as_slice::<f32>().context("logits are not float32")?;
+        if logits.shape() != [n, NUM_ACTIONS] {
+            bail!(
+                "logits have shape {:?}, expected [{n}, {NUM_ACTIONS}]",
+                logits.shape()
+            );
+        }
+        let rows_out = flat
+            .chunks_exact(NUM_ACTIONS)
+            .map(|c| c.try_into().expect("6 logits"))
+            .collect();
+        let values = match self.value_output {
+            Some(i) => {
+                let v = out
+                    .get(i)
+                    .ok_or_else(|| anyhow!("the model gave no value output"))?;
+                let view = v.try_as_plain_ram()?;
+                let flat = view.as_slice::<f32>().context("values are not float32")?;
+                if flat.len() != n {
+                    bail!("value has shape {:?}, expected [{n}, 1]", v.shape());
+                }
+                Some(flat.to_vec())
+            }
+            None => None,
+        };
+        Ok((rows_out, values))
+    }
+}
+
+/// The value of ONNX metadata `key`, if the file has it.
+fn metadata(model: &InferenceModel, key: &str) -> anyhow::Result<Option<String>> {
+    match model.properties.get(&format!("onnx.metadata_props.{key}")) {
+        None => Ok(None),
+        Some(v) => v
+            .try_as_plain_ram()
+            .and_then(|p| p.to_scalar::<String>().cloned())
+            .map(Some)
+            .with_context(|| format!("metadata {key} is not a string")),
+    }
+}
+
+/// Observations from the start of seeded team games, featurized in `layout`, for checks
+/// and tests.
+pub fn sample_rows(layout: Layout, n: usize) -> Vec<f32> {
+    let game = rules::Game::new(rules::Config::team()).expect("team config");
+    let mut rows = vec![0.0; n * layout.row_len()];
+    for (i, row) in rows.chunks_exact_mut(layout.row_len()).enumerate() {
+        let obs = game.new_initial_state(i as u64).observation(i % 4);
+        layout.featurize(&obs, row);
+    }
+    rows
+}
+
+/// Loads every `*.onnx` in `dir` (sorted by name) as `ppo:<file stem>`. A missing directory
+/// holds no policies; a file that does not load is an error naming it.
+pub fn load_dir(dir: &Path) -> anyhow::Result<Vec<Policy>> {
+    let entries = match std::fs::read_dir(dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(e).with_context(|| format!("reading {}", dir.display())),
+    };
+    let mut paths: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "onnx") && p.is_file())
+        .collect();
+    paths.sort();
+    paths
+        .iter()
+        .map(|p| {
+            let stem = p
+                .file_stem()
+                .and_then(|s| s.to_str())
+                .ok_or_else(|| anyhow!("{}: the name is not UTF-8", p.display()))?;
+            Policy::load(&format!("ppo:{stem}"), p)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn content_hash_is_stable() {
+        assert_eq!(content_hash(b""), "cbf29ce484222325");
+        assert_eq!(content_hash(b"a"), "af63dc4c8601ec8c");
+    }
+
+    #[test]
+    fn garbage_is_refused_with_a_reason() {
+        let err = Policy::from_bytes("ppo:x", b"not onnx").unwrap_err();
+        assert!(format!("{err:#}").contains("ONNX"), "{err:#}");
+    }
+
+    #[test]
+    fn a_missing_directory_holds_no_policies() {
+        let dir = std::env::temp_dir().join("pommer-no-such-policies-dir");
+        assert!(load_dir(&dir).unwrap().is_empty());
+    }
+}

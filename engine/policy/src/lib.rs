@@ -1,0 +1,17 @@
+//! Playing a policy. A crate of its own above `rules`, `agents` and `features`, so the game
+//! and its rule-based agents build without tract, and the one place where an observation
+//! becomes a policy's action:
+//! - [`decision`]: featurize with the seat's memory, score, filter, pick ([`Seat`]) — what
+//!   the server's routes and match seats and the trainer's rollouts all call;
+//! - [`file`]: ONNX policy files run with tract ([`Policy`]), their metadata ([`Meta`]);
+//! - [`agent`]: a policy as an engine agent ([`PolicyAgent`]), for match seats.
+
+pub mod agent;
+pub mod decision;
+pub mod file;
+
+pub use agent::PolicyAgent;
+pub use decision::{Choice, Logits, NoAction, Pick, Seat, NUM_ACTIONS};
+pub use file::{
+    content_hash, load_dir, sample_rows, Meta, Policy, ACTION_FILTER_KEY, SUICIDAL_FILTER,
+};

@@ -1,0 +1,187 @@
+//! The reference's JSON, byte for byte: states in `get_json_info()` form and observations
+//! as `PommermanJSONEncoder` writes them, checked against output of the reference itself
+//! (`tests/fixtures/reference_json.jsonl`, made by `tools/golden_json.py`), and bad input.
+
+use rules::json::JsonError;
+use rules::{Action, Config, Observation, State};
+use serde_json::Value;
+use std::path::PathBuf;
+
+fn fixture(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/fixtures")
+        .join(name)
+}
+
+fn golden() -> Vec<Value> {
+    let text = std::fs::read_to_string(fixture("reference_json.jsonl")).expect("golden file");
+    text.lines()
+        .map(|l| serde_json::from_str(l).expect("golden line"))
+        .collect()
+}
+
+fn rules_of(v: &Value) -> rules::Rules {
+    Config::by_name(v["env"].as_str().unwrap()).unwrap().rules
+}
+
+fn intended(info: &Value) -> Vec<Action> {
+    let ids: Vec<u8> = serde_json::from_str(info["intended_actions"].as_str().unwrap()).unwrap();
+    ids.into_iter()
+        .map(|a| Action::from_id(a).unwrap())
+        .collect()
+}
+
+#[test]
+fn states_are_written_exactly_as_get_json_info_writes_them() {
+    let golden = golden();
+    assert!(golden.len() >= 10);
+    for g in &golden {
+        let info = &g["state_info"];
+        let state =
+            State::from_json_value(info.clone(), rules_of(g)).expect("reference state loads");
+        let ours = state.to_json_info(&intended(info));
+        for (key, expected) in info.as_object().unwrap() {
+            assert_eq!(
+                &ours[key], expected,
+                "{} step {}: {key}",
+                g["game"], g["step"]
+            );
+        }
+        assert_eq!(ours.len(), info.as_object().unwrap().len());
+        // The whole object as one text parses back to the same state.
+        let again = State::from_json(&state.to_json_info_string(&[]), rules_of(g)).unwrap();
+        assert_eq!(again, state);
+    }
+}
+
+#[test]
+fn observations_are_written_byte_for_byte_as_the_reference_sends_them_to_http_agents() {
+    let mut checked = 0;
+    for g in golden() {
+        let state = State::from_json_value(g["state_info"].clone(), rules_of(&g)).unwrap();
+        for (seat, expected) in g["obs_json"].as_array().unwrap().iter().enumerate() {
+            let expected = expected.as_str().unwrap();
+            assert_eq!(
+                state.observation(seat).to_json(),
+                expected,
+                "{} step {} seat {seat}",
+                g["game"],
+                g["step"]
+            );
+            let parsed = Observation::from_json(expected).expect("reference observation parses");
+            assert_eq!(parsed.to_json(), expected, "parse and write back");
+            assert_eq!(parsed.seat(), seat);
+            checked += 1;
+        }
+    }
+    assert!(checked >= 40, "{checked}");
+}
+
+#[test]
+fn the_decoded_state_form_round_trips() {
+    for g in golden() {
+        let state = State::from_json_value(g["state_info"].clone(), rules_of(&g)).unwrap();
+        let text = state.to_json_string();
+        assert!(text.starts_with("{\"board_size\": "), "{text}");
+        assert_eq!(State::from_json(&text, state.rules).unwrap(), state);
+    }
+}
+
+fn small_state() -> Value {
+    serde_json::json!({
+        "board_size": 5, "step_count": 3,
+        "board": [[0, 0, 0, 0, 0], [0, 10, 0, 0, 0], [0, 0, 1, 2, 0], [0, 0, 0, 11, 0], [0, 0, 0, 0, 0]],
+        "agents": [
+            {"agent_id": 0, "is_alive": true, "position": [1, 1], "ammo": 1, "blast_strength": 2, "can_kick": false},
+            {"agent_id": 1, "is_alive": true, "position": [3, 3], "ammo": 1, "blast_strength": 2, "can_kick": false}
+        ],
+        "bombs": [{"position": [1, 1], "bomber_id": 0, "life": 9, "blast_strength": 2, "moving_direction": null}],
+        "flames": [], "items": [[[2, 3], 6]]
+    })
+}
+
+fn load_error(edit: impl FnOnce(&mut Value)) -> String {
+    let mut v = small_state();
+    edit(&mut v);
+    match State::from_json_value(v, Config::one_vs_one().rules) {
+        Err(e @ JsonError::Field { .. }) => e.to_string(),
+        other => panic!("expected a field error, got {other:?}"),
+    }
+}
+
+#[test]
+fn bad_states_get_errors_naming_the_field() {
+    assert!(State::from_json_value(small_state(), Config::one_vs_one().rules).is_ok());
+    let e = load_error(|v| v["board"].as_array_mut().unwrap().pop().map(drop).unwrap());
+    assert_eq!(e, "board: has 4 rows, board_size says 5");
+    let e = load_error(|v| v["agents"][1]["position"] = serde_json::json!([3, 7]));
+    assert_eq!(e, "agents[1].position: [3, 7] is off the 5x5 board");
+    let e = load_error(|v| v["board"][2][2] = 17.into());
+    assert_eq!(e, "board[2][2]: unknown item id 17 (ids are 0..=13)");
+    let e = load_error(|v| v["board_size"] = 12.into());
+    assert_eq!(e, "board_size: 12 is outside 2..=11");
+    let e = load_error(|v| v["items"][0][1] = 4.into());
+    assert_eq!(e, "items[0][1]: 4 is not a power-up id (6, 7 or 8)");
+    let e = load_error(|v| v["bombs"][0]["moving_direction"] = 9.into());
+    assert_eq!(e, "bombs[0].moving_direction: 9 is outside 1..=4");
+    let e = load_error(|v| drop(v.as_object_mut().unwrap().remove("flames")));
+    assert_eq!(e, "flames: missing");
+    let e = load_error(|v| v["agents"][0]["ammo"] = "lots".into());
+    assert_eq!(e, "agents[0].ammo: expected a number, found a string");
+    let e = load_error(|v| v["agents"][1]["position"] = serde_json::json!([3, 2]));
+    assert_eq!(
+        e,
+        "agents[1]: alive at [3, 2], but the board shows Passage there"
+    );
+    let e = load_error(|v| v["agents"][1]["agent_id"] = 0.into());
+    assert_eq!(e, "agents[1].agent_id: agent 0 is listed twice");
+    assert!(matches!(
+        State::from_json("{\"board_size\": ", Config::team().rules),
+        Err(JsonError::Syntax(_))
+    ));
+}
+
+#[test]
+fn bad_observations_get_errors_naming_the_field() {
+    let g = &golden()[1];
+    let good: Value = serde_json::from_str(g["obs_json"][0].as_str().unwrap()).unwrap();
+    let err = |edit: &dyn Fn(&mut Value)| {
+        let mut v = good.clone();
+        edit(&mut v);
+        Observation::from_json_value(&v).unwrap_err().to_string()
+    };
+    assert_eq!(
+        err(&|v| v["position"] = serde_json::json!([11, 0])),
+        "position: [11, 0] is off the 11x11 board"
+    );
+    assert_eq!(
+        err(&|v| v["teammate"] = "Agent9".into()),
+        "teammate: unknown item name 'Agent9'"
+    );
+    assert_eq!(
+        err(&|v| v["bomb_life"][0] = serde_json::json!([1])),
+        "bomb_life[0]: has 1 cells, the board has 11"
+    );
+    assert_eq!(
+        err(&|v| v["game_type"] = 3.into()),
+        "game_type: unknown game type 3 (1 FFA, 2 Team, 4 OneVsOne)"
+    );
+    assert_eq!(
+        err(&|v| v["bomb_life"][2][2] = 2.5.into()),
+        "bomb_life[2][2]: 2.5 is not a whole number"
+    );
+    assert_eq!(
+        err(&|v| drop(v.as_object_mut().unwrap().remove("board"))),
+        "board: missing"
+    );
+}
+
+#[test]
+fn observations_accept_item_names_as_the_network_server_writes_them() {
+    let g = &golden()[1];
+    let ids = g["obs_json"][0].as_str().unwrap();
+    let obs = Observation::from_json(ids).unwrap();
+    let names = obs.to_json_with(rules::json::ItemNames::Names);
+    assert!(names.contains("\"teammate\": \"Agent2\""), "{names}");
+    assert_eq!(Observation::from_json(&names).unwrap(), obs);
+}
