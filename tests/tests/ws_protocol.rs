@@ -19,7 +19,7 @@ async fn server(deadline_ms: u64) -> TestServer {
     TestServer::start_with(|c| c.deadline_ms = deadline_ms).await
 }
 
-/// FNV-1a (64 bit).
+/// FNV-1a (64 bit), as `tools/fnv1a.py` computes it.
 fn fnv(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for &b in bytes {
@@ -45,10 +45,11 @@ fn as_reference_server_writes(py: &str) -> String {
 }
 
 /// Observation frames of the reference's own states, as our server writes them, against
-/// the frames the reference server writes (its `match.py`, run on the same states by
-/// hand: 62 frames of 18 team, FFA and 1v1 states, dead seats included, turn id
-/// `ab12c`, FNV-1a of the frames joined by newlines) and against the reference's
-/// observation JSON turned as `resolve_classes` turns it.
+/// the frames the reference server writes (its `match.py` on the same states: 62 frames of
+/// 18 team, FFA and 1v1 states, dead seats included, turn id `ab12c`; the length and
+/// FNV-1a of the frames joined by newlines, which `python3 tools/ws_golden.py` computes
+/// from the fixture with the standard library only, as that script's comment explains) and
+/// against the reference's observation JSON turned as `resolve_classes` turns it.
 #[test]
 fn obs_frames_are_the_reference_servers_bytes() {
     let text = std::fs::read_to_string(integration::fixtures().join("reference_json.jsonl"))

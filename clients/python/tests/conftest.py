@@ -1,5 +1,7 @@
-"""Starts the real server binary on a free loopback port for the tests."""
+"""The real server binary on a free loopback port, and the recorded games, for the tests."""
 
+import gzip
+import json
 import os
 import socket
 import subprocess
@@ -49,6 +51,16 @@ def server(tmp_path_factory):
 @pytest.fixture(scope="session")
 def reference_observation():
     """An observation JSON string exactly as the reference's HttpAgent sends it."""
-    import json
     line = (REPO / "tests" / "fixtures" / "reference_json.jsonl").read_text().splitlines()[2]
     return json.loads(line)["obs_json"][0]
+
+
+@pytest.fixture(scope="session")
+def recorded_game():
+    """`recorded_game(NAME)`: the first game of tests/fixtures/conformance/NAME.jsonl.gz, a
+    game the reference played, recorded with each step's actions and observations."""
+    def load(name):
+        path = REPO / "tests" / "fixtures" / "conformance" / (name + ".jsonl.gz")
+        with gzip.open(path, "rt") as f:
+            return json.loads(f.readline())
+    return load

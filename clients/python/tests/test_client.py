@@ -20,21 +20,31 @@ class Still:
         return 0
 
 
+# The reference's rules for a game where nobody ever lays a bomb: no one dies, so a team game
+# (PommeTeamCompetition-v0) runs to its max_steps, 800, and ends in a tie, every reward -1.
+TEAM_MAX_STEPS = 800
+
+
 def test_a_local_agent_plays_hosted_agents_to_the_end(server):
     agent = Still()
     (result,) = play(server, agent, matches=1, room="vs:static")
     assert result.seat == 0
-    assert result.reward in (-1, 1)
-    assert result.steps == agent.seen > 0
+    # Still and three static agents only ever stop.
+    assert result.steps == agent.seen == TEAM_MAX_STEPS
+    assert result.reward == -1
     replay = get_replay(server, result.match_id)
     assert replay["mode"] == "PommeTeamCompetition-v0"
-    assert len(replay["actions"]) >= result.steps
-    assert replay["reward"][0] == result.reward
+    assert replay["agents"] == ["remote", "static", "static", "static"]
+    assert replay["actions"] == [[0, 0, 0, 0]] * TEAM_MAX_STEPS
+    assert replay["steps"] == TEAM_MAX_STEPS
+    assert (replay["result"], replay["winners"]) == ("Tie", [])
+    assert replay["reward"] == [-1, -1, -1, -1]
 
 
 def test_two_matches_in_a_row(server):
     results = play(server, Still(), matches=2, room="vs:static")
     assert len(results) == 2 and results[0].match_id != results[1].match_id
+    assert [(r.steps, r.reward) for r in results] == [(TEAM_MAX_STEPS, -1)] * 2
 
 
 def test_server_status_counts_players_and_matches(server):
@@ -55,6 +65,17 @@ def test_server_status_counts_players_and_matches(server):
             ws.close()
 
 
+def bomb_decisions(game):
+    """The observations on which the reference's SimpleAgent seats of a recorded game laid a
+    bomb. The reference's SimpleAgent lays a bomb only where its rules say so (an enemy
+    adjacent, or a wooden wall next to it, and an escape): never by its random choices nor
+    by what it remembers of earlier steps, so a fresh SimpleAgent must do the same there."""
+    simple = [seat for seat, agent in enumerate(game["agents"]) if agent == "simple"]
+    seen = [game["initial_obs"]] + [step["obs"] for step in game["steps"]]
+    return [seen[i][seat] for i, step in enumerate(game["steps"])
+            for seat in simple if step["actions"][seat] == 5]
+
+
 def test_act_answers_for_reference_observations(server, reference_observation):
     client = ActClient("http://" + server)
     for agent in ("static", "simple", "smart_simple"):
@@ -64,13 +85,24 @@ def test_act_answers_for_reference_observations(server, reference_observation):
     assert client.act_batch("static", [json.loads(reference_observation)] * 3) == [0, 0, 0]
 
 
+@pytest.mark.parametrize("game,count", [("team_kickers", 7), ("one_vs_one", 6)])
+def test_simple_agents_lay_the_bombs_the_reference_laid(server, recorded_game, game, count):
+    client = ActClient("http://" + server)
+    observations = bomb_decisions(recorded_game(game))
+    assert len(observations) == count
+    for obs in observations:
+        # Each request is a fresh agent with a fresh random seed.
+        assert [client.act("simple", obs) for _ in range(3)] == [5, 5, 5]
+    assert client.act_batch("simple", observations) == [5] * count
+
+
 def test_act_errors_name_the_problem(server, reference_observation):
     client = ActClient("http://" + server)
     with pytest.raises(ActError) as e:
         client.act("no_such_agent", json.loads(reference_observation))
-    assert 400 <= e.value.status < 500 and "no_such_agent" in e.value.message
+    assert e.value.status == 404 and "no_such_agent" in e.value.message
     bad = json.loads(reference_observation)
     del bad["board"]
     with pytest.raises(ActError) as e:
         client.act("simple", bad)
-    assert "board" in e.value.message
+    assert (e.value.status, e.value.message) == (400, "obs.board: missing")
