@@ -182,7 +182,7 @@ impl Config {
         if !(5..=MAX_BOARD_SIZE).contains(&size) {
             return Err(format!("board_size {size} is outside 5..={MAX_BOARD_SIZE}"));
         }
-        if self.num_rigid % 2 != 0 || self.num_wood % 2 != 0 {
+        if !self.num_rigid.is_multiple_of(2) || !self.num_wood.is_multiple_of(2) {
             return Err(
                 "num_rigid and num_wood must be even (walls are laid in mirrored pairs)".into(),
             );

@@ -29,7 +29,6 @@ pub mod conform;
 pub mod forward;
 pub mod item;
 pub mod json;
-mod obs_wire;
 pub mod observation;
 pub mod outcome;
 pub mod position;

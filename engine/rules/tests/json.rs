@@ -145,10 +145,16 @@ fn bad_states_get_errors_naming_the_field() {
 fn bad_observations_get_errors_naming_the_field() {
     let g = &golden()[1];
     let good: Value = serde_json::from_str(g["obs_json"][0].as_str().unwrap()).unwrap();
+    // One reader for text and parsed values: both give the same error.
     let err = |edit: &dyn Fn(&mut Value)| {
         let mut v = good.clone();
         edit(&mut v);
-        Observation::from_json_value(&v).unwrap_err().to_string()
+        let from_value = Observation::from_json_value(&v).unwrap_err().to_string();
+        let from_text = Observation::from_json(&v.to_string())
+            .unwrap_err()
+            .to_string();
+        assert_eq!(from_text, from_value);
+        from_value
     };
     assert_eq!(
         err(&|v| v["position"] = serde_json::json!([11, 0])),
@@ -174,6 +180,106 @@ fn bad_observations_get_errors_naming_the_field() {
         err(&|v| drop(v.as_object_mut().unwrap().remove("board"))),
         "board: missing"
     );
+    // Within a row the first bad cell is named, whatever is wrong with later ones.
+    assert_eq!(
+        err(&|v| {
+            v["board"][4][1] = 20.into();
+            v["board"][4][5] = "x".into();
+        }),
+        "board[4][1]: unknown item id 20 (ids are 0..=13)"
+    );
+    assert_eq!(
+        err(&|v| v["board"][0][3] = 300.into()),
+        "board[0][3]: unknown item id 300 (ids are 0..=13)"
+    );
+    assert_eq!(
+        err(&|v| v["board"][3] = serde_json::json!([0, 1])),
+        "board[3]: has 2 cells, the board has 11"
+    );
+    assert_eq!(
+        err(&|v| v["flame_life"][4] = Value::from(vec![0; 12])),
+        "flame_life[4]: has 12 cells, the board has 11"
+    );
+    assert_eq!(
+        err(&|v| v["bomb_life"] = serde_json::json!({"rows": 11})),
+        "bomb_life: expected a list, found an object"
+    );
+    assert_eq!(
+        err(&|v| v["bomb_life"][0][0] = true.into()),
+        "bomb_life[0][0]: expected a number, found a boolean"
+    );
+    assert_eq!(
+        err(&|v| v["bomb_blast_strength"][1][1] = (-1).into()),
+        "bomb_blast_strength[1][1]: -1 is outside 0..=255"
+    );
+    assert_eq!(
+        err(&|v| {
+            v["bomb_life"][0][0] = 3.into();
+            v["bomb_moving_direction"][0][0] = 7.into();
+        }),
+        "bomb_moving_direction[0][0]: 7 is not a direction (0 none, 1-4)"
+    );
+    assert_eq!(
+        err(&|v| v["game_env"] = Value::Null),
+        "game_env: expected a string, found null"
+    );
+    assert_eq!(
+        err(&|v| v["step_count"] = (-1).into()),
+        "step_count: -1 is outside 0..=4294967295"
+    );
+    assert_eq!(
+        err(&|v| v["position"] = serde_json::json!([1])),
+        "position: a position has 2 coordinates, found 1"
+    );
+    assert_eq!(
+        err(&|v| v["position"] = serde_json::json!([1, "a"])),
+        "position[1]: expected a number, found a string"
+    );
+    assert_eq!(
+        err(&|v| v["can_kick"] = 2.into()),
+        "can_kick: 2 is outside 0..=1"
+    );
+    assert_eq!(
+        err(&|v| v["enemies"] = serde_json::json!([10, 11, 12, 13])),
+        "enemies: 4 enemies, at most 3"
+    );
+    assert_eq!(
+        err(&|v| v["alive"][0] = 2.into()),
+        "alive[0]: Wood is not an agent"
+    );
+    assert_eq!(
+        err(&|v| *v = serde_json::json!([1])),
+        "obs: expected an object, found a list"
+    );
+    assert!(matches!(
+        Observation::from_json("{\"board\": "),
+        Err(JsonError::Syntax(_))
+    ));
+}
+
+#[test]
+fn observations_read_alike_from_text_and_from_parsed_values() {
+    let mut n = 0;
+    for g in golden() {
+        for text in g["obs_json"].as_array().unwrap() {
+            let text = text.as_str().unwrap();
+            let parsed: Value = serde_json::from_str(text).unwrap();
+            let obs = Observation::from_json(text).unwrap();
+            assert_eq!(Observation::from_json_value(&parsed).unwrap(), obs);
+            // A key given twice keeps its last value, as in a parsed value; unknown keys
+            // are skipped.
+            let twice = text.replacen('{', "{\"board\": 7, \"extra\": [{}], ", 1);
+            assert_eq!(Observation::from_json(&twice).unwrap(), obs);
+            // Whole floats read as ints, and flags as 0 or 1.
+            let mut floats = parsed.clone();
+            floats["ammo"] = (obs.ammo as f64).into();
+            floats["board"][0][0] = (obs.board.cells()[0] as f64).into();
+            floats["can_kick"] = (obs.can_kick as u8).into();
+            assert_eq!(Observation::from_json(&floats.to_string()).unwrap(), obs);
+            n += 1;
+        }
+    }
+    assert_eq!(n, 62);
 }
 
 #[test]

@@ -1,0 +1,389 @@
+//! Observations in the reference's JSON: written as `PommermanJSONEncoder` writes them for
+//! HTTP agents, and read — from text or from a parsed value, by one reader — as the
+//! reference's agents receive them.
+
+use super::capture::{self, Capture, Grid, List, Scalar, Seed};
+use super::{bad, pos, to_py_string, JsonError};
+use crate::action::Action;
+use crate::board::Board;
+use crate::config::{GameType, GAME_ENV_V0, MAX_AGENTS, MAX_BOARD_SIZE, MAX_CELLS};
+use crate::item::Item;
+use crate::observation::{ObsBomb, ObsFlame, Observation};
+use serde::de::{IgnoredAny, MapAccess};
+use serde::ser::{SerializeMap, SerializeSeq};
+use serde::{Serialize, Serializer};
+use serde_json::Value;
+use std::borrow::Cow;
+
+/// How an observation names items in `teammate` and `enemies`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ItemNames {
+    /// Item ids, as `PommermanJSONEncoder` writes them for HTTP agents.
+    Ids,
+    /// Item names (`"Agent1"`), as the reference's network server writes them.
+    Names,
+}
+
+/// A `size`×`size` grid written as a list of rows, cell `i` (row-major) given by `cell`.
+struct Rows<'a, T, F: Fn(usize) -> T> {
+    size: usize,
+    cell: &'a F,
+}
+
+impl<T: Serialize, F: Fn(usize) -> T> Serialize for Rows<'_, T, F> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut rows = s.serialize_seq(Some(self.size))?;
+        for r in 0..self.size {
+            rows.serialize_element(&Row {
+                start: r * self.size,
+                size: self.size,
+                cell: self.cell,
+            })?;
+        }
+        rows.end()
+    }
+}
+
+struct Row<'a, T, F: Fn(usize) -> T> {
+    start: usize,
+    size: usize,
+    cell: &'a F,
+}
+
+impl<T: Serialize, F: Fn(usize) -> T> Serialize for Row<'_, T, F> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut row = s.serialize_seq(Some(self.size))?;
+        for c in 0..self.size {
+            row.serialize_element(&(self.cell)(self.start + c))?;
+        }
+        row.end()
+    }
+}
+
+/// An observation as `PommermanJSONEncoder` writes it, items named as asked.
+struct ObsJson<'a>(&'a Observation, ItemNames);
+
+impl Serialize for ObsJson<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let o = self.0;
+        let d = o.to_dense();
+        let size = o.board.size() as usize;
+        let cells = o.board.cells();
+        let float = |a: &'_ [u8; MAX_CELLS]| {
+            let a = *a;
+            move |i: usize| a[i] as f64
+        };
+        let item = |i: Item| match self.1 {
+            ItemNames::Ids => Value::from(i.id()),
+            ItemNames::Names => Value::from(i.name()),
+        };
+        let mut m = s.serialize_map(Some(15))?;
+        m.serialize_entry("alive", &o.alive.iter().map(|i| i.id()).collect::<Vec<_>>())?;
+        m.serialize_entry(
+            "board",
+            &Rows {
+                size,
+                cell: &|i| cells[i],
+            },
+        )?;
+        m.serialize_entry(
+            "bomb_blast_strength",
+            &Rows {
+                size,
+                cell: &float(&d.bomb_blast_strength),
+            },
+        )?;
+        m.serialize_entry(
+            "bomb_life",
+            &Rows {
+                size,
+                cell: &float(&d.bomb_life),
+            },
+        )?;
+        m.serialize_entry(
+            "bomb_moving_direction",
+            &Rows {
+                size,
+                cell: &float(&d.bomb_moving_direction),
+            },
+        )?;
+        m.serialize_entry(
+            "flame_life",
+            &Rows {
+                size,
+                cell: &float(&d.flame_life),
+            },
+        )?;
+        m.serialize_entry("game_type", &o.game_type.id())?;
+        m.serialize_entry("game_env", &o.game_env)?;
+        m.serialize_entry("position", &pos(o.position))?;
+        m.serialize_entry("blast_strength", &o.blast_strength)?;
+        m.serialize_entry("can_kick", &o.can_kick)?;
+        m.serialize_entry("teammate", &item(o.teammate))?;
+        m.serialize_entry("ammo", &o.ammo)?;
+        m.serialize_entry(
+            "enemies",
+            &o.enemies.iter().map(|&e| item(e)).collect::<Vec<_>>(),
+        )?;
+        m.serialize_entry("step_count", &o.step_count)?;
+        m.end()
+    }
+}
+
+impl Observation {
+    /// The observation as the reference's `PommermanJSONEncoder` writes it for its HTTP
+    /// agents (`HttpAgent.act`), byte for byte.
+    pub fn to_json(&self) -> String {
+        self.to_json_with(ItemNames::Ids)
+    }
+
+    /// The observation JSON with teammate and enemies written as ids or names.
+    pub fn to_json_with(&self, names: ItemNames) -> String {
+        to_py_string(&ObsJson(self, names))
+    }
+
+    /// The observation as a JSON value (as [`Observation::to_json`] writes it).
+    pub fn to_json_value(&self) -> Value {
+        serde_json::from_str(&self.to_json()).expect("own JSON parses")
+    }
+
+    /// Reads an observation dict as the reference's agents receive it: arrays as nested
+    /// lists (ints or floats), teammate and enemies as ids or names. The text is read
+    /// straight into the observation's fields (no `serde_json::Value` is built).
+    pub fn from_json(text: &str) -> Result<Observation, JsonError> {
+        capture::from_text::<Fields>(text)?.read()
+    }
+
+    /// [`Observation::from_json`] from a parsed value: the same reader, the same errors.
+    pub fn from_json_value(value: &Value) -> Result<Observation, JsonError> {
+        capture::from_value::<Fields>(value).read()
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Reading
+// ---------------------------------------------------------------------------------------
+
+/// An observation dict as captured; or, for anything but an object, its kind.
+enum Fields<'a> {
+    Object(Box<Wire<'a>>),
+    Not(&'static str),
+}
+
+/// The captured fields, each `None` until seen (a key given twice keeps its last value, as
+/// a parsed `Value` does).
+#[derive(Default)]
+struct Wire<'a> {
+    alive: Option<List<'a, MAX_AGENTS>>,
+    board: Option<Grid>,
+    bomb_blast_strength: Option<Grid>,
+    bomb_life: Option<Grid>,
+    bomb_moving_direction: Option<Grid>,
+    flame_life: Option<Grid>,
+    game_type: Option<Scalar<'a>>,
+    game_env: Option<Scalar<'a>>,
+    position: Option<List<'a, 2>>,
+    blast_strength: Option<Scalar<'a>>,
+    can_kick: Option<Scalar<'a>>,
+    teammate: Option<Scalar<'a>>,
+    ammo: Option<Scalar<'a>>,
+    enemies: Option<List<'a, 3>>,
+    step_count: Option<Scalar<'a>>,
+}
+
+impl<'de> Capture<'de> for Fields<'de> {
+    fn scalar(value: Scalar<'de>) -> Self {
+        Fields::Not(value.kind())
+    }
+    fn object<A: MapAccess<'de>>(mut map: A) -> Result<Self, A::Error> {
+        let mut w = Box::<Wire>::default();
+        while let Some(key) = map.next_key_seed(Seed::<Scalar>::new())? {
+            // JSON keys are strings.
+            let key = match &key {
+                Scalar::Str(name) => name.as_ref(),
+                _ => "",
+            };
+            match key {
+                "alive" => w.alive = Some(map.next_value_seed(Seed::new())?),
+                "board" => w.board = Some(map.next_value_seed(Seed::new())?),
+                "bomb_blast_strength" => {
+                    w.bomb_blast_strength = Some(map.next_value_seed(Seed::new())?)
+                }
+                "bomb_life" => w.bomb_life = Some(map.next_value_seed(Seed::new())?),
+                "bomb_moving_direction" => {
+                    w.bomb_moving_direction = Some(map.next_value_seed(Seed::new())?)
+                }
+                "flame_life" => w.flame_life = Some(map.next_value_seed(Seed::new())?),
+                "game_type" => w.game_type = Some(map.next_value_seed(Seed::new())?),
+                "game_env" => w.game_env = Some(map.next_value_seed(Seed::new())?),
+                "position" => w.position = Some(map.next_value_seed(Seed::new())?),
+                "blast_strength" => w.blast_strength = Some(map.next_value_seed(Seed::new())?),
+                "can_kick" => w.can_kick = Some(map.next_value_seed(Seed::new())?),
+                "teammate" => w.teammate = Some(map.next_value_seed(Seed::new())?),
+                "ammo" => w.ammo = Some(map.next_value_seed(Seed::new())?),
+                "enemies" => w.enemies = Some(map.next_value_seed(Seed::new())?),
+                "step_count" => w.step_count = Some(map.next_value_seed(Seed::new())?),
+                // Keys the observation does not use.
+                _ => {
+                    map.next_value::<IgnoredAny>()?;
+                }
+            }
+        }
+        Ok(Fields::Object(w))
+    }
+}
+
+/// The captured field `key`, which the observation must have.
+fn required<'w, T>(field: &'w Option<T>, key: &str) -> Result<&'w T, JsonError> {
+    field.as_ref().ok_or_else(|| bad(key, "missing"))
+}
+
+impl Fields<'_> {
+    /// The observation the fields describe, checked field by field.
+    fn read(self) -> Result<Observation, JsonError> {
+        let w = match self {
+            Fields::Object(w) => w,
+            Fields::Not(kind) => {
+                return Err(bad("obs", format!("expected an object, found {kind}")))
+            }
+        };
+        let board = w.board()?;
+        let mut obs = Observation::empty(board.size());
+        obs.board = board;
+        w.read_scalars(&mut obs)?;
+        w.read_agents(&mut obs)?;
+        w.read_bombs_and_flames(&mut obs)?;
+        Ok(obs)
+    }
+}
+
+impl Wire<'_> {
+    /// The board, whose number of rows gives the observation's board size.
+    fn board(&self) -> Result<Board, JsonError> {
+        let grid = required(&self.board, "board")?;
+        let size = grid.rows("board")?;
+        if !(2..=MAX_BOARD_SIZE).contains(&size) {
+            return Err(bad(
+                "board",
+                format!("has {size} rows, boards have 2..={MAX_BOARD_SIZE}"),
+            ));
+        }
+        capture::board(grid, "board", size as u8, "the board has")
+    }
+
+    /// The game type, the env, the step and the observer's own stats.
+    fn read_scalars(&self, obs: &mut Observation) -> Result<(), JsonError> {
+        let size = obs.board.size();
+        let game_type_id =
+            capture::int(required(&self.game_type, "game_type")?.num(), "game_type")?;
+        obs.game_type = u8::try_from(game_type_id)
+            .ok()
+            .and_then(GameType::from_id)
+            .ok_or_else(|| {
+                bad(
+                    "game_type",
+                    format!("unknown game type {game_type_id} (1 FFA, 2 Team, 4 OneVsOne)"),
+                )
+            })?;
+        obs.game_env = match &self.game_env {
+            Some(Scalar::Str(s)) if s == GAME_ENV_V0 => Cow::Borrowed(GAME_ENV_V0),
+            Some(Scalar::Str(s)) => Cow::Owned(s.to_string()),
+            Some(other) => {
+                return Err(bad(
+                    "game_env",
+                    format!("expected a string, found {}", other.kind()),
+                ))
+            }
+            None => Cow::Borrowed(GAME_ENV_V0),
+        };
+        obs.step_count = match &self.step_count {
+            Some(v) => capture::int_in(v, "step_count", 0, u32::MAX as i64)? as u32,
+            None => 0,
+        };
+        obs.position = capture::position(required(&self.position, "position")?, "position", size)?;
+        obs.ammo = capture::int_in(required(&self.ammo, "ammo")?, "ammo", 0, 255)? as u8;
+        obs.blast_strength = capture::int_in(
+            required(&self.blast_strength, "blast_strength")?,
+            "blast_strength",
+            0,
+            255,
+        )? as u8;
+        obs.can_kick = capture::boolean(required(&self.can_kick, "can_kick")?, "can_kick")?;
+        Ok(())
+    }
+
+    /// The teammate, the enemies and the agents alive.
+    fn read_agents(&self, obs: &mut Observation) -> Result<(), JsonError> {
+        obs.teammate = capture::item(required(&self.teammate, "teammate")?, "teammate")?;
+        let (len, enemies) = required(&self.enemies, "enemies")?.items("enemies")?;
+        if len > 3 {
+            return Err(bad("enemies", format!("{len} enemies, at most 3")));
+        }
+        for (i, e) in enemies.iter().enumerate() {
+            obs.enemies
+                .push(capture::item(e, &format!("enemies[{i}]"))?);
+        }
+        let (len, alive) = required(&self.alive, "alive")?.items("alive")?;
+        if len > MAX_AGENTS {
+            return Err(bad("alive", format!("{len} agents, at most {MAX_AGENTS}")));
+        }
+        for (i, a) in alive.iter().enumerate() {
+            let item = capture::item(a, &format!("alive[{i}]"))?;
+            if item.agent_seat().is_none() {
+                return Err(bad(
+                    format!("alive[{i}]"),
+                    format!("{item} is not an agent"),
+                ));
+            }
+            obs.alive.push(item);
+        }
+        Ok(())
+    }
+
+    /// The bombs and flames in view, from the per-cell arrays.
+    fn read_bombs_and_flames(&self, obs: &mut Observation) -> Result<(), JsonError> {
+        let size = obs.board.size();
+        let blast = grid(&self.bomb_blast_strength, "bomb_blast_strength", size)?;
+        let life = grid(&self.bomb_life, "bomb_life", size)?;
+        let moving = grid(&self.bomb_moving_direction, "bomb_moving_direction", size)?;
+        let flame = grid(&self.flame_life, "flame_life", size)?;
+        for i in 0..size as usize * size as usize {
+            let p = obs.board.position(i);
+            if blast[i] > 0 || life[i] > 0 {
+                let moving = match moving[i] {
+                    0 => None,
+                    dir @ 1..=4 => Action::from_id(dir),
+                    dir => {
+                        return Err(bad(
+                            format!("bomb_moving_direction[{}][{}]", p.row, p.col),
+                            format!("{dir} is not a direction (0 none, 1-4)"),
+                        ))
+                    }
+                };
+                obs.bombs.push(ObsBomb {
+                    position: p,
+                    blast_strength: blast[i],
+                    life: life[i],
+                    moving,
+                });
+            }
+            if flame[i] > 0 {
+                obs.flames.push(ObsFlame {
+                    position: p,
+                    life: flame[i],
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The per-cell array `key`: `size`×`size` whole numbers 0..=255, row-major.
+fn grid(field: &Option<Grid>, key: &str, size: u8) -> Result<[u8; MAX_CELLS], JsonError> {
+    let mut out = [0u8; MAX_CELLS];
+    required(field, key)?.each_cell(key, size, "the board has", |r, c, v, path| {
+        out[r * size as usize + c] = capture::in_range(v, path, 0, 255)? as u8;
+        Ok(())
+    })?;
+    Ok(out)
+}
