@@ -194,35 +194,42 @@ impl<'a> Fields<'a> {
         }
     }
 
+    /// The field `key`, which the object must have.
     fn get(&self, key: &str) -> Result<&'a Value, JsonError> {
         self.map
             .get(key)
             .ok_or_else(|| bad(self.path(key), "missing"))
     }
 
+    /// The list `key`.
     fn list(&self, key: &str) -> Result<&'a [Value], JsonError> {
         list(self.get(key)?, &self.path(key))
     }
 
+    /// The whole number `key`, in `lo..=hi`.
     fn int_in(&self, key: &str, lo: i64, hi: i64) -> Result<i64, JsonError> {
         let v = capture::from_value::<Scalar>(self.get(key)?);
         capture::int_in(&v, &self.path(key), lo, hi)
     }
 
+    /// The whole number `key`, in 0..=255.
     fn byte(&self, key: &str) -> Result<u8, JsonError> {
         Ok(self.int_in(key, 0, 255)? as u8)
     }
 
+    /// The flag `key`.
     fn flag(&self, key: &str) -> Result<bool, JsonError> {
         let v = capture::from_value::<Scalar>(self.get(key)?);
         capture::boolean(&v, &self.path(key))
     }
 
+    /// The cell `key` of a `size`×`size` board.
     fn position(&self, key: &str, size: u8) -> Result<Position, JsonError> {
         position(self.get(key)?, &self.path(key), size)
     }
 }
 
+/// The `agents` list: one entry per seat of the game, by `agent_id`.
 fn read_agents(state: &mut State, agents: &[Value]) -> Result<(), JsonError> {
     let (n, size) = (state.rules.game_type.num_agents(), state.board.size());
     if agents.len() != n {
@@ -256,6 +263,7 @@ fn read_agents(state: &mut State, agents: &[Value]) -> Result<(), JsonError> {
     Ok(())
 }
 
+/// The `bombs` list, one bomb a cell.
 fn read_bombs(state: &mut State, bombs: &[Value]) -> Result<(), JsonError> {
     let (n, size) = (state.rules.game_type.num_agents(), state.board.size());
     if bombs.len() > MAX_BOMBS {
@@ -288,6 +296,7 @@ fn read_bombs(state: &mut State, bombs: &[Value]) -> Result<(), JsonError> {
     Ok(())
 }
 
+/// The `flames` list (a cell may burn twice, with different lives).
 fn read_flames(state: &mut State, flames: &[Value]) -> Result<(), JsonError> {
     if flames.len() > MAX_FLAMES {
         return Err(bad(
@@ -317,6 +326,7 @@ fn read_flames(state: &mut State, flames: &[Value]) -> Result<(), JsonError> {
     Ok(())
 }
 
+/// The `items` list: power-ups hidden under wooden walls, `[[row, col], item id]`.
 fn read_items(state: &mut State, items: &[Value]) -> Result<(), JsonError> {
     for (i, it) in items.iter().enumerate() {
         let p = format!("items[{i}]");
