@@ -1,21 +1,29 @@
-//! The state every handler shares, and the server's start: listeners, router, extra
-//! agent ports.
+//! The state every handler shares, and the server's start: the subsystems made from the
+//! flags (each given what it uses), listeners, router, extra agent ports, and the
+//! [`arena::Listener`] that tells the lobby and the ladder what happens to matches.
 
 use crate::config::ServerConfig;
-use crate::{arena, db, hosted, http, ladder, metrics, viewer, ws};
+use crate::db::{Db, Finished};
+use crate::ws::lobby::{self, Lobby};
+use crate::{arena, hosted, http, ladder, metrics, viewer, ws};
+use arena::{Arena, MatchSpec};
 use axum::Router;
+use ladder::Ladder;
 use std::net::SocketAddr;
 use std::sync::Arc;
+use std::time::Duration;
 use tokio::task::JoinHandle;
 
 /// What the handlers share.
 pub struct AppState {
     pub config: ServerConfig,
-    pub agents: hosted::AgentHost,
-    pub db: db::Db,
-    pub arena: arena::Arena,
-    pub ladder: ladder::Ladder,
-    pub metrics: metrics::Metrics,
+    pub agents: Arc<hosted::AgentHost>,
+    pub db: Db,
+    pub arena: Arc<Arena>,
+    /// Players waiting in rooms, and matches waiting for remote players.
+    pub lobby: Arc<Lobby>,
+    pub ladder: Arc<Ladder>,
+    pub metrics: Arc<metrics::Metrics>,
 }
 
 /// A started server: where it listens and the tasks serving it.
@@ -38,29 +46,93 @@ impl Running {
 
 /// The main router: every HTTP route and the WebSocket endpoint at `/`.
 pub fn router(state: Arc<AppState>) -> Router {
-    Router::new()
+    let routes = Router::new()
         .merge(http::routes())
         .merge(ws::routes())
-        .merge(viewer::routes())
-        .with_state(state)
+        .merge(viewer::routes());
+    http::with_fallbacks(routes).with_state(state)
+}
+
+/// What the arena's matches tell the rest of the server: the lobby seats the matches that
+/// wait for remote players; the ladder stores its matches' rating changes with their
+/// results and hears when they end.
+struct ArenaListener {
+    lobby: Arc<Lobby>,
+    ladder: Arc<Ladder>,
+}
+
+impl arena::Listener for ArenaListener {
+    fn waiting(&self, spec: MatchSpec) {
+        self.lobby.add_pending(spec);
+    }
+
+    fn storing(
+        &self,
+        tx: &rusqlite::Transaction<'_>,
+        spec: &MatchSpec,
+        finished: &Finished,
+    ) -> rusqlite::Result<()> {
+        self.ladder.store_result(tx, &spec.id, finished)
+    }
+
+    fn ended(&self, spec: &MatchSpec) {
+        self.ladder.match_ended(&spec.id);
+    }
+}
+
+/// The subsystems of `config`, each made with what it uses: the database, the agents, the
+/// lobby, the ladder, and the arena that tells the lobby and the ladder of its matches.
+async fn subsystems(config: ServerConfig) -> anyhow::Result<AppState> {
+    std::fs::create_dir_all(&config.data_dir)?;
+    let db = Db::open(&config.data_dir.join("pommer.db"))?;
+    let metrics = Arc::new(metrics::Metrics::default());
+    let agents = Arc::new(hosted::AgentHost::new(&hosted::Settings {
+        policies: config.policies.clone(),
+        session_idle: Duration::from_secs(config.session_idle_s),
+        batch_window: Duration::from_micros(config.batch_window_us),
+        max_batch: config.max_batch,
+    })?);
+    let deadline = Duration::from_millis(config.deadline_ms);
+    let lobby_limits = lobby::Limits {
+        max_players: config.max_players,
+        deadline,
+        join_timeout: Duration::from_secs(config.join_timeout_s),
+    };
+    let lobby = Arc::new(Lobby::new(lobby_limits, db.clone()));
+    let ladder_settings = ladder::Settings {
+        concurrency: config.ladder_concurrency,
+        pace: Duration::from_millis(config.ladder_step_ms),
+        agents: config.ladder_agents.clone(),
+        deadline,
+    };
+    let ladder = Arc::new(Ladder::load(ladder_settings, &db).await?);
+    let listener = Arc::new(ArenaListener {
+        lobby: lobby.clone(),
+        ladder: ladder.clone(),
+    });
+    let arena = Arc::new(Arena::new(
+        config.max_matches,
+        arena::Handles {
+            agents: agents.clone(),
+            db: db.clone(),
+            metrics: metrics.clone(),
+            listener,
+        },
+    ));
+    Ok(AppState {
+        config,
+        agents,
+        db,
+        arena,
+        lobby,
+        ladder,
+        metrics,
+    })
 }
 
 /// Opens the database, loads the agents and starts serving; returns once listening.
 pub async fn start(config: ServerConfig) -> anyhow::Result<Running> {
-    std::fs::create_dir_all(&config.data_dir)?;
-    let db = db::Db::open(&config.data_dir.join("pommer.db"))?;
-    let agents = hosted::AgentHost::new(&config)?;
-    let arena = arena::Arena::new(&config);
-    let ladder = ladder::Ladder::load(&config, &db).await?;
-    let state = Arc::new(AppState {
-        config: config.clone(),
-        agents,
-        db,
-        arena,
-        ladder,
-        metrics: metrics::Metrics::default(),
-    });
-
+    let state = Arc::new(subsystems(config.clone()).await?);
     let listener = tokio::net::TcpListener::bind(config.bind).await?;
     let addr = listener.local_addr()?;
     let mut tasks = Vec::new();
@@ -79,7 +151,8 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<Running> {
         state.agents.check(agent).map_err(anyhow::Error::msg)?;
         let listener = tokio::net::TcpListener::bind((config.bind.ip(), *port)).await?;
         agent_addrs.push((agent.clone(), listener.local_addr()?));
-        let app = http::agent_protocol::root_routes(agent.clone()).with_state(state.clone());
+        let routes = http::agent_protocol::root_routes(agent.clone());
+        let app = http::with_fallbacks(routes).with_state(state.clone());
         tasks.push(tokio::spawn(async move {
             if let Err(e) = axum::serve(listener, app).await {
                 tracing::error!("agent port stopped: {e}");
@@ -87,7 +160,14 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<Running> {
         }));
     }
     if config.ladder_concurrency > 0 {
-        tasks.push(tokio::spawn(ladder::run(state.clone())));
+        let scheduler = ladder::Scheduler {
+            ladder: state.ladder.clone(),
+            arena: state.arena.clone(),
+            lobby: state.lobby.clone(),
+            agents: state.agents.clone(),
+            db: state.db.clone(),
+        };
+        tasks.push(tokio::spawn(scheduler.run()));
     }
     tracing::info!(%addr, "serving");
     Ok(Running {

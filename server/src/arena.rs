@@ -1,6 +1,6 @@
 //! Matches: seats (hosted agents or remote players), the step loop with its per-move
-//! deadline, results, replays and timings — shared by the WebSocket rooms ([`crate::ws`])
-//! and `POST /matches` ([`crate::http::matches`]).
+//! deadline, results, replays and timings — for the WebSocket rooms ([`crate::ws`]), the
+//! ladder ([`crate::ladder`]) and `POST /matches` ([`crate::http::matches`]).
 //!
 //! A match runs as one task. Each step it sends every connected remote seat its frame (the
 //! observation of a living seat, `{"d":true}` for a dead one) through that player's
@@ -11,21 +11,23 @@
 //!
 //! While a match runs, spectators ([`crate::viewer`]) can follow it: each step's state is
 //! published (as [`crate::viewer::view`] JSON) to those watching, and only when someone
-//! watches. A ladder match ([`MatchSpec::ladder`]) stores its rating changes in the
-//! transaction that stores its result.
+//! watches.
+//!
+//! The arena knows nothing of who made a match: it tells what happened to the
+//! [`Listener`] it is handed when it is made (the server's forwards to the lobby and the
+//! ladder, see [`crate::app`]), which seats the matches that wait for remote players,
+//! stores what goes with a result in the transaction that stores it (a ladder match's
+//! rating changes) and hears when a match ends.
 
-use crate::config::ServerConfig;
-use crate::db::{self, Finished, MatchRecord};
-use crate::ladder::{self, rating::Result2, Pairing};
-use crate::metrics::label;
-use crate::ws::lobby::Lobby;
+use crate::db::{self, Db, Finished, MatchRecord};
+use crate::hosted::AgentHost;
+use crate::metrics::{label, Metrics};
 use crate::ws::protocol;
-use crate::AppState;
 use agents::battle::game_seed;
 use agents::Agent;
 use axum::body::Bytes;
 use rules::replay::Replay;
-use rules::{Action, Config, Game, Observation, MAX_AGENTS};
+use rules::{Action, Config, Game, Observation, Outcome, MAX_AGENTS};
 use serde::Serialize;
 use serde_json::json;
 use std::collections::HashMap;
@@ -66,7 +68,7 @@ pub struct MatchSpec {
     /// How long each step waits for the remote players' actions.
     pub deadline: Duration,
     pub seats: Vec<Seat>,
-    /// `public`, `room`, `vs`, `team` or `api`.
+    /// `public`, `room`, `vs`, `team`, `api` or `ladder`.
     pub source: &'static str,
     pub room: Option<String>,
     /// When it was created (ms since the epoch).
@@ -74,8 +76,6 @@ pub struct MatchSpec {
     /// The least time each step takes (zero: as fast as the players answer), so that
     /// people can watch.
     pub pace: Duration,
-    /// The ladder's entrants, for a ladder match.
-    pub ladder: Option<Pairing>,
 }
 
 impl MatchSpec {
@@ -139,6 +139,36 @@ pub struct Remote {
     pub events: mpsc::UnboundedSender<Event>,
 }
 
+/// Who hears what happens to the arena's matches. The arena is handed one when it is made
+/// and calls nothing else outside itself.
+pub trait Listener: Send + Sync {
+    /// Match `spec`, made with [`Arena::create`], waits for its remote players: the
+    /// listener seats them and starts it ([`Arena::start`]), or lets it expire.
+    fn waiting(&self, spec: MatchSpec);
+
+    /// Match `spec` finished as `finished`: called inside the database transaction that
+    /// stores the result, so that what goes with it is stored with it or not at all.
+    fn storing(
+        &self,
+        tx: &rusqlite::Transaction<'_>,
+        spec: &MatchSpec,
+        finished: &Finished,
+    ) -> rusqlite::Result<()>;
+
+    /// Match `spec` ended (finished or aborted) and gave back its place.
+    fn ended(&self, spec: &MatchSpec);
+}
+
+/// What an arena works with.
+pub struct Handles {
+    /// The hosted agents that play hosted seats.
+    pub agents: Arc<AgentHost>,
+    /// Where matches, results and replays are recorded.
+    pub db: Db,
+    pub metrics: Arc<Metrics>,
+    pub listener: Arc<dyn Listener>,
+}
+
 /// One of the server's `max_matches` places; freed when dropped.
 #[derive(Debug)]
 pub struct Slot {
@@ -161,24 +191,29 @@ pub struct Live {
     pub view: watch::Sender<View>,
 }
 
-/// The matches of one server and the WebSocket lobby that fills their seats.
+/// The matches of one server.
 pub struct Arena {
     max_matches: usize,
     running: Arc<AtomicUsize>,
     /// Each running match's step and state for spectators.
     live: Mutex<HashMap<String, Arc<Live>>>,
-    /// Players waiting in rooms, and matches waiting for remote players.
-    pub lobby: Lobby,
+    agents: Arc<AgentHost>,
+    db: Db,
+    metrics: Arc<Metrics>,
+    listener: Arc<dyn Listener>,
 }
 
 impl Arena {
-    /// An arena with the limits of `config`.
-    pub fn new(config: &ServerConfig) -> Arena {
+    /// An arena of at most `max_matches` running matches.
+    pub fn new(max_matches: usize, handles: Handles) -> Arena {
         Arena {
-            max_matches: config.max_matches,
+            max_matches,
             running: Arc::new(AtomicUsize::new(0)),
             live: Mutex::new(HashMap::new()),
-            lobby: Lobby::new(config),
+            agents: handles.agents,
+            db: handles.db,
+            metrics: handles.metrics,
+            listener: handles.listener,
         }
     }
 
@@ -215,33 +250,168 @@ impl Arena {
         }
     }
 
+    fn lock_live(&self) -> std::sync::MutexGuard<'_, HashMap<String, Arc<Live>>> {
+        self.live.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
     /// The step a running match is at.
     pub fn live_step(&self, id: &str) -> Option<u32> {
-        self.live
-            .lock()
-            .expect("live lock")
+        self.lock_live()
             .get(id)
             .map(|s| s.step.load(Ordering::Relaxed))
+    }
+
+    /// The record as JSON, with the current step of a running match. A match's live entry
+    /// outlives its `finished` record by a moment, so only a running record shows a step.
+    pub fn with_live_step(&self, m: MatchRecord) -> serde_json::Value {
+        let step = (m.status == "running")
+            .then(|| self.live_step(&m.id))
+            .flatten();
+        let mut v = serde_json::to_value(m).expect("plain fields");
+        if let Some(step) = step {
+            v["step"] = json!(step);
+        }
+        v
     }
 
     /// Follows running match `id`: the receiver of its states (the current one is
     /// published within a step); closed when the match ends.
     pub fn watch(&self, id: &str) -> Option<watch::Receiver<View>> {
-        self.live
-            .lock()
-            .expect("live lock")
-            .get(id)
-            .map(|l| l.view.subscribe())
+        self.lock_live().get(id).map(|l| l.view.subscribe())
     }
 
     /// The ids of the matches running now.
     pub fn live_ids(&self) -> Vec<String> {
-        self.live
-            .lock()
-            .expect("live lock")
-            .keys()
-            .cloned()
-            .collect()
+        self.lock_live().keys().cloned().collect()
+    }
+
+    /// Starts `spec` with `remotes[seat]` for its remote seats, holding `slot` until it
+    /// ends.
+    pub fn start(self: &Arc<Self>, spec: MatchSpec, remotes: Vec<Option<Remote>>, slot: Slot) {
+        let live = Arc::new(Live {
+            step: AtomicU32::new(0),
+            view: watch::Sender::new(None),
+        });
+        self.lock_live().insert(spec.id.clone(), live.clone());
+        self.metrics
+            .inc("matches_started_total", label("source", spec.source));
+        self.metrics.gauge_add("matches_running", String::new(), 1);
+        let arena = self.clone();
+        let spec = Arc::new(spec);
+        if remotes.iter().all(Option::is_none) {
+            let handle = tokio::runtime::Handle::current();
+            tokio::task::spawn_blocking(move || {
+                handle.block_on(arena.run(spec, remotes, live, slot))
+            });
+        } else {
+            tokio::spawn(arena.run(spec, remotes, live, slot));
+        }
+    }
+
+    /// Creates a match of hosted agents and remote seats (names checked by the caller).
+    /// With no remote seat it starts at once (`running`); otherwise it waits (`waiting`)
+    /// for its remote players, handed to the listener ([`Listener::waiting`]).
+    pub async fn create(self: &Arc<Self>, m: NewMatch) -> Result<MatchRecord, CreateError> {
+        let mut id = new_match_id();
+        while self.db.has_match(&id).await.map_err(CreateError::Db)? {
+            id = new_match_id();
+        }
+        let remote = m.seats.contains(&Seat::Remote);
+        let spec = MatchSpec {
+            room: remote.then(|| format!("match:{id}")),
+            id,
+            config: m.config,
+            seed: m.seed,
+            deadline: m.deadline,
+            seats: m.seats,
+            source: "api",
+            created_at_ms: db::now_ms(),
+            pace: m.pace,
+        };
+        if remote {
+            let record = spec.record("waiting", None);
+            self.db
+                .upsert_match(record.clone())
+                .await
+                .map_err(CreateError::Db)?;
+            self.listener.waiting(spec);
+            Ok(record)
+        } else {
+            let slot = self
+                .try_reserve()
+                .ok_or_else(|| CreateError::Full(self.running()))?;
+            let record = spec.record("running", Some(db::now_ms()));
+            self.db
+                .upsert_match(record.clone())
+                .await
+                .map_err(CreateError::Db)?;
+            let n = spec.seats.len();
+            self.start(spec, (0..n).map(|_| None).collect(), slot);
+            Ok(record)
+        }
+    }
+
+    /// A match from its start to its stored end.
+    async fn run(
+        self: Arc<Self>,
+        spec: Arc<MatchSpec>,
+        remotes: Vec<Option<Remote>>,
+        live: Arc<Live>,
+        slot: Slot,
+    ) {
+        let id = &spec.id;
+        if let Err(e) = self
+            .db
+            .upsert_match(spec.record("running", Some(db::now_ms())))
+            .await
+        {
+            tracing::error!(match_id = %id, "cannot record the match: {e:#}");
+        }
+        let played = play(&self, &spec, remotes, &live).await;
+        self.metrics.gauge_add("matches_running", String::new(), -1);
+        match played {
+            Ok((finished, seats)) => self.finished(&spec, finished, &seats).await,
+            Err((e, seats)) => self.aborted(id, &e, seats).await,
+        }
+        // Spectators see the end once the result is stored.
+        self.lock_live().remove(id);
+        drop(live);
+        drop(slot);
+        self.listener.ended(&spec);
+    }
+
+    /// Stores a finished match (with what the listener stores with it) and then tells its
+    /// players, so that they can ask for the replay when they hear of the end.
+    async fn finished(&self, spec: &Arc<MatchSpec>, finished: Finished, seats: &Seats) {
+        self.metrics
+            .inc("matches_finished_total", label("result", &finished.result));
+        let rewards = finished.rewards.clone();
+        let (listener, stored) = (self.listener.clone(), spec.clone());
+        let also =
+            move |tx: &rusqlite::Transaction<'_>, f: &Finished| listener.storing(tx, &stored, f);
+        if let Err(e) = self.db.finish_match_with(&spec.id, finished, also).await {
+            tracing::error!(match_id = %spec.id, "cannot store the result: {e:#}");
+        }
+        for (seat, r) in seats.iter().enumerate() {
+            if let Some(r) = r.as_ref().filter(|r| r.connected) {
+                let _ = r.events.send(Event::End {
+                    reward: rewards[seat],
+                    seat,
+                });
+            }
+        }
+    }
+
+    /// Records a match that could not be played and tells its players it ended.
+    async fn aborted(&self, id: &str, why: &str, seats: Seats) {
+        tracing::error!(match_id = %id, "match aborted: {why}");
+        self.metrics.inc("matches_aborted_total", String::new());
+        let _ = self.db.set_status(id, "aborted").await;
+        for (seat, r) in seats.into_iter().enumerate() {
+            if let Some(r) = r {
+                let _ = r.events.send(Event::End { reward: 0, seat });
+            }
+        }
     }
 }
 
@@ -257,31 +427,6 @@ fn new_turn_id(prev: &str) -> String {
         if t != prev {
             return t;
         }
-    }
-}
-
-/// Starts `spec` with `remotes[seat]` for its remote seats, holding `slot` until it ends.
-pub fn start(state: &Arc<AppState>, spec: MatchSpec, remotes: Vec<Option<Remote>>, slot: Slot) {
-    let step = Arc::new(Live {
-        step: AtomicU32::new(0),
-        view: watch::Sender::new(None),
-    });
-    state
-        .arena
-        .live
-        .lock()
-        .expect("live lock")
-        .insert(spec.id.clone(), step.clone());
-    state
-        .metrics
-        .inc("matches_started_total", label("source", spec.source));
-    state.metrics.gauge_add("matches_running", String::new(), 1);
-    let state = state.clone();
-    if remotes.iter().all(Option::is_none) {
-        let handle = tokio::runtime::Handle::current();
-        tokio::task::spawn_blocking(move || handle.block_on(run(state, spec, remotes, step, slot)));
-    } else {
-        tokio::spawn(run(state, spec, remotes, step, slot));
     }
 }
 
@@ -316,6 +461,9 @@ impl RemoteSeat {
     }
 }
 
+/// The remote seats of a match by seat (`None` for a hosted one).
+type Seats = Vec<Option<RemoteSeat>>;
+
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     if sorted.is_empty() {
         return 0.0;
@@ -332,99 +480,16 @@ fn round3(x: f64) -> f64 {
     (x * 1000.0).round() / 1000.0
 }
 
-async fn run(
-    state: Arc<AppState>,
-    spec: MatchSpec,
-    remotes: Vec<Option<Remote>>,
-    live_step: Arc<Live>,
-    slot: Slot,
-) {
-    let id = spec.id.clone();
-    if let Err(e) = state
-        .db
-        .upsert_match(spec.record("running", Some(db::now_ms())))
-        .await
-    {
-        tracing::error!(match_id = %id, "cannot record the match: {e:#}");
-    }
-    let outcome = play(&state, &spec, remotes, &live_step).await;
-    state
-        .metrics
-        .gauge_add("matches_running", String::new(), -1);
-    match outcome {
-        Ok((finished, remotes)) => {
-            state
-                .metrics
-                .inc("matches_finished_total", label("result", &finished.result));
-            let rewards = finished.rewards.clone();
-            // Stored before players hear of the end, so that they can ask for the replay;
-            // a ladder match's rating changes in the same transaction.
-            let stored = match spec.ladder.clone() {
-                None => state.db.finish_match(&id, finished).await,
-                Some(pairing) => {
-                    let result = ladder_result(&finished.winners);
-                    let (mid, at) = (id.clone(), finished.finished_at_ms);
-                    state
-                        .db
-                        .finish_match_with(&id, finished, move |tx| {
-                            ladder::store::record(tx, &mid, &pairing.sides, result, at)
-                        })
-                        .await
-                }
-            };
-            if let Err(e) = stored {
-                tracing::error!(match_id = %id, "cannot store the result: {e:#}");
-            }
-            for (seat, r) in remotes.iter().enumerate() {
-                if let Some(r) = r.as_ref().filter(|r| r.connected) {
-                    let _ = r.events.send(Event::End {
-                        reward: rewards[seat],
-                        seat,
-                    });
-                }
-            }
-        }
-        Err((e, remotes)) => {
-            tracing::error!(match_id = %id, "match aborted: {e}");
-            state.metrics.inc("matches_aborted_total", String::new());
-            let _ = state.db.set_status(&id, "aborted").await;
-            for (seat, r) in remotes.into_iter().enumerate() {
-                if let Some(r) = r {
-                    let _ = r.events.send(Event::End { reward: 0, seat });
-                }
-            }
-        }
-    }
-    // Spectators see the end once the result is stored.
-    state.arena.live.lock().expect("live lock").remove(&id);
-    drop(live_step);
-    drop(slot);
-    if spec.ladder.is_some() {
-        state.ladder.match_ended();
-    }
-}
-
-/// A Team match's result for the ladder: side 0 (seats 0 and 2) or side 1 won, or a tie.
-fn ladder_result(winners: &[u8]) -> Result2 {
-    match winners.first() {
-        Some(w) if w % 2 == 0 => Result2::Side0,
-        Some(_) => Result2::Side1,
-        None => Result2::Tie,
-    }
-}
-
-type Seats = Vec<Option<RemoteSeat>>;
-
-/// Plays the match to its end: its result, replay and timings.
+/// Plays the match to its end: its result, replay and timings, and its remote seats (for
+/// telling them the end, also when it could not be played).
 async fn play(
-    state: &AppState,
+    arena: &Arena,
     spec: &MatchSpec,
     remotes: Vec<Option<Remote>>,
     live: &Live,
 ) -> Result<(Finished, Seats), (String, Seats)> {
     let started = Instant::now();
-    let (tx, mut rx) = mpsc::unbounded_channel::<Reply>();
-    let mut seats: Seats = remotes
+    let seats: Seats = remotes
         .into_iter()
         .map(|r| {
             r.map(|r| RemoteSeat {
@@ -435,220 +500,346 @@ async fn play(
             })
         })
         .collect();
-    let game = match Game::new(spec.config.clone()) {
-        Ok(g) => g,
-        Err(e) => return Err((e, seats)),
-    };
-    let n = game.num_agents();
-    if spec.seats.len() != n || seats.len() != n {
-        let e = format!("{} seats for a {n}-seat game", spec.seats.len());
-        return Err((e, seats));
-    }
-    let mut hosted: Vec<Option<Box<dyn Agent>>> = Vec::with_capacity(n);
-    for (seat, s) in spec.seats.iter().enumerate() {
-        hosted.push(match s {
-            Seat::Hosted(name) => match state.agents.create(name, game_seed(spec.seed, seat + 1)) {
-                Ok(mut a) => {
-                    a.reset();
-                    Some(a)
-                }
-                Err(e) => return Err((e, seats)),
-            },
-            Seat::Remote => None,
-        });
-    }
-    let mut gs = game.new_initial_state(spec.seed);
-    let names: Vec<String> = spec.seats.iter().map(|s| s.name().to_string()).collect();
-    let mut replay = Replay::new(game.config(), &gs, names);
-    let publish = |gs: &rules::State| {
-        if live.view.receiver_count() > 0 {
-            live.view
-                .send_replace(Some(Arc::new(crate::viewer::view::state(gs))));
-        }
-    };
-    publish(&gs);
+    let mut table = Table::new(arena, spec, live, seats)?;
+    let replies = table.announce_start();
+    let outcome = table.play_out(replies).await;
+    Ok(table.finish(&outcome, started.elapsed()))
+}
 
-    for (seat, r) in seats.iter_mut().enumerate() {
-        if let Some(r) = r {
-            let start = Event::Start {
-                match_id: spec.id.clone(),
-                seat,
-                replies: tx.clone(),
-            };
-            if r.events.send(start).is_err() {
-                r.leave(0);
+/// Where a match's time went, for its timings.
+struct Clock {
+    /// Per step with remote players: how long their answers took to come (or the deadline).
+    waits: Vec<f64>,
+    /// Summed over the steps with remote players: time to build and hand over their frames.
+    send_ms: f64,
+    /// Per seat: time its hosted agent took to act, summed over the steps.
+    act_ms: Vec<f64>,
+}
+
+/// A match being played: its state, its seats, what they did so far.
+struct Table<'a> {
+    arena: &'a Arena,
+    spec: &'a MatchSpec,
+    live: &'a Live,
+    /// Seats in the game.
+    n: usize,
+    state: rules::State,
+    replay: Replay,
+    seats: Seats,
+    hosted: Vec<Option<Box<dyn Agent>>>,
+    /// Reused for every observation.
+    obs: Observation,
+    gzip: protocol::Gzip,
+    dead_frame: Bytes,
+    /// The current step's turn id.
+    turn: String,
+    clock: Clock,
+}
+
+impl<'a> Table<'a> {
+    /// The match's game at its first state, with its hosted agents made; the error (with
+    /// the seats back) when the spec does not make a game.
+    fn new(
+        arena: &'a Arena,
+        spec: &'a MatchSpec,
+        live: &'a Live,
+        seats: Seats,
+    ) -> Result<Table<'a>, (String, Seats)> {
+        let game = match Game::new(spec.config.clone()) {
+            Ok(g) => g,
+            Err(e) => return Err((e, seats)),
+        };
+        let n = game.num_agents();
+        if spec.seats.len() != n || seats.len() != n {
+            let e = format!("{} seats for a {n}-seat game", spec.seats.len());
+            return Err((e, seats));
+        }
+        let mut hosted: Vec<Option<Box<dyn Agent>>> = Vec::with_capacity(n);
+        for (seat, s) in spec.seats.iter().enumerate() {
+            hosted.push(match s {
+                Seat::Hosted(name) => {
+                    match arena.agents.create(name, game_seed(spec.seed, seat + 1)) {
+                        Ok(mut a) => {
+                            a.reset();
+                            Some(a)
+                        }
+                        Err(e) => return Err((e, seats)),
+                    }
+                }
+                Seat::Remote => None,
+            });
+        }
+        let state = game.new_initial_state(spec.seed);
+        let names: Vec<String> = spec.seats.iter().map(|s| s.name().to_string()).collect();
+        let table = Table {
+            arena,
+            spec,
+            live,
+            n,
+            replay: Replay::new(game.config(), &state, names),
+            obs: Observation::empty(state.board.size()),
+            state,
+            seats,
+            hosted,
+            gzip: protocol::Gzip::default(),
+            dead_frame: Bytes::from(protocol::dead_frame()),
+            turn: String::new(),
+            clock: Clock {
+                waits: Vec::new(),
+                send_ms: 0.0,
+                act_ms: vec![0.0; n],
+            },
+        };
+        table.publish();
+        Ok(table)
+    }
+
+    /// Publishes the current state to spectators, if any watch.
+    fn publish(&self) {
+        if self.live.view.receiver_count() > 0 {
+            let view = crate::viewer::view::state(&self.state);
+            self.live.view.send_replace(Some(Arc::new(view)));
+        }
+    }
+
+    /// Tells each remote player the match starts; their replies come on the receiver,
+    /// which closes when every player is gone.
+    fn announce_start(&mut self) -> mpsc::UnboundedReceiver<Reply> {
+        let (tx, rx) = mpsc::unbounded_channel::<Reply>();
+        for (seat, r) in self.seats.iter_mut().enumerate() {
+            if let Some(r) = r {
+                let start = Event::Start {
+                    match_id: self.spec.id.clone(),
+                    seat,
+                    replies: tx.clone(),
+                };
+                if r.events.send(start).is_err() {
+                    r.leave(0);
+                }
+            }
+        }
+        rx
+    }
+
+    /// Plays steps until the game is done; its last outcome.
+    async fn play_out(&mut self, mut replies: mpsc::UnboundedReceiver<Reply>) -> Outcome {
+        let has_remote = self.seats.iter().any(Option::is_some);
+        loop {
+            self.turn = new_turn_id(&self.turn);
+            let sent = Instant::now();
+            let paced = (!self.spec.pace.is_zero()).then(|| sent + self.spec.pace);
+            let mut actions = [Action::Stop; MAX_AGENTS];
+            let pending = self.send_frames();
+            if pending != 0 {
+                self.clock.send_ms += ms(sent.elapsed());
+            }
+            self.hosted_actions(&mut actions);
+            if pending != 0 {
+                self.await_replies(&mut replies, pending, sent, &mut actions)
+                    .await;
+            } else if has_remote && self.state.step_count % 16 == 15 {
+                // Nothing awaited this step (every remote seat dead or gone): let others run.
+                tokio::task::yield_now().await;
+            }
+            let outcome = self.state.step(&actions);
+            self.replay.push(&actions[..self.n]);
+            self.live
+                .step
+                .store(self.state.step_count, Ordering::Relaxed);
+            self.publish();
+            if let Some(until) = paced.filter(|_| !outcome.done) {
+                tokio::time::sleep_until(until.into()).await;
+            }
+            if outcome.done {
+                self.replay.finish(&outcome);
+                return outcome;
             }
         }
     }
-    // Only the players' connections hold senders now: when all are gone, waits end.
-    drop(tx);
 
-    let dead = Bytes::from(protocol::dead_frame());
-    let mut gzip = protocol::Gzip::default();
-    let mut obs = Observation::empty(gs.board.size());
-    let mut waits: Vec<f64> = Vec::new();
-    // Per step with remote players: time to build and hand over their frames.
-    let mut send_ms = 0.0f64;
-    let mut act_ms = vec![0.0f64; n];
-    let mut turn = String::new();
-    let has_remote = seats.iter().any(Option::is_some);
-    let outcome = loop {
-        turn = new_turn_id(&turn);
-        let sent = Instant::now();
-        let paced = (!spec.pace.is_zero()).then(|| sent + spec.pace);
+    /// Sends each connected remote seat its frame of this step; the living seats that were
+    /// sent one, whose answers are awaited (bit `seat`).
+    fn send_frames(&mut self) -> u8 {
         let mut pending = 0u8;
-        let mut actions = [Action::Stop; MAX_AGENTS];
-        for (seat, r) in seats.iter_mut().enumerate() {
+        for (seat, r) in self.seats.iter_mut().enumerate() {
             let Some(r) = r.as_mut().filter(|r| r.connected) else {
                 continue;
             };
-            let alive = gs.agents[seat].alive;
+            let alive = self.state.agents[seat].alive;
             let frame = if alive {
-                gs.observe_into(seat, &mut obs);
-                Bytes::from(gzip.obs_frame(&obs, &turn))
+                self.state.observe_into(seat, &mut self.obs);
+                Bytes::from(self.gzip.obs_frame(&self.obs, &self.turn))
             } else {
-                dead.clone()
+                self.dead_frame.clone()
             };
             if r.events.send(Event::Frame(frame)).is_err() {
-                r.leave(gs.step_count);
+                r.leave(self.state.step_count);
             } else if alive {
                 pending |= 1 << seat;
             }
         }
-        if pending != 0 {
-            send_ms += ms(sent.elapsed());
-        }
-        for (seat, agent) in hosted.iter_mut().enumerate() {
-            if let Some(agent) = agent {
-                if gs.agents[seat].alive {
-                    let t = Instant::now();
-                    gs.observe_into(seat, &mut obs);
-                    actions[seat] = agent.act(&obs);
-                    act_ms[seat] += ms(t.elapsed());
-                }
-            }
-        }
-        if pending != 0 {
-            let deadline = tokio::time::sleep_until((sent + spec.deadline).into());
-            tokio::pin!(deadline);
-            while pending != 0 {
-                tokio::select! {
-                    biased;
-                    reply = rx.recv() => match reply {
-                        Some(Reply::Act { seat, turn_id, action }) => {
-                            let Some(r) = seats.get_mut(seat).and_then(Option::as_mut) else {
-                                continue;
-                            };
-                            if turn_id != turn || !gs.agents[seat].alive {
-                                r.stats.stale += 1;
-                                state.metrics.inc("remote_actions_total", label("outcome", "stale"));
-                                continue;
-                            }
-                            actions[seat] = action;
-                            if pending & (1 << seat) != 0 {
-                                pending &= !(1 << seat);
-                                r.stats.on_time += 1;
-                                r.reply_ms_sum += ms(sent.elapsed());
-                            } else {
-                                r.stats.repeated += 1;
-                            }
-                        }
-                        Some(Reply::Left { seat }) => {
-                            if let Some(r) = seats.get_mut(seat).and_then(Option::as_mut) {
-                                r.leave(gs.step_count);
-                                actions[seat] = Action::Stop;
-                            }
-                            pending &= !(1u8 << seat.min(7));
-                        }
-                        None => break,
-                    },
-                    _ = &mut deadline => break,
-                }
-            }
-            for (seat, r) in seats.iter_mut().enumerate() {
-                if pending & (1 << seat) != 0 {
-                    if let Some(r) = r {
-                        r.stats.missing += 1;
-                    }
-                    state
-                        .metrics
-                        .inc("remote_actions_total", label("outcome", "missing"));
-                }
-            }
-            let waited = sent.elapsed();
-            waits.push(ms(waited));
-            state
-                .metrics
-                .observe("match_step_wait_seconds", String::new(), waited);
-        } else if has_remote && gs.step_count % 16 == 15 {
-            // Nothing awaited this step (every remote seat dead or gone): let others run.
-            tokio::task::yield_now().await;
-        }
-        let outcome = gs.step(&actions);
-        replay.push(&actions[..n]);
-        live.step.store(gs.step_count, Ordering::Relaxed);
-        publish(&gs);
-        if let Some(until) = paced.filter(|_| !outcome.done) {
-            tokio::time::sleep_until(until.into()).await;
-        }
-        if outcome.done {
-            replay.finish(&outcome);
-            break outcome;
-        }
-    };
+        pending
+    }
 
-    let wall = started.elapsed();
-    let steps = gs.step_count;
-    let mut sorted = waits.clone();
-    sorted.sort_by(f64::total_cmp);
-    let mean_wait = if waits.is_empty() {
-        0.0
-    } else {
-        waits.iter().sum::<f64>() / waits.len() as f64
-    };
-    let seat_timings: Vec<serde_json::Value> = (0..n)
-        .map(|seat| match (&spec.seats[seat], &mut seats[seat]) {
-            (Seat::Remote, Some(r)) => {
-                let answered = r.stats.on_time.max(1) as f64;
-                r.stats.mean_reply_ms = round3(r.reply_ms_sum / answered);
-                let mut v = serde_json::to_value(&r.stats).expect("plain fields");
-                v["seat"] = json!(seat);
-                v["kind"] = json!("remote");
-                v
+    /// The living hosted seats' actions of this step.
+    fn hosted_actions(&mut self, actions: &mut [Action; MAX_AGENTS]) {
+        for (seat, agent) in self.hosted.iter_mut().enumerate() {
+            if let Some(agent) = agent {
+                if self.state.agents[seat].alive {
+                    let t = Instant::now();
+                    self.state.observe_into(seat, &mut self.obs);
+                    actions[seat] = agent.act(&self.obs);
+                    self.clock.act_ms[seat] += ms(t.elapsed());
+                }
             }
-            (s, _) => json!({
-                "seat": seat,
-                "kind": "hosted",
-                "agent": s.name(),
-                "mean_act_ms": round3(act_ms[seat] / steps.max(1) as f64),
-            }),
+        }
+    }
+
+    /// Takes the remote seats' answers to this step's frames (sent at `sent`) until each
+    /// `pending` seat answered or the deadline passed; counts those that did not answer.
+    async fn await_replies(
+        &mut self,
+        replies: &mut mpsc::UnboundedReceiver<Reply>,
+        mut pending: u8,
+        sent: Instant,
+        actions: &mut [Action; MAX_AGENTS],
+    ) {
+        let deadline = tokio::time::sleep_until((sent + self.spec.deadline).into());
+        tokio::pin!(deadline);
+        while pending != 0 {
+            tokio::select! {
+                biased;
+                reply = replies.recv() => match reply {
+                    Some(reply) => self.take_reply(reply, &mut pending, sent, actions),
+                    None => break,
+                },
+                _ = &mut deadline => break,
+            }
+        }
+        for (seat, r) in self.seats.iter_mut().enumerate() {
+            if pending & (1 << seat) != 0 {
+                if let Some(r) = r {
+                    r.stats.missing += 1;
+                }
+                self.arena
+                    .metrics
+                    .inc("remote_actions_total", label("outcome", "missing"));
+            }
+        }
+        let waited = sent.elapsed();
+        self.clock.waits.push(ms(waited));
+        self.arena
+            .metrics
+            .observe("match_step_wait_seconds", String::new(), waited);
+    }
+
+    /// One remote answer: an action of this turn counts (the last one, if repeated); a
+    /// stale one is counted and dropped; a player that left plays Stop from now on.
+    fn take_reply(
+        &mut self,
+        reply: Reply,
+        pending: &mut u8,
+        sent: Instant,
+        actions: &mut [Action; MAX_AGENTS],
+    ) {
+        match reply {
+            Reply::Act {
+                seat,
+                turn_id,
+                action,
+            } => {
+                let Some(r) = self.seats.get_mut(seat).and_then(Option::as_mut) else {
+                    return;
+                };
+                if turn_id != self.turn || !self.state.agents[seat].alive {
+                    r.stats.stale += 1;
+                    self.arena
+                        .metrics
+                        .inc("remote_actions_total", label("outcome", "stale"));
+                    return;
+                }
+                actions[seat] = action;
+                if *pending & (1 << seat) != 0 {
+                    *pending &= !(1 << seat);
+                    r.stats.on_time += 1;
+                    r.reply_ms_sum += ms(sent.elapsed());
+                } else {
+                    r.stats.repeated += 1;
+                }
+            }
+            Reply::Left { seat } => {
+                if let Some(r) = self.seats.get_mut(seat).and_then(Option::as_mut) {
+                    r.leave(self.state.step_count);
+                    actions[seat] = Action::Stop;
+                }
+                *pending &= !(1u8 << seat.min(7));
+            }
+        }
+    }
+
+    /// The finished match as the database stores it (taking `wall`), and its remote seats.
+    fn finish(mut self, outcome: &Outcome, wall: Duration) -> (Finished, Seats) {
+        let timings = self.timings(wall);
+        let replay_json = serde_json::to_string(&self.replay).expect("a replay serializes");
+        let finished = Finished {
+            result: outcome.info.result.name().to_string(),
+            winners: outcome.info.winners.to_vec(),
+            rewards: outcome.rewards().to_vec(),
+            steps: self.state.step_count,
+            finished_at_ms: db::now_ms(),
+            timings,
+            replay_json,
+        };
+        (finished, self.seats)
+    }
+
+    /// The match's timings: wall time, step rate, the waits for remote players, and per
+    /// seat its answer counts (remote) or its mean time to act (hosted).
+    fn timings(&mut self, wall: Duration) -> serde_json::Value {
+        let steps = self.state.step_count;
+        let waits = &self.clock.waits;
+        let mut sorted = waits.clone();
+        sorted.sort_by(f64::total_cmp);
+        let mean_wait = if waits.is_empty() {
+            0.0
+        } else {
+            waits.iter().sum::<f64>() / waits.len() as f64
+        };
+        let seat_timings: Vec<serde_json::Value> = (0..self.n)
+            .map(
+                |seat| match (&self.spec.seats[seat], &mut self.seats[seat]) {
+                    (Seat::Remote, Some(r)) => {
+                        let answered = r.stats.on_time.max(1) as f64;
+                        r.stats.mean_reply_ms = round3(r.reply_ms_sum / answered);
+                        let mut v = serde_json::to_value(&r.stats).expect("plain fields");
+                        v["seat"] = json!(seat);
+                        v["kind"] = json!("remote");
+                        v
+                    }
+                    (s, _) => json!({
+                        "seat": seat,
+                        "kind": "hosted",
+                        "agent": s.name(),
+                        "mean_act_ms": round3(self.clock.act_ms[seat] / steps.max(1) as f64),
+                    }),
+                },
+            )
+            .collect();
+        json!({
+            "wall_ms": round3(ms(wall)),
+            "steps_per_s": round3(steps as f64 / wall.as_secs_f64().max(1e-9)),
+            "deadline_ms": self.spec.deadline.as_millis() as u64,
+            "remote_wait_ms": {
+                "steps": waits.len(),
+                "frames_mean": round3(self.clock.send_ms / waits.len().max(1) as f64),
+                "mean": round3(mean_wait),
+                "p50": round3(percentile(&sorted, 0.5)),
+                "p99": round3(percentile(&sorted, 0.99)),
+                "max": round3(sorted.last().copied().unwrap_or(0.0)),
+            },
+            "seats": seat_timings,
         })
-        .collect();
-    let timings = json!({
-        "wall_ms": round3(ms(wall)),
-        "steps_per_s": round3(steps as f64 / wall.as_secs_f64().max(1e-9)),
-        "deadline_ms": spec.deadline.as_millis() as u64,
-        "remote_wait_ms": {
-            "steps": waits.len(),
-            "frames_mean": round3(send_ms / waits.len().max(1) as f64),
-            "mean": round3(mean_wait),
-            "p50": round3(percentile(&sorted, 0.5)),
-            "p99": round3(percentile(&sorted, 0.99)),
-            "max": round3(sorted.last().copied().unwrap_or(0.0)),
-        },
-        "seats": seat_timings,
-    });
-    let replay_json = serde_json::to_string(&replay).expect("a replay serializes");
-    let finished = Finished {
-        result: outcome.info.result.name().to_string(),
-        winners: outcome.info.winners.to_vec(),
-        rewards: outcome.rewards().to_vec(),
-        steps,
-        finished_at_ms: db::now_ms(),
-        timings,
-        replay_json,
-    };
-    Ok((finished, seats))
+    }
 }
 
 /// A match asked for over HTTP.
@@ -669,62 +860,4 @@ pub enum CreateError {
     Full(usize),
     #[error("database: {0:#}")]
     Db(anyhow::Error),
-}
-
-/// Creates a match of hosted agents and remote seats (names checked by the caller). With
-/// no remote seat it starts at once (`running`); otherwise it waits (`waiting`) for
-/// WebSocket players joining room `match:<id>`, and starts when the last one joins.
-pub async fn create(state: &Arc<AppState>, m: NewMatch) -> Result<MatchRecord, CreateError> {
-    let mut id = new_match_id();
-    while state.db.has_match(&id).await.map_err(CreateError::Db)? {
-        id = new_match_id();
-    }
-    let remote = m.seats.contains(&Seat::Remote);
-    let spec = MatchSpec {
-        room: remote.then(|| format!("match:{id}")),
-        id,
-        config: m.config,
-        seed: m.seed,
-        deadline: m.deadline,
-        seats: m.seats,
-        source: "api",
-        created_at_ms: db::now_ms(),
-        pace: m.pace,
-        ladder: None,
-    };
-    if remote {
-        let record = spec.record("waiting", None);
-        state
-            .db
-            .upsert_match(record.clone())
-            .await
-            .map_err(CreateError::Db)?;
-        state.arena.lobby.add_pending(spec);
-        let (state, id) = (state.clone(), record.id.clone());
-        let timeout = Duration::from_secs(state.config.join_timeout_s);
-        tokio::spawn(async move {
-            tokio::time::sleep(timeout).await;
-            if let Some(spec) = state.arena.lobby.expire_pending(&id) {
-                tracing::info!(match_id = %id, "no players joined in time: expired");
-                if let Err(e) = state.db.upsert_match(spec.record("expired", None)).await {
-                    tracing::error!(match_id = %id, "recording the expiry: {e:#}");
-                }
-            }
-        });
-        Ok(record)
-    } else {
-        let slot = state
-            .arena
-            .try_reserve()
-            .ok_or_else(|| CreateError::Full(state.arena.running()))?;
-        let record = spec.record("running", Some(db::now_ms()));
-        state
-            .db
-            .upsert_match(record.clone())
-            .await
-            .map_err(CreateError::Db)?;
-        let n = spec.seats.len();
-        start(state, spec, (0..n).map(|_| None).collect(), slot);
-        Ok(record)
-    }
 }

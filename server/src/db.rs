@@ -96,7 +96,7 @@ pub struct MatchRecord {
     pub timings: Option<Value>,
 }
 
-/// How a match ended, for [`Db::finish_match`].
+/// How a match ended, for [`Db::finish_match_with`].
 #[derive(Debug, Clone)]
 pub struct Finished {
     pub result: String,
@@ -240,18 +240,16 @@ impl Db {
         .await
     }
 
-    /// Records how match `id` ended and stores its replay, in one transaction.
-    pub async fn finish_match(&self, id: &str, f: Finished) -> anyhow::Result<()> {
-        self.finish_match_with(id, f, |_| Ok(())).await
-    }
-
-    /// As [`Db::finish_match`], and `also` in the same transaction: both are written or
-    /// neither (the ladder's rating changes go with their match's result).
+    /// Records how match `id` ended and stores its replay, and what `also` writes, in one
+    /// transaction: all are written or none (the ladder's rating changes go with their
+    /// match's result).
     pub async fn finish_match_with(
         &self,
         id: &str,
         f: Finished,
-        also: impl FnOnce(&rusqlite::Transaction<'_>) -> rusqlite::Result<()> + Send + 'static,
+        also: impl FnOnce(&rusqlite::Transaction<'_>, &Finished) -> rusqlite::Result<()>
+            + Send
+            + 'static,
     ) -> anyhow::Result<()> {
         let id = id.to_string();
         self.with(move |c| {
@@ -274,7 +272,7 @@ impl Db {
                 "INSERT OR REPLACE INTO replays (match_id, replay) VALUES (?1, ?2)",
                 params![id, f.replay_json],
             )?;
-            also(&tx)?;
+            also(&tx, &f)?;
             tx.commit()
         })
         .await
@@ -386,7 +384,7 @@ mod tests {
             let db = Db::open(&path).unwrap();
             db.upsert_match(sample("a", 1)).await.unwrap();
             db.upsert_match(sample("b", 2)).await.unwrap();
-            db.finish_match(
+            db.finish_match_with(
                 "a",
                 Finished {
                     result: "Win".into(),
@@ -397,6 +395,7 @@ mod tests {
                     timings: serde_json::json!({"wall_ms": 1.5}),
                     replay_json: "{\"x\":1}".into(),
                 },
+                |_, _| Ok(()),
             )
             .await
             .unwrap();

@@ -4,13 +4,12 @@
 //! feature layout that uses one, and its sampling generator) across the requests of one game.
 
 use crate::batcher::{Batcher, Hosted};
-use crate::config::ServerConfig;
 use agents::{registry, Agent};
 use policy::{Pick, Policy, PolicyAgent, Seat};
 use rules::{Action, Observation};
 use serde::Serialize;
 use std::collections::{BTreeMap, HashMap};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, RwLock, Weak};
 use std::time::{Duration, Instant};
@@ -76,6 +75,19 @@ pub enum SessionError {
 /// The version of the engine's agents: the server's version.
 pub const BUILTIN_VERSION: &str = env!("CARGO_PKG_VERSION");
 
+/// How the agent host is set up (from the server's flags).
+#[derive(Debug, Clone)]
+pub struct Settings {
+    /// The directory of ONNX policy files (`--policies`).
+    pub policies: PathBuf,
+    /// How long an `/act` session lives without use (`--session-idle-s`).
+    pub session_idle: Duration,
+    /// How long a batcher waits to gather rows (`--batch-window-us`; zero: no batching).
+    pub batch_window: Duration,
+    /// The largest batch of one inference (`--max-batch`).
+    pub max_batch: usize,
+}
+
 /// The agents this server hosts.
 pub struct AgentHost {
     /// The policies by agent name. A swap replaces one entry; requests that resolved the
@@ -107,21 +119,21 @@ pub struct Swapped {
 }
 
 impl AgentHost {
-    /// The engine's agents and the policies in `config.policies` (each checked on load; a
+    /// The engine's agents and the policies in `settings.policies` (each checked on load; a
     /// file that does not load is an error naming it). Inside a tokio runtime it also starts
     /// the sweeper that drops idle sessions.
-    pub fn new(config: &ServerConfig) -> anyhow::Result<AgentHost> {
-        let sessions = Arc::new(Sessions::new(Duration::from_secs(config.session_idle_s)));
+    pub fn new(settings: &Settings) -> anyhow::Result<AgentHost> {
+        let sessions = Arc::new(Sessions::new(settings.session_idle));
         if let Ok(rt) = tokio::runtime::Handle::try_current() {
             rt.spawn(sweep(Arc::downgrade(&sessions)));
         }
         let host = AgentHost {
             policies: RwLock::default(),
-            window: Duration::from_micros(config.batch_window_us),
-            max_batch: config.max_batch,
+            window: settings.batch_window,
+            max_batch: settings.max_batch,
             sessions,
         };
-        for p in policy::load_dir(&config.policies)? {
+        for p in policy::load_dir(&settings.policies)? {
             tracing::info!(name = p.name(), version = p.version(), path = %p.path().display(), "policy loaded");
             host.install(p);
         }
@@ -473,16 +485,20 @@ async fn sweep(sessions: Weak<Sessions>) {
 mod tests {
     use super::*;
 
-    fn host(edit: impl FnOnce(&mut ServerConfig)) -> AgentHost {
-        let dir = std::env::temp_dir().join("pommer-hosted-unit");
-        let mut c = ServerConfig::for_tests(&dir);
-        edit(&mut c);
-        AgentHost::new(&c).unwrap()
+    /// A host of the engine's agents only (its policies directory does not exist).
+    fn host() -> AgentHost {
+        AgentHost::new(&Settings {
+            policies: std::env::temp_dir().join("pommer-hosted-unit/policies"),
+            session_idle: Duration::from_secs(300),
+            batch_window: Duration::from_micros(500),
+            max_batch: 64,
+        })
+        .unwrap()
     }
 
     #[test]
     fn builtin_agents_are_listed_and_created_and_unknown_names_list_the_known() {
-        let h = host(|_| {});
+        let h = host();
         let names: Vec<String> = h.list().into_iter().map(|a| a.name).collect();
         assert_eq!(
             names,
@@ -539,7 +555,7 @@ mod tests {
 
     #[test]
     fn a_host_plays_in_sessions() {
-        let h = host(|_| {});
+        let h = host();
         let obs = rules::Game::new(rules::Config::team())
             .unwrap()
             .new_initial_state(1)

@@ -14,7 +14,7 @@
 
 use futures_util::{SinkExt, StreamExt};
 use rules::{Action, Config, Game};
-use server::arena::{self, NewMatch, Seat};
+use server::arena::{NewMatch, Seat};
 use server::ServerConfig;
 use std::io::Read;
 use std::time::{Duration, Instant};
@@ -174,16 +174,13 @@ fn main() {
         let mut ids = Vec::new();
         for _ in 0..a.matches {
             let m = server_rt
-                .block_on(arena::create(
-                    &state,
-                    NewMatch {
-                        config: Config::team(),
-                        seats: vec![Seat::Remote; 4],
-                        seed: rand::random(),
-                        deadline: Duration::from_secs(1),
-                        pace: Duration::ZERO,
-                    },
-                ))
+                .block_on(state.arena.create(NewMatch {
+                    config: Config::team(),
+                    seats: vec![Seat::Remote; 4],
+                    seed: rand::random(),
+                    deadline: Duration::from_secs(1),
+                    pace: Duration::ZERO,
+                }))
                 .expect("match");
             ids.push(m.id);
         }

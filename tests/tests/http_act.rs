@@ -344,12 +344,18 @@ async fn malformed_requests_get_a_clear_4xx_and_the_server_keeps_serving() {
     // Still serving.
     let (status, reply) = post(&client, &url, &json!({"agent": "simple", "obs": o})).await;
     assert_eq!(status, 200, "{reply}");
-    let errors = server
-        .running
-        .state
-        .metrics
-        .counter("http_errors_total", "route=\"/act\",status=\"400\"");
-    assert!(errors >= 19, "{errors}");
+    // Each refused request counts once under its status: 21 of the 22 cases are 400s (the
+    // unknown agent is the one 404), and the body too large is the one 413.
+    let errors = |status: &str| {
+        let labels = format!("route=\"/act\",status=\"{status}\"");
+        server
+            .running
+            .state
+            .metrics
+            .counter("http_errors_total", &labels)
+    };
+    assert_eq!(cases.len(), 22);
+    assert_eq!((errors("400"), errors("404"), errors("413")), (21, 1, 1));
 }
 
 #[tokio::test]

@@ -8,10 +8,11 @@
 //!
 //! Answers: 200 `{"agent", "version", "previous"}`; 401 without the right token; 403 when
 //! the server has no admin token; 400 for a bad name; 413 for a file over
-//! `--max-policy-bytes`; 422 `{"error"}` for a model that does not load or play.
+//! `--max-policy-bytes`; 422 for a model that does not load or play. Errors are
+//! `{"error": WHY, "field": NAME}` (see [`crate::http::api`]).
 
 use crate::hosted::SwapError;
-use crate::http::act::{error_response, json_bytes, read_body, ApiError};
+use crate::http::api::{error_response, json_bytes, read_body, ApiError};
 use crate::metrics::label;
 use crate::AppState;
 use axum::body::Body;
@@ -38,7 +39,7 @@ async fn put_policy(
     s.metrics.inc("http_requests_total", label("route", ROUTE));
     match swap(&s, &name, &headers, body).await {
         Ok(body) => json_bytes(StatusCode::OK, body),
-        Err(e) => error_response(&s, ROUTE, e),
+        Err(e) => error_response(&s.metrics, ROUTE, e),
     }
 }
 
@@ -64,14 +65,11 @@ async fn swap(
             .swap_policy(&state.config.policies, &name, &bytes)
     })
     .await
-    .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
-    .map_err(|e| {
-        let status = match e {
-            SwapError::BadName(_) => StatusCode::BAD_REQUEST,
-            SwapError::BadModel(_) => StatusCode::UNPROCESSABLE_ENTITY,
-            SwapError::Io(_) => StatusCode::INTERNAL_SERVER_ERROR,
-        };
-        ApiError::new(status, e.to_string())
+    .map_err(|e| ApiError::internal(e.to_string()))?
+    .map_err(|e| match e {
+        SwapError::BadName(_) => ApiError::bad(e.to_string()).at("name"),
+        SwapError::BadModel(_) => ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, e.to_string()),
+        SwapError::Io(_) => ApiError::internal(e.to_string()),
     })?;
     s.metrics
         .inc("policy_swaps_total", label("agent", &swapped.agent));

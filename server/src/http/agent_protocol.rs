@@ -12,23 +12,22 @@
 //! Answers are byte for byte Flask's `jsonify`: `application/json`, compact, one trailing
 //! newline. Each route has one agent instance, as a reference container has one; `/action`
 //! before `init_agent` creates it with seed 0. The reference answers malformed requests
-//! with an HTML 400/500 page; this server answers 400 with `{"error": "..."}` naming the
-//! field. Plain numbers (not JSON strings) are accepted for `id`, `game_type` and `reward`,
+//! with an HTML 400/500 page; this server answers 400 with `{"error": "...", "field": "..."}`
+//! (see [`crate::http::api`]). Plain numbers (not JSON strings) are accepted for `id`, `game_type` and `reward`,
 //! and an object for `obs`.
 
 use crate::batcher::Hosted;
 use crate::hosted::Resolved;
-use crate::http::act::{error_response, kind_of, parse_obs, read_body, scan, ApiError};
+use crate::http::api::{error_response, json_bytes, parse_obs, read_body, scan, ApiError};
 use crate::metrics::label;
 use crate::AppState;
 use agents::Agent;
 use axum::body::{Body, Bytes};
 use axum::extract::{Path, State};
-use axum::http::{header, StatusCode};
-use axum::response::{IntoResponse, Response};
+use axum::http::StatusCode;
+use axum::response::Response;
 use axum::routing::{get, post};
 use axum::Router;
-use policy;
 use policy::Seat;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -64,7 +63,7 @@ impl Slots {
             (Slots::ByName(map), Some(name)) => {
                 s.agents
                     .check(&name)
-                    .map_err(|e| ApiError::new(StatusCode::NOT_FOUND, e))?;
+                    .map_err(|e| ApiError::new(StatusCode::NOT_FOUND, e).at("name"))?;
                 let mut map = map.lock().unwrap_or_else(|p| p.into_inner());
                 Ok(map
                     .entry(name.clone())
@@ -127,7 +126,7 @@ fn protocol(slots: Arc<Slots>) -> Router<Arc<AppState>> {
                 },
                 Err(e) => Err(e),
             };
-            response.unwrap_or_else(|e| error_response(&s, &route, e))
+            response.unwrap_or_else(|e| error_response(&s.metrics, &route, e))
         }
     };
     Router::new()
@@ -191,12 +190,7 @@ fn new_agent(s: &AppState, name: &str, seed: u64) -> Result<SlotAgent, ApiError>
 
 /// A Flask `jsonify` answer: the bytes given, `application/json`.
 fn flask(body: Vec<u8>) -> Response {
-    (
-        StatusCode::OK,
-        [(header::CONTENT_TYPE, "application/json")],
-        Bytes::from(body),
-    )
-        .into_response()
+    json_bytes(StatusCode::OK, body)
 }
 
 struct Fields<'a> {
@@ -219,7 +213,7 @@ fn parse_fields(body: &[u8]) -> Result<Fields<'_>, ApiError> {
     if !text.trim_start().starts_with('{') {
         return Err(ApiError::bad(format!(
             "expected a JSON object, found {}",
-            kind_of(text)
+            scan::kind_of(text)
         )));
     }
     // Other members (`action_space`) are not needed.
@@ -237,7 +231,7 @@ fn parse_fields(body: &[u8]) -> Result<Fields<'_>, ApiError> {
 /// A whole number sent as `HttpAgent` sends it: a JSON string of JSON (`"2"`), or plainly.
 fn json_int(text: &str, name: &str) -> Result<i64, ApiError> {
     let inner: std::borrow::Cow<str> = if text.starts_with('"') {
-        serde_json::from_str(text).map_err(|e| ApiError::bad(format!("{name}: {e}")))?
+        serde_json::from_str(text).map_err(|e| ApiError::bad(format!("{name}: {e}")).at(name))?
     } else {
         text.into()
     };
@@ -245,14 +239,16 @@ fn json_int(text: &str, name: &str) -> Result<i64, ApiError> {
         ApiError::bad(format!(
             "{name}: expected a number (as a JSON string, e.g. \"1\"), found {text}"
         ))
+        .at(name)
     })?;
     v.as_i64()
         .or_else(|| v.as_f64().filter(|f| f.fract() == 0.0).map(|f| f as i64))
         .ok_or_else(|| {
             ApiError::bad(format!(
                 "{name}: expected a whole number, found {}",
-                kind_of(&inner)
+                scan::kind_of(&inner)
             ))
+            .at(name)
         })
 }
 
@@ -264,11 +260,13 @@ async fn init_agent(s: &AppState, slot: &Slot, body: Body) -> Result<Response, A
             Some(raw) => {
                 let id = json_int(raw, "id")?;
                 if !(0..=3).contains(&id) {
-                    return Err(ApiError::bad(format!("id: {id} is not a seat 0-3")));
+                    return Err(ApiError::bad(format!("id: {id} is not a seat 0-3")).at("id"));
                 }
                 Some(id as u8)
             }
-            None => return Err(ApiError::bad("id: missing (the agent's seat, e.g. \"0\")")),
+            None => {
+                return Err(ApiError::bad("id: missing (the agent's seat, e.g. \"0\")").at("id"))
+            }
         };
         let game_type = match f.game_type {
             Some(raw) => {
@@ -276,7 +274,8 @@ async fn init_agent(s: &AppState, slot: &Slot, body: Body) -> Result<Response, A
                 if !(1..=4).contains(&g) {
                     return Err(ApiError::bad(format!(
                         "game_type: unknown game type {g} (1 FFA, 2 Team, 3 TeamRadio, 4 OneVsOne)"
-                    )));
+                    ))
+                    .at("game_type"));
                 }
                 Some(g as u8)
             }
@@ -299,8 +298,9 @@ async fn action(s: &AppState, slot: &Slot, body: Body) -> Result<Response, ApiEr
         let f = parse_fields(&bytes)?;
         let raw = f.obs.ok_or_else(|| {
             ApiError::bad("obs: missing (the observation as a JSON string, as HttpAgent sends it)")
+                .at("obs")
         })?;
-        let obs = parse_obs(raw, "obs").map_err(ApiError::bad)?;
+        let obs = parse_obs(raw, "obs")?;
         let (hosted, row) = {
             let mut st = slot.lock();
             if st.agent.is_none() {
@@ -315,10 +315,7 @@ async fn action(s: &AppState, slot: &Slot, body: Body) -> Result<Response, ApiEr
                 }
             }
         };
-        let logits = hosted
-            .logits(None, row)
-            .await
-            .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))?;
+        let logits = hosted.logits(None, row).await.map_err(ApiError::internal)?;
         let mut st = slot.lock();
         let Some(SlotAgent::Policy(_, seat)) = st.agent.as_mut() else {
             return Err(ApiError::new(
@@ -328,7 +325,7 @@ async fn action(s: &AppState, slot: &Slot, body: Body) -> Result<Response, ApiEr
         };
         seat.choose(&obs, logits)
             .map(|c| c.action.id())
-            .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))
+            .map_err(|e| ApiError::internal(e.to_string()))
     }
     .await;
     r.map(|a| flask(format!("{{\"action\":{a}}}\n").into_bytes()))

@@ -11,12 +11,13 @@
 //!   `token`, shown this once (the server keeps its hash) and the WebSocket `room`
 //!   (`ladder:<token>`) its two connections join. 409 when the name is taken.
 //!
-//! Errors are JSON `{"error": WHY, "field": NAME}`.
+//! Errors are `{"error": WHY, "field": NAME}` (see [`crate::http::api`]).
 
 use crate::hosted::POLICY_PREFIX;
+use crate::http::api::{answer, read_body, ApiError};
 use crate::ladder::{self, store, RegisterError};
 use crate::{viewer, AppState};
-use axum::body::Bytes;
+use axum::body::Body;
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
@@ -37,23 +38,16 @@ pub fn routes() -> Router<Arc<AppState>> {
         .route("/ladder/entrants/{name}", get(entrant))
 }
 
-fn error(status: StatusCode, field: Option<&str>, message: impl Into<String>) -> Response {
-    (
-        status,
-        Json(json!({ "error": message.into(), "field": field })),
-    )
-        .into_response()
-}
-
-fn internal(e: anyhow::Error) -> Response {
-    error(StatusCode::INTERNAL_SERVER_ERROR, None, format!("{e:#}"))
+/// A database error.
+fn internal(e: anyhow::Error) -> ApiError {
+    ApiError::internal(format!("{e:#}"))
 }
 
 /// The entrant as JSON with whether it can play now.
 fn with_presence(state: &AppState, hosted: &HashSet<String>, e: store::Entrant) -> Value {
     let mut v = serde_json::to_value(&e).expect("plain fields");
     if e.kind == store::REMOTE {
-        let waiting = state.arena.lobby.ladder_waiting(&e.name);
+        let waiting = state.lobby.ladder_waiting(&e.name);
         v["connected"] = json!(waiting >= 2);
         v["active"] = json!(waiting >= 2);
     } else {
@@ -86,24 +80,23 @@ async fn leaderboard(State(state): State<Arc<AppState>>, headers: HeaderMap) -> 
             ))
         })
         .await;
-    let (entrants, recent, matches) = match read {
-        Ok(r) => r,
-        Err(e) => return internal(e),
-    };
-    let hosted = hosted_now(&state);
-    let entrants: Vec<Value> = entrants
-        .into_iter()
-        .map(|e| with_presence(&state, &hosted, e))
-        .collect();
-    Json(json!({
-        "entrants": entrants,
-        "recent": recent,
-        "matches": matches,
-        "running": state.ladder.running(),
-        "concurrency": state.ladder.concurrency(),
-        "rating": "weng-lin",
-    }))
-    .into_response()
+    let r = read.map_err(internal).map(|(entrants, recent, matches)| {
+        let hosted = hosted_now(&state);
+        let entrants: Vec<Value> = entrants
+            .into_iter()
+            .map(|e| with_presence(&state, &hosted, e))
+            .collect();
+        Json(json!({
+            "entrants": entrants,
+            "recent": recent,
+            "matches": matches,
+            "running": state.ladder.running(),
+            "concurrency": state.ladder.concurrency(),
+            "rating": "weng-lin",
+        }))
+        .into_response()
+    });
+    answer(&state.metrics, "/ladder", r)
 }
 
 async fn entrant(
@@ -115,97 +108,82 @@ async fn entrant(
     if viewer::wants_html(&headers) {
         return viewer::index().await.into_response();
     }
-    let limit = match q.get("limit") {
-        None => 100,
-        Some(s) => match s.parse::<usize>() {
-            Ok(v) if v <= MAX_HISTORY => v,
-            _ => {
-                return error(
-                    StatusCode::BAD_REQUEST,
-                    Some("limit"),
-                    format!("expected an integer 0..={MAX_HISTORY}, found '{s}'"),
-                )
+    let r = async {
+        let limit = match q.get("limit") {
+            None => 100,
+            Some(s) => match s.parse::<usize>() {
+                Ok(v) if v <= MAX_HISTORY => v,
+                _ => {
+                    return Err(ApiError::bad(format!(
+                        "expected an integer 0..={MAX_HISTORY}, found '{s}'"
+                    ))
+                    .at("limit"))
+                }
+            },
+        };
+        let n = name.clone();
+        let read = state
+            .db
+            .with(move |c| Ok((store::get(c, &n)?, store::history(c, &n, limit)?)))
+            .await
+            .map_err(internal)?;
+        match read {
+            (Some(e), history) => {
+                let hosted = hosted_now(&state);
+                let mut v = with_presence(&state, &hosted, e);
+                v["history"] = json!(history);
+                Ok(Json(v).into_response())
             }
-        },
-    };
-    let n = name.clone();
-    let read = state
-        .db
-        .with(move |c| Ok((store::get(c, &n)?, store::history(c, &n, limit)?)))
-        .await;
-    match read {
-        Ok((Some(e), history)) => {
-            let hosted = hosted_now(&state);
-            let mut v = with_presence(&state, &hosted, e);
-            v["history"] = json!(history);
-            Json(v).into_response()
+            (None, _) => Err(ApiError::new(
+                StatusCode::NOT_FOUND,
+                format!("no ladder entrant '{name}'"),
+            )
+            .at("name")),
         }
-        Ok((None, _)) => error(
-            StatusCode::NOT_FOUND,
-            Some("name"),
-            format!("no ladder entrant '{name}'"),
-        ),
-        Err(e) => internal(e),
-    }
+    };
+    answer(&state.metrics, "/ladder/entrants/{name}", r.await)
 }
 
-async fn register(State(state): State<Arc<AppState>>, body: Bytes) -> Response {
-    let v: Value = match serde_json::from_slice(&body) {
-        Ok(v) => v,
-        Err(e) => {
-            return error(
-                StatusCode::BAD_REQUEST,
-                None,
-                format!("the body is not JSON: {e}"),
-            )
+async fn register(State(state): State<Arc<AppState>>, body: Body) -> Response {
+    let r = async {
+        let body = read_body(body, state.config.max_frame_bytes).await?;
+        let name = entrant_name(&body)?;
+        match state.ladder.register(&state.agents, &state.db, &name).await {
+            Ok(r) => Ok((StatusCode::CREATED, Json(r)).into_response()),
+            Err(e @ RegisterError::BadName(_)) => Err(ApiError::bad(e.to_string()).at("name")),
+            Err(e @ RegisterError::Taken(_)) => {
+                Err(ApiError::new(StatusCode::CONFLICT, e.to_string()).at("name"))
+            }
+            Err(RegisterError::Db(e)) => Err(internal(e)),
         }
     };
+    answer(&state.metrics, "/ladder/entrants", r.await)
+}
+
+/// Reads a `POST /ladder/entrants` body: `{"name": NAME}`.
+fn entrant_name(body: &[u8]) -> Result<String, ApiError> {
+    let v: Value = serde_json::from_slice(body)
+        .map_err(|e| ApiError::bad(format!("the body is not JSON: {e}")))?;
     let Value::Object(m) = v else {
-        return error(
-            StatusCode::BAD_REQUEST,
-            None,
-            "the body must be a JSON object",
-        );
+        return Err(ApiError::bad("the body must be a JSON object"));
     };
     if let Some(key) = m.keys().find(|k| k.as_str() != "name") {
-        return error(
-            StatusCode::BAD_REQUEST,
-            Some(key),
-            format!("unknown field '{key}' (the one field is name)"),
+        return Err(
+            ApiError::bad(format!("unknown field '{key}' (the one field is name)")).at(key),
         );
     }
     let name = match m.get("name") {
         Some(Value::String(s)) => s.clone(),
         Some(other) => {
-            return error(
-                StatusCode::BAD_REQUEST,
-                Some("name"),
-                format!("expected a string, found {other}"),
-            )
+            return Err(ApiError::bad(format!("expected a string, found {other}")).at("name"))
         }
-        None => {
-            return error(
-                StatusCode::BAD_REQUEST,
-                Some("name"),
-                "missing: the entrant's name",
-            )
-        }
+        None => return Err(ApiError::bad("missing: the entrant's name").at("name")),
     };
     if name.starts_with(POLICY_PREFIX) {
-        return error(
-            StatusCode::BAD_REQUEST,
-            Some("name"),
-            format!("'{name}': names starting with '{POLICY_PREFIX}' are hosted policies'"),
-        );
+        return Err(ApiError::bad(format!(
+            "'{name}': names starting with '{POLICY_PREFIX}' are hosted policies'"
+        ))
+        .at("name"));
     }
-    match state.ladder.register(&state, &name).await {
-        Ok(r) => (StatusCode::CREATED, Json(r)).into_response(),
-        Err(e @ RegisterError::BadName(_)) => {
-            error(StatusCode::BAD_REQUEST, Some("name"), e.to_string())
-        }
-        Err(e @ RegisterError::Taken(_)) => {
-            error(StatusCode::CONFLICT, Some("name"), e.to_string())
-        }
-        Err(RegisterError::Db(e)) => internal(e),
-    }
+    Ok(name)
 }

@@ -14,12 +14,14 @@
 //!   draws it (`{"match_id", "agents", "mode", "result", "winners", "states": [VIEW...]}`,
 //!   see [`crate::viewer::view`]).
 //!
-//! Errors are JSON: `{"error": WHY, "field": NAME}` with 400 for bad input (an unknown
-//! agent also lists the `known` ones), 404 for unknown ids, 503 when `max_matches` run.
+//! Errors are `{"error": WHY, "field": NAME}` (see [`crate::http::api`]) with 400 for bad
+//! input (an unknown agent also lists the `known` ones), 404 for unknown ids, 503 when
+//! `max_matches` run.
 
-use crate::arena::{self, CreateError, NewMatch, Seat};
+use crate::arena::{CreateError, NewMatch, Seat};
+use crate::http::api::{answer, read_body, ApiError};
 use crate::AppState;
-use axum::body::Bytes;
+use axum::body::Body;
 use axum::extract::{Path, Query, State};
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
@@ -47,33 +49,21 @@ pub fn routes() -> Router<Arc<AppState>> {
         .route("/replays/{id}/states", get(replay_states))
 }
 
-fn error(status: StatusCode, field: Option<&str>, message: impl Into<String>) -> Response {
-    (
-        status,
-        Json(json!({ "error": message.into(), "field": field })),
-    )
-        .into_response()
+fn bad(field: &str, message: impl Into<String>) -> ApiError {
+    ApiError::bad(message).at(field)
 }
 
-fn bad(field: &str, message: impl Into<String>) -> Response {
-    error(StatusCode::BAD_REQUEST, Some(field), message)
+/// A database error.
+fn internal(e: anyhow::Error) -> ApiError {
+    ApiError::internal(format!("{e:#}"))
 }
 
-/// Reads a `POST /matches` body; the error response names the bad field.
-fn parse_new_match(state: &AppState, body: &[u8]) -> Result<NewMatch, Response> {
-    let v: Value = serde_json::from_slice(body).map_err(|e| {
-        error(
-            StatusCode::BAD_REQUEST,
-            None,
-            format!("the body is not JSON: {e}"),
-        )
-    })?;
+/// Reads a `POST /matches` body; the error names the bad field.
+fn parse_new_match(state: &AppState, body: &[u8]) -> Result<NewMatch, ApiError> {
+    let v: Value = serde_json::from_slice(body)
+        .map_err(|e| ApiError::bad(format!("the body is not JSON: {e}")))?;
     let Value::Object(m) = v else {
-        return Err(error(
-            StatusCode::BAD_REQUEST,
-            None,
-            "the body must be a JSON object",
-        ));
+        return Err(ApiError::bad("the body must be a JSON object"));
     };
     for key in m.keys() {
         if !["env", "seats", "seed", "deadline_ms", "step_ms"].contains(&key.as_str()) {
@@ -90,8 +80,54 @@ fn parse_new_match(state: &AppState, body: &[u8]) -> Result<NewMatch, Response> 
         Some(Value::String(s)) => Config::by_name(s).map_err(|e| bad("env", e.to_string()))?,
         Some(other) => return Err(bad("env", format!("expected a string, found {other}"))),
     };
+    let seats = parse_seats(state, &config, m.get("seats"))?;
+    let seed = match m.get("seed") {
+        None | Some(Value::Null) => rand::random(),
+        Some(v) => v
+            .as_u64()
+            .ok_or_else(|| bad("seed", format!("expected an integer 0..2^64, found {v}")))?,
+    };
+    let deadline_ms = match m.get("deadline_ms") {
+        None | Some(Value::Null) => state.config.deadline_ms,
+        Some(v) => match v.as_u64() {
+            Some(d) if (1..=MAX_DEADLINE_MS).contains(&d) => d,
+            _ => {
+                return Err(bad(
+                    "deadline_ms",
+                    format!("expected milliseconds 1..={MAX_DEADLINE_MS}, found {v}"),
+                ))
+            }
+        },
+    };
+    let step_ms = match m.get("step_ms") {
+        None | Some(Value::Null) => 0,
+        Some(v) => match v.as_u64() {
+            Some(d) if d <= MAX_STEP_MS => d,
+            _ => {
+                return Err(bad(
+                    "step_ms",
+                    format!("expected milliseconds 0..={MAX_STEP_MS}, found {v}"),
+                ))
+            }
+        },
+    };
+    Ok(NewMatch {
+        config,
+        seats,
+        seed,
+        deadline: Duration::from_millis(deadline_ms),
+        pace: Duration::from_millis(step_ms),
+    })
+}
+
+/// Reads `seats`: one hosted agent's name or `remote` per seat of `config`'s game.
+fn parse_seats(
+    state: &AppState,
+    config: &Config,
+    seats: Option<&Value>,
+) -> Result<Vec<Seat>, ApiError> {
     let n = config.num_agents();
-    let seats = match m.get("seats") {
+    let seats = match seats {
         Some(Value::Array(a)) => a,
         Some(other) => {
             return Err(bad(
@@ -127,76 +163,38 @@ fn parse_new_match(state: &AppState, body: &[u8]) -> Result<NewMatch, Response> 
         }
         if let Err(e) = state.agents.check(name) {
             let known: Vec<String> = state.agents.list().into_iter().map(|a| a.name).collect();
-            return Err((
-                StatusCode::BAD_REQUEST,
-                Json(json!({
-                    "error": format!("{e} (or \"remote\" for a WebSocket player)"),
-                    "field": field,
-                    "known": known,
-                })),
+            return Err(bad(
+                &field,
+                format!("{e} (or \"remote\" for a WebSocket player)"),
             )
-                .into_response());
+            .with_known(known));
         }
         out.push(Seat::Hosted(name.clone()));
     }
-    let seed = match m.get("seed") {
-        None | Some(Value::Null) => rand::random(),
-        Some(v) => v
-            .as_u64()
-            .ok_or_else(|| bad("seed", format!("expected an integer 0..2^64, found {v}")))?,
-    };
-    let deadline_ms = match m.get("deadline_ms") {
-        None | Some(Value::Null) => state.config.deadline_ms,
-        Some(v) => match v.as_u64() {
-            Some(d) if (1..=MAX_DEADLINE_MS).contains(&d) => d,
-            _ => {
-                return Err(bad(
-                    "deadline_ms",
-                    format!("expected milliseconds 1..={MAX_DEADLINE_MS}, found {v}"),
-                ))
-            }
-        },
-    };
-    let step_ms = match m.get("step_ms") {
-        None | Some(Value::Null) => 0,
-        Some(v) => match v.as_u64() {
-            Some(d) if d <= MAX_STEP_MS => d,
-            _ => {
-                return Err(bad(
-                    "step_ms",
-                    format!("expected milliseconds 0..={MAX_STEP_MS}, found {v}"),
-                ))
-            }
-        },
-    };
-    Ok(NewMatch {
-        config,
-        seats: out,
-        seed,
-        deadline: Duration::from_millis(deadline_ms),
-        pace: Duration::from_millis(step_ms),
-    })
+    Ok(out)
 }
 
-async fn create(State(state): State<Arc<AppState>>, body: Bytes) -> Response {
-    let m = match parse_new_match(&state, &body) {
-        Ok(m) => m,
-        Err(r) => return r,
-    };
-    match arena::create(&state, m).await {
-        Ok(record) => (StatusCode::CREATED, Json(record)).into_response(),
-        Err(e @ CreateError::Full(_)) => {
-            error(StatusCode::SERVICE_UNAVAILABLE, None, e.to_string())
+async fn create(State(state): State<Arc<AppState>>, body: Body) -> Response {
+    let r = async {
+        let body = read_body(body, state.config.max_frame_bytes).await?;
+        let m = parse_new_match(&state, &body)?;
+        match state.arena.create(m).await {
+            Ok(record) => Ok((StatusCode::CREATED, Json(record)).into_response()),
+            Err(e @ CreateError::Full(_)) => Err(ApiError::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                e.to_string(),
+            )),
+            Err(e) => Err(ApiError::internal(e.to_string())),
         }
-        Err(e) => error(StatusCode::INTERNAL_SERVER_ERROR, None, e.to_string()),
-    }
+    };
+    answer(&state.metrics, "/matches", r.await)
 }
 
 async fn list(
     State(state): State<Arc<AppState>>,
     Query(q): Query<HashMap<String, String>>,
 ) -> Response {
-    let number = |key: &str, default: usize, max: usize| -> Result<usize, Response> {
+    let number = |key: &str, default: usize, max: usize| -> Result<usize, ApiError> {
         match q.get(key) {
             None => Ok(default),
             Some(s) => match s.parse::<usize>() {
@@ -208,84 +206,73 @@ async fn list(
             },
         }
     };
-    let (limit, offset) = match (
-        number("limit", 50, MAX_LIST),
-        number("offset", 0, usize::MAX),
-    ) {
-        (Ok(l), Ok(o)) => (l, o),
-        (Err(r), _) | (_, Err(r)) => return r,
+    let r = async {
+        let limit = number("limit", 50, MAX_LIST)?;
+        let offset = number("offset", 0, usize::MAX)?;
+        let ms = state
+            .db
+            .list_matches(limit, offset)
+            .await
+            .map_err(internal)?;
+        let ms: Vec<Value> = ms
+            .into_iter()
+            .map(|m| state.arena.with_live_step(m))
+            .collect();
+        Ok(Json(json!({ "matches": ms })).into_response())
     };
-    match state.db.list_matches(limit, offset).await {
-        Ok(ms) => {
-            let ms: Vec<Value> = ms.into_iter().map(|m| with_live(&state, m)).collect();
-            Json(json!({ "matches": ms })).into_response()
-        }
-        Err(e) => error(StatusCode::INTERNAL_SERVER_ERROR, None, format!("{e:#}")),
-    }
-}
-
-/// The record as JSON, with the current step of a running match. A match's live entry
-/// outlives its `finished` record by a moment, so only a running record shows a step.
-pub(crate) fn with_live(state: &AppState, m: crate::db::MatchRecord) -> Value {
-    let step = (m.status == "running")
-        .then(|| state.arena.live_step(&m.id))
-        .flatten();
-    let mut v = serde_json::to_value(m).expect("plain fields");
-    if let Some(step) = step {
-        v["step"] = json!(step);
-    }
-    v
+    answer(&state.metrics, "/matches", r.await)
 }
 
 async fn one(State(state): State<Arc<AppState>>, Path(id): Path<String>) -> Response {
-    match state.db.get_match(&id).await {
-        Ok(Some(m)) => Json(with_live(&state, m)).into_response(),
-        Ok(None) => error(
-            StatusCode::NOT_FOUND,
-            Some("id"),
-            format!("no match '{id}'"),
-        ),
-        Err(e) => error(StatusCode::INTERNAL_SERVER_ERROR, None, format!("{e:#}")),
+    let r = match state.db.get_match(&id).await {
+        Ok(Some(m)) => Ok(Json(state.arena.with_live_step(m)).into_response()),
+        Ok(None) => Err(ApiError::new(StatusCode::NOT_FOUND, format!("no match '{id}'")).at("id")),
+        Err(e) => Err(internal(e)),
+    };
+    answer(&state.metrics, "/matches/{id}", r)
+}
+
+/// The stored replay of match `id`, or why there is none.
+async fn stored_replay(state: &AppState, id: &str) -> Result<String, ApiError> {
+    match state.db.get_replay(id).await.map_err(internal)? {
+        Some(r) => Ok(r),
+        None => {
+            let why = match state.db.get_match(id).await {
+                Ok(Some(m)) => format!("match '{id}' has no replay (it is {})", m.status),
+                _ => format!("no match '{id}'"),
+            };
+            Err(ApiError::new(StatusCode::NOT_FOUND, why).at("id"))
+        }
     }
 }
 
 async fn replay(State(state): State<Arc<AppState>>, Path(id): Path<String>) -> Response {
-    match state.db.get_replay(&id).await {
-        Ok(Some(r)) => ([(header::CONTENT_TYPE, "application/json")], r).into_response(),
-        Ok(None) => {
-            let why = match state.db.get_match(&id).await {
-                Ok(Some(m)) => format!("match '{id}' has no replay (it is {})", m.status),
-                _ => format!("no match '{id}'"),
-            };
-            error(StatusCode::NOT_FOUND, Some("id"), why)
-        }
-        Err(e) => error(StatusCode::INTERNAL_SERVER_ERROR, None, format!("{e:#}")),
-    }
+    let r = stored_replay(&state, &id)
+        .await
+        .map(|r| ([(header::CONTENT_TYPE, "application/json")], r).into_response());
+    answer(&state.metrics, "/replays/{id}", r)
 }
 
 async fn replay_states(State(state): State<Arc<AppState>>, Path(id): Path<String>) -> Response {
-    let text = match state.db.get_replay(&id).await {
-        Ok(Some(r)) => r,
-        Ok(None) => return replay(State(state), Path(id)).await,
-        Err(e) => return error(StatusCode::INTERNAL_SERVER_ERROR, None, format!("{e:#}")),
+    let r = async {
+        let text = stored_replay(&state, &id).await?;
+        let made = tokio::task::spawn_blocking(move || {
+            let r: rules::replay::Replay =
+                serde_json::from_str(&text).map_err(|e| format!("the stored replay: {e}"))?;
+            let states = crate::viewer::view::replay_states(&r)?;
+            Ok::<_, String>(json!({
+                "match_id": id,
+                "agents": r.agents,
+                "mode": r.mode,
+                "result": r.result,
+                "winners": r.winners,
+                "states": states,
+            }))
+        })
+        .await
+        .map_err(|e| ApiError::internal(e.to_string()))?
+        .map_err(ApiError::internal)?;
+        Ok(Json(made).into_response())
     };
-    let made = tokio::task::spawn_blocking(move || {
-        let r: rules::replay::Replay =
-            serde_json::from_str(&text).map_err(|e| format!("the stored replay: {e}"))?;
-        let states = crate::viewer::view::replay_states(&r)?;
-        Ok::<_, String>(json!({
-            "match_id": id,
-            "agents": r.agents,
-            "mode": r.mode,
-            "result": r.result,
-            "winners": r.winners,
-            "states": states,
-        }))
-    })
-    .await;
-    match made {
-        Ok(Ok(v)) => Json(v).into_response(),
-        Ok(Err(e)) => error(StatusCode::INTERNAL_SERVER_ERROR, None, e),
-        Err(e) => error(StatusCode::INTERNAL_SERVER_ERROR, None, e.to_string()),
-    }
+    answer(&state.metrics, "/replays/{id}/states", r.await)
 }

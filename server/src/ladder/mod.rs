@@ -17,16 +17,16 @@
 pub mod rating;
 pub mod store;
 
-use crate::arena::{self, MatchSpec, Seat, DEFAULT_ENV};
-use crate::config::ServerConfig;
-use crate::hosted::POLICY_PREFIX;
-use crate::{db, AppState};
+use crate::arena::{self, Arena, MatchSpec, Seat, DEFAULT_ENV};
+use crate::db::{self, Db, Finished};
+use crate::hosted::{AgentHost, POLICY_PREFIX};
+use crate::ws::lobby::Lobby;
 use rand::seq::IndexedRandom;
 use rand::Rng;
+use rating::SideResult;
 use rules::Config;
 use sha2::{Digest, Sha256};
 use std::collections::{HashMap, HashSet};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, RwLock};
 use std::time::Duration;
 use store::Entrant;
@@ -36,20 +36,27 @@ use tokio::sync::Notify;
 /// closest in rating.
 pub const EXPLORE: f64 = 0.2;
 
-/// The entrants of a ladder match: side 0 (seats 0 and 2) and side 1 (seats 1 and 3).
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Pairing {
-    pub sides: [String; 2],
+/// How the ladder is set up (from the server's flags).
+#[derive(Debug, Clone)]
+pub struct Settings {
+    /// Ladder matches run at once (`--ladder-concurrency`; 0: the ladder is off).
+    pub concurrency: usize,
+    /// The least time per step of a ladder match (`--ladder-step-ms`).
+    pub pace: Duration,
+    /// The hosted agents that enter (`--ladder-agents`; empty: all).
+    pub agents: Vec<String>,
+    /// The per-move deadline of remote entrants (`--deadline-ms`).
+    pub deadline: Duration,
 }
 
 /// The ladder of one server.
 pub struct Ladder {
-    concurrency: usize,
-    pace: Duration,
-    agents: Vec<String>,
+    settings: Settings,
     /// Remote entrants by the hash of their token.
     tokens: RwLock<HashMap<String, String>>,
-    running: AtomicUsize,
+    /// The ladder matches running now, by match id, with their entrants: side 0 (seats 0
+    /// and 2) and side 1 (seats 1 and 3).
+    matches: Mutex<HashMap<String, [String; 2]>>,
     /// Matches played so far by each pair (lower name first), for alternating sides.
     pairs: Mutex<HashMap<(String, String), u64>>,
     /// Hosted entrants known to be in the database.
@@ -110,30 +117,46 @@ pub fn check_name(name: &str) -> Result<(), String> {
     }
 }
 
+/// A Team match's result for the ladder: side 0 (seats 0 and 2) or side 1 won, or a tie.
+fn side_result(winners: &[u8]) -> SideResult {
+    match winners.first() {
+        Some(w) if w % 2 == 0 => SideResult::Side0,
+        Some(_) => SideResult::Side1,
+        None => SideResult::Tie,
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 impl Ladder {
-    /// The ladder of `config`, with the remote entrants' tokens read from `db`.
-    pub async fn load(config: &ServerConfig, db: &db::Db) -> anyhow::Result<Ladder> {
+    /// The ladder of `settings`, with the remote entrants' tokens read from `db`.
+    pub async fn load(settings: Settings, db: &Db) -> anyhow::Result<Ladder> {
         let tokens = db.with(|c| store::token_hashes(c)).await?;
-        Ok(Ladder {
-            concurrency: config.ladder_concurrency,
-            pace: Duration::from_millis(config.ladder_step_ms),
-            agents: config.ladder_agents.clone(),
+        Ok(Ladder::new(settings, tokens))
+    }
+
+    /// The ladder of `settings` with the remote entrants of `tokens` (hash, name).
+    fn new(settings: Settings, tokens: Vec<(String, String)>) -> Ladder {
+        Ladder {
+            settings,
             tokens: RwLock::new(tokens.into_iter().collect()),
-            running: AtomicUsize::new(0),
-            pairs: Mutex::new(HashMap::new()),
-            known: Mutex::new(HashSet::new()),
+            matches: Mutex::default(),
+            pairs: Mutex::default(),
+            known: Mutex::default(),
             wake: Notify::new(),
-        })
+        }
     }
 
     /// Ladder matches running at once (0: the ladder is off).
     pub fn concurrency(&self) -> usize {
-        self.concurrency
+        self.settings.concurrency
     }
 
     /// Ladder matches running now.
     pub fn running(&self) -> usize {
-        self.running.load(Ordering::Acquire)
+        lock(&self.matches).len()
     }
 
     /// The remote entrant whose token this is.
@@ -151,29 +174,48 @@ impl Ladder {
         self.wake.notify_one();
     }
 
-    /// A ladder match ended (finished or aborted).
-    pub fn match_ended(&self) {
-        self.running.fetch_sub(1, Ordering::AcqRel);
-        self.wake();
+    /// Inside the transaction that stores match `match_id`'s result: if it is a ladder
+    /// match, its entrants' rating changes, counts and result rows.
+    pub fn store_result(
+        &self,
+        tx: &rusqlite::Transaction<'_>,
+        match_id: &str,
+        finished: &Finished,
+    ) -> rusqlite::Result<()> {
+        let Some(sides) = lock(&self.matches).get(match_id).cloned() else {
+            return Ok(());
+        };
+        let result = side_result(&finished.winners);
+        store::record(tx, match_id, &sides, result, finished.finished_at_ms)
+    }
+
+    /// Match `match_id` ended (finished or aborted): if it was a ladder match, the
+    /// scheduler may start another.
+    pub fn match_ended(&self, match_id: &str) {
+        if lock(&self.matches).remove(match_id).is_some() {
+            self.wake();
+        }
     }
 
     /// Whether hosted agent `agent` enters the ladder (`--ladder-agents`).
     pub fn enters(&self, agent: &str) -> bool {
-        self.agents.is_empty()
-            || self
-                .agents
+        let agents = &self.settings.agents;
+        agents.is_empty()
+            || agents
                 .iter()
                 .any(|a| a == agent || (a == "ppo:*" && agent.starts_with(POLICY_PREFIX)))
     }
 
-    /// Registers remote entrant `name`: a new token, stored hashed.
+    /// Registers remote entrant `name` (not a hosted agent's): a new token, stored hashed
+    /// in `db`.
     pub async fn register(
         &self,
-        state: &AppState,
+        agents: &AgentHost,
+        db: &Db,
         name: &str,
     ) -> Result<Registered, RegisterError> {
         check_name(name).map_err(RegisterError::BadName)?;
-        if state.agents.check(name).is_ok() {
+        if agents.check(name).is_ok() {
             return Err(RegisterError::Taken(name.to_string()));
         }
         let token: String = rand::random::<[u8; 24]>()
@@ -182,8 +224,7 @@ impl Ladder {
             .collect();
         let hash = hash_token(&token);
         let (n, h) = (name.to_string(), hash.clone());
-        let added = state
-            .db
+        let added = db
             .with(move |c| store::add_remote(c, &n, &h, db::now_ms()))
             .await
             .map_err(RegisterError::Db)?;
@@ -204,7 +245,7 @@ impl Ladder {
     /// The sides of the next match between `a` and `b`: they swap each time.
     fn sides(&self, a: &str, b: &str) -> [String; 2] {
         let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
-        let mut pairs = self.pairs.lock().unwrap_or_else(|e| e.into_inner());
+        let mut pairs = lock(&self.pairs);
         let n = pairs.entry((lo.to_string(), hi.to_string())).or_insert(0);
         *n += 1;
         if *n % 2 == 1 {
@@ -241,125 +282,143 @@ pub fn choose(avail: &[&Entrant], rng: &mut impl Rng) -> Option<(usize, usize)> 
     Some((a, b))
 }
 
-/// Runs the ladder's scheduler for as long as the server runs: starts matches while fewer
-/// than `--ladder-concurrency` run, then waits for one to end or an entrant to get ready.
-pub async fn run(state: Arc<AppState>) {
-    loop {
-        loop {
-            match schedule_one(&state).await {
-                Ok(true) => continue,
-                Ok(false) => break,
-                Err(e) => {
-                    tracing::error!("ladder: {e:#}");
-                    break;
-                }
-            }
-        }
-        let _ =
-            tokio::time::timeout(Duration::from_millis(500), state.ladder.wake.notified()).await;
-    }
+/// What the ladder's scheduler works with.
+pub struct Scheduler {
+    pub ladder: Arc<Ladder>,
+    /// Where its matches run.
+    pub arena: Arc<Arena>,
+    /// Where remote entrants' connections wait.
+    pub lobby: Arc<Lobby>,
+    /// The hosted entrants' agents.
+    pub agents: Arc<AgentHost>,
+    pub db: Db,
 }
 
-/// Starts one ladder match if there is room and a pair; whether it did.
-async fn schedule_one(state: &Arc<AppState>) -> anyhow::Result<bool> {
-    let ladder = &state.ladder;
-    if ladder.running() >= ladder.concurrency || !state.arena.has_room() {
-        return Ok(false);
-    }
-    // The hosted entrants now: each agent at the version it is hosted at.
-    let hosted: HashMap<String, String> = state
-        .agents
-        .list()
-        .into_iter()
-        .filter(|a| ladder.enters(&a.name))
-        .map(|a| (hosted_entrant(&a.name, &a.version), a.name))
-        .collect();
-    let new: Vec<(String, String, String)> = {
-        let known = ladder.known.lock().unwrap_or_else(|e| e.into_inner());
-        hosted
-            .iter()
-            .filter(|(name, _)| !known.contains(*name))
-            .filter_map(|(name, agent)| {
-                let version = state.agents.version(agent)?;
-                (hosted_entrant(agent, &version) == *name)
-                    .then(|| (name.clone(), agent.clone(), version))
-            })
-            .collect()
-    };
-    if !new.is_empty() {
-        let rows = new.clone();
-        state
-            .db
-            .with(move |c| {
-                for (name, agent, version) in &rows {
-                    store::ensure_hosted(c, name, agent, version, db::now_ms())?;
+impl Scheduler {
+    /// Runs the scheduler for as long as the server runs: starts matches while fewer than
+    /// `--ladder-concurrency` run, then waits for one to end or an entrant to get ready.
+    pub async fn run(self) {
+        loop {
+            loop {
+                match self.schedule_one().await {
+                    Ok(true) => continue,
+                    Ok(false) => break,
+                    Err(e) => {
+                        tracing::error!("ladder: {e:#}");
+                        break;
+                    }
                 }
-                Ok(())
-            })
-            .await?;
-        let mut known = ladder.known.lock().unwrap_or_else(|e| e.into_inner());
-        known.extend(new.into_iter().map(|(n, _, _)| n));
-    }
-    let entrants = state.db.with(|c| store::entrants(c)).await?;
-    let avail: Vec<&Entrant> = entrants
-        .iter()
-        .filter(|e| match e.kind.as_str() {
-            store::HOSTED => hosted.contains_key(&e.name),
-            _ => state.arena.lobby.ladder_ready(&e.name),
-        })
-        .collect();
-    let Some((a, b)) = choose(&avail, &mut rand::rng()) else {
-        return Ok(false);
-    };
-    let (a, b) = (avail[a], avail[b]);
-    let Some(slot) = state.arena.try_reserve() else {
-        return Ok(false);
-    };
-    let sides = ladder.sides(&a.name, &b.name);
-    let by_name = |n: &str| if n == a.name { a } else { b };
-    let side_entrants = [by_name(&sides[0]), by_name(&sides[1])];
-    let remote_names: Vec<&str> = side_entrants
-        .iter()
-        .filter(|e| e.kind == store::REMOTE)
-        .map(|e| e.name.as_str())
-        .collect();
-    let mut taken = match state.arena.lobby.take_ladder(&remote_names) {
-        Some(t) => t.into_iter(),
-        // A connection left meanwhile: try again.
-        None => return Ok(true),
-    };
-    let mut seats = Vec::with_capacity(4);
-    let mut remotes: Vec<Option<arena::Remote>> = (0..4).map(|_| None).collect();
-    for (side, e) in side_entrants.iter().enumerate() {
-        if e.kind == store::REMOTE {
-            let [first, second] = taken.next().expect("one pair per remote entrant");
-            remotes[side] = Some(first);
-            remotes[side + 2] = Some(second);
+            }
+            let _ =
+                tokio::time::timeout(Duration::from_millis(500), self.ladder.wake.notified()).await;
         }
     }
-    for seat in 0..4 {
-        let e = side_entrants[seat % 2];
-        seats.push(match (&e.kind[..], &e.agent) {
-            // The entrant's name pins a policy's version (`ppo:NAME@VERSION`).
-            (store::HOSTED, Some(_)) => Seat::Hosted(e.name.clone()),
-            _ => Seat::Remote,
-        });
+
+    /// The hosted entrants now (entrant name to agent name): each agent at the version it
+    /// is hosted at, those new to the database added to it.
+    async fn hosted_entrants(&self) -> anyhow::Result<HashMap<String, String>> {
+        let ladder = &self.ladder;
+        let hosted: HashMap<String, String> = self
+            .agents
+            .list()
+            .into_iter()
+            .filter(|a| ladder.enters(&a.name))
+            .map(|a| (hosted_entrant(&a.name, &a.version), a.name))
+            .collect();
+        let new: Vec<(String, String, String)> = {
+            let known = lock(&ladder.known);
+            hosted
+                .iter()
+                .filter(|(name, _)| !known.contains(*name))
+                .filter_map(|(name, agent)| {
+                    let version = self.agents.version(agent)?;
+                    (hosted_entrant(agent, &version) == *name)
+                        .then(|| (name.clone(), agent.clone(), version))
+                })
+                .collect()
+        };
+        if !new.is_empty() {
+            let rows = new.clone();
+            self.db
+                .with(move |c| {
+                    for (name, agent, version) in &rows {
+                        store::ensure_hosted(c, name, agent, version, db::now_ms())?;
+                    }
+                    Ok(())
+                })
+                .await?;
+            lock(&ladder.known).extend(new.into_iter().map(|(n, _, _)| n));
+        }
+        Ok(hosted)
     }
-    let spec = MatchSpec {
-        id: arena::new_match_id(),
-        config: Config::by_name(DEFAULT_ENV).expect("a known env"),
-        seed: rand::random(),
-        deadline: Duration::from_millis(state.config.deadline_ms),
-        seats,
-        source: "ladder",
-        room: None,
-        created_at_ms: db::now_ms(),
-        pace: ladder.pace,
-        ladder: Some(Pairing { sides }),
-    };
-    ladder.running.fetch_add(1, Ordering::AcqRel);
-    arena::start(state, spec, remotes, slot);
-    Ok(true)
+
+    /// Starts one ladder match if there is room and a pair; whether it did.
+    async fn schedule_one(&self) -> anyhow::Result<bool> {
+        let ladder = &self.ladder;
+        if ladder.running() >= ladder.concurrency() || !self.arena.has_room() {
+            return Ok(false);
+        }
+        let hosted = self.hosted_entrants().await?;
+        let entrants = self.db.with(|c| store::entrants(c)).await?;
+        let avail: Vec<&Entrant> = entrants
+            .iter()
+            .filter(|e| match e.kind.as_str() {
+                store::HOSTED => hosted.contains_key(&e.name),
+                _ => self.lobby.ladder_ready(&e.name),
+            })
+            .collect();
+        let Some((a, b)) = choose(&avail, &mut rand::rng()) else {
+            return Ok(false);
+        };
+        let (a, b) = (avail[a], avail[b]);
+        let Some(slot) = self.arena.try_reserve() else {
+            return Ok(false);
+        };
+        let sides = ladder.sides(&a.name, &b.name);
+        let by_name = |n: &str| if n == a.name { a } else { b };
+        let side_entrants = [by_name(&sides[0]), by_name(&sides[1])];
+        let remote_names: Vec<&str> = side_entrants
+            .iter()
+            .filter(|e| e.kind == store::REMOTE)
+            .map(|e| e.name.as_str())
+            .collect();
+        let mut taken = match self.lobby.take_ladder(&remote_names) {
+            Some(t) => t.into_iter(),
+            // A connection left meanwhile: try again.
+            None => return Ok(true),
+        };
+        let mut seats = Vec::with_capacity(4);
+        let mut remotes: Vec<Option<arena::Remote>> = (0..4).map(|_| None).collect();
+        for (side, e) in side_entrants.iter().enumerate() {
+            if e.kind == store::REMOTE {
+                let [first, second] = taken.next().expect("one pair per remote entrant");
+                remotes[side] = Some(first);
+                remotes[side + 2] = Some(second);
+            }
+        }
+        for seat in 0..4 {
+            let e = side_entrants[seat % 2];
+            seats.push(match (&e.kind[..], &e.agent) {
+                // The entrant's name pins a policy's version (`ppo:NAME@VERSION`).
+                (store::HOSTED, Some(_)) => Seat::Hosted(e.name.clone()),
+                _ => Seat::Remote,
+            });
+        }
+        let spec = MatchSpec {
+            id: arena::new_match_id(),
+            config: Config::by_name(DEFAULT_ENV).expect("a known env"),
+            seed: rand::random(),
+            deadline: ladder.settings.deadline,
+            seats,
+            source: "ladder",
+            room: None,
+            created_at_ms: db::now_ms(),
+            pace: ladder.settings.pace,
+        };
+        lock(&ladder.matches).insert(spec.id.clone(), sides);
+        self.arena.start(spec, remotes, slot);
+        Ok(true)
+    }
 }
 
 #[cfg(test)]
@@ -407,16 +466,15 @@ mod tests {
 
     #[test]
     fn sides_alternate_per_pair_and_names_and_tokens_check() {
-        let l = Ladder {
-            concurrency: 1,
-            pace: Duration::ZERO,
-            agents: vec!["static".into(), "ppo:*".into()],
-            tokens: RwLock::default(),
-            running: AtomicUsize::new(0),
-            pairs: Mutex::default(),
-            known: Mutex::default(),
-            wake: Notify::new(),
-        };
+        let l = Ladder::new(
+            Settings {
+                concurrency: 1,
+                pace: Duration::ZERO,
+                agents: vec!["static".into(), "ppo:*".into()],
+                deadline: Duration::from_millis(100),
+            },
+            Vec::new(),
+        );
         assert_eq!(l.sides("b", "a"), ["a", "b"]);
         assert_eq!(l.sides("a", "b"), ["b", "a"]);
         assert_eq!(l.sides("b", "a"), ["a", "b"]);

@@ -46,18 +46,18 @@ impl Rating {
 
 /// How a two-team match ended, from side 0's view.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Result2 {
+pub enum SideResult {
     Side0,
     Side1,
     Tie,
 }
 
-impl Result2 {
+impl SideResult {
     /// The score of `side` (0 or 1): 1 for a win, 0.5 for a tie, 0 for a loss.
     pub fn score(self, side: usize) -> f64 {
         match (self, side) {
-            (Result2::Tie, _) => 0.5,
-            (Result2::Side0, 0) | (Result2::Side1, 1) => 1.0,
+            (SideResult::Tie, _) => 0.5,
+            (SideResult::Side0, 0) | (SideResult::Side1, 1) => 1.0,
             _ => 0.0,
         }
     }
@@ -65,13 +65,17 @@ impl Result2 {
 
 /// The new ratings of the members of two teams after a match. An entrant that plays both
 /// seats of its team is a team of one (its two seats are one policy, rated once).
-pub fn update(side0: &[Rating], side1: &[Rating], result: Result2) -> (Vec<Rating>, Vec<Rating>) {
+pub fn update(
+    side0: &[Rating],
+    side1: &[Rating],
+    result: SideResult,
+) -> (Vec<Rating>, Vec<Rating>) {
     let a: Vec<WengLinRating> = side0.iter().map(|r| r.weng_lin()).collect();
     let b: Vec<WengLinRating> = side1.iter().map(|r| r.weng_lin()).collect();
     let outcome = match result {
-        Result2::Side0 => Outcomes::WIN,
-        Result2::Side1 => Outcomes::LOSS,
-        Result2::Tie => Outcomes::DRAW,
+        SideResult::Side0 => Outcomes::WIN,
+        SideResult::Side1 => Outcomes::LOSS,
+        SideResult::Tie => Outcomes::DRAW,
     };
     let (a, b) = weng_lin_two_teams(&a, &b, &outcome, &WengLinConfig::new());
     (
@@ -87,20 +91,20 @@ mod tests {
     #[test]
     fn winners_rise_losers_fall_ties_pull_together_and_uncertainty_shrinks() {
         let (a, b) = (Rating::default(), Rating::default());
-        let (w, l) = update(&[a], &[b], Result2::Side0);
+        let (w, l) = update(&[a], &[b], SideResult::Side0);
         assert!(w[0].mu > a.mu && l[0].mu < b.mu, "{w:?} {l:?}");
         assert!(w[0].sigma < a.sigma && l[0].sigma < b.sigma);
-        let (l2, w2) = update(&[a], &[b], Result2::Side1);
+        let (l2, w2) = update(&[a], &[b], SideResult::Side1);
         assert!((w2[0].mu - w[0].mu).abs() < 1e-9 && (l2[0].mu - l[0].mu).abs() < 1e-9);
         let strong = Rating {
             mu: 35.0,
             sigma: 3.0,
         };
-        let (s, weak) = update(&[strong], &[a], Result2::Tie);
+        let (s, weak) = update(&[strong], &[a], SideResult::Tie);
         assert!(s[0].mu < strong.mu && weak[0].mu > a.mu);
-        assert_eq!(Result2::Tie.score(1), 0.5);
-        assert_eq!(Result2::Side1.score(1), 1.0);
-        assert_eq!(Result2::Side1.score(0), 0.0);
+        assert_eq!(SideResult::Tie.score(1), 0.5);
+        assert_eq!(SideResult::Side1.score(1), 1.0);
+        assert_eq!(SideResult::Side1.score(0), 0.0);
         assert!((Rating::default().score() - 0.0).abs() < 1e-9);
     }
 }

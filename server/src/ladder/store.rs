@@ -3,7 +3,7 @@
 //! ladder match with the rating before and after. [`record`] runs inside the transaction
 //! that stores the match's result; [`check`] verifies that the two agree.
 
-use super::rating::{self, Rating, Result2};
+use super::rating::{self, Rating, SideResult};
 use rusqlite::{params, Connection, OptionalExtension, Transaction};
 use serde::Serialize;
 
@@ -137,7 +137,7 @@ pub fn record(
     tx: &Transaction<'_>,
     match_id: &str,
     sides: &[String; 2],
-    result: Result2,
+    result: SideResult,
     now_ms: i64,
 ) -> rusqlite::Result<()> {
     let before = [
@@ -149,8 +149,8 @@ pub fn record(
     for side in 0..2 {
         let score = result.score(side);
         let (w, l, t) = match (result, side) {
-            (Result2::Tie, _) => (0, 0, 1),
-            (Result2::Side0, 0) | (Result2::Side1, 1) => (1, 0, 0),
+            (SideResult::Tie, _) => (0, 0, 1),
+            (SideResult::Side0, 0) | (SideResult::Side1, 1) => (1, 0, 0),
             _ => (0, 1, 0),
         };
         tx.execute(
@@ -419,7 +419,7 @@ mod tests {
         assert!(!add_remote(&c, "b", "hash2", 0).unwrap(), "name taken");
         assert!(!add_remote(&c, "a", "hash3", 0).unwrap(), "a hosted name");
         let sides = ["a".to_string(), "b".to_string()];
-        for (i, r) in [Result2::Side0, Result2::Side0, Result2::Tie]
+        for (i, r) in [SideResult::Side0, SideResult::Side0, SideResult::Tie]
             .into_iter()
             .enumerate()
         {

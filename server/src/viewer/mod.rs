@@ -80,7 +80,7 @@ async fn spectate(
 
 async fn record_json(state: &AppState, id: &str) -> Result<Option<serde_json::Value>, String> {
     match state.db.get_match(id).await {
-        Ok(m) => Ok(m.map(|m| crate::http::matches::with_live(state, m))),
+        Ok(m) => Ok(m.map(|m| state.arena.with_live_step(m))),
         Err(e) => Err(format!("{e:#}")),
     }
 }

@@ -1,7 +1,8 @@
 //! Matchmaking: the public room, named rooms, our rooms with hosted agents (`vs:<agent>`,
 //! `team:<agent>:<tag>`), the rooms of matches made over HTTP (`match:<id>`) and the
 //! ladder's rooms (`ladder:<token>`: the two connections of a remote entrant, waiting for
-//! the ladder's scheduler to seat them, see [`crate::ladder`]).
+//! the ladder's scheduler to seat them, see [`crate::ladder`]; the connection's handler
+//! reads the token, [`Lobby::join_ladder`] seats the entrant's connection).
 //!
 //! `vs:` and `team:` rooms take options after `?`: `vs:simple?deadline_ms=2000` gives the
 //! match that per-move deadline (a human playing from the browser needs more than a
@@ -11,11 +12,12 @@
 //! the public room and each named room start a match as soon as four players wait, in the
 //! order they joined (seat 0 first), and a player that disconnects while waiting leaves
 //! its room. Unlike the reference, which checks every 2 s, a match starts the moment its
-//! last player joins.
+//! last player joins. A match made over HTTP that its players do not fill within
+//! `--join-timeout-s` expires.
 
-use crate::arena::{self, MatchSpec, Remote, Seat, DEFAULT_ENV};
-use crate::config::ServerConfig;
-use crate::{db, AppState};
+use crate::arena::{self, Arena, MatchSpec, Remote, Seat, DEFAULT_ENV};
+use crate::db::{self, Db};
+use crate::hosted::AgentHost;
 use rules::Config;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -153,20 +155,43 @@ pub enum Joined {
     Fail(String),
 }
 
-/// The players waiting for matches.
-pub struct Lobby {
-    inner: Mutex<Inner>,
-    max_players: usize,
+/// The lobby's limits (from the server's flags).
+#[derive(Debug, Clone)]
+pub struct Limits {
+    /// Most players registered at once (`--max-players`).
+    pub max_players: usize,
+    /// The per-move deadline of the matches it starts, unless a room asks for another
+    /// (`--deadline-ms`).
+    pub deadline: Duration,
+    /// How long a match made over HTTP waits for its players (`--join-timeout-s`).
+    pub join_timeout: Duration,
+}
+
+/// A match to start with waiting players.
+struct Group<'r> {
+    seats: Vec<Seat>,
+    /// The players by seat (`None` for a hosted seat).
+    players: Vec<Option<Waiter>>,
+    source: &'static str,
+    room: Option<&'r str>,
     deadline: Duration,
 }
 
+/// The players waiting for matches.
+pub struct Lobby {
+    inner: Mutex<Inner>,
+    limits: Limits,
+    /// Where an expired match is recorded.
+    db: Db,
+}
+
 impl Lobby {
-    /// A lobby with the limits of `config`.
-    pub fn new(config: &ServerConfig) -> Lobby {
+    /// A lobby with `limits`, recording in `db` the matches that expire.
+    pub fn new(limits: Limits, db: Db) -> Lobby {
         Lobby {
             inner: Mutex::new(Inner::default()),
-            max_players: config.max_players,
-            deadline: Duration::from_millis(config.deadline_ms),
+            limits,
+            db,
         }
     }
 
@@ -185,198 +210,295 @@ impl Lobby {
     }
 
     /// Adds a match made over HTTP, whose remote seats players fill by joining room
-    /// `match:<id>`.
-    pub fn add_pending(&self, spec: MatchSpec) {
+    /// `match:<id>`; it expires (status `expired`, the players who joined told) if they do
+    /// not within the join timeout.
+    pub fn add_pending(self: &Arc<Self>, spec: MatchSpec) {
         let id = spec.id.clone();
         self.lock().pending.insert(
-            id,
+            id.clone(),
             Pending {
                 spec,
                 joined: Vec::new(),
             },
         );
+        let lobby = self.clone();
+        tokio::spawn(async move {
+            tokio::time::sleep(lobby.limits.join_timeout).await;
+            if let Some(spec) = lobby.expire_pending(&id) {
+                tracing::info!(match_id = %id, "no players joined in time: expired");
+                if let Err(e) = lobby.db.upsert_match(spec.record("expired", None)).await {
+                    tracing::error!(match_id = %id, "recording the expiry: {e:#}");
+                }
+            }
+        });
     }
 
     /// Registers connection `conn` in the public room (`room` `None`) or room `room`, and
-    /// starts the match it completes.
+    /// starts the match it completes in `arena`; `agents` checks the agents that `vs:` and
+    /// `team:` rooms name. Ladder rooms are joined with [`Lobby::join_ladder`].
     pub fn join(
         &self,
-        state: &Arc<AppState>,
+        arena: &Arc<Arena>,
+        agents: &AgentHost,
         conn: u64,
         events: mpsc::UnboundedSender<arena::Event>,
         room: Option<&str>,
     ) -> Joined {
         let kind = room.map(RoomKind::of);
-        let mut deadline = self.deadline;
-        if let Some(RoomKind::Vs(agent) | RoomKind::Team(agent)) = &kind {
-            if let Err(e) = state.agents.check(agent) {
-                return Joined::Fail(e);
-            }
-            match room_deadline(room.unwrap_or_default()) {
-                Ok(Some(d)) => deadline = d,
-                Ok(None) => {}
-                Err(e) => return Joined::Fail(e),
-            }
-        }
-        let entrant = match &kind {
-            Some(RoomKind::Ladder(token)) => match state.ladder.entrant_of_token(token) {
-                Some(name) => Some(name),
-                None => {
-                    return Joined::Fail(
-                        "unknown ladder token (register with POST /ladder/entrants)".into(),
-                    )
-                }
-            },
-            _ => None,
+        let deadline = match self.room_deadline(agents, kind.as_ref(), room) {
+            Ok(d) => d,
+            Err(e) => return Joined::Fail(e),
         };
         let mut g = self.lock();
+        let waiter = match self.admit(&g, arena, conn, events) {
+            Ok(w) => w,
+            Err(refused) => return refused,
+        };
+        let player_id = waiter.player_id.clone();
+        let default_mode = || DEFAULT_ENV.to_string();
+        let placed = match (kind, room) {
+            (Some(kind), Some(name)) => match kind {
+                RoomKind::Plain => self
+                    .join_room(arena, &mut g, waiter, name)
+                    .map(|()| default_mode()),
+                RoomKind::Vs(agent) => self
+                    .join_vs(arena, &mut g, waiter, agent, name, deadline)
+                    .map(|()| default_mode()),
+                RoomKind::Team(agent) => self
+                    .join_team(arena, &mut g, waiter, agent, name, deadline)
+                    .map(|()| default_mode()),
+                RoomKind::Api(id) => self.join_match(arena, &mut g, waiter, &id),
+                RoomKind::Ladder(_) => Err(Joined::Fail(
+                    "a ladder room is joined with its entrant's token (Lobby::join_ladder)".into(),
+                )),
+            },
+            _ => self
+                .join_public(arena, &mut g, waiter)
+                .map(|()| default_mode()),
+        };
+        match placed {
+            Ok(mode) => Joined::Registered { player_id, mode },
+            Err(refused) => {
+                // Not registered after all: refused, or no place for the match (taken
+                // meanwhile by a match made over HTTP); the others keep waiting.
+                remove_waiter(&mut g, conn);
+                g.registered.remove(&conn);
+                refused
+            }
+        }
+    }
+
+    /// The per-move deadline of a match in room `room` of `kind`: a `vs:` or `team:`
+    /// room's option, once its agent is known to be hosted; the lobby's otherwise.
+    fn room_deadline(
+        &self,
+        agents: &AgentHost,
+        kind: Option<&RoomKind>,
+        room: Option<&str>,
+    ) -> Result<Duration, String> {
+        let Some(RoomKind::Vs(agent) | RoomKind::Team(agent)) = kind else {
+            return Ok(self.limits.deadline);
+        };
+        agents.check(agent)?;
+        Ok(room_deadline(room.unwrap_or_default())?.unwrap_or(self.limits.deadline))
+    }
+
+    /// A new waiter for connection `conn`, unless it is registered already or the server
+    /// is full.
+    fn admit(
+        &self,
+        g: &Inner,
+        arena: &Arena,
+        conn: u64,
+        events: mpsc::UnboundedSender<arena::Event>,
+    ) -> Result<Waiter, Joined> {
         if g.registered.contains_key(&conn) {
-            return Joined::Fail("this connection already waits for or plays a match".into());
+            return Err(Joined::Fail(
+                "this connection already waits for or plays a match".into(),
+            ));
         }
-        if g.registered.len() >= self.max_players || !state.arena.has_room() {
-            return Joined::Full;
+        if g.registered.len() >= self.limits.max_players || !arena.has_room() {
+            return Err(Joined::Full);
         }
-        let waiter = Waiter {
+        Ok(Waiter {
             conn,
             player_id: uuid::Uuid::new_v4().to_string(),
             events,
+        })
+    }
+
+    /// The public room: a match of the first four players.
+    fn join_public(&self, arena: &Arc<Arena>, g: &mut Inner, waiter: Waiter) -> Result<(), Joined> {
+        let conn = waiter.conn;
+        g.public.push(waiter);
+        g.registered.insert(conn, Place::Public);
+        if g.public.len() < 4 {
+            return Ok(());
+        }
+        let players: Vec<Waiter> = g.public.drain(..4).collect();
+        self.start_group(arena, g, self.remote_group(players, "public", None))
+    }
+
+    /// A named room: a match once four players wait.
+    fn join_room(
+        &self,
+        arena: &Arc<Arena>,
+        g: &mut Inner,
+        waiter: Waiter,
+        name: &str,
+    ) -> Result<(), Joined> {
+        let conn = waiter.conn;
+        let q = g.rooms.entry(name.to_string()).or_default();
+        q.push(waiter);
+        let full = q.len() >= 4;
+        g.registered.insert(conn, Place::Room(name.to_string()));
+        if !full {
+            return Ok(());
+        }
+        let players = g.rooms.remove(name).unwrap_or_default();
+        self.start_group(arena, g, self.remote_group(players, "room", Some(name)))
+    }
+
+    /// `vs:<agent>`: this player against `agent` in the other three seats, at once.
+    fn join_vs(
+        &self,
+        arena: &Arc<Arena>,
+        g: &mut Inner,
+        waiter: Waiter,
+        agent: String,
+        name: &str,
+        deadline: Duration,
+    ) -> Result<(), Joined> {
+        g.registered.insert(waiter.conn, Place::Playing);
+        let seats = vec![
+            Seat::Remote,
+            Seat::Hosted(agent.clone()),
+            Seat::Hosted(agent.clone()),
+            Seat::Hosted(agent),
+        ];
+        let group = Group {
+            seats,
+            players: vec![Some(waiter), None, None, None],
+            source: "vs",
+            room: Some(name),
+            deadline,
         };
+        self.start_group(arena, g, group)
+    }
+
+    /// `team:<agent>:<tag>`: the first two players in seats 0 and 2, `agent` in 1 and 3.
+    fn join_team(
+        &self,
+        arena: &Arc<Arena>,
+        g: &mut Inner,
+        waiter: Waiter,
+        agent: String,
+        name: &str,
+        deadline: Duration,
+    ) -> Result<(), Joined> {
+        let conn = waiter.conn;
+        let q = g.rooms.entry(name.to_string()).or_default();
+        q.push(waiter);
+        let full = q.len() >= 2;
+        g.registered.insert(conn, Place::Room(name.to_string()));
+        if !full {
+            return Ok(());
+        }
+        let mut players = g.rooms.remove(name).unwrap_or_default().into_iter();
+        let (a, b) = (players.next(), players.next());
+        let seats = vec![
+            Seat::Remote,
+            Seat::Hosted(agent.clone()),
+            Seat::Remote,
+            Seat::Hosted(agent),
+        ];
+        let group = Group {
+            seats,
+            players: vec![a, None, b, None],
+            source: "team",
+            room: Some(name),
+            deadline,
+        };
+        self.start_group(arena, g, group)
+    }
+
+    /// `match:<id>`: a remote seat of match `id` made over HTTP, which starts once its
+    /// last remote seat is filled; the mode is the match's env.
+    fn join_match(
+        &self,
+        arena: &Arc<Arena>,
+        g: &mut Inner,
+        waiter: Waiter,
+        id: &str,
+    ) -> Result<String, Joined> {
+        let conn = waiter.conn;
+        let Some(p) = g.pending.get_mut(id) else {
+            return Err(Joined::Fail(format!(
+                "no match '{id}' waits for players (see POST /matches)"
+            )));
+        };
+        let mode = p.spec.config.env_id.clone();
+        p.joined.push(waiter);
+        let complete = p.joined.len() >= p.remote_seats().len();
+        g.registered.insert(conn, Place::Pending(id.to_string()));
+        if complete {
+            self.start_pending(arena, g, id)?;
+        }
+        Ok(mode)
+    }
+
+    /// Registers connection `conn` of remote ladder entrant `entrant` (its token checked by
+    /// the caller) in the entrant's room, where the ladder's scheduler finds it.
+    pub fn join_ladder(
+        &self,
+        arena: &Arena,
+        conn: u64,
+        events: mpsc::UnboundedSender<arena::Event>,
+        entrant: String,
+    ) -> Joined {
+        let mut g = self.lock();
+        let waiter = match self.admit(&g, arena, conn, events) {
+            Ok(w) => w,
+            Err(refused) => return refused,
+        };
+        let q = g.ladder.entry(entrant.clone()).or_default();
+        if q.len() >= 2 {
+            return Joined::Fail(format!(
+                "both seats of ladder entrant '{entrant}' are already connected"
+            ));
+        }
         let player_id = waiter.player_id.clone();
-        let mut mode = DEFAULT_ENV.to_string();
-        let placed = match (kind, room) {
-            (None, _) => {
-                g.public.push(waiter);
-                g.registered.insert(conn, Place::Public);
-                if g.public.len() >= 4 {
-                    let group: Vec<Waiter> = g.public.drain(..4).collect();
-                    self.start_group(state, &mut g, group, "public", None)
-                } else {
-                    Ok(())
-                }
-            }
-            (Some(RoomKind::Plain), Some(name)) => {
-                let q = g.rooms.entry(name.to_string()).or_default();
-                q.push(waiter);
-                let full = q.len() >= 4;
-                g.registered.insert(conn, Place::Room(name.to_string()));
-                if full {
-                    let group = g.rooms.remove(name).unwrap_or_default();
-                    self.start_group(state, &mut g, group, "room", Some(name))
-                } else {
-                    Ok(())
-                }
-            }
-            (Some(RoomKind::Vs(agent)), Some(name)) => {
-                g.registered.insert(conn, Place::Playing);
-                let seats = vec![
-                    Seat::Remote,
-                    Seat::Hosted(agent.clone()),
-                    Seat::Hosted(agent.clone()),
-                    Seat::Hosted(agent),
-                ];
-                let remotes = vec![Some(waiter), None, None, None];
-                self.start_seats(state, &mut g, seats, remotes, "vs", Some(name), deadline)
-            }
-            (Some(RoomKind::Team(agent)), Some(name)) => {
-                let q = g.rooms.entry(name.to_string()).or_default();
-                q.push(waiter);
-                let full = q.len() >= 2;
-                g.registered.insert(conn, Place::Room(name.to_string()));
-                if full {
-                    let mut group = g.rooms.remove(name).unwrap_or_default().into_iter();
-                    let (a, b) = (group.next(), group.next());
-                    let seats = vec![
-                        Seat::Remote,
-                        Seat::Hosted(agent.clone()),
-                        Seat::Remote,
-                        Seat::Hosted(agent),
-                    ];
-                    self.start_seats(
-                        state,
-                        &mut g,
-                        seats,
-                        vec![a, None, b, None],
-                        "team",
-                        Some(name),
-                        deadline,
-                    )
-                } else {
-                    Ok(())
-                }
-            }
-            (Some(RoomKind::Api(id)), _) => {
-                let Some(p) = g.pending.get_mut(&id) else {
-                    return Joined::Fail(format!(
-                        "no match '{id}' waits for players (see POST /matches)"
-                    ));
-                };
-                mode = p.spec.config.env_id.clone();
-                p.joined.push(waiter);
-                let complete = p.joined.len() >= p.remote_seats().len();
-                g.registered.insert(conn, Place::Pending(id.clone()));
-                if complete {
-                    self.start_pending(state, &mut g, &id)
-                } else {
-                    Ok(())
-                }
-            }
-            (Some(RoomKind::Ladder(_)), _) => {
-                let name = entrant.unwrap_or_default();
-                let q = g.ladder.entry(name.clone()).or_default();
-                if q.len() >= 2 {
-                    return Joined::Fail(format!(
-                        "both seats of ladder entrant '{name}' are already connected"
-                    ));
-                }
-                q.push(waiter);
-                g.registered.insert(conn, Place::Ladder(name));
-                state.ladder.wake();
-                Ok(())
-            }
-            (Some(_), None) => unreachable!("a kind comes from a name"),
-        };
-        match placed {
-            Ok(()) => Joined::Registered { player_id, mode },
-            Err(()) => {
-                // No place for the match after all (taken meanwhile by a match made over
-                // HTTP): this player is not registered, the others keep waiting.
-                remove_waiter(&mut g, conn);
-                g.registered.remove(&conn);
-                Joined::Full
-            }
+        q.push(waiter);
+        g.registered.insert(conn, Place::Ladder(entrant));
+        Joined::Registered {
+            player_id,
+            mode: DEFAULT_ENV.to_string(),
         }
     }
 
-    /// Starts the match of four players of the public room or a named room.
-    fn start_group(
+    /// The match of four players of the public room or a named room.
+    fn remote_group<'r>(
         &self,
-        state: &Arc<AppState>,
-        g: &mut Inner,
-        group: Vec<Waiter>,
+        players: Vec<Waiter>,
         source: &'static str,
-        room: Option<&str>,
-    ) -> Result<(), ()> {
-        let seats = vec![Seat::Remote; group.len()];
-        let remotes: Vec<Option<Waiter>> = group.into_iter().map(Some).collect();
-        self.start_seats(state, g, seats, remotes, source, room, self.deadline)
+        room: Option<&'r str>,
+    ) -> Group<'r> {
+        Group {
+            seats: vec![Seat::Remote; players.len()],
+            players: players.into_iter().map(Some).collect(),
+            source,
+            room,
+            deadline: self.limits.deadline,
+        }
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn start_seats(
-        &self,
-        state: &Arc<AppState>,
-        g: &mut Inner,
-        seats: Vec<Seat>,
-        remotes: Vec<Option<Waiter>>,
-        source: &'static str,
-        room: Option<&str>,
-        deadline: Duration,
-    ) -> Result<(), ()> {
-        let Some(slot) = state.arena.try_reserve() else {
-            // Put the others back where they were, in order.
-            let back: Vec<Waiter> = remotes.into_iter().flatten().collect();
-            match room {
-                Some(name) if source != "vs" => {
+    /// Starts `group`'s match, or (no place for it) puts its players back where they
+    /// waited, in order, and answers [`Joined::Full`].
+    fn start_group(&self, arena: &Arc<Arena>, g: &mut Inner, group: Group) -> Result<(), Joined> {
+        let Some(slot) = arena.try_reserve() else {
+            let back: Vec<Waiter> = group.players.into_iter().flatten().collect();
+            match group.room {
+                Some(name) if group.source != "vs" => {
                     g.rooms.entry(name.to_string()).or_default().extend(back)
                 }
                 Some(_) => {}
@@ -386,31 +508,35 @@ impl Lobby {
                     }
                 }
             }
-            return Err(());
+            return Err(Joined::Full);
         };
-        for w in remotes.iter().flatten() {
+        for w in group.players.iter().flatten() {
             g.registered.insert(w.conn, Place::Playing);
         }
         let spec = MatchSpec {
             id: arena::new_match_id(),
             config: Config::by_name(DEFAULT_ENV).expect("a known env"),
             seed: rand::random(),
-            deadline,
-            seats,
-            source,
-            room: room.map(str::to_string),
+            deadline: group.deadline,
+            seats: group.seats,
+            source: group.source,
+            room: group.room.map(str::to_string),
             created_at_ms: db::now_ms(),
             pace: Duration::ZERO,
-            ladder: None,
         };
-        let remotes = remotes.into_iter().map(|w| w.map(Waiter::remote)).collect();
-        arena::start(state, spec, remotes, slot);
+        let remotes = group
+            .players
+            .into_iter()
+            .map(|w| w.map(Waiter::remote))
+            .collect();
+        arena.start(spec, remotes, slot);
         Ok(())
     }
 
-    fn start_pending(&self, state: &Arc<AppState>, g: &mut Inner, id: &str) -> Result<(), ()> {
-        let Some(slot) = state.arena.try_reserve() else {
-            return Err(());
+    /// Starts pending match `id`, all of whose remote seats are filled.
+    fn start_pending(&self, arena: &Arc<Arena>, g: &mut Inner, id: &str) -> Result<(), Joined> {
+        let Some(slot) = arena.try_reserve() else {
+            return Err(Joined::Full);
         };
         let p = g.pending.remove(id).expect("checked by the caller");
         let seats = p.remote_seats();
@@ -419,13 +545,13 @@ impl Lobby {
             g.registered.insert(w.conn, Place::Playing);
             remotes[seat] = Some(w.remote());
         }
-        arena::start(state, p.spec, remotes, slot);
+        arena.start(p.spec, remotes, slot);
         Ok(())
     }
 
     /// Drops the match `id` if it still waits for players, telling those who joined;
     /// returns its spec (`None` once it started).
-    pub fn expire_pending(&self, id: &str) -> Option<MatchSpec> {
+    fn expire_pending(&self, id: &str) -> Option<MatchSpec> {
         let mut g = self.lock();
         let p = g.pending.remove(id)?;
         for w in p.joined {

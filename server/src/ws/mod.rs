@@ -19,8 +19,9 @@ use axum::extract::State;
 use axum::response::Response;
 use axum::routing::get;
 use axum::Router;
-use lobby::Joined;
+use lobby::{Joined, RoomKind};
 use protocol::Request;
+use rules::Action;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use tokio::sync::mpsc;
@@ -97,7 +98,7 @@ async fn connection(mut socket: WebSocket, state: Arc<AppState>) {
                     }
                     Event::Frame(bytes) => Message::Binary(bytes),
                     Event::End { reward, seat } => {
-                        state.arena.lobby.unregister(conn.id);
+                        state.lobby.unregister(conn.id);
                         conn.role = Role::Idle;
                         conn.player_id = None;
                         Message::text(protocol::match_end(reward, seat))
@@ -118,13 +119,34 @@ async fn connection(mut socket: WebSocket, state: Arc<AppState>) {
     }
     match std::mem::replace(&mut conn.role, Role::Idle) {
         Role::Idle => {}
-        Role::Waiting => state.arena.lobby.unregister(conn.id),
+        Role::Waiting => state.lobby.unregister(conn.id),
         Role::Playing { seat, replies, .. } => {
             let _ = replies.send(Reply::Left { seat });
-            state.arena.lobby.unregister(conn.id);
+            state.lobby.unregister(conn.id);
         }
     }
     state.metrics.gauge_add("ws_connections", String::new(), -1);
+}
+
+/// Registers `conn` in `room` (the public room when `None`). A ladder room's token names
+/// its entrant, and the ladder's scheduler hears at once of a connection that waits.
+fn join(state: &AppState, conn: &Conn, room: Option<&str>) -> Joined {
+    let events = conn.events.clone();
+    let Some(RoomKind::Ladder(token)) = room.map(RoomKind::of) else {
+        return state
+            .lobby
+            .join(&state.arena, &state.agents, conn.id, events, room);
+    };
+    let Some(entrant) = state.ladder.entrant_of_token(&token) else {
+        return Joined::Fail("unknown ladder token (register with POST /ladder/entrants)".into());
+    };
+    let joined = state
+        .lobby
+        .join_ladder(&state.arena, conn.id, events, entrant);
+    if matches!(joined, Joined::Registered { .. }) {
+        state.ladder.wake();
+    }
+    joined
 }
 
 fn text(s: String) -> Option<Message> {
@@ -155,85 +177,94 @@ async fn handle(state: &Arc<AppState>, conn: &mut Conn, bytes: &[u8]) -> Option<
         .inc("ws_messages_total", label("intent", name));
     match req {
         Request::Check => text(protocol::check_reply(
-            state.arena.lobby.players(),
+            state.lobby.players(),
             state.arena.running(),
         )),
         Request::Ping => text(protocol::ok_reply()),
-        Request::Match | Request::Room(_) => {
-            if !matches!(conn.role, Role::Idle) {
-                return text(protocol::fail_reply(
-                    "this connection already waits for or plays a match",
-                ));
-            }
-            let room = match &req {
-                Request::Room(r) => Some(r.as_str()),
-                _ => None,
-            };
-            match state
-                .arena
-                .lobby
-                .join(state, conn.id, conn.events.clone(), room)
-            {
-                Joined::Registered { player_id, mode } => {
-                    conn.role = Role::Waiting;
-                    let reply = protocol::reg_reply(&player_id, &mode);
-                    conn.player_id = Some(player_id);
-                    text(reply)
-                }
-                Joined::Full => {
-                    state.metrics.inc("ws_full_total", String::new());
-                    text(protocol::full_reply())
-                }
-                Joined::Fail(e) => text(protocol::fail_reply(&e)),
-            }
-        }
+        Request::Match => join_reply(state, conn, None),
+        Request::Room(room) => join_reply(state, conn, Some(&room)),
         Request::Act {
             action,
             turn_id,
             match_id,
             player_id,
         } => {
-            // As the reference, actions are never answered; one that is not for this
-            // connection's current match and player is dropped (and plays as Stop).
-            if let Role::Playing {
-                match_id: mine,
-                seat,
-                replies,
-            } = &conn.role
-            {
-                let ours = match_id.as_deref().is_none_or(|m| m == mine)
-                    && player_id
-                        .as_deref()
-                        .is_none_or(|p| Some(p) == conn.player_id.as_deref());
-                if ours {
-                    let _ = replies.send(Reply::Act {
-                        seat: *seat,
-                        turn_id,
-                        action,
-                    });
-                    return None;
-                }
-            }
-            state
-                .metrics
-                .inc("remote_actions_total", label("outcome", "not_in_match"));
+            // As the reference, actions are never answered.
+            let (to_match, to_player) = (match_id.as_deref(), player_id.as_deref());
+            forward_action(state, conn, action, turn_id, to_match, to_player);
             None
         }
-        Request::Replay(id) => {
-            let replay = if protocol::valid_replay_id(&id) {
-                match state.db.get_replay(&id).await {
-                    Ok(r) => r,
-                    Err(e) => {
-                        tracing::error!("replay {id}: {e:#}");
-                        None
-                    }
-                }
-            } else {
-                None
-            };
-            Some(Message::Binary(
-                protocol::replay_frame(replay.as_deref()).into(),
-            ))
+        Request::Replay(id) => Some(replay_reply(state, &id).await),
+    }
+}
+
+/// The answer to a join: registered (the connection now waits), full or refused.
+fn join_reply(state: &AppState, conn: &mut Conn, room: Option<&str>) -> Option<Message> {
+    if !matches!(conn.role, Role::Idle) {
+        return text(protocol::fail_reply(
+            "this connection already waits for or plays a match",
+        ));
+    }
+    match join(state, conn, room) {
+        Joined::Registered { player_id, mode } => {
+            conn.role = Role::Waiting;
+            let reply = protocol::reg_reply(&player_id, &mode);
+            conn.player_id = Some(player_id);
+            text(reply)
+        }
+        Joined::Full => {
+            state.metrics.inc("ws_full_total", String::new());
+            text(protocol::full_reply())
+        }
+        Joined::Fail(e) => text(protocol::fail_reply(&e)),
+    }
+}
+
+/// Forwards an action to this connection's match; one that is not for its current match
+/// and player (`to_match`, `to_player`: the ids the client named, if any) is dropped, and
+/// its seat plays Stop.
+fn forward_action(
+    state: &AppState,
+    conn: &Conn,
+    action: Action,
+    turn_id: String,
+    to_match: Option<&str>,
+    to_player: Option<&str>,
+) {
+    if let Role::Playing {
+        match_id: mine,
+        seat,
+        replies,
+    } = &conn.role
+    {
+        let ours = to_match.is_none_or(|m| m == mine)
+            && to_player.is_none_or(|p| Some(p) == conn.player_id.as_deref());
+        if ours {
+            let _ = replies.send(Reply::Act {
+                seat: *seat,
+                turn_id,
+                action,
+            });
+            return;
         }
     }
+    state
+        .metrics
+        .inc("remote_actions_total", label("outcome", "not_in_match"));
+}
+
+/// The replay frame of match `id` (an empty one for an unknown or malformed id).
+async fn replay_reply(state: &AppState, id: &str) -> Message {
+    let replay = if protocol::valid_replay_id(id) {
+        match state.db.get_replay(id).await {
+            Ok(r) => r,
+            Err(e) => {
+                tracing::error!("replay {id}: {e:#}");
+                None
+            }
+        }
+    } else {
+        None
+    };
+    Message::Binary(protocol::replay_frame(replay.as_deref()).into())
 }

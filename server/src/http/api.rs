@@ -1,0 +1,164 @@
+//! What every HTTP route shares: the error answer, JSON answers, the body reader with its
+//! size limit, the count of failed requests, and the reading of request fields and
+//! observations.
+//!
+//! Every route answers an error with its status and `{"error": WHY, "field": NAME}`, the
+//! field only where one is to blame (`seats[1]`, `obs.board`); an unknown agent on
+//! `POST /matches` also lists the `known` ones. Routes that take JSON bodies read them with
+//! [`read_body`], which refuses bodies over the server's limit with a 413.
+//!
+//! Request bodies of `/act`, `/act/batch` and the agent-protocol routes are split into
+//! their fields' raw JSON by [`scan`], a hand-written splitter, rather than deserialized
+//! into serde structs of `&RawValue` fields: serde checks a raw value's syntax while it
+//! skips it, so a syntax error inside an observation would be reported at a byte of the
+//! body instead of under `obs` (the scanner leaves each value to the reader that names its
+//! field), and that check is a second pass over the observation, most of the body, before
+//! [`Observation::from_json`] reads it once more.
+
+pub mod scan;
+
+use crate::metrics::{label, Metrics};
+use axum::body::{Body, Bytes};
+use axum::http::{header, StatusCode};
+use axum::response::{IntoResponse, Response};
+use rules::json::JsonError;
+use rules::Observation;
+use serde::Serialize;
+
+/// An error answer: its status, and the message and field of `{"error", "field"}`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct ApiError {
+    #[serde(skip)]
+    pub status: StatusCode,
+    #[serde(rename = "error")]
+    pub message: String,
+    /// The request field to blame, where one is.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub field: Option<String>,
+    /// The names a bad agent name could have been.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub known: Option<Vec<String>>,
+}
+
+impl ApiError {
+    /// An error with `status`.
+    pub fn new(status: StatusCode, message: impl Into<String>) -> ApiError {
+        ApiError {
+            status,
+            message: message.into(),
+            field: None,
+            known: None,
+        }
+    }
+
+    /// A 400 Bad Request.
+    pub fn bad(message: impl Into<String>) -> ApiError {
+        ApiError::new(StatusCode::BAD_REQUEST, message)
+    }
+
+    /// A 500 Internal Server Error.
+    pub fn internal(message: impl Into<String>) -> ApiError {
+        ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, message)
+    }
+
+    /// This error, blaming request field `field`.
+    pub fn at(mut self, field: impl Into<String>) -> ApiError {
+        self.field = Some(field.into());
+        self
+    }
+
+    /// This error, listing the names that would have been known.
+    pub fn with_known(mut self, known: Vec<String>) -> ApiError {
+        self.known = Some(known);
+        self
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let body = serde_json::to_vec(&self).expect("an error serializes");
+        json_bytes(self.status, body)
+    }
+}
+
+/// The answer to a failed request on `route`, counted in `http_errors_total`.
+pub fn error_response(metrics: &Metrics, route: &str, e: ApiError) -> Response {
+    metrics.inc(
+        "http_errors_total",
+        format!(
+            "{},{}",
+            label("route", route),
+            label("status", e.status.as_str())
+        ),
+    );
+    e.into_response()
+}
+
+/// The answer of a route: `r`, or its error counted as [`error_response`] counts it.
+pub fn answer(metrics: &Metrics, route: &str, r: Result<Response, ApiError>) -> Response {
+    r.unwrap_or_else(|e| error_response(metrics, route, e))
+}
+
+/// A JSON answer from bytes already serialized.
+pub fn json_bytes(status: StatusCode, body: Vec<u8>) -> Response {
+    (
+        status,
+        [(header::CONTENT_TYPE, "application/json")],
+        Bytes::from(body),
+    )
+        .into_response()
+}
+
+/// Reads a whole request body of at most `limit` bytes (a 413 beyond).
+pub async fn read_body(body: Body, limit: usize) -> Result<Bytes, ApiError> {
+    axum::body::to_bytes(body, limit).await.map_err(|e| {
+        let mut too_large = false;
+        let mut cause: Option<&dyn std::error::Error> = Some(&e);
+        while let Some(c) = cause {
+            too_large |= c.to_string().contains("length limit");
+            cause = c.source();
+        }
+        if too_large {
+            ApiError::new(
+                StatusCode::PAYLOAD_TOO_LARGE,
+                format!("the body is larger than {limit} bytes"),
+            )
+        } else {
+            ApiError::bad(format!("cannot read the body: {e}"))
+        }
+    })
+}
+
+/// An observation error of the engine's reader, with its field under `prefix`.
+fn obs_error(e: JsonError, prefix: &str) -> ApiError {
+    match e {
+        JsonError::Field { field, problem } => {
+            if field == "obs" || field.is_empty() {
+                ApiError::bad(format!("{prefix}: {problem}")).at(prefix)
+            } else {
+                let field = format!("{prefix}.{field}");
+                ApiError::bad(format!("{field}: {problem}")).at(field)
+            }
+        }
+        JsonError::Syntax(e) => ApiError::bad(format!("{prefix}: invalid JSON: {e}")).at(prefix),
+    }
+}
+
+/// Reads an observation given as a JSON object or a JSON string of one; errors name the
+/// field under `name` (`obs`, `obs[2]`).
+pub fn parse_obs(raw: &str, name: &str) -> Result<Observation, ApiError> {
+    let text = raw.trim_start();
+    match text.as_bytes().first() {
+        Some(b'{') => Observation::from_json(text).map_err(|e| obs_error(e, name)),
+        Some(b'"') => {
+            let inner: std::borrow::Cow<str> = serde_json::from_str(text)
+                .map_err(|e| ApiError::bad(format!("{name}: {e}")).at(name))?;
+            Observation::from_json(&inner).map_err(|e| obs_error(e, name))
+        }
+        _ => Err(ApiError::bad(format!(
+            "{name}: expected an observation (a JSON object, or a JSON string of one), found {}",
+            scan::kind_of(text)
+        ))
+        .at(name)),
+    }
+}
