@@ -106,6 +106,16 @@ impl Mlp {
         mlp
     }
 
+    /// The same networks with every weight of the policy NaN: a file whose logits are
+    /// NaN, which every loader must refuse.
+    pub fn with_nan_weights(&self) -> Mlp {
+        let mut broken = self.clone();
+        for l in &mut broken.policy.layers {
+            l.weight.iter_mut().for_each(|w| *w = f32::NAN);
+        }
+        broken
+    }
+
     /// The last (logits) layer, to set weights by hand.
     pub fn logits_layer(&mut self) -> &mut Dense {
         self.policy.layers.last_mut().expect("an MLP has layers")

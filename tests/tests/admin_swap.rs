@@ -1,6 +1,7 @@
 //! `PUT /admin/policies/<name>`: a new checkpoint is checked, saved and swapped in while
 //! clients keep asking the policy; no request fails, answers say which version played, a
-//! bad model or a wrong token changes nothing, and a restart hosts the last version.
+//! bad model (not ONNX, or NaN logits) or a wrong token changes nothing, and a restart
+//! hosts the last version.
 
 use features::{featurize, NUM_FEATURES};
 use integration::onnx::{argmax, margin, Mlp};
@@ -219,4 +220,49 @@ async fn a_new_name_is_hosted_and_without_a_token_the_admin_routes_are_off() {
     .await;
     assert_eq!(status, 403, "{reply}");
     assert!(reply["error"].as_str().unwrap().contains("--admin-token"));
+}
+
+#[tokio::test]
+async fn a_policy_with_nan_logits_is_refused_and_the_previous_version_plays_on() {
+    let v1 = mlp(6);
+    let server = TestServer::start_with(|c| {
+        c.admin_token = Some(TOKEN.into());
+        v1.write(&c.policies.join("tiny.onnx")).unwrap();
+    })
+    .await;
+    let nan = mlp(7).with_nan_weights();
+    let (status, reply) = put(
+        &server.url("/admin/policies/tiny"),
+        Some(TOKEN),
+        nan.to_bytes(),
+    )
+    .await;
+    assert_eq!(status, 422, "{reply}");
+    let error = reply["error"].as_str().unwrap();
+    assert!(
+        error.contains("logits not finite") && error.contains("previous version stays"),
+        "{error}"
+    );
+
+    // v1 is still listed, saved and playing: its greedy actions, its version.
+    let v1_version = content_hash(&v1.to_bytes());
+    let agents = server.get_json("/agents").await;
+    assert_eq!(listed_version(&agents), Some(v1_version.clone()));
+    let saved = std::fs::read(server.running.state.config.policies.join("tiny.onnx")).unwrap();
+    assert_eq!(saved, v1.to_bytes());
+    let client = reqwest::Client::new();
+    let mut checked = 0;
+    for s in reference_observation_strings().iter().take(40) {
+        let mut row = vec![0.0; NUM_FEATURES];
+        featurize(&Observation::from_json(s).unwrap(), &mut row);
+        let want = v1.compute_logits(&row);
+        let (status, reply) = act(&client, &server.url("/act"), "ppo:tiny", s).await;
+        assert_eq!(status, 200, "{reply}");
+        assert_eq!(reply["version"], v1_version.as_str());
+        if margin(&want) > 1e-3 {
+            assert_eq!(reply["action"], argmax(&want));
+            checked += 1;
+        }
+    }
+    assert!(checked >= 20, "{checked}");
 }

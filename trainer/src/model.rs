@@ -179,6 +179,22 @@ impl DenseMlp {
         Ok(())
     }
 
+    /// Checks that every weight and bias is finite, naming the first that is not. The
+    /// sparse [`DenseMlp::forward`] skips zero inputs, so a NaN weight of an input that is
+    /// zero on the sample rows of a load check would stay hidden until a game sets that
+    /// input, where tract's dense inference gives NaN at once: a file with one is refused
+    /// up front.
+    pub fn check_finite(&self) -> Result<(), String> {
+        for (i, l) in self.layers.iter().enumerate() {
+            for (what, values) in [("weight", &l.weight), ("bias", &l.bias)] {
+                if let Some(j) = values.iter().position(|v| !v.is_finite()) {
+                    return Err(format!("layer {i} {what} {j} is {}", values[j]));
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// The outputs for one sparse row, written into `out` (`outputs()` values).
     pub fn forward(&self, row: &SparseRow, scratch: &mut Scratch, out: &mut [f32]) {
         let Scratch { a, b } = scratch;

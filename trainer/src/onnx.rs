@@ -7,8 +7,10 @@
 //! value network is a second branch from `obs`.
 //!
 //! Also reads such files back: [`import_policy`] turns a `Gemm`/`Relu` chain (ours, or
-//! any with `transB` 0 or 1) into a [`DenseMlp`] for fast opponents; any other policy
-//! file runs with `policy::Policy`, the loader the server uses.
+//! any with `transB` 0 or 1) into a [`DenseMlp`] for fast opponents, refused as the
+//! server's loader refuses it when its parameters or its logits on sample observations
+//! are not finite; any other policy file runs with `policy::Policy`, the loader the
+//! server uses.
 
 use crate::model::{Dense, DenseMlp, NUM_ACTIONS};
 use anyhow::{anyhow, bail, Context};
@@ -173,12 +175,35 @@ fn floats(t: &pb::TensorProto) -> anyhow::Result<Vec<f32>> {
 
 /// An ONNX file decoded once: its [`Meta`] (an unknown filter or layout is an error), and
 /// its policy as a [`DenseMlp`] when it is a `Gemm`/`Relu` chain of the layout's width
-/// (else why not, for callers that then run it with `policy::Policy`).
+/// (else why not, for callers that then run it with `policy::Policy`). An MLP is checked
+/// as the server checks a policy file before it plays: parameters that are not all
+/// finite, or logits that are not finite on `policy::sample_rows`, are an error.
 pub fn import(bytes: &[u8]) -> anyhow::Result<(Meta, anyhow::Result<DenseMlp>)> {
     let model = pb::ModelProto::decode(bytes).context("not an ONNX model")?;
     let meta = meta_of(&model)?;
     let mlp = mlp_of(&model, meta.layout.row_len());
+    if let Ok(m) = &mlp {
+        check_mlp(m, meta.layout)?;
+    }
     Ok((meta, mlp))
+}
+
+/// [`DenseMlp::check_finite`], then `policy::check_on_samples` with the MLP's own
+/// inference: the refusals of `policy::Policy::from_bytes`, for the policies the trainer
+/// plays without tract.
+fn check_mlp(mlp: &DenseMlp, layout: features::Layout) -> anyhow::Result<()> {
+    mlp.check_finite()
+        .map_err(|e| anyhow!("the policy's parameters are not finite: {e}"))?;
+    policy::check_on_samples(layout, |rows| {
+        Ok(rows
+            .chunks_exact(layout.row_len())
+            .map(|row| {
+                let out = mlp.forward_dense(row);
+                out.try_into().expect("an imported policy has six outputs")
+            })
+            .collect())
+    })
+    .context("the check on sample observations failed")
 }
 
 fn meta_of(model: &pb::ModelProto) -> anyhow::Result<Meta> {
@@ -250,51 +275,7 @@ fn mlp_of(model: &pb::ModelProto, features: usize) -> anyhow::Result<DenseMlp> {
                     bail!("two Gemm layers without a Relu between them");
                 }
                 relu_after = false;
-                let attr = |name: &str, default: f32| {
-                    node.attribute
-                        .iter()
-                        .find(|a| a.name == name)
-                        .map_or(default, |a| if a.r#type == 1 { a.f } else { a.i as f32 })
-                };
-                if attr("alpha", 1.0) != 1.0
-                    || attr("beta", 1.0) != 1.0
-                    || attr("transA", 0.0) != 0.0
-                {
-                    bail!("Gemm '{}' uses alpha, beta or transA", node.name);
-                }
-                let trans_b = attr("transB", 0.0) != 0.0;
-                let w = inits
-                    .get(node.input.get(1).map_or("", |s| s.as_str()))
-                    .ok_or_else(|| {
-                        anyhow!("Gemm '{}': weights are not an initializer", node.name)
-                    })?;
-                if w.dims.len() != 2 {
-                    bail!("Gemm '{}': weights are not a matrix", node.name);
-                }
-                let (r, c) = (w.dims[0] as usize, w.dims[1] as usize);
-                let mut weight = floats(w)?;
-                let (d_in, d_out) = if trans_b { (c, r) } else { (r, c) };
-                if trans_b {
-                    let mut t = vec![0.0; weight.len()];
-                    for i in 0..r {
-                        for j in 0..c {
-                            t[j * r + i] = weight[i * c + j];
-                        }
-                    }
-                    weight = t;
-                }
-                let bias = match node.input.get(2).filter(|s| !s.is_empty()) {
-                    Some(name) => floats(inits.get(name.as_str()).ok_or_else(|| {
-                        anyhow!("Gemm '{}': bias is not an initializer", node.name)
-                    })?)?,
-                    None => vec![0.0; d_out],
-                };
-                layers.push(Dense {
-                    d_in,
-                    d_out,
-                    weight,
-                    bias,
-                });
+                layers.push(gemm_layer(node, &inits)?);
                 at = node.input[0].as_str();
             }
             other => bail!("a policy MLP has Gemm and Relu nodes, not {other}"),
@@ -314,6 +295,57 @@ fn mlp_of(model: &pb::ModelProto, features: usize) -> anyhow::Result<DenseMlp> {
         );
     }
     Ok(mlp)
+}
+
+/// The layer of a `Gemm` node `x·W + b` whose weights (and bias) are initializers, `W`
+/// `[d_in, d_out]` or, with `transB`, `[d_out, d_in]`; one that scales (`alpha`, `beta`)
+/// or transposes its input is not an MLP layer.
+fn gemm_layer(
+    node: &pb::NodeProto,
+    inits: &HashMap<&str, &pb::TensorProto>,
+) -> anyhow::Result<Dense> {
+    let attr = |name: &str, default: f32| {
+        node.attribute
+            .iter()
+            .find(|a| a.name == name)
+            .map_or(default, |a| if a.r#type == 1 { a.f } else { a.i as f32 })
+    };
+    if attr("alpha", 1.0) != 1.0 || attr("beta", 1.0) != 1.0 || attr("transA", 0.0) != 0.0 {
+        bail!("Gemm '{}' uses alpha, beta or transA", node.name);
+    }
+    let trans_b = attr("transB", 0.0) != 0.0;
+    let w = inits
+        .get(node.input.get(1).map_or("", |s| s.as_str()))
+        .ok_or_else(|| anyhow!("Gemm '{}': weights are not an initializer", node.name))?;
+    if w.dims.len() != 2 {
+        bail!("Gemm '{}': weights are not a matrix", node.name);
+    }
+    let (r, c) = (w.dims[0] as usize, w.dims[1] as usize);
+    let mut weight = floats(w)?;
+    let (d_in, d_out) = if trans_b { (c, r) } else { (r, c) };
+    if trans_b {
+        let mut t = vec![0.0; weight.len()];
+        for i in 0..r {
+            for j in 0..c {
+                t[j * r + i] = weight[i * c + j];
+            }
+        }
+        weight = t;
+    }
+    let bias = match node.input.get(2).filter(|s| !s.is_empty()) {
+        Some(name) => floats(
+            inits
+                .get(name.as_str())
+                .ok_or_else(|| anyhow!("Gemm '{}': bias is not an initializer", node.name))?,
+        )?,
+        None => vec![0.0; d_out],
+    };
+    Ok(Dense {
+        d_in,
+        d_out,
+        weight,
+        bias,
+    })
 }
 
 #[cfg(test)]
@@ -441,6 +473,89 @@ mod tests {
             let err = policy::Policy::from_bytes("ppo:f", &bytes).unwrap_err();
             assert!(format!("{err:#}").contains("something-else"), "{err:#}");
         }
+    }
+
+    /// Policy files that would play NaN or infinite logits: all weights NaN; one NaN weight
+    /// of an input that is zero on every sample row (hidden from a sparse forward that
+    /// skips zero inputs, not from tract's dense one); finite parameters whose logits
+    /// overflow to infinity.
+    fn broken_policies(layout: Layout) -> Vec<(&'static str, DenseMlp)> {
+        let device = Device::flex();
+        device.seed(3);
+        let good = Mlp::new(layout.row_len(), &[8], NUM_ACTIONS, &device).to_dense();
+        let mut all_nan = good.clone();
+        for l in &mut all_nan.layers {
+            l.weight.iter_mut().for_each(|w| *w = f32::NAN);
+        }
+        let samples = policy::sample_rows(layout, 3);
+        let zero_input = (0..layout.row_len())
+            .find(|&j| samples.chunks_exact(layout.row_len()).all(|r| r[j] == 0.0))
+            .expect("an input that no sample row sets");
+        let mut one_hidden_nan = good.clone();
+        one_hidden_nan.layers[0].weight[zero_input * 8] = f32::NAN;
+        let mut overflowing = good;
+        overflowing.layers[0]
+            .bias
+            .iter_mut()
+            .for_each(|b| *b = f32::MAX);
+        overflowing.layers[1]
+            .weight
+            .iter_mut()
+            .for_each(|w| *w = 2.0);
+        vec![
+            ("all weights NaN", all_nan),
+            ("one NaN weight", one_hidden_nan),
+            ("logits overflowing", overflowing),
+        ]
+    }
+
+    #[test]
+    fn a_policy_with_nan_or_infinite_logits_is_refused_by_every_loader() {
+        let layout = Layout::EgocentricMemory;
+        let meta = Meta {
+            layout,
+            action_filter: true,
+        };
+        let tmp = tempfile::tempdir().unwrap();
+        for (case, mlp) in broken_policies(layout) {
+            let bytes = export_bytes(&mlp, None, meta);
+            let refused = |what: &str, err: anyhow::Error| {
+                let err = format!("{err:#}");
+                assert!(err.contains("not finite"), "{case}, {what}: {err}");
+                err
+            };
+            // The server's loader, from bytes (an upload), a file and a directory.
+            refused(
+                "Policy::from_bytes",
+                policy::Policy::from_bytes("ppo:bad", &bytes).unwrap_err(),
+            );
+            let dir = tmp.path().join(case.replace(' ', "_"));
+            let path = dir.join("bad.onnx");
+            write(&path, &mlp, None, meta).unwrap();
+            let err = refused(
+                "Policy::load",
+                policy::Policy::load("ppo:bad", &path).unwrap_err(),
+            );
+            assert!(err.contains("bad.onnx"), "{case}: {err}");
+            refused("load_dir", policy::load_dir(&dir).unwrap_err());
+            // The trainer's own import, and the policies it plays (opponents, eval).
+            refused("import", import(&bytes).unwrap_err());
+            let from = crate::rollout::PolicyNet::from_onnx(&bytes).err().unwrap();
+            refused("PolicyNet::from_onnx", from);
+            let err = refused(
+                "PolicyNet::load",
+                crate::rollout::PolicyNet::load(&path).err().unwrap(),
+            );
+            assert!(err.contains("bad.onnx"), "{case}: {err}");
+        }
+        let nan = &broken_policies(layout)[1].1;
+        let err = import(&export_bytes(nan, None, meta))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("layer 0 weight") && err.contains("NaN"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -161,25 +161,18 @@ impl Policy {
         Ok(policy)
     }
 
-    /// Runs the policy on sample observations (batches of one and of three) and checks the
-    /// shapes and that every logit is finite.
+    /// [`check_on_samples`] with tract's inference, and one value per row where the model
+    /// has a value output.
     fn check(&self) -> anyhow::Result<()> {
-        let samples = sample_rows(self.meta.layout, 3);
-        for n in [1, 3] {
-            let (logits, values) = self.evaluate(&samples[..n * self.meta.layout.row_len()])?;
-            if logits.len() != n {
-                bail!("{} rows of logits for {n} observations", logits.len());
-            }
-            if logits.iter().flatten().any(|v| !v.is_finite()) {
-                bail!("logits not finite: {logits:?}");
-            }
+        check_on_samples(self.meta.layout, |rows| {
+            let (logits, values) = self.evaluate(rows)?;
             if let Some(v) = values {
-                if v.len() != n {
-                    bail!("{} values for {n} observations", v.len());
+                if v.len() != logits.len() {
+                    bail!("{} values for {} observations", v.len(), logits.len());
                 }
             }
-        }
-        Ok(())
+            Ok(logits)
+        })
     }
 
     /// The agent name, `ppo:<file stem>`.
@@ -243,7 +236,7 @@ impl Policy {
     /// Logits and, when the model has one, values of each row, in one inference.
     pub fn evaluate(&self, rows: &[f32]) -> anyhow::Result<(Vec<Logits>, Option<Vec<f32>>)> {
         let features = self.meta.layout.row_len();
-        if rows.is_empty() || rows.len() % features != 0 {
+        if rows.is_empty() || !rows.len().is_multiple_of(features) {
             bail!(
                 "{} values are not whole rows of {features} ({} features)",
                 rows.len(),
@@ -298,6 +291,28 @@ fn metadata(model: &InferenceModel, key: &str) -> anyhow::Result<Option<String>>
     }
 }
 
+/// The check a policy passes before anyone plays it, whoever loads it (the server's
+/// [`Policy::from_bytes`], the trainer's own import of its MLPs): `logits_of`, the network
+/// on rows of `layout` back to back, gives on [`sample_rows`] (batches of one and of three)
+/// one row of logits per observation, every logit finite. A policy that fails it would
+/// play NaN ([`crate::NoAction`]) or an arbitrary action; refusing it at load says why.
+pub fn check_on_samples(
+    layout: Layout,
+    mut logits_of: impl FnMut(&[f32]) -> anyhow::Result<Vec<Logits>>,
+) -> anyhow::Result<()> {
+    let samples = sample_rows(layout, 3);
+    for n in [1, 3] {
+        let logits = logits_of(&samples[..n * layout.row_len()])?;
+        if logits.len() != n {
+            bail!("{} rows of logits for {n} observations", logits.len());
+        }
+        if logits.iter().flatten().any(|v| !v.is_finite()) {
+            bail!("logits not finite on sample observations: {logits:?}");
+        }
+    }
+    Ok(())
+}
+
 /// Observations from the start of seeded team games, featurized in `layout`, for checks
 /// and tests.
 pub fn sample_rows(layout: Layout, n: usize) -> Vec<f32> {
@@ -349,6 +364,28 @@ mod tests {
     fn garbage_is_refused_with_a_reason() {
         let err = Policy::from_bytes("ppo:x", b"not onnx").unwrap_err();
         assert!(format!("{err:#}").contains("ONNX"), "{err:#}");
+    }
+
+    #[test]
+    fn the_sample_check_refuses_non_finite_logits_and_missing_rows() {
+        let layout = Layout::Egocentric;
+        assert!(check_on_samples(layout, |rows| Ok(vec![
+            [0.0; NUM_ACTIONS];
+            rows.len() / layout.row_len()
+        ]))
+        .is_ok());
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            let err = check_on_samples(layout, |rows| {
+                Ok(vec![
+                    [0.0, bad, 0.0, 0.0, 0.0, 0.0];
+                    rows.len() / layout.row_len()
+                ])
+            })
+            .unwrap_err();
+            assert!(err.to_string().contains("not finite"), "{err}");
+        }
+        let err = check_on_samples(layout, |_| Ok(vec![[0.0; NUM_ACTIONS]])).unwrap_err();
+        assert!(err.to_string().contains("1 rows of logits for 3"), "{err}");
     }
 
     #[test]

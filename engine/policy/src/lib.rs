@@ -13,5 +13,6 @@ pub mod file;
 pub use agent::PolicyAgent;
 pub use decision::{Choice, Logits, NoAction, Pick, Seat, NUM_ACTIONS};
 pub use file::{
-    content_hash, load_dir, sample_rows, Meta, Policy, ACTION_FILTER_KEY, SUICIDAL_FILTER,
+    check_on_samples, content_hash, load_dir, sample_rows, Meta, Policy, ACTION_FILTER_KEY,
+    SUICIDAL_FILTER,
 };
