@@ -4,7 +4,7 @@
 
 use crate::config::RewardConfig;
 use crate::curriculum::canonical_opponent;
-use crate::rollout::{self, GameSpec, Players, PolicyNet};
+use crate::rollout::{self, GameSpec, PlayOptions, Players, PolicyNet};
 use agents::battle::Rate;
 use policy::Pick;
 use serde::Serialize;
@@ -77,8 +77,7 @@ pub fn evaluate(
             &players,
             &RewardConfig::default(),
             spec.threads,
-            false,
-            true,
+            PlayOptions::EVALUATION,
         )?;
         let n = summaries.len();
         let count = |r: &str| summaries.iter().filter(|s| s.result == r).count();

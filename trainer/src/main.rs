@@ -54,51 +54,149 @@ struct EvalArgs {
     greedy: bool,
 }
 
+/// `trainer train`: what the run's config takes from the command line.
+#[derive(clap::Args)]
+struct TrainArgs {
+    /// Curriculum preset: agent0, agent20, agent40, agent60, focus, incrm, ppo18.
+    #[arg(long)]
+    preset: Option<String>,
+    /// A custom curriculum (TOML) instead of a preset.
+    #[arg(long)]
+    curriculum: Option<PathBuf>,
+    /// RL games in all, warm-up included (the curriculum is scaled to it).
+    #[arg(long)]
+    budget: Option<u64>,
+    /// The run directory (created).
+    #[arg(long)]
+    run_dir: PathBuf,
+    /// SimpleAgent games for imitation (0: none).
+    #[arg(long)]
+    imitation_games: Option<u64>,
+    /// A TOML file of hyperparameters (any subset of config.toml's fields).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Checkpoint every this many games.
+    #[arg(long)]
+    checkpoint_every: Option<u64>,
+    /// The PPO-18 opponent's ONNX file.
+    #[arg(long)]
+    ppo18: Option<PathBuf>,
+    /// Start from this policy (a run's start_policy.bpk or state/policy.bpk) instead of imitation.
+    #[arg(long)]
+    init_policy: Option<PathBuf>,
+    /// Train on the environment reward only (ablation A1).
+    #[arg(long)]
+    env_reward: bool,
+    /// Play the learning team behind SmartSimple's action filter (not in the paper).
+    #[arg(long)]
+    action_filter: bool,
+    #[command(flatten)]
+    run: PublishArgs,
+}
+
+impl TrainArgs {
+    /// The run's config: the `--config` file (or the defaults), each flag given overriding
+    /// its field.
+    fn config(&self) -> anyhow::Result<Config> {
+        let mut c = match &self.config {
+            Some(f) => Config::load(f)?,
+            None => Config::default(),
+        };
+        if let Some(p) = &self.preset {
+            c.preset = p.clone();
+        }
+        if let Some(f) = &self.curriculum {
+            c.curriculum_file = Some(f.clone());
+        }
+        if let Some(b) = self.budget {
+            c.budget = b;
+        }
+        if let Some(g) = self.imitation_games {
+            c.imitation.games = g;
+        }
+        if let Some(s) = self.seed {
+            c.seed = s;
+        }
+        if let Some(t) = self.threads {
+            c.threads = t;
+        }
+        if let Some(k) = self.checkpoint_every {
+            c.checkpoint_every = k;
+        }
+        if self.ppo18.is_some() {
+            c.ppo18_policy = self.ppo18.clone();
+        }
+        if self.init_policy.is_some() {
+            c.init_policy = self.init_policy.clone();
+        }
+        if self.env_reward {
+            c.reward.mode = RewardMode::Env;
+        }
+        if self.action_filter {
+            c.action_filter = true;
+        }
+        c.validate()?;
+        Ok(c)
+    }
+}
+
+/// `trainer eval`.
+#[derive(clap::Args)]
+struct EvalCommand {
+    #[arg(long)]
+    policy: PathBuf,
+    #[command(flatten)]
+    eval: EvalArgs,
+    /// The learning team's start ammo (ablation A2).
+    #[arg(long)]
+    ammo: Option<u8>,
+    /// The learning team's start blast strength (ablation A2).
+    #[arg(long)]
+    blast: Option<u8>,
+    /// JSON instead of a Markdown table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// `trainer ablation`.
+#[derive(clap::Args)]
+struct AblationCommand {
+    /// A policy to evaluate, as NAME=FILE.onnx (repeat for several).
+    #[arg(long = "policy", value_name = "NAME=FILE", required = true)]
+    policies: Vec<String>,
+    #[command(flatten)]
+    eval: EvalArgs,
+    /// JSON instead of Markdown tables.
+    #[arg(long)]
+    json: bool,
+}
+
+/// `trainer plot`.
+#[derive(clap::Args)]
+struct PlotCommand {
+    /// Run directories, each with a metrics.jsonl (legend: the directory names).
+    #[arg(required = true)]
+    run_dirs: Vec<PathBuf>,
+    /// Where the PNGs go (default: RUN_DIR/plots when one run is given; required for several).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Moving-average window in games for rewards and win rate.
+    #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..))]
+    window: u64,
+    /// Moving-average window in games for the game length.
+    #[arg(long, default_value_t = 5000, value_parser = clap::value_parser!(u64).range(1..))]
+    length_window: u64,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Start a run: imitation, then PPO over the curriculum.
-    Train {
-        /// Curriculum preset: agent0, agent20, agent40, agent60, focus, incrm, ppo18.
-        #[arg(long)]
-        preset: Option<String>,
-        /// A custom curriculum (TOML) instead of a preset.
-        #[arg(long)]
-        curriculum: Option<PathBuf>,
-        /// RL games in all, warm-up included (the curriculum is scaled to it).
-        #[arg(long)]
-        budget: Option<u64>,
-        /// The run directory (created).
-        #[arg(long)]
-        run_dir: PathBuf,
-        /// SimpleAgent games for imitation (0: none).
-        #[arg(long)]
-        imitation_games: Option<u64>,
-        /// A TOML file of hyperparameters (any subset of config.toml's fields).
-        #[arg(long)]
-        config: Option<PathBuf>,
-        #[arg(long)]
-        seed: Option<u64>,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
-        threads: Option<usize>,
-        /// Checkpoint every this many games.
-        #[arg(long)]
-        checkpoint_every: Option<u64>,
-        /// The PPO-18 opponent's ONNX file.
-        #[arg(long)]
-        ppo18: Option<PathBuf>,
-        /// Start from this policy (a run's start_policy.bpk or state/policy.bpk) instead of imitation.
-        #[arg(long)]
-        init_policy: Option<PathBuf>,
-        /// Train on the environment reward only (ablation A1).
-        #[arg(long)]
-        env_reward: bool,
-        /// Play the learning team behind SmartSimple's action filter (not in the paper).
-        #[arg(long)]
-        action_filter: bool,
-        #[command(flatten)]
-        run: PublishArgs,
-    },
+    Train(TrainArgs),
     /// Continue a run from its last checkpoint.
     Resume {
         run_dir: PathBuf,
@@ -106,33 +204,10 @@ enum Command {
         run: PublishArgs,
     },
     /// Evaluate a policy against opponents: wins, losses, ties with 95% intervals.
-    Eval {
-        #[arg(long)]
-        policy: PathBuf,
-        #[command(flatten)]
-        eval: EvalArgs,
-        /// The learning team's start ammo (ablation A2).
-        #[arg(long)]
-        ammo: Option<u8>,
-        /// The learning team's start blast strength (ablation A2).
-        #[arg(long)]
-        blast: Option<u8>,
-        /// JSON instead of a Markdown table.
-        #[arg(long)]
-        json: bool,
-    },
+    Eval(EvalCommand),
     /// Ablation A2: win ratios of policies when the learning team starts with ammo 3, 5, 8
     /// or blast strength 5, 8 (opponents unchanged), against each opponent.
-    Ablation {
-        /// A policy to evaluate, as NAME=FILE.onnx (repeat for several).
-        #[arg(long = "policy", value_name = "NAME=FILE", required = true)]
-        policies: Vec<String>,
-        #[command(flatten)]
-        eval: EvalArgs,
-        /// JSON instead of Markdown tables.
-        #[arg(long)]
-        json: bool,
-    },
+    Ablation(AblationCommand),
     /// Print a curriculum's games per opponent per phase at a budget.
     Curriculum {
         #[arg(long, default_value = "agent0")]
@@ -143,20 +218,7 @@ enum Command {
         budget: u64,
     },
     /// Draw PNG training curves (the paper's figures) from run directories' metrics.jsonl.
-    Plot {
-        /// Run directories, each with a metrics.jsonl (legend: the directory names).
-        #[arg(required = true)]
-        run_dirs: Vec<PathBuf>,
-        /// Where the PNGs go (default: RUN_DIR/plots when one run is given; required for several).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Moving-average window in games for rewards and win rate.
-        #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..))]
-        window: u64,
-        /// Moving-average window in games for the game length.
-        #[arg(long, default_value_t = 5000, value_parser = clap::value_parser!(u64).range(1..))]
-        length_window: u64,
-    },
+    Plot(PlotCommand),
     /// Print training win rates per opponent in bins of games, from run directories'
     /// metrics.jsonl (a live run's too).
     Winrates {
@@ -186,123 +248,25 @@ fn options(a: &PublishArgs) -> anyhow::Result<RunOptions> {
 }
 
 fn main() {
-    if let Err(e) = real_main() {
+    if let Err(e) = run_command(Cli::parse().command) {
         eprintln!("trainer: {e:#}");
         std::process::exit(1);
     }
 }
 
-fn real_main() -> anyhow::Result<()> {
-    let cli = Cli::parse();
-    match cli.command {
-        Command::Train {
-            preset,
-            curriculum,
-            budget,
-            run_dir,
-            imitation_games,
-            config,
-            seed,
-            threads,
-            checkpoint_every,
-            ppo18,
-            init_policy,
-            env_reward,
-            action_filter,
-            run,
-        } => {
-            let mut c = match &config {
-                Some(f) => Config::load(f)?,
-                None => Config::default(),
-            };
-            if let Some(p) = preset {
-                c.preset = p;
-            }
-            if let Some(f) = curriculum {
-                c.curriculum_file = Some(f);
-            }
-            if let Some(b) = budget {
-                c.budget = b;
-            }
-            if let Some(g) = imitation_games {
-                c.imitation.games = g;
-            }
-            if let Some(s) = seed {
-                c.seed = s;
-            }
-            if let Some(t) = threads {
-                c.threads = t;
-            }
-            if let Some(k) = checkpoint_every {
-                c.checkpoint_every = k;
-            }
-            if ppo18.is_some() {
-                c.ppo18_policy = ppo18;
-            }
-            if init_policy.is_some() {
-                c.init_policy = init_policy;
-            }
-            if env_reward {
-                c.reward.mode = RewardMode::Env;
-            }
-            if action_filter {
-                c.action_filter = true;
-            }
-            c.validate()?;
-            let report = trainer::run::train(&run_dir, c, options(&run)?)?;
+/// Runs one subcommand.
+fn run_command(command: Command) -> anyhow::Result<()> {
+    match command {
+        Command::Train(args) => {
+            let report = trainer::run::train(&args.run_dir, args.config()?, options(&args.run)?)?;
             print_report(&report);
         }
         Command::Resume { run_dir, run } => {
             let report = trainer::run::resume(&run_dir, options(&run)?)?;
             print_report(&report);
         }
-        Command::Eval {
-            policy,
-            eval,
-            ammo,
-            blast,
-            json,
-        } => {
-            let net = Arc::new(trainer::rollout::PolicyNet::load(&policy)?);
-            let (spec, ppo18) = eval_spec(&eval)?;
-            let spec = trainer::eval::EvalSpec {
-                start: trainer::eval::start_stats(ammo, blast),
-                ..spec
-            };
-            let results = trainer::eval::evaluate(net, ppo18, &spec)?;
-            if json {
-                println!("{}", serde_json::to_string_pretty(&results)?);
-            } else {
-                println!("{}", policy.display());
-                print!("{}", trainer::eval::markdown(&results));
-                println!(
-                    "\nJitter (ablation A3): fraction of the learning seats' steps per {}-step bin\n",
-                    trainer::rollout::JITTER_BIN
-                );
-                print!("{}", trainer::eval::jitter_markdown(&results));
-            }
-        }
-        Command::Ablation {
-            policies,
-            eval,
-            json,
-        } => {
-            let mut nets = Vec::new();
-            for p in &policies {
-                let (name, file) = p
-                    .split_once('=')
-                    .ok_or_else(|| anyhow::anyhow!("--policy takes NAME=FILE.onnx, got '{p}'"))?;
-                let net = trainer::rollout::PolicyNet::load(std::path::Path::new(file))?;
-                nets.push((name.to_string(), Arc::new(net)));
-            }
-            let (spec, ppo18) = eval_spec(&eval)?;
-            let cells = trainer::eval::ablation(&nets, ppo18, &spec)?;
-            if json {
-                println!("{}", serde_json::to_string_pretty(&cells)?);
-            } else {
-                print!("{}", trainer::eval::ablation_markdown(&cells));
-            }
-        }
+        Command::Eval(args) => eval(&args)?,
+        Command::Ablation(args) => ablation(&args)?,
         Command::Curriculum {
             preset,
             file,
@@ -318,27 +282,7 @@ fn real_main() -> anyhow::Result<()> {
             .scaled(budget);
             print!("{}", c.table());
         }
-        Command::Plot {
-            run_dirs,
-            out,
-            window,
-            length_window,
-        } => {
-            let out = match (out, run_dirs.as_slice()) {
-                (Some(out), _) => out,
-                (None, [one]) => one.join("plots"),
-                (None, _) => anyhow::bail!("--out DIR is required when plotting several runs"),
-            };
-            let options = trainer::plot::PlotOptions {
-                out,
-                window: window as usize,
-                length_window: length_window as usize,
-                size: trainer::plot::DEFAULT_SIZE,
-            };
-            for file in trainer::plot::plot(&run_dirs, &options)? {
-                println!("{}", file.display());
-            }
-        }
+        Command::Plot(args) => plot(args)?,
         Command::Winrates { run_dirs, every } => {
             for (i, dir) in run_dirs.iter().enumerate() {
                 let run = trainer::metrics::read(dir)?;
@@ -348,6 +292,68 @@ fn real_main() -> anyhow::Result<()> {
                 print!("{}", trainer::metrics::win_table(&run, every)?);
             }
         }
+    }
+    Ok(())
+}
+
+/// `trainer eval`: the tables of one policy against each opponent.
+fn eval(args: &EvalCommand) -> anyhow::Result<()> {
+    let net = Arc::new(trainer::rollout::PolicyNet::load(&args.policy)?);
+    let (spec, ppo18) = eval_spec(&args.eval)?;
+    let spec = trainer::eval::EvalSpec {
+        start: trainer::eval::start_stats(args.ammo, args.blast),
+        ..spec
+    };
+    let results = trainer::eval::evaluate(net, ppo18, &spec)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&results)?);
+    } else {
+        println!("{}", args.policy.display());
+        print!("{}", trainer::eval::markdown(&results));
+        println!(
+            "\nJitter (ablation A3): fraction of the learning seats' steps per {}-step bin\n",
+            trainer::rollout::JITTER_BIN
+        );
+        print!("{}", trainer::eval::jitter_markdown(&results));
+    }
+    Ok(())
+}
+
+/// `trainer ablation`: the A2 grid for each `--policy NAME=FILE`.
+fn ablation(args: &AblationCommand) -> anyhow::Result<()> {
+    let mut nets = Vec::new();
+    for p in &args.policies {
+        let (name, file) = p
+            .split_once('=')
+            .ok_or_else(|| anyhow::anyhow!("--policy takes NAME=FILE.onnx, got '{p}'"))?;
+        let net = trainer::rollout::PolicyNet::load(std::path::Path::new(file))?;
+        nets.push((name.to_string(), Arc::new(net)));
+    }
+    let (spec, ppo18) = eval_spec(&args.eval)?;
+    let cells = trainer::eval::ablation(&nets, ppo18, &spec)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&cells)?);
+    } else {
+        print!("{}", trainer::eval::ablation_markdown(&cells));
+    }
+    Ok(())
+}
+
+/// `trainer plot`: the PNG figures of the runs, one path printed per file written.
+fn plot(args: PlotCommand) -> anyhow::Result<()> {
+    let out = match (args.out, args.run_dirs.as_slice()) {
+        (Some(out), _) => out,
+        (None, [one]) => one.join("plots"),
+        (None, _) => anyhow::bail!("--out DIR is required when plotting several runs"),
+    };
+    let options = trainer::plot::PlotOptions {
+        out,
+        window: args.window as usize,
+        length_window: args.length_window as usize,
+        size: trainer::plot::DEFAULT_SIZE,
+    };
+    for file in trainer::plot::plot(&args.run_dirs, &options)? {
+        println!("{}", file.display());
     }
     Ok(())
 }

@@ -9,7 +9,7 @@
 //!   `value_only` (the warm-up) the policy is frozen and only the value network steps.
 
 use crate::config::PpoConfig;
-use crate::model::{rows_tensor, tensor_vec, Mlp, NUM_ACTIONS};
+use crate::model::{rows_tensor, tensor_vec, Mlp, SparseRow, NUM_ACTIONS};
 use crate::store::RowStore;
 use agents::safety::BLOCKED_LOGIT;
 use anyhow::Context;
@@ -19,6 +19,7 @@ use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::activation::{log_softmax, softmax};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use features::Layout;
+use policy::Choice;
 use rand::seq::SliceRandom;
 use rand::Rng;
 use serde::Serialize;
@@ -182,15 +183,35 @@ impl Batch {
         self.actions.is_empty()
     }
 
-    /// Empties the batch, keeping its storage.
-    pub fn clear(&mut self) {
-        self.rows.clear();
-        self.actions.clear();
-        self.blocked.clear();
-        self.logp.clear();
-        self.values.clear();
-        self.rewards.clear();
-        self.ends.clear();
+    /// Appends one step of the trajectory being recorded: its row, what the policy chose
+    /// and the value network's estimate. Its reward starts at 0: the step's outcome pays it.
+    pub fn push_step(&mut self, row: &SparseRow, choice: &Choice, value: f32) {
+        self.rows.push(row);
+        self.actions.push(choice.action.id());
+        self.blocked.push(choice.blocked);
+        self.logp.push(choice.log_prob());
+        self.values.push(value);
+        self.rewards.push(0.0);
+    }
+
+    /// Ends the trajectory of the steps pushed since the last end (none: nothing to end).
+    pub fn end_trajectory(&mut self) {
+        let start = self.ends.last().copied().unwrap_or(0);
+        if self.len() > start {
+            self.ends.push(self.len());
+        }
+    }
+
+    /// Appends `other`'s trajectories after this batch's.
+    pub fn append(&mut self, other: &Batch) {
+        let base = self.len();
+        self.rows.extend(&other.rows);
+        self.actions.extend_from_slice(&other.actions);
+        self.blocked.extend_from_slice(&other.blocked);
+        self.logp.extend_from_slice(&other.logp);
+        self.values.extend_from_slice(&other.values);
+        self.rewards.extend_from_slice(&other.rewards);
+        self.ends.extend(other.ends.iter().map(|e| e + base));
     }
 
     /// Advantages and returns of every sample (GAE per trajectory).
@@ -273,138 +294,57 @@ impl Learner {
     /// order): the flex backend computes on one core per network.
     pub fn update(&mut self, batch: &Batch, value_only: bool, rng: &mut impl Rng) -> UpdateStats {
         let start = std::time::Instant::now();
-        let n = batch.len();
         let mut stats = UpdateStats {
-            samples: n,
+            samples: batch.len(),
             value_only,
             ..Default::default()
         };
-        if n == 0 {
+        if batch.is_empty() {
             return stats;
         }
-        let cfg = self.cfg.clone();
-        let (adv, ret) = batch.advantages(cfg.gamma, cfg.gae_lambda);
-        stats.explained_variance = explained_variance(&batch.values, &ret);
-        let mb = if cfg.minibatch_size == 0 {
-            n
-        } else {
-            cfg.minibatch_size.min(n)
-        };
-        // The minibatches of every epoch, drawn up front.
-        let mut order: Vec<usize> = (0..n).collect();
-        let mut epochs: Vec<Vec<Vec<usize>>> = Vec::with_capacity(cfg.epochs);
-        for _ in 0..cfg.epochs {
-            order.shuffle(rng);
-            let mut list: Vec<Vec<usize>> = Vec::new();
-            for chunk in order.chunks(mb) {
-                // A last sliver much smaller than a minibatch adds noise, not signal.
-                if chunk.len() < mb / 4 && !list.is_empty() {
-                    continue;
-                }
-                list.push(chunk.to_vec());
-            }
-            epochs.push(list);
-        }
+        let (advantages, returns) = batch.advantages(self.cfg.gamma, self.cfg.gae_lambda);
+        stats.explained_variance = explained_variance(&batch.values, &returns);
         let Learner {
             device,
             policy,
             value,
             policy_opt,
             value_opt,
+            cfg,
             layout,
             ..
         } = self;
-        let features = layout.row_len();
-        let device: &Device = device;
-        let value_job = |value: &mut Mlp, opt: &mut ModuleOptimizer, stop_at: Option<usize>| {
-            let (mut sum, mut steps) = (0.0f32, 0usize);
-            let mut buf = Vec::new();
-            for (e, list) in epochs.iter().enumerate() {
-                if stop_at.is_some_and(|s| e >= s) {
-                    break;
-                }
-                for idx in list {
-                    let x = dense_rows(batch, idx, features, &mut buf, device);
-                    let returns = gather(idx, &ret, device);
-                    let v = value.forward(x).reshape([idx.len()]);
-                    let loss = value_loss(v, returns, cfg.value_coef);
-                    sum += loss.clone().into_scalar::<f32>();
-                    let grads = GradientsParams::from_grads(loss.backward(), &*value);
-                    *value = opt.step(cfg.learning_rate, value.clone(), grads);
-                    steps += 1;
-                }
-            }
-            (sum, steps)
+        let data = UpdateData {
+            epochs: shuffled_minibatches(batch.len(), cfg, rng),
+            batch,
+            advantages,
+            returns,
+            features: layout.row_len(),
+            cfg,
+            device,
         };
-        let policy_job = |policy: &mut Mlp, opt: &mut ModuleOptimizer| {
-            let (mut pl, mut ent, mut kl, mut cf, mut steps) =
-                (0.0f32, 0.0f32, 0.0f32, 0.0f32, 0usize);
-            let mut buf = Vec::new();
-            let mut epochs_run = 0;
-            for list in &epochs {
-                epochs_run += 1;
-                let (mut epoch_kl, mut epoch_steps) = (0.0f32, 0usize);
-                for idx in list {
-                    let x = dense_rows(batch, idx, features, &mut buf, device);
-                    let a: Vec<i64> = idx.iter().map(|&i| batch.actions[i] as i64).collect();
-                    let actions =
-                        Tensor::<2, Int>::from_data(TensorData::new(a, [idx.len(), 1]), device);
-                    let mut a: Vec<f32> = idx.iter().map(|&i| adv[i]).collect();
-                    if cfg.normalize_advantages && a.len() > 1 {
-                        normalize(&mut a);
-                    }
-                    let adv_t = Tensor::from_data(TensorData::new(a, [idx.len()]), device);
-                    let old = gather(idx, &batch.logp, device);
-                    let mut logits = policy.forward(x);
-                    if idx.iter().any(|&i| batch.blocked[i] != 0) {
-                        logits = logits + blocked_offsets(batch, idx, device);
-                    }
-                    let (loss, [e, k, c]) =
-                        policy_loss(logits, actions, old, adv_t, cfg.clip, cfg.entropy_coef);
-                    pl += loss.clone().into_scalar::<f32>();
-                    ent += e.into_scalar::<f32>();
-                    let kv = k.into_scalar::<f32>();
-                    kl += kv;
-                    epoch_kl += kv;
-                    cf += c.into_scalar::<f32>();
-                    let grads = GradientsParams::from_grads(loss.backward(), &*policy);
-                    *policy = opt.step(cfg.learning_rate, policy.clone(), grads);
-                    steps += 1;
-                    epoch_steps += 1;
-                }
-                if cfg.target_kl > 0.0
-                    && epoch_steps > 0
-                    && epoch_kl / epoch_steps as f32 > cfg.target_kl
-                {
-                    break;
-                }
-            }
-            (pl, ent, kl, cf, steps, epochs_run)
-        };
-        let (vl, vsteps, p) = if value_only {
-            let (vl, vs) = value_job(value, value_opt, None);
-            (vl, vs, None)
-        } else if cfg.target_kl > 0.0 {
+        let all_epochs = data.epochs.len();
+        let ((value_loss_sum, value_steps), policy_sums) = if value_only {
+            (data.value_steps(value, value_opt, all_epochs), None)
+        } else if data.cfg.target_kl > 0.0 {
             // Early stopping decides the value network's epochs too: one after the other.
-            let p = policy_job(policy, policy_opt);
-            let (vl, vs) = value_job(value, value_opt, Some(p.5));
-            (vl, vs, Some(p))
+            let p = data.policy_steps(policy, policy_opt);
+            (data.value_steps(value, value_opt, p.epochs), Some(p))
         } else {
             std::thread::scope(|scope| {
-                let v = scope.spawn(|| value_job(value, value_opt, None));
-                let p = policy_job(policy, policy_opt);
-                let (vl, vs) = v.join().expect("the value update does not panic");
-                (vl, vs, Some(p))
+                let v = scope.spawn(|| data.value_steps(value, value_opt, all_epochs));
+                let p = data.policy_steps(policy, policy_opt);
+                (v.join().expect("the value update does not panic"), Some(p))
             })
         };
-        stats.minibatches = vsteps;
-        stats.value_loss = vl / vsteps.max(1) as f32;
-        if let Some((pl, ent, kl, cf, steps, _)) = p {
-            let s = steps.max(1) as f32;
-            stats.policy_loss = pl / s;
-            stats.entropy = ent / s;
-            stats.approx_kl = kl / s;
-            stats.clip_fraction = cf / s;
+        stats.minibatches = value_steps;
+        stats.value_loss = value_loss_sum / value_steps.max(1) as f32;
+        if let Some(p) = policy_sums {
+            let steps = p.steps.max(1) as f32;
+            stats.policy_loss = p.loss / steps;
+            stats.entropy = p.entropy / steps;
+            stats.approx_kl = p.approx_kl / steps;
+            stats.clip_fraction = p.clip_fraction / steps;
         }
         stats.seconds = start.elapsed().as_secs_f64();
         stats
@@ -529,6 +469,145 @@ impl Learner {
                 )
             })?;
         Ok(())
+    }
+}
+
+/// The minibatches (sample indices) of each of `cfg.epochs` epochs over `n` samples, each
+/// epoch a fresh shuffle (`minibatch_size` 0: the whole batch in one step).
+fn shuffled_minibatches(n: usize, cfg: &PpoConfig, rng: &mut impl Rng) -> Vec<Vec<Vec<usize>>> {
+    let size = if cfg.minibatch_size == 0 {
+        n
+    } else {
+        cfg.minibatch_size.min(n)
+    };
+    let mut order: Vec<usize> = (0..n).collect();
+    (0..cfg.epochs)
+        .map(|_| {
+            order.shuffle(rng);
+            let mut minibatches: Vec<Vec<usize>> = Vec::new();
+            for chunk in order.chunks(size) {
+                // A last sliver much smaller than a minibatch adds noise, not signal.
+                if chunk.len() < size / 4 && !minibatches.is_empty() {
+                    continue;
+                }
+                minibatches.push(chunk.to_vec());
+            }
+            minibatches
+        })
+        .collect()
+}
+
+/// What every minibatch step of one update reads: the batch, its advantages and returns,
+/// and the minibatches of each epoch, drawn up front so that the policy's and the value
+/// network's steps (on two threads) see the same ones in the same order.
+struct UpdateData<'a> {
+    batch: &'a Batch,
+    advantages: Vec<f32>,
+    returns: Vec<f32>,
+    epochs: Vec<Vec<Vec<usize>>>,
+    features: usize,
+    cfg: &'a PpoConfig,
+    device: &'a Device,
+}
+
+/// Sums over the policy's minibatch steps of one update.
+#[derive(Default)]
+struct PolicySums {
+    loss: f32,
+    entropy: f32,
+    approx_kl: f32,
+    clip_fraction: f32,
+    steps: usize,
+    /// Epochs begun (fewer than planned when the target KL stopped them).
+    epochs: usize,
+}
+
+impl UpdateData<'_> {
+    /// Value-network steps over the minibatches of the first `epochs` epochs: the sum of
+    /// their losses and their number.
+    fn value_steps(
+        &self,
+        value: &mut Mlp,
+        opt: &mut ModuleOptimizer,
+        epochs: usize,
+    ) -> (f32, usize) {
+        let (mut loss_sum, mut steps) = (0.0f32, 0usize);
+        let mut buf = Vec::new();
+        for idx in self.epochs.iter().take(epochs).flatten() {
+            let x = dense_rows(self.batch, idx, self.features, &mut buf, self.device);
+            let predicted = value.forward(x).reshape([idx.len()]);
+            let returns = gather(idx, &self.returns, self.device);
+            let loss = value_loss(predicted, returns, self.cfg.value_coef);
+            loss_sum += loss.clone().into_scalar::<f32>();
+            let grads = GradientsParams::from_grads(loss.backward(), &*value);
+            *value = opt.step(self.cfg.learning_rate, value.clone(), grads);
+            steps += 1;
+        }
+        (loss_sum, steps)
+    }
+
+    /// Policy steps, epoch by epoch; with a target KL, no further epoch once an epoch's
+    /// mean approximate KL exceeds it.
+    fn policy_steps(&self, policy: &mut Mlp, opt: &mut ModuleOptimizer) -> PolicySums {
+        let mut sums = PolicySums::default();
+        let mut buf = Vec::new();
+        for minibatches in &self.epochs {
+            sums.epochs += 1;
+            let mut epoch_kl = 0.0f32;
+            for idx in minibatches {
+                let (loss, [entropy, approx_kl, clipped]) =
+                    self.policy_loss_on(policy, idx, &mut buf);
+                sums.loss += loss.clone().into_scalar::<f32>();
+                sums.entropy += entropy.into_scalar::<f32>();
+                let kl = approx_kl.into_scalar::<f32>();
+                sums.approx_kl += kl;
+                epoch_kl += kl;
+                sums.clip_fraction += clipped.into_scalar::<f32>();
+                let grads = GradientsParams::from_grads(loss.backward(), &*policy);
+                *policy = opt.step(self.cfg.learning_rate, policy.clone(), grads);
+                sums.steps += 1;
+            }
+            let target = self.cfg.target_kl;
+            if target > 0.0
+                && !minibatches.is_empty()
+                && epoch_kl / minibatches.len() as f32 > target
+            {
+                break;
+            }
+        }
+        sums
+    }
+
+    /// [`policy_loss`] of minibatch `idx` under `policy`, scored behind the action filter
+    /// as the samples were played, with its advantages normalized when the config asks.
+    fn policy_loss_on(
+        &self,
+        policy: &Mlp,
+        idx: &[usize],
+        buf: &mut Vec<f32>,
+    ) -> (Tensor<1>, [Tensor<1>; 3]) {
+        let (batch, device) = (self.batch, self.device);
+        let x = dense_rows(batch, idx, self.features, buf, device);
+        let actions: Vec<i64> = idx.iter().map(|&i| batch.actions[i] as i64).collect();
+        let actions = Tensor::<2, Int>::from_data(TensorData::new(actions, [idx.len(), 1]), device);
+        let mut advantages: Vec<f32> = idx.iter().map(|&i| self.advantages[i]).collect();
+        if self.cfg.normalize_advantages && advantages.len() > 1 {
+            normalize(&mut advantages);
+        }
+        let advantages = Tensor::from_data(TensorData::new(advantages, [idx.len()]), device);
+        let old_logp = gather(idx, &batch.logp, device);
+        let mut logits = policy.forward(x);
+        if idx.iter().any(|&i| batch.blocked[i] != 0) {
+            logits = logits + blocked_offsets(batch, idx, device);
+        }
+        policy_loss(
+            logits,
+            actions,
+            old_logp,
+            advantages,
+            self.cfg.clip,
+            self.cfg.entropy_coef,
+        )
     }
 }
 

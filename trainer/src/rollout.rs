@@ -9,15 +9,15 @@
 //! from the run's seed and the game's index in the run, so what a game plays does not
 //! depend on threads or on a resume.
 
-use crate::config::RewardConfig;
+use crate::config::{RewardConfig, RewardMode};
 use crate::model::{DenseMlp, Scratch, SparseRow, NUM_ACTIONS};
 use crate::onnx::Meta;
 use crate::ppo::Batch;
-use crate::reward::Tracker;
+use crate::reward::{Breakdown, Tracker};
 use agents::battle::game_seed;
 use agents::{registry, Agent};
 use policy::{Choice, Pick, Policy, Seat};
-use rules::{Action, Config, Game, GameResult, Observation};
+use rules::{Action, Config, Game, GameResult, Observation, Outcome, State};
 use serde::Serialize;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
@@ -231,178 +231,279 @@ impl Timing {
     }
 }
 
-/// One seat's samples in one game.
-#[derive(Default)]
-struct Trajectory {
-    batch: Batch,
+/// What a [`play`] call keeps besides the games' summaries.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PlayOptions {
+    /// Keep the learning seats' samples (what a training cycle learns from).
+    pub record: bool,
+    /// Measure jitter (ablation A3) into [`GameSummary::jitter_bins`].
+    pub jitter: bool,
 }
 
-/// Plays one game. With `record`, returns the learning seats' samples (one trajectory per
-/// seat, seat 0's then seat 2's).
-// The inputs are distinct settings of one call; a struct would only rename them.
-#[allow(clippy::too_many_arguments)]
+impl PlayOptions {
+    /// A training cycle: samples recorded, no jitter.
+    pub const TRAINING: PlayOptions = PlayOptions {
+        record: true,
+        jitter: false,
+    };
+    /// An evaluation: jitter measured, no samples.
+    pub const EVALUATION: PlayOptions = PlayOptions {
+        record: false,
+        jitter: true,
+    };
+}
+
+/// The opponents of one game on [`OPPONENT_SEATS`], with their observations.
+struct Opponents {
+    agents: Vec<Box<dyn Agent>>,
+    obs: [Observation; 2],
+}
+
+impl Opponents {
+    /// `spec`'s opponent on both seats, each seeded from the game's `seed` and its seat:
+    /// an engine registry agent, or the PPO-18 network.
+    fn new(spec: &GameSpec, players: &Players, seed: u64, board_size: u8) -> anyhow::Result<Self> {
+        let agents = OPPONENT_SEATS
+            .iter()
+            .map(|&seat| -> anyhow::Result<Box<dyn Agent>> {
+                let s = game_seed(seed, seat + 1);
+                if spec.opponent == "ppo18" {
+                    let net = players.ppo18.clone().ok_or_else(|| {
+                        anyhow::anyhow!("a game against ppo18 but no PPO-18 policy")
+                    })?;
+                    Ok(Box::new(NetAgent::new(net, players.ppo18_pick, s)))
+                } else {
+                    registry::create(&spec.opponent, s).map_err(|e| anyhow::anyhow!("{e}"))
+                }
+            })
+            .collect::<anyhow::Result<_>>()?;
+        Ok(Opponents {
+            agents,
+            obs: [
+                Observation::empty(board_size),
+                Observation::empty(board_size),
+            ],
+        })
+    }
+
+    /// Each living opponent's action for this step, into `actions`.
+    fn act(&mut self, state: &State, actions: &mut [Action; 4]) {
+        for (k, &seat) in OPPONENT_SEATS.iter().enumerate() {
+            if state.agents[seat].alive {
+                state.observe_into(seat, &mut self.obs[k]);
+                actions[seat] = self.agents[k].act(&self.obs[k]);
+            }
+        }
+    }
+}
+
+/// The learning team in one game: each seat's policy seat, reward tracker and latest
+/// observation, and what is kept of it (samples when recording, cells when measuring
+/// jitter). Index `k` is seat `LEARNING_SEATS[k]`.
+struct LearningTeam {
+    seats: [NetSeat; 2],
+    trackers: [Tracker; 2],
+    obs: [Observation; 2],
+    /// One trajectory per seat.
+    trajectories: [Batch; 2],
+    positions: [Vec<(u8, u8)>; 2],
+    /// Whether each step of the seat was jitter ([`is_jitter`]).
+    jitter: [Vec<bool>; 2],
+    options: PlayOptions,
+}
+
+impl LearningTeam {
+    /// The team at the start of the game in `state`, its seats seeded from the game's `seed`.
+    fn new(
+        state: &State,
+        seed: u64,
+        players: &Players,
+        reward: &RewardConfig,
+        options: PlayOptions,
+    ) -> LearningTeam {
+        let obs = LEARNING_SEATS.map(|seat| state.observation(seat));
+        let trackers = [0, 1].map(|k| {
+            let mut t = Tracker::new(reward);
+            t.reset(&obs[k]);
+            t
+        });
+        LearningTeam {
+            seats: LEARNING_SEATS.map(|seat| {
+                NetSeat::new(&players.policy, players.pick, game_seed(seed, 100 + seat))
+            }),
+            trackers,
+            obs,
+            trajectories: Default::default(),
+            positions: Default::default(),
+            jitter: Default::default(),
+            options,
+        }
+    }
+
+    /// Each living seat's action for this step, into `actions`; recorded, with the value
+    /// network's estimate, when recording.
+    fn decide(
+        &mut self,
+        state: &State,
+        players: &Players,
+        actions: &mut [Action; 4],
+    ) -> anyhow::Result<()> {
+        for (k, &seat) in LEARNING_SEATS.iter().enumerate() {
+            if !state.agents[seat].alive {
+                continue;
+            }
+            let choice = self.seats[k].decide(&players.policy, &self.obs[k])?;
+            actions[seat] = choice.action;
+            if self.options.record {
+                let value = players
+                    .value
+                    .as_ref()
+                    .map_or(0.0, |v| self.seats[k].value(v));
+                self.trajectories[k].push_step(self.seats[k].row(), &choice, value);
+            }
+        }
+        Ok(())
+    }
+
+    /// After a step: each seat alive before it observes the result, is paid the step's
+    /// intermediate reward and, while alive and when measuring jitter, records its cell.
+    fn observe(&mut self, state: &State, was_alive: [bool; 2], actions: &[Action; 4]) {
+        for (k, &seat) in LEARNING_SEATS.iter().enumerate() {
+            if !was_alive[k] {
+                continue;
+            }
+            state.observe_into(seat, &mut self.obs[k]);
+            let t = self.trackers[k].step(actions[seat], &self.obs[k]);
+            if self.options.record {
+                if let Some(r) = self.trajectories[k].rewards.last_mut() {
+                    *r += t;
+                }
+            }
+            if self.options.jitter && state.agents[seat].alive {
+                let p = state.agents[seat].position;
+                self.positions[k].push((p.row, p.col));
+                self.jitter[k].push(is_jitter(&self.positions[k]));
+            }
+        }
+    }
+
+    /// The game's summary once it is over, and, when recording, both trajectories (seat
+    /// 0's, then seat 2's), each seat's final reward paid on its last step.
+    fn finish(
+        mut self,
+        spec: &GameSpec,
+        state: &State,
+        outcome: &Outcome,
+        reward: &RewardConfig,
+    ) -> (GameSummary, Option<Batch>) {
+        let mut summary = GameSummary {
+            index: spec.index,
+            opponent: spec.opponent.clone(),
+            length: state.step_count,
+            result: team_result(outcome),
+            ..Default::default()
+        };
+        let mut total = 0.0;
+        for (k, &seat) in LEARNING_SEATS.iter().enumerate() {
+            let env_reward = outcome.rewards()[seat] as f32;
+            let fin = self.trackers[k].final_reward(env_reward);
+            let earned = self.trackers[k].breakdown();
+            let paid_along_the_way = match reward.mode {
+                RewardMode::Shaped => earned.intermediate(),
+                RewardMode::Env => 0.0,
+            };
+            total += paid_along_the_way + fin;
+            summary.add_seat(env_reward, &earned, state.agents[seat].alive);
+            if let Some(r) = self.trajectories[k].rewards.last_mut() {
+                *r += fin;
+            }
+        }
+        summary.total_reward = total / 2.0;
+        if self.options.jitter {
+            summary.jitter_bins = jitter_bins(&self.jitter);
+        }
+        let batch = self.options.record.then(|| {
+            let mut out = Batch::default();
+            for t in &mut self.trajectories {
+                t.end_trajectory();
+                out.append(t);
+            }
+            out
+        });
+        (summary, batch)
+    }
+}
+
+/// `win`, `loss` or `tie` for the learning team.
+fn team_result(outcome: &Outcome) -> &'static str {
+    match outcome.info.result {
+        GameResult::Win if outcome.info.winners.contains(&(LEARNING_SEATS[0] as u8)) => "win",
+        GameResult::Win => "loss",
+        _ => "tie",
+    }
+}
+
+impl GameSummary {
+    /// Adds one learning seat's share of the means over the two seats (and its counts).
+    fn add_seat(&mut self, env_reward: f32, earned: &Breakdown, alive: bool) {
+        self.env_reward += env_reward / 2.0;
+        self.intermediate_reward += earned.intermediate() / 2.0;
+        self.kill_reward += earned.kill_reward / 2.0;
+        self.explore_reward += earned.explore / 2.0;
+        self.powerup_reward += earned.powerup / 2.0;
+        self.wood_reward += earned.wood / 2.0;
+        self.kills += earned.kills;
+        self.survivors += alive as u32;
+    }
+}
+
+/// Per [`JITTER_BIN`]-step bin: (steps that were jitter, steps) over both seats' flags.
+fn jitter_bins(flags: &[Vec<bool>; 2]) -> Vec<[u32; 2]> {
+    let mut bins: Vec<[u32; 2]> = Vec::new();
+    for seat in flags {
+        for (i, &f) in seat.iter().enumerate() {
+            let bin = i / JITTER_BIN;
+            if bins.len() <= bin {
+                bins.resize(bin + 1, [0, 0]);
+            }
+            bins[bin][0] += f as u32;
+            bins[bin][1] += 1;
+        }
+    }
+    bins
+}
+
+/// Plays one game. With [`PlayOptions::record`], returns the learning seats' samples (one
+/// trajectory per seat, seat 0's then seat 2's).
 fn play_game(
     game: &Game,
     spec: &GameSpec,
     run_seed: u64,
     players: &Players,
     reward: &RewardConfig,
-    record: bool,
-    track_jitter: bool,
+    options: PlayOptions,
     timing: &mut Timing,
 ) -> anyhow::Result<(GameSummary, Option<Batch>)> {
     let seed = game_seed(run_seed, spec.index as usize);
     let mut state = game.new_initial_state(seed);
-    let mut opponents: Vec<Box<dyn Agent>> = Vec::with_capacity(2);
-    for &seat in &OPPONENT_SEATS {
-        let s = game_seed(seed, seat + 1);
-        opponents.push(if spec.opponent == "ppo18" {
-            let net = players
-                .ppo18
-                .clone()
-                .ok_or_else(|| anyhow::anyhow!("a game against ppo18 but no PPO-18 policy"))?;
-            Box::new(NetAgent::new(net, players.ppo18_pick, s))
-        } else {
-            registry::create(&spec.opponent, s).map_err(|e| anyhow::anyhow!("{e}"))?
-        });
-    }
-    let mut seats = LEARNING_SEATS
-        .map(|seat| NetSeat::new(&players.policy, players.pick, game_seed(seed, 100 + seat)));
-    let mut trackers = [Tracker::new(reward), Tracker::new(reward)];
-    let mut obs = [
-        Observation::empty(state.board.size()),
-        Observation::empty(state.board.size()),
-        Observation::empty(state.board.size()),
-        Observation::empty(state.board.size()),
-    ];
-    for (k, &seat) in LEARNING_SEATS.iter().enumerate() {
-        state.observe_into(seat, &mut obs[seat]);
-        trackers[k].reset(&obs[seat]);
-    }
-    let mut trajs: [Trajectory; 2] = Default::default();
-    let mut positions: [Vec<(u8, u8)>; 2] = Default::default();
-    let mut jitter_flags: [Vec<bool>; 2] = Default::default();
-
+    let mut opponents = Opponents::new(spec, players, seed, state.board.size())?;
+    let mut team = LearningTeam::new(&state, seed, players, reward, options);
     loop {
         let mut actions = [Action::Stop; 4];
         let t0 = Instant::now();
-        for (k, &seat) in LEARNING_SEATS.iter().enumerate() {
-            if !state.agents[seat].alive {
-                continue;
-            }
-            let choice = seats[k].decide(&players.policy, &obs[seat])?;
-            actions[seat] = choice.action;
-            if record {
-                let value = players.value.as_ref().map_or(0.0, |v| seats[k].value(v));
-                let b = &mut trajs[k].batch;
-                b.rows.push(seats[k].row());
-                b.actions.push(choice.action.id());
-                b.blocked.push(choice.blocked);
-                b.logp.push(choice.log_prob());
-                b.values.push(value);
-                b.rewards.push(0.0);
-            }
-        }
+        team.decide(&state, players, &mut actions)?;
         let t1 = Instant::now();
-        for (k, &seat) in OPPONENT_SEATS.iter().enumerate() {
-            if state.agents[seat].alive {
-                state.observe_into(seat, &mut obs[seat]);
-                actions[seat] = opponents[k].act(&obs[seat]);
-            }
-        }
+        opponents.act(&state, &mut actions);
         let t2 = Instant::now();
         let was_alive = LEARNING_SEATS.map(|s| state.agents[s].alive);
         let outcome = state.step(&actions);
+        team.observe(&state, was_alive, &actions);
         timing.steps += 1;
-        for (k, &seat) in LEARNING_SEATS.iter().enumerate() {
-            if !was_alive[k] {
-                continue;
-            }
-            state.observe_into(seat, &mut obs[seat]);
-            let t = trackers[k].step(actions[seat], &obs[seat]);
-            if record {
-                if let Some(r) = trajs[k].batch.rewards.last_mut() {
-                    *r += t;
-                }
-            }
-            if track_jitter && state.agents[seat].alive {
-                let p = state.agents[seat].position;
-                positions[k].push((p.row, p.col));
-                jitter_flags[k].push(is_jitter(&positions[k]));
-            }
-        }
-        timing.engine += t2.elapsed().as_secs_f64();
         timing.inference += (t1 - t0).as_secs_f64();
         timing.opponents += (t2 - t1).as_secs_f64();
+        timing.engine += t2.elapsed().as_secs_f64();
         if outcome.done {
-            let mut summary = GameSummary {
-                index: spec.index,
-                opponent: spec.opponent.clone(),
-                length: state.step_count,
-                result: match outcome.info.result {
-                    GameResult::Win if outcome.info.winners.contains(&0) => "win",
-                    GameResult::Win => "loss",
-                    _ => "tie",
-                },
-                ..Default::default()
-            };
-            let mut total = 0.0;
-            for (k, &seat) in LEARNING_SEATS.iter().enumerate() {
-                let e = outcome.rewards()[seat] as f32;
-                let fin = trackers[k].final_reward(e);
-                let b = trackers[k].breakdown();
-                let t_sum = match reward.mode {
-                    crate::config::RewardMode::Shaped => b.intermediate(),
-                    crate::config::RewardMode::Env => 0.0,
-                };
-                total += t_sum + fin;
-                summary.env_reward += e / 2.0;
-                summary.intermediate_reward += b.intermediate() / 2.0;
-                summary.kill_reward += b.kill_reward / 2.0;
-                summary.explore_reward += b.explore / 2.0;
-                summary.powerup_reward += b.powerup / 2.0;
-                summary.wood_reward += b.wood / 2.0;
-                summary.kills += b.kills;
-                summary.survivors += state.agents[seat].alive as u32;
-                if record {
-                    if let Some(r) = trajs[k].batch.rewards.last_mut() {
-                        *r += fin;
-                    }
-                }
-            }
-            summary.total_reward = total / 2.0;
-            if track_jitter {
-                for flags in &jitter_flags {
-                    for (i, &f) in flags.iter().enumerate() {
-                        let bin = i / JITTER_BIN;
-                        if summary.jitter_bins.len() <= bin {
-                            summary.jitter_bins.resize(bin + 1, [0, 0]);
-                        }
-                        summary.jitter_bins[bin][0] += f as u32;
-                        summary.jitter_bins[bin][1] += 1;
-                    }
-                }
-            }
-            let batch = if record {
-                let mut out = Batch::default();
-                for t in &trajs {
-                    let b = &t.batch;
-                    if b.is_empty() {
-                        continue;
-                    }
-                    out.rows.extend(&b.rows);
-                    out.actions.extend_from_slice(&b.actions);
-                    out.blocked.extend_from_slice(&b.blocked);
-                    out.logp.extend_from_slice(&b.logp);
-                    out.values.extend_from_slice(&b.values);
-                    out.rewards.extend_from_slice(&b.rewards);
-                    out.ends.push(out.actions.len());
-                }
-                Some(out)
-            } else {
-                None
-            };
-            return Ok((summary, batch));
+            return Ok(team.finish(spec, &state, &outcome, reward));
         }
     }
 }
@@ -430,15 +531,14 @@ pub fn is_jitter(path: &[(u8, u8)]) -> bool {
 
 /// Plays `specs` over `threads` workers. Returns the summaries (in `specs` order), the
 /// samples of all learning seats (games in `specs` order, seat 0 before seat 2) when
-/// `record`, and the timing.
+/// [`PlayOptions::record`], and the timing.
 pub fn play(
     specs: &[GameSpec],
     run_seed: u64,
     players: &Players,
     reward: &RewardConfig,
     threads: usize,
-    record: bool,
-    track_jitter: bool,
+    options: PlayOptions,
 ) -> anyhow::Result<(Vec<GameSummary>, Batch, Timing)> {
     let mut config = Config::team();
     if let Some(start) = players.learner_start {
@@ -463,14 +563,7 @@ pub fn play(
                         break;
                     }
                     match play_game(
-                        &game,
-                        &specs[i],
-                        run_seed,
-                        players,
-                        reward,
-                        record,
-                        track_jitter,
-                        &mut local,
+                        &game, &specs[i], run_seed, players, reward, options, &mut local,
                     ) {
                         Ok((s, b)) => results.lock().expect("no poisoned lock").push((i, s, b)),
                         Err(e) => {
@@ -492,14 +585,7 @@ pub fn play(
     let mut summaries = Vec::with_capacity(results.len());
     for (_, s, b) in results {
         if let Some(b) = b {
-            let base = batch.actions.len();
-            batch.rows.extend(&b.rows);
-            batch.actions.extend_from_slice(&b.actions);
-            batch.blocked.extend_from_slice(&b.blocked);
-            batch.logp.extend_from_slice(&b.logp);
-            batch.values.extend_from_slice(&b.values);
-            batch.rewards.extend_from_slice(&b.rewards);
-            batch.ends.extend(b.ends.iter().map(|e| e + base));
+            batch.append(&b);
         }
         summaries.push(s);
     }
@@ -546,8 +632,8 @@ mod tests {
             .collect();
         let p = players(4);
         let r = RewardConfig::default();
-        let (s1, b1, t1) = play(&specs, 7, &p, &r, 1, true, false).unwrap();
-        let (s2, b2, _) = play(&specs, 7, &p, &r, 3, true, false).unwrap();
+        let (s1, b1, t1) = play(&specs, 7, &p, &r, 1, PlayOptions::TRAINING).unwrap();
+        let (s2, b2, _) = play(&specs, 7, &p, &r, 3, PlayOptions::TRAINING).unwrap();
         assert_eq!(s1.len(), 4);
         for (a, b) in s1.iter().zip(&s2) {
             assert_eq!((a.index, a.length, a.result), (b.index, b.length, b.result));
@@ -568,7 +654,7 @@ mod tests {
             index: 0,
             opponent: "nobody".into(),
         }];
-        assert!(play(&bad, 7, &p, &r, 1, true, false).is_err());
+        assert!(play(&bad, 7, &p, &r, 1, PlayOptions::TRAINING).is_err());
     }
 
     #[test]

@@ -18,11 +18,11 @@
 //! update shuffles with a seed of its own, so a resumed run plays the same games.
 
 use crate::config::Config;
-use crate::curriculum::{Curriculum, Progress};
+use crate::curriculum::{Curriculum, Phase, Progress};
 use crate::imitation;
 use crate::model::NUM_ACTIONS;
 use crate::ppo::{Learner, UpdateStats};
-use crate::rollout::{self, GameSpec, Players, PolicyNet};
+use crate::rollout::{self, GameSpec, GameSummary, PlayOptions, Players, PolicyNet, Timing};
 use agents::battle::game_seed;
 use anyhow::{bail, Context};
 use burn::module::Module;
@@ -179,6 +179,50 @@ pub struct PhaseReport {
     pub win_rate: f64,
 }
 
+impl PhaseReport {
+    /// Adds a cycle of this phase: its games, times and samples; the mean length and the
+    /// win rate stay means over all the phase's games.
+    fn add(&mut self, cycle: &Cycle) {
+        let k = cycle.summaries.len() as f64;
+        self.games += cycle.summaries.len() as u64;
+        self.rollout_seconds += cycle.rollout_seconds;
+        self.update_seconds += cycle.update.seconds;
+        self.rollout_cpu_seconds += cycle.rollout_cpu_seconds;
+        self.update_cpu_seconds += cycle.update_cpu_seconds;
+        self.seconds += cycle.rollout_seconds + cycle.update.seconds;
+        self.inference_seconds += cycle.timing.inference;
+        self.opponent_seconds += cycle.timing.opponents;
+        self.engine_seconds += cycle.timing.engine;
+        self.samples += cycle.samples as u64;
+        let n = self.games as f64;
+        let length: f64 = cycle.summaries.iter().map(|s| s.length as f64).sum();
+        self.mean_length += (length - self.mean_length * k) / n;
+        self.win_rate += (cycle.wins() as f64 - self.win_rate * k) / n;
+        self.games_per_second = n / self.seconds.max(1e-9);
+    }
+}
+
+/// What one cycle played and learned: for the metrics file, the phase report and the bar.
+struct Cycle {
+    phase: Phase,
+    summaries: Vec<GameSummary>,
+    samples: usize,
+    update: UpdateStats,
+    timing: Timing,
+    rollout_seconds: f64,
+    rollout_cpu_seconds: f64,
+    update_cpu_seconds: f64,
+    /// The cycle's games finished its phase.
+    phase_ended: bool,
+}
+
+impl Cycle {
+    /// Games the learning team won.
+    fn wins(&self) -> usize {
+        self.summaries.iter().filter(|s| s.result == "win").count()
+    }
+}
+
 struct Run {
     dir: PathBuf,
     config: Config,
@@ -223,7 +267,6 @@ pub fn train(dir: &Path, config: Config, options: RunOptions) -> anyhow::Result<
         )
         .as_bytes(),
     )?;
-    let threads = config.worker_threads();
     let mut learner = Learner::new(
         &config.ppo,
         config.model.features,
@@ -232,51 +275,9 @@ pub fn train(dir: &Path, config: Config, options: RunOptions) -> anyhow::Result<
         config.seed,
     );
     let bar = progress_bar(options.progress);
-    if let Some(init) = &config.init_policy {
-        learner.load_policy(init)?;
-        bar.println(format!("policy loaded from {}", init.display()));
-    } else if config.imitation.games > 0 {
-        bar.set_length(config.imitation.games);
-        bar.set_message("imitation");
-        let report = imitation::run(
-            &mut learner,
-            &config.imitation,
-            config.seed,
-            threads,
-            &mut |done, loss| {
-                bar.set_position(done);
-                bar.set_message(format!("imitation, loss {loss:.3}"));
-            },
-        );
-        write_atomic(
-            &dir.join("imitation.json"),
-            serde_json::to_string_pretty(&report)?.as_bytes(),
-        )?;
-        bar.println(format!(
-            "imitation: {} games, {} samples, held-out accuracy {:.3} (majority action {:.3}), {:.0} s playing + {:.0} s training",
-            report.games,
-            report.train_samples,
-            report.holdout_accuracy,
-            report.holdout_majority,
-            report.play_seconds,
-            report.train_seconds
-        ));
-    }
+    learn_start_policy(dir, &config, &mut learner, &bar)?;
     learner.reset_optimizers();
-    let start_policy = learner.policy.to_dense();
-    learner
-        .policy
-        .clone()
-        .save_file(dir.join("start_policy.bpk"))
-        .map_err(|e| anyhow::anyhow!("saving the start policy: {e:?}"))?;
-    let meta = config.meta();
-    crate::onnx::write(&dir.join("start_policy.onnx"), &start_policy, None, meta)?;
-    if config.ppo18_policy.is_none() && curriculum.opponents().iter().any(|o| o == "ppo18") {
-        crate::onnx::write(&dir.join("ppo18.onnx"), &start_policy, None, meta)?;
-        bar.println(
-            "PPO-18: no --ppo18 file given; a frozen copy of the start policy plays it (ppo18.onnx)",
-        );
-    }
+    save_start_policy(dir, &config, &curriculum, &learner, &bar)?;
     let metrics = std::fs::File::create(dir.join("metrics.jsonl"))?;
     let mut run = Run {
         dir: dir.to_path_buf(),
@@ -296,7 +297,78 @@ pub fn train(dir: &Path, config: Config, options: RunOptions) -> anyhow::Result<
         bar,
     };
     run.checkpoint("start")?;
-    run.go()
+    run.train_cycles()
+}
+
+/// The policy RL starts from, into `learner`: `--init-policy`'s, else imitation's (its
+/// report in `imitation.json`), else the network's initial weights.
+fn learn_start_policy(
+    dir: &Path,
+    config: &Config,
+    learner: &mut Learner,
+    bar: &ProgressBar,
+) -> anyhow::Result<()> {
+    if let Some(init) = &config.init_policy {
+        learner.load_policy(init)?;
+        bar.println(format!("policy loaded from {}", init.display()));
+        return Ok(());
+    }
+    if config.imitation.games == 0 {
+        return Ok(());
+    }
+    bar.set_length(config.imitation.games);
+    bar.set_message("imitation");
+    let report = imitation::run(
+        learner,
+        &config.imitation,
+        config.seed,
+        config.worker_threads(),
+        &mut |done, loss| {
+            bar.set_position(done);
+            bar.set_message(format!("imitation, loss {loss:.3}"));
+        },
+    );
+    write_atomic(
+        &dir.join("imitation.json"),
+        serde_json::to_string_pretty(&report)?.as_bytes(),
+    )?;
+    bar.println(format!(
+        "imitation: {} games, {} samples, held-out accuracy {:.3} (majority action {:.3}), {:.0} s playing + {:.0} s training",
+        report.games,
+        report.train_samples,
+        report.holdout_accuracy,
+        report.holdout_majority,
+        report.play_seconds,
+        report.train_seconds
+    ));
+    Ok(())
+}
+
+/// Writes the start policy (`start_policy.bpk` for `--init-policy` of other runs,
+/// `start_policy.onnx`) and, when the curriculum has PPO-18 but no `--ppo18` file was
+/// given, `ppo18.onnx`: a frozen copy of it.
+fn save_start_policy(
+    dir: &Path,
+    config: &Config,
+    curriculum: &Curriculum,
+    learner: &Learner,
+    bar: &ProgressBar,
+) -> anyhow::Result<()> {
+    let start_policy = learner.policy.to_dense();
+    learner
+        .policy
+        .clone()
+        .save_file(dir.join("start_policy.bpk"))
+        .map_err(|e| anyhow::anyhow!("saving the start policy: {e:?}"))?;
+    let meta = config.meta();
+    crate::onnx::write(&dir.join("start_policy.onnx"), &start_policy, None, meta)?;
+    if config.ppo18_policy.is_none() && curriculum.opponents().iter().any(|o| o == "ppo18") {
+        crate::onnx::write(&dir.join("ppo18.onnx"), &start_policy, None, meta)?;
+        bar.println(
+            "PPO-18: no --ppo18 file given; a frozen copy of the start policy plays it (ppo18.onnx)",
+        );
+    }
+    Ok(())
 }
 
 fn load_ppo18(
@@ -374,7 +446,7 @@ pub fn resume(dir: &Path, options: RunOptions) -> anyhow::Result<RunReport> {
         options,
         bar,
     };
-    run.go()
+    run.train_cycles()
 }
 
 /// The directory of the newest complete resume state.
@@ -402,8 +474,9 @@ impl Run {
         Ok(())
     }
 
-    fn go(mut self) -> anyhow::Result<RunReport> {
-        let threads = self.config.worker_threads();
+    /// Plays and learns cycle after cycle until the curriculum is done or `stop_after`
+    /// stops it, checkpointing on the way.
+    fn train_cycles(mut self) -> anyhow::Result<RunReport> {
         let budget = self.curriculum.total();
         self.bar.set_length(budget);
         self.bar.set_position(self.state.progress.games);
@@ -412,129 +485,23 @@ impl Run {
         let games_at_start = self.state.progress.games;
         let mut phases: Vec<PhaseReport> = Vec::new();
         while !self.state.progress.finished(&self.curriculum) {
-            let phase_index = self.state.progress.phase;
-            let phase = self.curriculum.phases[phase_index].clone();
-            let opponents = self
-                .state
-                .progress
-                .next_cycle(&self.curriculum, self.config.ppo.games_per_cycle);
-            let first = self.state.progress.games;
-            let specs: Vec<GameSpec> = opponents
-                .iter()
-                .enumerate()
-                .map(|(i, o)| GameSpec {
-                    index: first + i as u64,
-                    opponent: o.clone(),
-                })
-                .collect();
-            let players = Players {
-                policy: Arc::new(PolicyNet::mlp(
-                    self.learner.policy.to_dense(),
-                    self.config.meta(),
-                )),
-                value: Some(Arc::new(self.learner.value.to_dense())),
-                ppo18: self.ppo18.clone(),
-                pick: policy::Pick::Sample,
-                ppo18_pick: policy::Pick::Sample,
-                learner_start: None,
-            };
-            let t = Instant::now();
-            let cpu0 = cpu_seconds();
-            let (summaries, batch, timing) = rollout::play(
-                &specs,
-                self.config.seed,
-                &players,
-                &self.config.reward,
-                threads,
-                true,
-                false,
-            )?;
-            let rollout_s = t.elapsed().as_secs_f64();
-            let cpu1 = cpu_seconds();
-            let mut rng = SmallRng::seed_from_u64(game_seed(
-                self.config.seed ^ 0x00C0_FFEE,
-                self.state.cycles as usize,
-            ));
-            let stats: UpdateStats = self.learner.update(&batch, phase.value_only, &mut rng);
-            let cpu2 = cpu_seconds();
-            self.state.cycles += 1;
-            let phase_ended = self.state.progress.record(&self.curriculum, &opponents);
-            let games = self.state.progress.games;
-
-            for s in &summaries {
-                let mut v = serde_json::to_value(s)?;
-                v["kind"] = json!("game");
-                v["phase"] = json!(phase.name);
-                self.log(v)?;
-            }
-            let mut u = serde_json::to_value(stats)?;
-            u["kind"] = json!("update");
-            u["games"] = json!(games);
-            u["phase"] = json!(phase.name);
-            u["cycle"] = json!(self.state.cycles);
-            u["rollout_seconds"] = json!(rollout_s);
-            u["rollout_cpu_seconds"] = json!(cpu1 - cpu0);
-            u["update_cpu_seconds"] = json!(cpu2 - cpu1);
-            u["timing"] = serde_json::to_value(timing)?;
-            self.log(u)?;
-
-            if phases.last().is_none_or(|p| p.phase != phase.name) {
+            let cycle = self.cycle()?;
+            self.log_cycle(&cycle)?;
+            if phases.last().is_none_or(|p| p.phase != cycle.phase.name) {
                 phases.push(PhaseReport {
-                    phase: phase.name.clone(),
+                    phase: cycle.phase.name.clone(),
                     ..Default::default()
                 });
             }
-            let p = phases.last_mut().expect("just pushed");
-            p.games += summaries.len() as u64;
-            p.rollout_seconds += rollout_s;
-            p.update_seconds += stats.seconds;
-            p.rollout_cpu_seconds += cpu1 - cpu0;
-            p.update_cpu_seconds += cpu2 - cpu1;
-            p.seconds += rollout_s + stats.seconds;
-            p.inference_seconds += timing.inference;
-            p.opponent_seconds += timing.opponents;
-            p.engine_seconds += timing.engine;
-            p.samples += batch.len() as u64;
-            let wins = summaries.iter().filter(|s| s.result == "win").count() as f64;
-            let len: f64 = summaries.iter().map(|s| s.length as f64).sum();
-            let n = p.games as f64;
-            let k = summaries.len() as f64;
-            p.mean_length += (len - p.mean_length * k) / n;
-            p.win_rate += (wins - p.win_rate * k) / n;
-            p.games_per_second = p.games as f64 / p.seconds.max(1e-9);
-
-            self.bar.set_position(games);
-            let rate = (games - games_at_start) as f64 / started.elapsed().as_secs_f64().max(1e-9);
-            self.bar.set_message(format!(
-                "{}{} {:.1} games/s, win {:.2}",
-                phase.name,
-                if phase.value_only {
-                    " (value only)"
-                } else {
-                    ""
-                },
-                rate,
-                wins / k.max(1.0),
-            ));
-
-            let every = self.config.checkpoint_every;
-            let crossed = games / every > self.state.last_checkpoint_games / every;
-            let finished = self.state.progress.finished(&self.curriculum);
-            if phase_ended || crossed || finished {
-                let label = if phase_ended {
-                    format!("end of {}", phase.name)
-                } else {
-                    "periodic".to_string()
-                };
-                self.checkpoint(&label)?;
-            }
-            if let Some(stop) = self.options.stop_after {
-                if games >= stop && !finished {
-                    if self.state.last_checkpoint_games != games {
-                        self.checkpoint("stop")?;
-                    }
-                    break;
-                }
+            phases.last_mut().expect("just pushed").add(&cycle);
+            let played = self.state.progress.games - games_at_start;
+            self.show_progress(
+                &cycle,
+                played as f64 / started.elapsed().as_secs_f64().max(1e-9),
+            );
+            self.checkpoint_if_due(&cycle)?;
+            if self.stop_asked()? {
+                break;
             }
         }
         self.metrics.flush()?;
@@ -547,6 +514,139 @@ impl Run {
             rl_seconds: started.elapsed().as_secs_f64(),
             phases,
         })
+    }
+
+    /// One cycle: the curriculum's next games played by the current networks, then one
+    /// PPO update on their samples; the curriculum position moves past those games.
+    fn cycle(&mut self) -> anyhow::Result<Cycle> {
+        let phase = self.curriculum.phases[self.state.progress.phase].clone();
+        let opponents = self
+            .state
+            .progress
+            .next_cycle(&self.curriculum, self.config.ppo.games_per_cycle);
+        let first = self.state.progress.games;
+        let specs: Vec<GameSpec> = opponents
+            .iter()
+            .enumerate()
+            .map(|(i, o)| GameSpec {
+                index: first + i as u64,
+                opponent: o.clone(),
+            })
+            .collect();
+        let t = Instant::now();
+        let cpu0 = cpu_seconds();
+        let (summaries, batch, timing) = rollout::play(
+            &specs,
+            self.config.seed,
+            &self.players(),
+            &self.config.reward,
+            self.config.worker_threads(),
+            PlayOptions::TRAINING,
+        )?;
+        let rollout_seconds = t.elapsed().as_secs_f64();
+        let cpu1 = cpu_seconds();
+        // Each cycle's shuffles have a seed of their own: a resumed run updates alike.
+        let mut rng = SmallRng::seed_from_u64(game_seed(
+            self.config.seed ^ 0x00C0_FFEE,
+            self.state.cycles as usize,
+        ));
+        let update = self.learner.update(&batch, phase.value_only, &mut rng);
+        let cpu2 = cpu_seconds();
+        self.state.cycles += 1;
+        let phase_ended = self.state.progress.record(&self.curriculum, &opponents);
+        Ok(Cycle {
+            phase,
+            summaries,
+            samples: batch.len(),
+            update,
+            timing,
+            rollout_seconds,
+            rollout_cpu_seconds: cpu1 - cpu0,
+            update_cpu_seconds: cpu2 - cpu1,
+            phase_ended,
+        })
+    }
+
+    /// The learning team's networks as they are now (sampling, as PPO trains), and the
+    /// PPO-18 opponent.
+    fn players(&self) -> Players {
+        Players {
+            policy: Arc::new(PolicyNet::mlp(
+                self.learner.policy.to_dense(),
+                self.config.meta(),
+            )),
+            value: Some(Arc::new(self.learner.value.to_dense())),
+            ppo18: self.ppo18.clone(),
+            pick: policy::Pick::Sample,
+            ppo18_pick: policy::Pick::Sample,
+            learner_start: None,
+        }
+    }
+
+    /// A cycle's lines of `metrics.jsonl`: one per game, then the update's.
+    fn log_cycle(&mut self, cycle: &Cycle) -> anyhow::Result<()> {
+        for s in &cycle.summaries {
+            let mut v = serde_json::to_value(s)?;
+            v["kind"] = json!("game");
+            v["phase"] = json!(cycle.phase.name);
+            self.log(v)?;
+        }
+        let mut u = serde_json::to_value(cycle.update)?;
+        u["kind"] = json!("update");
+        u["games"] = json!(self.state.progress.games);
+        u["phase"] = json!(cycle.phase.name);
+        u["cycle"] = json!(self.state.cycles);
+        u["rollout_seconds"] = json!(cycle.rollout_seconds);
+        u["rollout_cpu_seconds"] = json!(cycle.rollout_cpu_seconds);
+        u["update_cpu_seconds"] = json!(cycle.update_cpu_seconds);
+        u["timing"] = serde_json::to_value(cycle.timing)?;
+        self.log(u)
+    }
+
+    /// The progress bar after a cycle: games played, the phase, the speed of this session
+    /// and the cycle's win rate.
+    fn show_progress(&self, cycle: &Cycle, games_per_second: f64) {
+        self.bar.set_position(self.state.progress.games);
+        self.bar.set_message(format!(
+            "{}{} {:.1} games/s, win {:.2}",
+            cycle.phase.name,
+            if cycle.phase.value_only {
+                " (value only)"
+            } else {
+                ""
+            },
+            games_per_second,
+            cycle.wins() as f64 / cycle.summaries.len().max(1) as f64,
+        ));
+    }
+
+    /// Checkpoints after a cycle that ended its phase, crossed a multiple of
+    /// `checkpoint_every` games or finished the budget.
+    fn checkpoint_if_due(&mut self, cycle: &Cycle) -> anyhow::Result<()> {
+        let games = self.state.progress.games;
+        let every = self.config.checkpoint_every;
+        let crossed = games / every > self.state.last_checkpoint_games / every;
+        if cycle.phase_ended || crossed || self.state.progress.finished(&self.curriculum) {
+            let label = if cycle.phase_ended {
+                format!("end of {}", cycle.phase.name)
+            } else {
+                "periodic".to_string()
+            };
+            self.checkpoint(&label)?;
+        }
+        Ok(())
+    }
+
+    /// Whether `stop_after` stops the run here, before the end of its budget; the stop
+    /// is checkpointed (unless this cycle just was) so that a resume starts from it.
+    fn stop_asked(&mut self) -> anyhow::Result<bool> {
+        let games = self.state.progress.games;
+        let stop = self.options.stop_after.is_some_and(|s| games >= s)
+            && !self.state.progress.finished(&self.curriculum);
+        if stop && self.state.last_checkpoint_games != games {
+            self.checkpoint("stop")?;
+        }
+        Ok(stop)
     }
 
     /// Writes the ONNX checkpoint, the resume state, and publishes.
