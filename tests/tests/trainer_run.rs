@@ -32,6 +32,19 @@ fn tiny_config() -> Config {
     c
 }
 
+/// The games at which `lines` (checkpoint or update lines of metrics.jsonl) were written.
+fn games_of<'a>(lines: impl IntoIterator<Item = &'a Value>) -> Vec<u64> {
+    lines
+        .into_iter()
+        .map(|l| l["games"].as_u64().unwrap())
+        .collect()
+}
+
+/// The content hash of a checkpoint file: the version the server gives it.
+fn version_of(dir: &Path, file: &str) -> String {
+    content_hash(&std::fs::read(dir.join(file)).unwrap())
+}
+
 fn lines(dir: &Path, kind: &str) -> Vec<Value> {
     std::fs::read_to_string(dir.join("metrics.jsonl"))
         .unwrap()
@@ -76,14 +89,26 @@ async fn a_tiny_run_checkpoints_stops_resumes_finishes_and_publishes_to_the_serv
     assert!(!first.finished);
     // Cycles of 32 after an 8-game warm-up: the first cycle to reach 96 ends at 104.
     assert_eq!(first.games, 104);
-    assert!(dir.join("imitation.json").exists());
+    // 30 imitation games, the last 20% (6) held out.
+    let imitation: Value =
+        serde_json::from_slice(&std::fs::read(dir.join("imitation.json")).unwrap()).unwrap();
+    assert_eq!(imitation["games"], 30, "{imitation}");
+    assert_eq!(imitation["holdout_games"], 6, "{imitation}");
     assert!(
-        dir.join("ppo18.onnx").exists(),
+        imitation["train_samples"].as_u64().unwrap() > 0,
+        "{imitation}"
+    );
+    assert_eq!(
+        std::fs::read(dir.join("ppo18.onnx")).unwrap(),
+        std::fs::read(dir.join("start_policy.onnx")).unwrap(),
         "the start policy plays PPO-18"
     );
     assert_eq!(lines(&dir, "game").len(), 104);
+    // Checkpoints at the start, the warm-up's end (8), the first cycle past 64 games (72)
+    // and the stop (104): every upload refused.
     let refused = lines(&dir, "checkpoint");
-    assert!(!refused.is_empty());
+    assert_eq!(games_of(&refused), [0, 8, 72, 104]);
+    assert_eq!(first.checkpoints.len(), 4, "{:?}", first.checkpoints);
     for c in &refused {
         let e = c["publish_error"].as_str().unwrap_or_else(|| panic!("{c}"));
         assert!(e.contains("401"), "{e}");
@@ -131,15 +156,66 @@ async fn a_tiny_run_checkpoints_stops_resumes_finishes_and_publishes_to_the_serv
         let n = games[..8].iter().filter(|g| g["opponent"] == o).count();
         assert_eq!(n, 2, "{o}");
     }
+    // Then phase 1: 95% of 192 is 182.4 and 4 × 45.6 round up by largest remainder to
+    // 46 games per opponent, 184 in all.
+    assert!(games[8..].iter().all(|g| g["phase"] == "phase1"));
+    for o in ["static", "smart_simple", "smart_simple_nobomb", "ppo18"] {
+        let n = games[8..].iter().filter(|g| g["opponent"] == o).count();
+        assert_eq!(n, 46, "{o}");
+    }
+    // Each game line is what the reference's Team rules and Eq. 1 allow.
+    let number = |g: &Value, field: &str| g[field].as_f64().unwrap_or_else(|| panic!("{g}"));
     for g in &games {
-        for field in [
-            "env_reward",
-            "total_reward",
-            "intermediate_reward",
-            "length",
-        ] {
-            assert!(g[field].is_number(), "{field} in {g}");
+        let (length, survivors) = (number(g, "length"), number(g, "survivors"));
+        assert!((1.0..=800.0).contains(&length), "{g}");
+        // E is +1 for both learning seats on a win, -1 on a loss or a tie.
+        match g["result"].as_str().unwrap() {
+            "win" => assert!(number(g, "env_reward") == 1.0 && survivors >= 1.0, "{g}"),
+            "loss" => assert!(number(g, "env_reward") == -1.0 && survivors == 0.0, "{g}"),
+            "tie" => assert!(
+                number(g, "env_reward") == -1.0 && (length == 800.0 || survivors == 0.0),
+                "{g}"
+            ),
+            other => panic!("result {other} in {g}"),
         }
+        // Eq. 1 with the default weights: total = T + 0.5·E + 0.5·K, T = explore +
+        // power-ups + wood (means over the two seats, so the sums hold for the means).
+        let t = number(g, "intermediate_reward");
+        let parts =
+            number(g, "explore_reward") + number(g, "powerup_reward") + number(g, "wood_reward");
+        assert!((t - parts).abs() < 1e-4, "{g}");
+        let total = t + 0.5 * number(g, "env_reward") + 0.5 * number(g, "kill_reward");
+        assert!((number(g, "total_reward") - total).abs() < 1e-4, "{g}");
+    }
+    // One update per cycle, none lost or repeated by the resume: the 8-game warm-up
+    // (value only), then cycles of 32 games, the last of 24.
+    let updates = lines(&dir, "update");
+    assert_eq!(games_of(&updates), [8, 40, 72, 104, 136, 168, 192]);
+    let cycles: Vec<u64> = updates
+        .iter()
+        .map(|u| u["cycle"].as_u64().unwrap())
+        .collect();
+    assert_eq!(cycles, (1..=7).collect::<Vec<_>>());
+    let mut first_game = 0;
+    for (i, u) in updates.iter().enumerate() {
+        assert_eq!(u["value_only"], i == 0, "{u}");
+        assert_eq!(u["phase"], if i == 0 { "warmup" } else { "phase1" }, "{u}");
+        // A sample per step of each living learning seat: at least one per seat and
+        // game, at most two per step of the cycle's games.
+        let end = u["games"].as_u64().unwrap();
+        let cycle_games = || {
+            games
+                .iter()
+                .filter(|g| (first_game..end).contains(&g["index"].as_u64().unwrap()))
+        };
+        let steps: f64 = cycle_games().map(|g| number(g, "length")).sum();
+        let samples = number(u, "samples");
+        let n = cycle_games().count() as f64;
+        assert!(
+            samples >= 2.0 * n && samples <= 2.0 * steps,
+            "{samples} samples, {n} games, {steps} steps: {u}"
+        );
+        first_game = end;
     }
     // Checkpoints: the start, the warm-up's end, the first cycles past 64 and 128 games,
     // the stop, the end.
@@ -154,13 +230,41 @@ async fn a_tiny_run_checkpoints_stops_resumes_finishes_and_publishes_to_the_serv
         std::fs::read(dir.join("checkpoints/games_000192.onnx")).unwrap()
     );
 
-    // The server took the checkpoints after the resume; the last one is what it serves.
+    let checkpoints = lines(&dir, "checkpoint");
+    assert_eq!(games_of(&checkpoints), [0, 8, 72, 104, 136, 192]);
+    let labels: Vec<&str> = checkpoints
+        .iter()
+        .map(|c| c["label"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        labels,
+        [
+            "start",
+            "end of warmup",
+            "periodic",
+            "stop",
+            "periodic",
+            "end of phase1"
+        ]
+    );
+
+    // The server took the checkpoints after the resume, each at the content hash of the
+    // file written; the last one is what it serves.
     let version = content_hash(&latest);
-    let published: Vec<Value> = lines(&dir, "checkpoint")
-        .into_iter()
+    let published: Vec<&Value> = checkpoints
+        .iter()
         .filter(|c| c.get("published").is_some())
         .collect();
-    assert_eq!(published.len(), 2, "136 and 192 were published");
+    assert_eq!(games_of(published.iter().copied()), [136, 192]);
+    for c in &published {
+        let file = format!("checkpoints/{}", c["file"].as_str().unwrap());
+        assert_eq!(
+            c["published"]["version"],
+            version_of(&dir, &file).as_str(),
+            "{c}"
+        );
+        assert_eq!(c["published"]["agent"], "ppo:tiny", "{c}");
+    }
     assert_eq!(
         published.last().unwrap()["published"]["version"],
         version.as_str()
