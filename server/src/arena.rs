@@ -22,6 +22,7 @@
 use crate::db::{self, Db, Finished, MatchRecord};
 use crate::hosted::AgentHost;
 use crate::metrics::{label, Metrics};
+use crate::viewer::view;
 use crate::ws::protocol;
 use agents::battle::game_seed;
 use agents::Agent;
@@ -597,8 +598,8 @@ impl<'a> Table<'a> {
     /// Publishes the current state to spectators, if any watch.
     fn publish(&self) {
         if self.live.view.receiver_count() > 0 {
-            let view = crate::viewer::view::state(&self.state);
-            self.live.view.send_replace(Some(Arc::new(view)));
+            let json = view::state(&self.state);
+            self.live.view.send_replace(Some(Arc::new(json)));
         }
     }
 

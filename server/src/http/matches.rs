@@ -20,6 +20,7 @@
 
 use crate::arena::{CreateError, NewMatch, Seat};
 use crate::http::api::{answer, read_body, ApiError};
+use crate::viewer::view;
 use crate::AppState;
 use axum::body::Body;
 use axum::extract::{Path, Query, State};
@@ -259,7 +260,7 @@ async fn replay_states(State(state): State<Arc<AppState>>, Path(id): Path<String
         let made = tokio::task::spawn_blocking(move || {
             let r: rules::replay::Replay =
                 serde_json::from_str(&text).map_err(|e| format!("the stored replay: {e}"))?;
-            let states = crate::viewer::view::replay_states(&r)?;
+            let states = view::replay_states(&r)?;
             Ok::<_, String>(json!({
                 "match_id": id,
                 "agents": r.agents,

@@ -13,6 +13,11 @@
 //! it again after each match; an entrant that is not connected is skipped. Pairing: the
 //! available entrant with the fewest games, against the available entrant closest to it in
 //! rating, or with probability [`EXPLORE`] against any other.
+//!
+//! The [`Scheduler`] starts ordinary arena matches (`source` `ladder`) and keeps their
+//! entrants; the arena's listener (see [`crate::app`]) brings their ends back:
+//! [`Ladder::store_result`] inside the transaction that stores a result,
+//! [`Ladder::match_ended`] once a match is over.
 
 pub mod rating;
 pub mod store;

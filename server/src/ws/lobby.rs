@@ -244,8 +244,7 @@ impl Lobby {
         events: mpsc::UnboundedSender<arena::Event>,
         room: Option<&str>,
     ) -> Joined {
-        let kind = room.map(RoomKind::of);
-        let deadline = match self.room_deadline(agents, kind.as_ref(), room) {
+        let deadline = match self.room_deadline(agents, room) {
             Ok(d) => d,
             Err(e) => return Joined::Fail(e),
         };
@@ -255,52 +254,50 @@ impl Lobby {
             Err(refused) => return refused,
         };
         let player_id = waiter.player_id.clone();
+        let g = &mut *g;
+        // Every room plays the default env but a match made over HTTP, which plays its own.
         let default_mode = || DEFAULT_ENV.to_string();
-        let placed = match (kind, room) {
-            (Some(kind), Some(name)) => match kind {
+        let placed = match room {
+            None => self.join_public(arena, g, waiter).map(|()| default_mode()),
+            Some(name) => match RoomKind::of(name) {
                 RoomKind::Plain => self
-                    .join_room(arena, &mut g, waiter, name)
+                    .join_room(arena, g, waiter, name)
                     .map(|()| default_mode()),
                 RoomKind::Vs(agent) => self
-                    .join_vs(arena, &mut g, waiter, agent, name, deadline)
+                    .join_vs(arena, g, waiter, agent, name, deadline)
                     .map(|()| default_mode()),
                 RoomKind::Team(agent) => self
-                    .join_team(arena, &mut g, waiter, agent, name, deadline)
+                    .join_team(arena, g, waiter, agent, name, deadline)
                     .map(|()| default_mode()),
-                RoomKind::Api(id) => self.join_match(arena, &mut g, waiter, &id),
+                RoomKind::Api(id) => self.join_match(arena, g, waiter, &id),
                 RoomKind::Ladder(_) => Err(Joined::Fail(
                     "a ladder room is joined with its entrant's token (Lobby::join_ladder)".into(),
                 )),
             },
-            _ => self
-                .join_public(arena, &mut g, waiter)
-                .map(|()| default_mode()),
         };
         match placed {
             Ok(mode) => Joined::Registered { player_id, mode },
             Err(refused) => {
                 // Not registered after all: refused, or no place for the match (taken
                 // meanwhile by a match made over HTTP); the others keep waiting.
-                remove_waiter(&mut g, conn);
+                remove_waiter(g, conn);
                 g.registered.remove(&conn);
                 refused
             }
         }
     }
 
-    /// The per-move deadline of a match in room `room` of `kind`: a `vs:` or `team:`
-    /// room's option, once its agent is known to be hosted; the lobby's otherwise.
-    fn room_deadline(
-        &self,
-        agents: &AgentHost,
-        kind: Option<&RoomKind>,
-        room: Option<&str>,
-    ) -> Result<Duration, String> {
-        let Some(RoomKind::Vs(agent) | RoomKind::Team(agent)) = kind else {
+    /// The per-move deadline of a match in `room`: a `vs:` or `team:` room's option, once
+    /// its agent is known to be hosted; the lobby's otherwise.
+    fn room_deadline(&self, agents: &AgentHost, room: Option<&str>) -> Result<Duration, String> {
+        let Some(name) = room else {
             return Ok(self.limits.deadline);
         };
-        agents.check(agent)?;
-        Ok(room_deadline(room.unwrap_or_default())?.unwrap_or(self.limits.deadline))
+        let (RoomKind::Vs(agent) | RoomKind::Team(agent)) = RoomKind::of(name) else {
+            return Ok(self.limits.deadline);
+        };
+        agents.check(&agent)?;
+        Ok(room_deadline(name)?.unwrap_or(self.limits.deadline))
     }
 
     /// A new waiter for connection `conn`, unless it is registered already or the server
