@@ -140,8 +140,8 @@ pub struct Remote {
     pub events: mpsc::UnboundedSender<Event>,
 }
 
-/// Who hears what happens to the arena's matches. The arena is handed one when it is made
-/// and calls nothing else outside itself.
+/// Who hears what happens to the arena's matches: the arena is handed one when it is made
+/// and knows nothing else of who made a match or waits for its end.
 pub trait Listener: Send + Sync {
     /// Match `spec`, made with [`Arena::create`], waits for its remote players: the
     /// listener seats them and starts it ([`Arena::start`]), or lets it expire.
@@ -166,7 +166,9 @@ pub struct Handles {
     pub agents: Arc<AgentHost>,
     /// Where matches, results and replays are recorded.
     pub db: Db,
+    /// Where matches and remote answers are counted.
     pub metrics: Arc<Metrics>,
+    /// Who hears what happens to matches.
     pub listener: Arc<dyn Listener>,
 }
 
