@@ -50,7 +50,7 @@ pub fn router(state: Arc<AppState>) -> Router {
         .merge(http::routes())
         .merge(ws::routes())
         .merge(viewer::routes());
-    http::with_fallbacks(routes).with_state(state)
+    http::serve(routes, state)
 }
 
 /// What the arena's matches tell the rest of the server: the lobby seats the matches that
@@ -152,7 +152,7 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<Running> {
         let listener = tokio::net::TcpListener::bind((config.bind.ip(), *port)).await?;
         agent_addrs.push((agent.clone(), listener.local_addr()?));
         let routes = http::agent_protocol::root_routes(agent.clone());
-        let app = http::with_fallbacks(routes).with_state(state.clone());
+        let app = http::serve(routes, state.clone());
         tasks.push(tokio::spawn(async move {
             if let Err(e) = axum::serve(listener, app).await {
                 tracing::error!("agent port stopped: {e}");
@@ -168,6 +168,11 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<Running> {
             db: state.db.clone(),
         };
         tasks.push(tokio::spawn(scheduler.run()));
+    }
+    if config.admin_token().is_none() {
+        tracing::info!(
+            "admin routes are off: no --admin-token (POMMER_ADMIN_TOKEN), or an empty one"
+        );
     }
     tracing::info!(%addr, "serving");
     Ok(Running {

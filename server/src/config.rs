@@ -57,9 +57,15 @@ pub struct ServerConfig {
     pub batch_window_us: u64,
 
     /// Token that `PUT /admin/policies/<name>` must carry (`Authorization: Bearer TOKEN`);
-    /// without one the admin routes are off.
+    /// without one, or with an empty one, the admin routes are off.
     #[arg(long, env = "POMMER_ADMIN_TOKEN", hide_env_values = true)]
     pub admin_token: Option<String>,
+
+    /// An origin other than the server's own (`https://viewer.example`) whose web pages may
+    /// call the HTTP routes (CORS); repeatable. Requests that create or change anything
+    /// (POST, PUT, DELETE) from any other origin are refused.
+    #[arg(long = "allowed-origin", env = "POMMER_ALLOWED_ORIGINS", value_delimiter = ',', value_parser = parse_origin)]
+    pub allowed_origins: Vec<String>,
 
     /// Largest policy file accepted by `PUT /admin/policies/<name>`, in bytes.
     #[arg(long, env = "POMMER_MAX_POLICY_BYTES", default_value_t = 64 << 20)]
@@ -99,7 +105,29 @@ fn parse_agent_port(s: &str) -> Result<(u16, String), String> {
     Ok((port, agent.to_string()))
 }
 
+/// An origin as browsers send it: `http` or `https`, a host, maybe a port, no path (a
+/// trailing `/` is dropped).
+fn parse_origin(s: &str) -> Result<String, String> {
+    let origin = s.trim().trim_end_matches('/');
+    let host = origin
+        .strip_prefix("http://")
+        .or_else(|| origin.strip_prefix("https://"))
+        .ok_or_else(|| format!("'{s}' is not an origin: it must start with http:// or https://"))?;
+    if host.is_empty() || host.contains(['/', '?', '#', ' ']) || !origin.is_ascii() {
+        return Err(format!(
+            "'{s}' is not an origin: expected SCHEME://HOST[:PORT] and nothing after"
+        ));
+    }
+    Ok(origin.to_string())
+}
+
 impl ServerConfig {
+    /// The admin token, if the admin routes are on: an empty (or blank) token is none, so
+    /// that `POMMER_ADMIN_TOKEN=` cannot open them to requests without a token.
+    pub fn admin_token(&self) -> Option<&str> {
+        self.admin_token.as_deref().filter(|t| !t.trim().is_empty())
+    }
+
     /// Defaults for tests: loopback on a free port, data in `dir`.
     pub fn for_tests(dir: &std::path::Path) -> ServerConfig {
         let mut c = ServerConfig::parse_from(["server"]);

@@ -26,11 +26,11 @@
 
 use crate::batcher::Hosted;
 use crate::hosted::{Resolved, SessionError};
-use crate::http::api::{error_response, json_bytes, parse_obs, read_body, scan, ApiError};
+use crate::http::api::{error_response, json_bytes, parse_obs, read_json, scan, ApiError};
 use crate::metrics::label;
 use crate::AppState;
-use axum::body::{Body, Bytes};
-use axum::extract::State;
+use axum::body::Bytes;
+use axum::extract::{Request, State};
 use axum::http::StatusCode;
 use axum::response::Response;
 use axum::routing::post;
@@ -192,10 +192,10 @@ struct ActReply<'a> {
     version: &'a str,
 }
 
-async fn act(State(s): State<Arc<AppState>>, body: Body) -> Response {
+async fn act(State(s): State<Arc<AppState>>, request: Request) -> Response {
     let started = Instant::now();
     s.metrics.inc("http_requests_total", label("route", "/act"));
-    let r = match read_body(body, s.config.max_frame_bytes).await {
+    let r = match read_json(request, s.config.max_frame_bytes).await {
         Ok(b) => act_one(&s, &b).await,
         Err(e) => Err(e),
     };
@@ -262,11 +262,11 @@ struct BatchReply<'a> {
     version: &'a str,
 }
 
-async fn act_batch(State(s): State<Arc<AppState>>, body: Body) -> Response {
+async fn act_batch(State(s): State<Arc<AppState>>, request: Request) -> Response {
     let started = Instant::now();
     s.metrics
         .inc("http_requests_total", label("route", "/act/batch"));
-    let r = match read_body(body, s.config.max_frame_bytes).await {
+    let r = match read_json(request, s.config.max_frame_bytes).await {
         Ok(b) => act_many(&s, b).await,
         Err(e) => Err(e),
     };

@@ -6,17 +6,17 @@
 //! version serving. Matches and agent-protocol routes already playing keep the version
 //! they started with until their game ends.
 //!
-//! Answers: 200 `{"agent", "version", "previous"}`; 401 without the right token; 403 when
-//! the server has no admin token; 400 for a bad name; 413 for a file over
-//! `--max-policy-bytes`; 422 for a model that does not load or play. Errors are
+//! Answers: 200 `{"agent", "version", "previous"}`; 401 without the right token, before
+//! any of the body is read; 403 when the server has no admin token (or an empty one); 400
+//! for a bad name; 413 for a file over `--max-policy-bytes` (at once when `Content-Length`
+//! says so); 422 for a model that does not load or play. Errors are
 //! `{"error": WHY, "field": NAME}` (see [`crate::http::api`]).
 
 use crate::hosted::SwapError;
 use crate::http::api::{error_response, json_bytes, read_body, ApiError};
 use crate::metrics::label;
 use crate::AppState;
-use axum::body::Body;
-use axum::extract::{Path, State};
+use axum::extract::{Path, Request, State};
 use axum::http::{header, HeaderMap, StatusCode};
 use axum::response::Response;
 use axum::routing::put;
@@ -33,30 +33,22 @@ const ROUTE: &str = "/admin/policies/{name}";
 async fn put_policy(
     State(s): State<Arc<AppState>>,
     Path(name): Path<String>,
-    headers: HeaderMap,
-    body: Body,
+    request: Request,
 ) -> Response {
     s.metrics.inc("http_requests_total", label("route", ROUTE));
-    match swap(&s, &name, &headers, body).await {
+    match swap(&s, &name, request).await {
         Ok(body) => json_bytes(StatusCode::OK, body),
         Err(e) => error_response(&s.metrics, ROUTE, e),
     }
 }
 
-async fn swap(
-    s: &Arc<AppState>,
-    name: &str,
-    headers: &HeaderMap,
-    body: Body,
-) -> Result<Vec<u8>, ApiError> {
-    if let Err(refused) = authorize(s.config.admin_token.as_deref(), headers) {
-        // Read (and drop) what the client is sending, up to the size limit, before
-        // answering: a server that answers mid-upload and closes makes the client fail on
-        // a broken pipe before it can read why.
-        let _ = read_body(body, s.config.max_policy_bytes).await;
-        return Err(refused);
-    }
-    let bytes = read_body(body, s.config.max_policy_bytes).await?;
+async fn swap(s: &Arc<AppState>, name: &str, request: Request) -> Result<Vec<u8>, ApiError> {
+    // The token is checked before any of the body is read, and a declared length over the
+    // limit refused before too: a client without the token cannot make the server take in
+    // (or hold) megabytes. A client still sending when it is refused may see its upload
+    // cut off; one that sends `Expect: 100-continue` gets the refusal before it sends.
+    authorize(s.config.admin_token(), request.headers())?;
+    let bytes = read_body(request, s.config.max_policy_bytes).await?;
     let (state, name) = (s.clone(), name.to_string());
     // Loading and checking a model takes tens of milliseconds: off the async workers.
     let swapped = tokio::task::spawn_blocking(move || {
@@ -82,7 +74,7 @@ fn authorize(token: Option<&str>, headers: &HeaderMap) -> Result<(), ApiError> {
     let Some(want) = token else {
         return Err(ApiError::new(
             StatusCode::FORBIDDEN,
-            "the admin routes are off: start the server with --admin-token (POMMER_ADMIN_TOKEN)",
+            "the admin routes are off: start the server with a non-empty --admin-token (POMMER_ADMIN_TOKEN)",
         ));
     };
     let given = headers

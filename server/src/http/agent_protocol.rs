@@ -22,8 +22,8 @@ use crate::http::api::{error_response, json_bytes, parse_obs, read_body, scan, A
 use crate::metrics::label;
 use crate::AppState;
 use agents::Agent;
-use axum::body::{Body, Bytes};
-use axum::extract::{Path, State};
+use axum::body::Bytes;
+use axum::extract::{Path, Request, State};
 use axum::http::StatusCode;
 use axum::response::Response;
 use axum::routing::{get, post};
@@ -113,7 +113,7 @@ impl Op {
 fn protocol(slots: Arc<Slots>) -> Router<Arc<AppState>> {
     let handler = |op: Op| {
         let slots = slots.clone();
-        move |State(s): State<Arc<AppState>>, name: Option<Path<String>>, body: Body| async move {
+        move |State(s): State<Arc<AppState>>, name: Option<Path<String>>, body: Request| async move {
             let route = slots.route(op);
             s.metrics.inc("http_requests_total", label("route", &route));
             let response = match slots.get(&s, name.map(|p| p.0)) {
@@ -200,7 +200,10 @@ struct Fields<'a> {
     reward: Option<&'a str>,
 }
 
-async fn fields_of(s: &AppState, body: Body) -> Result<Bytes, ApiError> {
+/// The body of a protocol request, whatever its `Content-Type`: the reference's
+/// `HttpAgent` sends `application/json`, but the clients of agent containers are not ours
+/// to change, so these routes take the body as it comes.
+async fn fields_of(s: &AppState, body: Request) -> Result<Bytes, ApiError> {
     read_body(body, s.config.max_frame_bytes).await
 }
 
@@ -252,7 +255,7 @@ fn json_int(text: &str, name: &str) -> Result<i64, ApiError> {
         })
 }
 
-async fn init_agent(s: &AppState, slot: &Slot, body: Body) -> Result<Response, ApiError> {
+async fn init_agent(s: &AppState, slot: &Slot, body: Request) -> Result<Response, ApiError> {
     let r: Result<(), ApiError> = async {
         let bytes = fields_of(s, body).await?;
         let f = parse_fields(&bytes)?;
@@ -292,7 +295,7 @@ async fn init_agent(s: &AppState, slot: &Slot, body: Body) -> Result<Response, A
     r.map(|()| flask(SUCCESS.to_vec()))
 }
 
-async fn action(s: &AppState, slot: &Slot, body: Body) -> Result<Response, ApiError> {
+async fn action(s: &AppState, slot: &Slot, body: Request) -> Result<Response, ApiError> {
     let r: Result<u8, ApiError> = async {
         let bytes = fields_of(s, body).await?;
         let f = parse_fields(&bytes)?;
@@ -331,7 +334,7 @@ async fn action(s: &AppState, slot: &Slot, body: Body) -> Result<Response, ApiEr
     r.map(|a| flask(format!("{{\"action\":{a}}}\n").into_bytes()))
 }
 
-async fn episode_end(s: &AppState, slot: &Slot, body: Body) -> Result<Response, ApiError> {
+async fn episode_end(s: &AppState, slot: &Slot, body: Request) -> Result<Response, ApiError> {
     let r: Result<(), ApiError> = async {
         let bytes = fields_of(s, body).await?;
         let f = parse_fields(&bytes)?;
@@ -351,7 +354,7 @@ async fn episode_end(s: &AppState, slot: &Slot, body: Body) -> Result<Response, 
     r.map(|()| flask(SUCCESS.to_vec()))
 }
 
-async fn shutdown(s: &AppState, slot: &Slot, body: Body) -> Result<Response, ApiError> {
+async fn shutdown(s: &AppState, slot: &Slot, body: Request) -> Result<Response, ApiError> {
     // The reference ignores the body (`HttpAgent` sends `{}`).
     fields_of(s, body).await?;
     let mut st = slot.lock();

@@ -4,8 +4,9 @@
 //!
 //! Every route answers an error with its status and `{"error": WHY, "field": NAME}`, the
 //! field only where one is to blame (`seats[1]`, `obs.board`); an unknown agent on
-//! `POST /matches` also lists the `known` ones. Routes that take JSON bodies read them with
-//! [`read_body`], which refuses bodies over the server's limit with a 413.
+//! `POST /matches` also lists the `known` ones. Routes read bodies with [`read_body`], which refuses
+//! bodies over the route's limit with a 413 before reading them, and routes that take JSON
+//! bodies with [`read_json`], which also refuses (415) any other `Content-Type`.
 //!
 //! Request bodies of `/act`, `/act/batch` and the agent-protocol routes are split into
 //! their fields' raw JSON by [`scan`], a hand-written splitter, rather than deserialized
@@ -20,8 +21,9 @@
 pub mod scan;
 
 use crate::metrics::{label, Metrics};
-use axum::body::{Body, Bytes};
-use axum::http::{header, StatusCode};
+use axum::body::Bytes;
+use axum::extract::Request;
+use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use rules::json::JsonError;
 use rules::Observation;
@@ -111,24 +113,66 @@ pub fn json_bytes(status: StatusCode, body: Vec<u8>) -> Response {
         .into_response()
 }
 
-/// Reads a whole request body of at most `limit` bytes (a 413 beyond).
-pub async fn read_body(body: Body, limit: usize) -> Result<Bytes, ApiError> {
-    axum::body::to_bytes(body, limit).await.map_err(|e| {
-        let mut too_large = false;
-        let mut cause: Option<&dyn std::error::Error> = Some(&e);
-        while let Some(c) = cause {
-            too_large |= c.to_string().contains("length limit");
-            cause = c.source();
-        }
-        if too_large {
-            ApiError::new(
-                StatusCode::PAYLOAD_TOO_LARGE,
-                format!("the body is larger than {limit} bytes"),
-            )
-        } else {
-            ApiError::bad(format!("cannot read the body: {e}"))
-        }
-    })
+/// Reads the whole body of `request`, at most `limit` bytes: a `Content-Length` over the
+/// limit is answered 413 before any of the body is read (a client cannot make the server
+/// wait for, or hold, what it will refuse); a body without one (chunked) is refused once it
+/// passes the limit.
+pub async fn read_body(request: Request, limit: usize) -> Result<Bytes, ApiError> {
+    let declared = request
+        .headers()
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.trim().parse::<u64>().ok());
+    if declared.is_some_and(|n| n > limit as u64) {
+        return Err(too_large(limit));
+    }
+    axum::body::to_bytes(request.into_body(), limit)
+        .await
+        .map_err(|e| {
+            let mut length_limit = false;
+            let mut cause: Option<&dyn std::error::Error> = Some(&e);
+            while let Some(c) = cause {
+                length_limit |= c.to_string().contains("length limit");
+                cause = c.source();
+            }
+            if length_limit {
+                too_large(limit)
+            } else {
+                ApiError::bad(format!("cannot read the body: {e}"))
+            }
+        })
+}
+
+fn too_large(limit: usize) -> ApiError {
+    ApiError::new(
+        StatusCode::PAYLOAD_TOO_LARGE,
+        format!("the body is larger than {limit} bytes"),
+    )
+}
+
+/// [`read_body`] for routes whose body is JSON: any `Content-Type` but `application/json`
+/// (with parameters, such as `; charset=utf-8`) is answered 415 before the body is read.
+/// A web page may send `text/plain` and form bodies to any site without asking (no CORS
+/// preflight); `application/json` it may send only where the server's CORS answer allows.
+pub async fn read_json(request: Request, limit: usize) -> Result<Bytes, ApiError> {
+    let given = request.headers().get(header::CONTENT_TYPE);
+    if !given.is_some_and(is_json) {
+        let found = match given {
+            Some(v) => format!("'{}'", String::from_utf8_lossy(v.as_bytes())),
+            None => "none".to_string(),
+        };
+        return Err(ApiError::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            format!("Content-Type: expected application/json, found {found}"),
+        ));
+    }
+    read_body(request, limit).await
+}
+
+/// Whether a `Content-Type` value is JSON (`application/json`, maybe with parameters).
+pub fn is_json(content_type: &HeaderValue) -> bool {
+    let essence = content_type.as_bytes().split(|&b| b == b';').next();
+    essence.is_some_and(|e| e.trim_ascii().eq_ignore_ascii_case(b"application/json"))
 }
 
 /// An observation error of the engine's reader, with its field under `prefix`.

@@ -14,11 +14,10 @@
 //! Errors are `{"error": WHY, "field": NAME}` (see [`crate::http::api`]).
 
 use crate::hosted::POLICY_PREFIX;
-use crate::http::api::{answer, read_body, ApiError};
+use crate::http::api::{answer, read_json, ApiError};
 use crate::ladder::{self, store, RegisterError};
 use crate::{viewer, AppState};
-use axum::body::Body;
-use axum::extract::{Path, Query, State};
+use axum::extract::{Path, Query, Request, State};
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
@@ -144,9 +143,9 @@ async fn entrant(
     answer(&state.metrics, "/ladder/entrants/{name}", r.await)
 }
 
-async fn register(State(state): State<Arc<AppState>>, body: Body) -> Response {
+async fn register(State(state): State<Arc<AppState>>, request: Request) -> Response {
     let r = async {
-        let body = read_body(body, state.config.max_frame_bytes).await?;
+        let body = read_json(request, state.config.max_frame_bytes).await?;
         let name = entrant_name(&body)?;
         match state.ladder.register(&state.agents, &state.db, &name).await {
             Ok(r) => Ok((StatusCode::CREATED, Json(r)).into_response()),

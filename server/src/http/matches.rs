@@ -19,11 +19,10 @@
 //! `max_matches` run.
 
 use crate::arena::{CreateError, NewMatch, Seat};
-use crate::http::api::{answer, read_body, ApiError};
+use crate::http::api::{answer, read_json, ApiError};
 use crate::viewer::view;
 use crate::AppState;
-use axum::body::Body;
-use axum::extract::{Path, Query, State};
+use axum::extract::{Path, Query, Request, State};
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
@@ -175,9 +174,9 @@ fn parse_seats(
     Ok(out)
 }
 
-async fn create(State(state): State<Arc<AppState>>, body: Body) -> Response {
+async fn create(State(state): State<Arc<AppState>>, request: Request) -> Response {
     let r = async {
-        let body = read_body(body, state.config.max_frame_bytes).await?;
+        let body = read_json(request, state.config.max_frame_bytes).await?;
         let m = parse_new_match(&state, &body)?;
         match state.arena.create(m).await {
             Ok(record) => Ok((StatusCode::CREATED, Json(record)).into_response()),

@@ -1,11 +1,13 @@
-//! The HTTP routes, one module per group, and [`api`], what they share: every route
-//! answers errors as `{"error": WHY, "field": NAME}`, unknown paths (404) and wrong methods
-//! (405) too.
+//! The HTTP routes, one module per group, [`api`], what they share, and [`guard`], what
+//! every request passes through: every route answers errors as
+//! `{"error": WHY, "field": NAME}`, unknown paths (404), wrong methods (405) and requests
+//! that axum's extractors refuse too.
 
 pub mod act;
 pub mod admin;
 pub mod agent_protocol;
 pub mod api;
+pub mod guard;
 pub mod ladder;
 pub mod matches;
 pub mod meta;
@@ -16,6 +18,7 @@ use axum::extract::State;
 use axum::http::{Method, StatusCode, Uri};
 use axum::response::Response;
 use axum::Router;
+use guard::UNROUTED;
 use std::sync::Arc;
 
 /// Every HTTP route of the main port.
@@ -29,17 +32,15 @@ pub fn routes() -> Router<Arc<AppState>> {
         .merge(ladder::routes())
 }
 
-/// `router` with unknown paths and wrong methods answered in the shape of every route's
-/// errors; added last, once every route is in.
-pub fn with_fallbacks(router: Router<Arc<AppState>>) -> Router<Arc<AppState>> {
-    router
+/// The service of a port serving `routes`: unknown paths and wrong methods answered in the
+/// shape of every route's errors, behind [`guard`]'s layers; made last, once every route is
+/// in.
+pub fn serve(routes: Router<Arc<AppState>>, state: Arc<AppState>) -> Router {
+    let routes = routes
         .fallback(no_route)
-        .method_not_allowed_fallback(wrong_method)
+        .method_not_allowed_fallback(wrong_method);
+    guard::layered(routes, &state).with_state(state)
 }
-
-/// The metrics label of requests that no route takes (their paths are not labels: there
-/// are as many as clients make up).
-const UNROUTED: &str = "unrouted";
 
 async fn no_route(State(s): State<Arc<AppState>>, method: Method, uri: Uri) -> Response {
     let e = ApiError::new(
