@@ -284,8 +284,8 @@ impl Config {
     }
 
     /// What the run's checkpoints say to whoever plays them: layout and action filter.
-    pub fn meta(&self) -> crate::onnx::Meta {
-        crate::onnx::Meta {
+    pub fn meta(&self) -> policy::Meta {
+        policy::Meta {
             layout: self.model.features,
             action_filter: self.action_filter,
         }

@@ -13,7 +13,8 @@
 //! - [`curriculum`]: the paper's presets, scaling, custom curricula, the cycle schedule.
 //! - [`ppo`]: GAE, the clipped loss, the learner.
 //! - [`rollout`]: playing a cycle's games on worker threads.
-//! - [`run`]: the run directory, checkpoints, metrics, resume, publishing.
+//! - [`run`]: the run directory, checkpoints, metrics, resume, publishing; [`files`]: its
+//!   files written whole or not at all.
 //! - [`eval`]: win/loss/tie tables with intervals.
 //! - [`metrics`]: a run's metrics.jsonl read back; training win rates per opponent.
 //! - [`plot`]: PNG training curves from run directories (the paper's figures).
@@ -21,6 +22,7 @@
 pub mod config;
 pub mod curriculum;
 pub mod eval;
+pub mod files;
 pub mod imitation;
 pub mod metrics;
 pub mod model;

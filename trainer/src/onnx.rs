@@ -72,7 +72,7 @@ pub fn write(
     meta: Meta,
 ) -> anyhow::Result<Vec<u8>> {
     let bytes = export_bytes(policy, value, meta);
-    crate::run::write_atomic(path, &bytes)?;
+    crate::files::write_atomic(path, &bytes)?;
     Ok(bytes)
 }
 

@@ -19,6 +19,7 @@
 
 use crate::config::Config;
 use crate::curriculum::{Curriculum, Phase, Progress};
+use crate::files::write_atomic;
 use crate::imitation;
 use crate::model::NUM_ACTIONS;
 use crate::ppo::{Learner, UpdateStats};
@@ -35,17 +36,6 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-
-/// Writes `bytes` to `path` through a temporary file renamed into place.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir)?;
-    }
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
-    Ok(())
-}
 
 /// CPU seconds this process has used (user + system, all threads; Linux `/proc`, 0
 /// elsewhere). Beside wall-clock times it tells what a phase would take on an idle machine.

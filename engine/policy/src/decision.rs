@@ -5,7 +5,7 @@
 //! rollouts and evaluation — so the same observation, memory, policy and seed give the
 //! same action wherever it is played, with one rule for NaN.
 
-use crate::file::Meta;
+use crate::meta::Meta;
 use agents::safety::block_suicidal;
 use agents::FastRng;
 use features::{Layout, Memory};

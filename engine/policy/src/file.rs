@@ -1,70 +1,17 @@
 //! Policy files: ONNX models run with tract, by the model contract of
 //! `docs/model.md`. A policy file has one input, `[N, len]` float32 rows of the feature
-//! [`Layout`] its metadata names ([`LAYOUT_KEY`]; none: [`Layout::Board`]) with the batch
+//! [`Layout`] its metadata names ([`features::LAYOUT_KEY`]; none: [`Layout::Board`]) with the batch
 //! dimension symbolic, an output `logits` `[N, 6]` over the actions 0-5 and optionally
 //! `value` `[N, 1]`. Its version is a short hash of the file's bytes.
 
 use crate::decision::{Logits, Pick, Seat, NUM_ACTIONS};
+use crate::meta::Meta;
 use anyhow::{anyhow, bail, Context};
-use features::{Layout, LAYOUT_KEY};
+use features::Layout;
 use std::path::{Path, PathBuf};
 use tract_onnx::prelude::*;
 
-/// The ONNX metadata key by which a policy file asks for an action filter, and the value
-/// naming the one there is: SmartSimple's, blocking definitely suicidal actions
-/// ([`agents::safety::block_suicidal`]). A policy trained behind the filter must
-/// play behind it.
-pub const ACTION_FILTER_KEY: &str = "pommerman.action_filter";
-/// The value of [`ACTION_FILTER_KEY`] for SmartSimple's filter.
-pub const SUICIDAL_FILTER: &str = "suicidal";
-
-/// What a policy file's metadata tells whoever plays it: the one reading and writing of
-/// [`LAYOUT_KEY`] and [`ACTION_FILTER_KEY`], for the loader here and the trainer's writer.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct Meta {
-    /// The feature layout of its input rows (a file without [`LAYOUT_KEY`] is
-    /// [`Layout::Board`]).
-    pub layout: Layout,
-    /// It was trained behind SmartSimple's action filter and must play behind it.
-    pub action_filter: bool,
-}
-
-impl Meta {
-    /// Reads the keys through `get` (a key's value, if the file has it); an unknown layout
-    /// or filter is an error naming the key.
-    pub fn read(
-        mut get: impl FnMut(&str) -> anyhow::Result<Option<String>>,
-    ) -> anyhow::Result<Meta> {
-        let action_filter = match get(ACTION_FILTER_KEY)?.as_deref() {
-            None => false,
-            Some(SUICIDAL_FILTER) => true,
-            Some(other) => bail!(
-                "metadata {ACTION_FILTER_KEY} is {other:?}; the filter there is '{SUICIDAL_FILTER}'"
-            ),
-        };
-        let layout = match get(LAYOUT_KEY)? {
-            None => Layout::Board,
-            Some(name) => {
-                Layout::from_name(&name).map_err(|e| anyhow!("metadata {LAYOUT_KEY}: {e}"))?
-            }
-        };
-        Ok(Meta {
-            layout,
-            action_filter,
-        })
-    }
-
-    /// The (key, value) pairs a file of this policy carries; the layout is always written.
-    pub fn entries(&self) -> Vec<(&'static str, &'static str)> {
-        let mut entries = vec![(LAYOUT_KEY, self.layout.name())];
-        if self.action_filter {
-            entries.push((ACTION_FILTER_KEY, SUICIDAL_FILTER));
-        }
-        entries
-    }
-}
-
-type Plan = Arc<TypedRunnableModel>;
+type Plan = std::sync::Arc<TypedRunnableModel>;
 
 /// One loaded ONNX policy.
 pub struct Policy {
@@ -200,12 +147,12 @@ impl Policy {
         self.value_output.is_some()
     }
 
-    /// Whether the file asks for SmartSimple's action filter ([`ACTION_FILTER_KEY`]).
+    /// Whether the file asks for SmartSimple's action filter ([`crate::ACTION_FILTER_KEY`]).
     pub fn action_filter(&self) -> bool {
         self.meta.action_filter
     }
 
-    /// The feature layout the policy reads ([`LAYOUT_KEY`]).
+    /// The feature layout the policy reads ([`features::LAYOUT_KEY`]).
     pub fn layout(&self) -> Layout {
         self.meta.layout
     }

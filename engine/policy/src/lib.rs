@@ -3,16 +3,16 @@
 //! becomes a policy's action:
 //! - [`decision`]: featurize with the seat's memory, score, filter, pick ([`Seat`]) — what
 //!   the server's routes and match seats and the trainer's rollouts all call;
-//! - [`file`]: ONNX policy files run with tract ([`Policy`]), their metadata ([`Meta`]);
+//! - [`meta`]: what a file's metadata says (layout, filter: [`Meta`]), which a seat carries;
+//! - [`file`]: ONNX policy files run with tract ([`Policy`]), checked before anyone plays them;
 //! - [`agent`]: a policy as an engine agent ([`PolicyAgent`]), for match seats.
 
 pub mod agent;
 pub mod decision;
 pub mod file;
+pub mod meta;
 
 pub use agent::PolicyAgent;
 pub use decision::{Choice, Logits, NoAction, Pick, Seat, NUM_ACTIONS};
-pub use file::{
-    check_on_samples, content_hash, load_dir, sample_rows, Meta, Policy, ACTION_FILTER_KEY,
-    SUICIDAL_FILTER,
-};
+pub use file::{check_on_samples, content_hash, load_dir, sample_rows, Policy};
+pub use meta::{Meta, ACTION_FILTER_KEY, SUICIDAL_FILTER};

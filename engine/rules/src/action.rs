@@ -1,6 +1,5 @@
 //! The six actions (`constants.Action`) and the geometry of moving one cell.
 
-use crate::position::Position;
 use std::fmt;
 
 /// What an agent does in one step. The discriminants are the reference's action ids.
@@ -54,26 +53,6 @@ impl Action {
             Action::Right => (0, 1),
             Action::Stop | Action::Bomb => (0, 0),
         }
-    }
-
-    /// The direction from `from` to the adjacent `to` (the reference's `get_direction`).
-    pub fn between(from: Position, to: Position) -> Option<Action> {
-        if from.row == to.row {
-            if from.col + 1 == to.col {
-                return Some(Action::Right);
-            }
-            if to.col + 1 == from.col {
-                return Some(Action::Left);
-            }
-        } else if from.col == to.col {
-            if from.row + 1 == to.row {
-                return Some(Action::Down);
-            }
-            if to.row + 1 == from.row {
-                return Some(Action::Up);
-            }
-        }
-        None
     }
 
     /// The reference's name of the action.
