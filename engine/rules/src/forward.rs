@@ -23,35 +23,44 @@ pub fn step(state: &mut State, actions: &[Action; MAX_AGENTS]) -> Outcome {
     Outcome::of(state)
 }
 
-/// The border between two adjacent cells, the key under which the reference detects two
-/// things swapping cells (`crossing`).
-#[inline]
-fn border(from: Position, to: Position) -> u16 {
-    if from.row != to.row {
-        (1 << 15) | ((from.row.min(to.row) as u16) << 8) | from.col as u16
-    } else {
-        ((from.row as u16) << 8) | from.col.min(to.col) as u16
-    }
-}
-
-#[derive(Clone, Copy)]
-struct Crossing {
-    border: u16,
-    index: u16,
-    is_agent: bool,
-}
-
+/// The step's changes to the state, in the reference's order (the step count aside).
 fn advance(state: &mut State, actions: &[Action; MAX_AGENTS]) {
-    let size = state.board.size();
-    let rules = state.rules;
-
     burn_flames(state);
 
     // Seats alive at the start of the step, in seat order; indices below refer to this list.
     let mut alive: ArrayVec<usize, MAX_AGENTS> = ArrayVec::new();
     alive.extend((0..state.num_agents as usize).filter(|&s| state.agents[s].alive));
     let mut desired_agent = [Position::default(); MAX_AGENTS];
+    lay_bombs_and_aim(state, actions, &alive, &mut desired_agent);
 
+    // Bombs' cells read as passage while things move (the reference clears them here).
+    for i in 0..state.bombs.len() {
+        let p = state.bombs[i].position;
+        state.board.set(p, Item::Passage);
+    }
+    if !moves_without_conflict(state, &alive, &desired_agent) {
+        resolve_collisions(state, actions, &alive, &mut desired_agent);
+    }
+    move_agents(state, &alive, &desired_agent);
+
+    let flames_before_explosions = state.flames.len();
+    explode(state);
+    draw_bombs_and_new_flames(state, flames_before_explosions);
+    burn_or_place_agents(state, &alive);
+}
+
+/// The agents' actions, in seat order: each agent's cell reads as passage from now on, a
+/// bomb is laid where asked for and possible (ammo left, no bomb on the cell), and a move
+/// sets the agent's desired cell unless a wall or the edge is in the way. `desired_agent`
+/// is parallel to `alive`; its other entries are left as they are.
+#[inline]
+fn lay_bombs_and_aim(
+    state: &mut State,
+    actions: &[Action; MAX_AGENTS],
+    alive: &[usize],
+    desired_agent: &mut [Position; MAX_AGENTS],
+) {
+    let size = state.board.size();
     for (k, &seat) in alive.iter().enumerate() {
         let pos = state.agents[seat].position;
         desired_agent[k] = pos;
@@ -83,16 +92,13 @@ fn advance(state: &mut State, actions: &[Action; MAX_AGENTS]) {
             }
         }
     }
+}
 
-    // Bombs' cells read as passage while things move (the reference clears them here).
-    for i in 0..state.bombs.len() {
-        let p = state.bombs[i].position;
-        state.board.set(p, Item::Passage);
-    }
-    if !moves_without_conflict(state, &alive, &desired_agent) {
-        resolve_collisions(state, actions, &alive, &mut desired_agent);
-    }
-
+/// Moves each agent to its resolved cell, picking up the power-up there (an agent that
+/// stays picks up nothing).
+#[inline]
+fn move_agents(state: &mut State, alive: &[usize], desired_agent: &[Position; MAX_AGENTS]) {
+    let max_blast_strength = state.rules.max_blast_strength;
     for (k, &seat) in alive.iter().enumerate() {
         let agent = &mut state.agents[seat];
         if desired_agent[k] != agent.position {
@@ -100,25 +106,32 @@ fn advance(state: &mut State, actions: &[Action; MAX_AGENTS]) {
             match state.board.get(agent.position) {
                 Item::ExtraBomb => agent.ammo = (agent.ammo + 1).min(MAX_AMMO),
                 Item::IncrRange => {
-                    agent.blast_strength = (agent.blast_strength + 1).min(rules.max_blast_strength)
+                    agent.blast_strength = (agent.blast_strength + 1).min(max_blast_strength)
                 }
                 Item::Kick => agent.can_kick = true,
                 _ => {}
             }
         }
     }
+}
 
-    let flames_before_explosions = state.flames.len();
-    explode(state);
-
+/// Draws the bombs left after the explosions and the flames they lit, from
+/// `state.flames[new_flames..]`.
+#[inline]
+fn draw_bombs_and_new_flames(state: &mut State, new_flames: usize) {
     for bomb in &state.bombs {
         state.board.set(bomb.position, Item::Bomb);
     }
     // The new flames; older ones were never drawn over (no bomb or agent stands on a flame).
-    for flame in &state.flames[flames_before_explosions..] {
+    for flame in &state.flames[new_flames..] {
         state.board.set(flame.position, Item::Flames);
     }
-    for &seat in &alive {
+}
+
+/// Kills the agents standing on flames and draws the others on their cells.
+#[inline]
+fn burn_or_place_agents(state: &mut State, alive: &[usize]) {
+    for &seat in alive {
         let pos = state.agents[seat].position;
         if state.board.get(pos) == Item::Flames {
             state.agents[seat].alive = false;
@@ -157,9 +170,6 @@ fn moves_without_conflict(
     true
 }
 
-// The desired positions are arrays parallel to the agent and bomb lists, indexed as the
-// reference indexes them.
-#[allow(clippy::needless_range_loop)]
 /// The reference's resolution of who ends where: swaps, several things wanting one cell,
 /// kicks and their undoing (the part of `ForwardModel.step` between gathering the desired
 /// positions and moving). Updates `desired_agent` and the bombs' positions and directions.
@@ -169,194 +179,311 @@ fn resolve_collisions(
     alive: &[usize],
     desired_agent: &mut [Position; MAX_AGENTS],
 ) {
-    let size = state.board.size();
-    let num_bombs = state.bombs.len();
-    let mut desired_bomb = [Position::default(); MAX_BOMBS];
-    for i in 0..num_bombs {
-        let bomb = state.bombs[i];
-        desired_bomb[i] = bomb.position;
-        if let Some(dir) = bomb.moving {
-            if let Some(next) = bomb.position.step(dir, size) {
-                let item = state.board.get(next);
-                if !item.is_powerup() && !item.is_wall() {
-                    desired_bomb[i] = next;
+    let mut c = Collisions::new(state, alive, desired_agent);
+    c.aim_bombs(state);
+    c.revert_swaps(state);
+    c.count_wanted_cells();
+    c.revert_contested(state);
+    if c.kick_or_bounce(state, actions) {
+        c.undo_blocked(state);
+    }
+    c.move_bombs(state);
+}
+
+/// The working state of [`resolve_collisions`]. The desired positions are arrays parallel
+/// to the agent (`alive`) and bomb lists, indexed as the reference indexes them.
+struct Collisions<'a> {
+    size: u8,
+    alive: &'a [usize],
+    desired_agent: &'a mut [Position; MAX_AGENTS],
+    /// The first `num_bombs` entries are the bombs' desired cells.
+    desired_bomb: [Position; MAX_BOMBS],
+    num_bombs: usize,
+    /// Per cell, how many agents / bombs want it. Reverted ones add to their own cell and
+    /// never leave the cell they wanted, as in the reference.
+    agent_occ: [u8; MAX_CELLS],
+    bomb_occ: [u8; MAX_CELLS],
+    /// Kicks not undone: (bomb index, agent index) pairs.
+    kicks: ArrayVec<(u16, u8), MAX_BOMBS>,
+}
+
+/// The border between two adjacent cells, the key under which the reference detects two
+/// things swapping cells (`crossing`).
+#[inline]
+fn border(from: Position, to: Position) -> u16 {
+    if from.row != to.row {
+        (1 << 15) | ((from.row.min(to.row) as u16) << 8) | from.col as u16
+    } else {
+        ((from.row as u16) << 8) | from.col.min(to.col) as u16
+    }
+}
+
+/// A move across a border, remembered so that a move across it the other way is seen.
+#[derive(Clone, Copy)]
+struct Crossing {
+    border: u16,
+    index: u16,
+    is_agent: bool,
+}
+
+// The loops index several parallel arrays at once, as the reference does.
+#[allow(clippy::needless_range_loop)]
+impl<'a> Collisions<'a> {
+    /// Starts from the agents' desired cells; the bombs' are still to be aimed.
+    #[inline]
+    fn new(
+        state: &State,
+        alive: &'a [usize],
+        desired_agent: &'a mut [Position; MAX_AGENTS],
+    ) -> Collisions<'a> {
+        Collisions {
+            size: state.board.size(),
+            alive,
+            desired_agent,
+            desired_bomb: [Position::default(); MAX_BOMBS],
+            num_bombs: state.bombs.len(),
+            agent_occ: [0; MAX_CELLS],
+            bomb_occ: [0; MAX_CELLS],
+            kicks: ArrayVec::new(),
+        }
+    }
+
+    /// Each bomb's desired cell: one cell on if it is moving and neither a power-up nor a
+    /// wall (nor the edge) is in the way.
+    #[inline]
+    fn aim_bombs(&mut self, state: &State) {
+        for i in 0..self.num_bombs {
+            let bomb = state.bombs[i];
+            self.desired_bomb[i] = bomb.position;
+            if let Some(dir) = bomb.moving {
+                if let Some(next) = bomb.position.step(dir, self.size) {
+                    let item = state.board.get(next);
+                    if !item.is_powerup() && !item.is_wall() {
+                        self.desired_bomb[i] = next;
+                    }
                 }
             }
         }
     }
 
-    // Swaps: agent<->agent reverts both, bomb<->bomb reverts both, agent<->bomb reverts the bomb.
-    let mut crossings: ArrayVec<Crossing, { MAX_AGENTS + MAX_BOMBS }> = ArrayVec::new();
-    for k in 0..alive.len() {
-        let current = state.agents[alive[k]].position;
-        if desired_agent[k] != current {
-            let b = border(current, desired_agent[k]);
-            if let Some(c) = crossings.iter().find(|c| c.border == b) {
-                desired_agent[k] = current;
-                desired_agent[c.index as usize] = state.agents[alive[c.index as usize]].position;
-            } else {
-                crossings.push(Crossing {
-                    border: b,
-                    index: k as u16,
-                    is_agent: true,
-                });
-            }
-        }
+    /// The index of cell `p` in the occupancy counts.
+    #[inline]
+    fn idx(&self, p: Position) -> usize {
+        p.row as usize * self.size as usize + p.col as usize
     }
-    for i in 0..num_bombs {
+
+    /// Sends agent `k` back to its cell, counting it there.
+    #[inline]
+    fn revert_agent(&mut self, state: &State, k: usize) {
+        let current = state.agents[self.alive[k]].position;
+        self.desired_agent[k] = current;
+        let cell = self.idx(current);
+        self.agent_occ[cell] += 1;
+    }
+
+    /// Sends bomb `i` back to its cell, counting it there.
+    #[inline]
+    fn revert_bomb(&mut self, state: &State, i: usize) {
         let current = state.bombs[i].position;
-        if desired_bomb[i] != current {
-            let b = border(current, desired_bomb[i]);
-            if let Some(c) = crossings.iter().find(|c| c.border == b) {
-                desired_bomb[i] = current;
-                if !c.is_agent {
-                    desired_bomb[c.index as usize] = state.bombs[c.index as usize].position;
-                }
-            } else {
-                crossings.push(Crossing {
-                    border: b,
-                    index: i as u16,
-                    is_agent: false,
-                });
-            }
-        }
+        self.desired_bomb[i] = current;
+        let cell = self.idx(current);
+        self.bomb_occ[cell] += 1;
     }
 
-    // How many agents / bombs want each cell. Reverted ones add to their own cell and never
-    // leave the cell they wanted, as in the reference.
-    let mut agent_occ = [0u8; MAX_CELLS];
-    let mut bomb_occ = [0u8; MAX_CELLS];
-    let idx = |p: Position| p.row as usize * size as usize + p.col as usize;
-    for &p in &desired_agent[..alive.len()] {
-        agent_occ[idx(p)] += 1;
-    }
-    for &p in &desired_bomb[..num_bombs] {
-        bomb_occ[idx(p)] += 1;
-    }
-
-    let mut change = true;
-    while change {
-        change = false;
+    /// Swaps: agent<->agent reverts both, bomb<->bomb reverts both, agent<->bomb reverts the
+    /// bomb. (Nothing is counted yet: the counts start from the positions this leaves.)
+    fn revert_swaps(&mut self, state: &State) {
+        let alive = self.alive;
+        let mut crossings: ArrayVec<Crossing, { MAX_AGENTS + MAX_BOMBS }> = ArrayVec::new();
         for k in 0..alive.len() {
-            let d = desired_agent[k];
             let current = state.agents[alive[k]].position;
-            if d != current && (agent_occ[idx(d)] > 1 || bomb_occ[idx(d)] > 1) {
-                desired_agent[k] = current;
-                agent_occ[idx(current)] += 1;
-                change = true;
-            }
-        }
-        for i in 0..num_bombs {
-            let d = desired_bomb[i];
-            let current = state.bombs[i].position;
-            if d != current && (bomb_occ[idx(d)] > 1 || agent_occ[idx(d)] > 1) {
-                desired_bomb[i] = current;
-                bomb_occ[idx(current)] += 1;
-                change = true;
-            }
-        }
-    }
-
-    // Kicks and agent-bomb collisions. A kick is a (bomb, agent) pair until it is undone.
-    let mut kicks: ArrayVec<(u16, u8), MAX_BOMBS> = ArrayVec::new();
-    let mut delayed_bombs: ArrayVec<(u16, Position), MAX_BOMBS> = ArrayVec::new();
-    let mut delayed_agents: ArrayVec<(u8, Position), MAX_BOMBS> = ArrayVec::new();
-    for i in 0..num_bombs {
-        let d = desired_bomb[i];
-        if agent_occ[idx(d)] == 0 {
-            continue;
-        }
-        let Some(k) = (0..alive.len()).find(|&k| desired_agent[k] == d) else {
-            continue;
-        };
-        let bomb_pos = state.bombs[i].position;
-        let agent = state.agents[alive[k]];
-        if d == agent.position {
-            // The agent stays; a bomb moving onto it bounces back and stops.
-            if d != bomb_pos {
-                delayed_bombs.push((i as u16, bomb_pos));
-            }
-            continue;
-        }
-        if !agent.can_kick {
-            delayed_bombs.push((i as u16, bomb_pos));
-            delayed_agents.push((k as u8, agent.position));
-            continue;
-        }
-        let direction = actions[alive[k]];
-        let target = d.step(direction, size);
-        let free = target.is_some_and(|t| {
-            let item = state.board.get(t);
-            agent_occ[idx(t)] == 0 && bomb_occ[idx(t)] == 0 && !item.is_powerup() && !item.is_wall()
-        });
-        if let (true, Some(t)) = (free, target) {
-            bomb_occ[idx(d)] = 0;
-            delayed_bombs.push((i as u16, t));
-            kicks.push((i as u16, k as u8));
-            state.bombs[i].moving = Some(direction);
-        } else {
-            delayed_bombs.push((i as u16, bomb_pos));
-            delayed_agents.push((k as u8, agent.position));
-        }
-    }
-
-    let mut change = !delayed_bombs.is_empty() || !delayed_agents.is_empty();
-    for &(i, p) in &delayed_bombs {
-        desired_bomb[i as usize] = p;
-        bomb_occ[idx(p)] += 1;
-    }
-    for &(k, p) in &delayed_agents {
-        desired_agent[k as usize] = p;
-        agent_occ[idx(p)] += 1;
-    }
-
-    while change {
-        change = false;
-        for k in 0..alive.len() {
-            let d = desired_agent[k];
-            let current = state.agents[alive[k]].position;
-            // An agent shares a cell with a bomb only when neither moved (it just laid it).
-            if d != current && (agent_occ[idx(d)] > 1 || bomb_occ[idx(d)] != 0) {
-                if let Some(j) = kicks.iter().position(|&(_, a)| a as usize == k) {
-                    let (b, _) = kicks.remove(j);
-                    let bp = state.bombs[b as usize].position;
-                    desired_bomb[b as usize] = bp;
-                    bomb_occ[idx(bp)] += 1;
+            if self.desired_agent[k] != current {
+                let b = border(current, self.desired_agent[k]);
+                if let Some(c) = crossings.iter().find(|c| c.border == b) {
+                    self.desired_agent[k] = current;
+                    self.desired_agent[c.index as usize] =
+                        state.agents[alive[c.index as usize]].position;
+                } else {
+                    crossings.push(Crossing {
+                        border: b,
+                        index: k as u16,
+                        is_agent: true,
+                    });
                 }
-                desired_agent[k] = current;
-                agent_occ[idx(current)] += 1;
-                change = true;
             }
         }
-        for i in 0..num_bombs {
-            let d = desired_bomb[i];
+        for i in 0..self.num_bombs {
             let current = state.bombs[i].position;
-            let kick = kicks.iter().position(|&(b, _)| b as usize == i);
-            // A bomb kicked back to where it came from is still checked.
-            if d == current && kick.is_none() {
+            if self.desired_bomb[i] != current {
+                let b = border(current, self.desired_bomb[i]);
+                if let Some(c) = crossings.iter().find(|c| c.border == b) {
+                    self.desired_bomb[i] = current;
+                    if !c.is_agent {
+                        self.desired_bomb[c.index as usize] =
+                            state.bombs[c.index as usize].position;
+                    }
+                } else {
+                    crossings.push(Crossing {
+                        border: b,
+                        index: i as u16,
+                        is_agent: false,
+                    });
+                }
+            }
+        }
+    }
+
+    /// Counts how many agents and bombs want each cell.
+    fn count_wanted_cells(&mut self) {
+        for k in 0..self.alive.len() {
+            let cell = self.idx(self.desired_agent[k]);
+            self.agent_occ[cell] += 1;
+        }
+        for i in 0..self.num_bombs {
+            let cell = self.idx(self.desired_bomb[i]);
+            self.bomb_occ[cell] += 1;
+        }
+    }
+
+    /// Reverts, until nothing changes, every agent or bomb that wants a cell more than one
+    /// agent or more than one bomb wants.
+    fn revert_contested(&mut self, state: &State) {
+        let mut change = true;
+        while change {
+            change = false;
+            for k in 0..self.alive.len() {
+                let d = self.idx(self.desired_agent[k]);
+                let moving = self.desired_agent[k] != state.agents[self.alive[k]].position;
+                if moving && (self.agent_occ[d] > 1 || self.bomb_occ[d] > 1) {
+                    self.revert_agent(state, k);
+                    change = true;
+                }
+            }
+            for i in 0..self.num_bombs {
+                let d = self.idx(self.desired_bomb[i]);
+                let moving = self.desired_bomb[i] != state.bombs[i].position;
+                if moving && (self.bomb_occ[d] > 1 || self.agent_occ[d] > 1) {
+                    self.revert_bomb(state, i);
+                    change = true;
+                }
+            }
+        }
+    }
+
+    /// Kicks and agent-bomb collisions: per bomb wanting an agent's desired cell, the agent
+    /// kicks it on (if it can and the cell beyond is free) or both bounce back; a bomb
+    /// moving onto an agent that stays bounces back. The changes are made once every bomb
+    /// is decided, as in the reference. Returns whether there were any.
+    fn kick_or_bounce(&mut self, state: &mut State, actions: &[Action; MAX_AGENTS]) -> bool {
+        let alive = self.alive;
+        let mut delayed_bombs: ArrayVec<(u16, Position), MAX_BOMBS> = ArrayVec::new();
+        let mut delayed_agents: ArrayVec<(u8, Position), MAX_BOMBS> = ArrayVec::new();
+        for i in 0..self.num_bombs {
+            let d = self.desired_bomb[i];
+            if self.agent_occ[self.idx(d)] == 0 {
                 continue;
             }
-            if bomb_occ[idx(d)] > 1 || agent_occ[idx(d)] != 0 {
-                desired_bomb[i] = current;
-                bomb_occ[idx(current)] += 1;
-                if let Some(j) = kick {
-                    let (_, k) = kicks.remove(j);
-                    let ap = state.agents[alive[k as usize]].position;
-                    desired_agent[k as usize] = ap;
-                    agent_occ[idx(ap)] += 1;
+            let Some(k) = (0..alive.len()).find(|&k| self.desired_agent[k] == d) else {
+                continue;
+            };
+            let bomb_pos = state.bombs[i].position;
+            let agent = state.agents[alive[k]];
+            if d == agent.position {
+                // The agent stays; a bomb moving onto it bounces back and stops.
+                if d != bomb_pos {
+                    delayed_bombs.push((i as u16, bomb_pos));
                 }
-                change = true;
+                continue;
+            }
+            if !agent.can_kick {
+                delayed_bombs.push((i as u16, bomb_pos));
+                delayed_agents.push((k as u8, agent.position));
+                continue;
+            }
+            let direction = actions[alive[k]];
+            let target = d.step(direction, self.size);
+            let free = target.is_some_and(|t| {
+                let item = state.board.get(t);
+                self.agent_occ[self.idx(t)] == 0
+                    && self.bomb_occ[self.idx(t)] == 0
+                    && !item.is_powerup()
+                    && !item.is_wall()
+            });
+            if let (true, Some(t)) = (free, target) {
+                let cell = self.idx(d);
+                self.bomb_occ[cell] = 0;
+                delayed_bombs.push((i as u16, t));
+                self.kicks.push((i as u16, k as u8));
+                state.bombs[i].moving = Some(direction);
+            } else {
+                delayed_bombs.push((i as u16, bomb_pos));
+                delayed_agents.push((k as u8, agent.position));
+            }
+        }
+
+        for &(i, p) in &delayed_bombs {
+            self.desired_bomb[i as usize] = p;
+            let cell = self.idx(p);
+            self.bomb_occ[cell] += 1;
+        }
+        for &(k, p) in &delayed_agents {
+            self.desired_agent[k as usize] = p;
+            let cell = self.idx(p);
+            self.agent_occ[cell] += 1;
+        }
+        !delayed_bombs.is_empty() || !delayed_agents.is_empty()
+    }
+
+    /// Reverts, until nothing changes, agents and bombs whose cell is still taken, undoing
+    /// the kick of each (a reverted kicker's bomb goes back, and a reverted kicked bomb's
+    /// kicker).
+    fn undo_blocked(&mut self, state: &State) {
+        let mut change = true;
+        while change {
+            change = false;
+            for k in 0..self.alive.len() {
+                let d = self.idx(self.desired_agent[k]);
+                let moving = self.desired_agent[k] != state.agents[self.alive[k]].position;
+                // An agent shares a cell with a bomb only when neither moved (it just laid it).
+                if moving && (self.agent_occ[d] > 1 || self.bomb_occ[d] != 0) {
+                    if let Some(j) = self.kicks.iter().position(|&(_, a)| a as usize == k) {
+                        let (b, _) = self.kicks.remove(j);
+                        self.revert_bomb(state, b as usize);
+                    }
+                    self.revert_agent(state, k);
+                    change = true;
+                }
+            }
+            for i in 0..self.num_bombs {
+                let d = self.idx(self.desired_bomb[i]);
+                let moving = self.desired_bomb[i] != state.bombs[i].position;
+                let kick = self.kicks.iter().position(|&(b, _)| b as usize == i);
+                // A bomb kicked back to where it came from is still checked.
+                if !moving && kick.is_none() {
+                    continue;
+                }
+                if self.bomb_occ[d] > 1 || self.agent_occ[d] != 0 {
+                    self.revert_bomb(state, i);
+                    if let Some(j) = kick {
+                        let (_, k) = self.kicks.remove(j);
+                        self.revert_agent(state, k as usize);
+                    }
+                    change = true;
+                }
             }
         }
     }
 
-    for i in 0..num_bombs {
-        let kicked = kicks.iter().any(|&(b, _)| b as usize == i);
-        let bomb = &mut state.bombs[i];
-        if desired_bomb[i] == bomb.position && !kicked {
-            bomb.moving = None;
-        } else {
-            bomb.position = desired_bomb[i];
+    /// Moves the bombs to their resolved cells; a bomb that stays and was not kicked stops.
+    fn move_bombs(&self, state: &mut State) {
+        for i in 0..self.num_bombs {
+            let kicked = self.kicks.iter().any(|&(b, _)| b as usize == i);
+            let bomb = &mut state.bombs[i];
+            if self.desired_bomb[i] == bomb.position && !kicked {
+                bomb.moving = None;
+            } else {
+                bomb.position = self.desired_bomb[i];
+            }
         }
     }
 }
