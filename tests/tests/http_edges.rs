@@ -111,18 +111,21 @@ async fn an_empty_admin_token_turns_the_admin_routes_off() {
 async fn a_refused_upload_is_answered_before_its_body_is_sent() {
     let server = TestServer::start_with(|c| {
         c.admin_token = Some(TOKEN.into());
-        c.max_policy_bytes = 1 << 20;
+        c.max_policy_bytes = 64 << 20;
     })
     .await;
     let addr = server.running.addr;
-    let put = "PUT /admin/policies/x HTTP/1.1\r\nContent-Length: 52428800";
-    // 50 MiB declared, a few bytes sent: the answer must not wait for the rest.
-    for (auth, want) in [
-        ("", 401),
-        ("\r\nAuthorization: Bearer wrong", 401),
-        (&format!("\r\nAuthorization: Bearer {TOKEN}") as &str, 413),
+    // 50 MiB (within the limit) or 100 MiB (over it) declared, a few bytes sent: the
+    // answer must not wait for the rest.
+    let right = format!("\r\nAuthorization: Bearer {TOKEN}");
+    for (length, auth, want) in [
+        (50 << 20, "", 401),
+        (50 << 20, "\r\nAuthorization: Bearer wrong", 401),
+        (100 << 20, "\r\nAuthorization: Bearer wrong", 401),
+        (100 << 20, &right as &str, 413),
     ] {
-        let (status, e, took) = raw(addr, &format!("{put}{auth}"), b"ONNX").await;
+        let head = format!("PUT /admin/policies/x HTTP/1.1\r\nContent-Length: {length}{auth}");
+        let (status, e, took) = raw(addr, &head, b"ONNX").await;
         assert_eq!(status, want, "{auth:?} {e}");
         assert!(e["error"].is_string(), "{e}");
         assert!(took < Duration::from_secs(2), "{auth:?} took {took:?}");

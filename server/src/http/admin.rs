@@ -13,7 +13,7 @@
 //! `{"error": WHY, "field": NAME}` (see [`crate::http::api`]).
 
 use crate::hosted::SwapError;
-use crate::http::api::{error_response, json_bytes, read_body, ApiError};
+use crate::http::api::{discard_body, error_response, json_bytes, read_body, ApiError};
 use crate::metrics::label;
 use crate::AppState;
 use axum::extract::{Path, Request, State};
@@ -43,11 +43,12 @@ async fn put_policy(
 }
 
 async fn swap(s: &Arc<AppState>, name: &str, request: Request) -> Result<Vec<u8>, ApiError> {
-    // The token is checked before any of the body is read, and a declared length over the
-    // limit refused before too: a client without the token cannot make the server take in
-    // (or hold) megabytes. A client still sending when it is refused may see its upload
-    // cut off; one that sends `Expect: 100-continue` gets the refusal before it sends.
-    authorize(s.config.admin_token(), request.headers())?;
+    // The token is checked before any of the body is read: a client without it is
+    // answered at once, and what it goes on sending is dropped, never held.
+    if let Err(refused) = authorize(s.config.admin_token(), request.headers()) {
+        discard_body(request, s.config.max_policy_bytes);
+        return Err(refused);
+    }
     let bytes = read_body(request, s.config.max_policy_bytes).await?;
     let (state, name) = (s.clone(), name.to_string());
     // Loading and checking a model takes tens of milliseconds: off the async workers.

@@ -25,9 +25,11 @@ use axum::body::Bytes;
 use axum::extract::Request;
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
+use futures_util::StreamExt;
 use rules::json::JsonError;
 use rules::Observation;
 use serde::Serialize;
+use std::time::Duration;
 
 /// An error answer: its status, and the message and field of `{"error", "field"}`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
@@ -118,12 +120,7 @@ pub fn json_bytes(status: StatusCode, body: Vec<u8>) -> Response {
 /// wait for, or hold, what it will refuse); a body without one (chunked) is refused once it
 /// passes the limit.
 pub async fn read_body(request: Request, limit: usize) -> Result<Bytes, ApiError> {
-    let declared = request
-        .headers()
-        .get(header::CONTENT_LENGTH)
-        .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.trim().parse::<u64>().ok());
-    if declared.is_some_and(|n| n > limit as u64) {
+    if over(&request, limit) {
         return Err(too_large(limit));
     }
     axum::body::to_bytes(request.into_body(), limit)
@@ -141,6 +138,40 @@ pub async fn read_body(request: Request, limit: usize) -> Result<Bytes, ApiError
                 ApiError::bad(format!("cannot read the body: {e}"))
             }
         })
+}
+
+/// Whether `request` declares a body longer than `limit` bytes.
+fn over(request: &Request, limit: usize) -> bool {
+    let declared = request
+        .headers()
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.trim().parse::<u64>().ok());
+    declared.is_some_and(|n| n > limit as u64)
+}
+
+/// Longest a refused request's body is read on after its answer.
+const DISCARD_TIME: Duration = Duration::from_secs(10);
+
+/// Drops the body of `request`, refused before it was read, as it comes: at most `limit`
+/// bytes, for at most [`DISCARD_TIME`], off the route's task, so the answer goes out at
+/// once. Most clients send their whole body before they read the answer; one whose body is
+/// left unread fails on a broken pipe instead of reading why it was refused. Nothing is
+/// kept, and a body declared over `limit` is not read at all.
+pub fn discard_body(request: Request, limit: usize) {
+    if over(&request, limit) {
+        return;
+    }
+    let mut data = request.into_body().into_data_stream();
+    tokio::spawn(tokio::time::timeout(DISCARD_TIME, async move {
+        let mut left = limit;
+        while let Some(Ok(chunk)) = data.next().await {
+            let Some(rest) = left.checked_sub(chunk.len()) else {
+                break;
+            };
+            left = rest;
+        }
+    }));
 }
 
 fn too_large(limit: usize) -> ApiError {
