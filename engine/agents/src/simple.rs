@@ -214,8 +214,15 @@ impl<R: AgentRng> SimpleAgent<R> {
             }
         }
 
-        // Otherwise a random move that is possible, out of bombs' lines, and preferably not
-        // back to a recently visited cell; Stop only when nothing else is left.
+        // Otherwise a random move.
+        self.random_move()
+    }
+
+    /// The last resort of [`SimpleAgent::decide`]: a random move that is possible, out of
+    /// bombs' lines, and preferably not back to a recently visited cell; Stop only when
+    /// nothing else is left. The agent's cell joins the recently visited ones.
+    fn random_move(&mut self) -> Action {
+        let s = &self.search;
         let mut directions = Directions::new();
         for direction in [
             Action::Stop,
