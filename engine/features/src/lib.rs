@@ -245,6 +245,18 @@ impl Layout {
             self.row_len()
         );
         out.fill(0.0);
+        self.write_planes(obs, out);
+        let scalars = self.scalar_base();
+        self.write_scalars(obs, &mut out[scalars..]);
+        if self.uses_memory() {
+            let slots = scalars + NUM_SCALARS + EGO_SCALARS.len();
+            write_memory(obs, memory, &mut out[slots..]);
+        }
+    }
+
+    /// Writes the planes of `obs` into `out` (a zeroed row).
+    #[inline]
+    fn write_planes(self, obs: &Observation, out: &mut [f32]) {
         let size = obs.board.size() as usize;
         let (r0, c0) = (obs.position.row as usize, obs.position.col as usize);
         // A board cell's place in the plane grid, if the grid holds it.
@@ -276,8 +288,9 @@ impl Layout {
 
         let cells = obs.board.cells();
         for row in 0..size {
-            for col in 0..size {
-                let id = cells[row * size + col] as usize;
+            // A row's cells as one slice: one bounds check per row, not per cell.
+            for (col, &id) in cells[row * size..(row + 1) * size].iter().enumerate() {
+                let id = id as usize;
                 set(P_ON_BOARD, row, col, 1.0);
                 if id <= Item::Kick as usize {
                     set(id, row, col, 1.0);
@@ -309,8 +322,12 @@ impl Layout {
                 }
             }
         }
+    }
 
-        let s = &mut out[self.scalar_base()..];
+    /// Writes [`SCALARS`] (and for an egocentric layout [`EGO_SCALARS`]) of `obs` into `s`,
+    /// the row's zeroed values from [`Layout::scalar_base`] on.
+    #[inline]
+    fn write_scalars(self, obs: &Observation, s: &mut [f32]) {
         s[0] = obs.ammo as f32 / STAT_SCALE;
         s[1] = obs.blast_strength as f32 / STAT_SCALE;
         s[2] = obs.can_kick as u8 as f32;
@@ -333,23 +350,31 @@ impl Layout {
             GameType::OneVsOne => 2,
         }] = 1.0;
         if self.egocentric() {
-            let last = size.saturating_sub(1).max(1) as f32;
-            s[NUM_SCALARS] = r0 as f32 / last;
-            s[NUM_SCALARS + 1] = c0 as f32 / last;
+            let last = (obs.board.size() as usize).saturating_sub(1).max(1) as f32;
+            s[NUM_SCALARS] = obs.position.row as f32 / last;
+            s[NUM_SCALARS + 1] = obs.position.col as f32 / last;
         }
-        if self.uses_memory() {
-            let slots = s[NUM_SCALARS + EGO_SCALARS.len()..].chunks_exact_mut(MEMORY_SCALARS.len());
-            for (e, slot) in obs.enemies.iter().zip(slots) {
-                let Some(seen) = e.agent_seat().and_then(|seat| memory.last_seen(seat)) else {
-                    continue;
-                };
-                let age = obs.step_count.saturating_sub(seen.step) as f32;
-                slot[0] = 1.0;
-                slot[1] = (seen.position.row as f32 - r0 as f32) / STAT_SCALE;
-                slot[2] = (seen.position.col as f32 - c0 as f32) / STAT_SCALE;
-                slot[3] = (age / MEMORY_AGE_SCALE).min(1.0);
-            }
-        }
+    }
+}
+
+/// Writes the [`MEMORY_SCALARS`] of each enemy of `obs` as `memory` last saw it into
+/// `slots` (zeroed; [`MEMORY_SLOTS`] slots): slots of enemies never seen stay 0.
+#[inline]
+fn write_memory(obs: &Observation, memory: &Memory, slots: &mut [f32]) {
+    let (r0, c0) = (obs.position.row as f32, obs.position.col as f32);
+    for (e, slot) in obs
+        .enemies
+        .iter()
+        .zip(slots.chunks_exact_mut(MEMORY_SCALARS.len()))
+    {
+        let Some(seen) = e.agent_seat().and_then(|seat| memory.last_seen(seat)) else {
+            continue;
+        };
+        let age = obs.step_count.saturating_sub(seen.step) as f32;
+        slot[0] = 1.0;
+        slot[1] = (seen.position.row as f32 - r0) / STAT_SCALE;
+        slot[2] = (seen.position.col as f32 - c0) / STAT_SCALE;
+        slot[3] = (age / MEMORY_AGE_SCALE).min(1.0);
     }
 }
 
