@@ -117,26 +117,47 @@ impl Tracker {
         if !self.alive {
             return 0.0;
         }
-        let me = Item::agent(self.prev.seat());
-        let size = obs.board.size();
+        let alive_now = obs.alive.contains(&Item::agent(self.prev.seat()));
         let mut t = 0.0;
-        let alive_now = obs.alive.contains(&me);
-
-        if alive_now && obs.position.on_board(size) {
-            let cell = obs.board.index(obs.position);
-            if !self.visited[cell] {
-                self.visited[cell] = true;
-                t += self.cfg.new_cell;
-                self.breakdown.explore += self.cfg.new_cell;
-            }
-            if obs.position != self.prev.position && self.prev.board.get(obs.position).is_powerup()
-            {
-                t += self.cfg.powerup;
-                self.breakdown.powerup += self.cfg.powerup;
-            }
+        if alive_now && obs.position.on_board(obs.board.size()) {
+            t += self.explore_reward(obs);
+            t += self.powerup_reward(obs);
         }
+        self.follow_bombs(obs, &mut t);
+        self.track_laid_bomb(action, obs);
+        self.death_rewards(obs, alive_now);
 
-        // Bombs laid before this step: find each again, or see it explode.
+        self.prev.clone_from(obs);
+        match self.cfg.mode {
+            RewardMode::Shaped => t,
+            RewardMode::Env => 0.0,
+        }
+    }
+
+    /// `T` for a cell not visited before in this game (the seat is alive on the board).
+    fn explore_reward(&mut self, obs: &Observation) -> f32 {
+        let cell = obs.board.index(obs.position);
+        if self.visited[cell] {
+            return 0.0;
+        }
+        self.visited[cell] = true;
+        self.breakdown.explore += self.cfg.new_cell;
+        self.cfg.new_cell
+    }
+
+    /// `T` for a power-up picked up: the seat moved onto a cell that showed one.
+    fn powerup_reward(&mut self, obs: &Observation) -> f32 {
+        if obs.position == self.prev.position || !self.prev.board.get(obs.position).is_powerup() {
+            return 0.0;
+        }
+        self.breakdown.powerup += self.cfg.powerup;
+        self.cfg.powerup
+    }
+
+    /// Bombs laid before this step: finds each again, or sees it explode and adds its wood
+    /// reward to `t` (bomb by bomb, so the sum is taken in the tracker's order) and credits
+    /// its kills, or loses it.
+    fn follow_bombs(&mut self, obs: &Observation, t: &mut f32) {
         let mut credited: u8 = 0; // enemy seats already credited this step
         let mut i = 0;
         while i < self.bombs.len() {
@@ -147,19 +168,7 @@ impl Tracker {
                     i += 1;
                 }
                 Follow::Exploded(at) => {
-                    let wood = self.wood_blasted(at, b.blast_strength, obs);
-                    let w = self.cfg.wood * wood as f32;
-                    t += w;
-                    self.breakdown.wood += w;
-                    if !b.kicked {
-                        for seat in self.kills(at, b.blast_strength, obs) {
-                            if credited & (1 << seat) == 0 {
-                                credited |= 1 << seat;
-                                self.breakdown.kills += 1;
-                                self.breakdown.kill_reward += self.cfg.opponent_death;
-                            }
-                        }
-                    }
+                    *t += self.explosion_rewards(&b, at, obs, &mut credited);
                     self.bombs.swap_remove(i);
                 }
                 Follow::Lost => {
@@ -167,33 +176,65 @@ impl Tracker {
                 }
             }
         }
+    }
 
-        // A bomb laid in this step.
-        if action == Action::Bomb
-            && self.prev.ammo > 0
-            && !self
+    /// What bomb `b`, exploded at `at`, earned: returns its wood reward (`T`) and adds the
+    /// kill reward of each enemy it killed (only if never kicked) to `K`, once per enemy
+    /// seat in `credited`.
+    fn explosion_rewards(
+        &mut self,
+        b: &TrackedBomb,
+        at: Position,
+        obs: &Observation,
+        credited: &mut u8,
+    ) -> f32 {
+        let wood = self.wood_blasted(at, b.blast_strength, obs);
+        let w = self.cfg.wood * wood as f32;
+        self.breakdown.wood += w;
+        if !b.kicked {
+            for seat in self.kills(at, b.blast_strength, obs) {
+                if *credited & (1 << seat) == 0 {
+                    *credited |= 1 << seat;
+                    self.breakdown.kills += 1;
+                    self.breakdown.kill_reward += self.cfg.opponent_death;
+                }
+            }
+        }
+        w
+    }
+
+    /// Starts following a bomb the seat laid in this step (it played Bomb with ammo left on
+    /// a cell without a bomb, and a new bomb shows there).
+    fn track_laid_bomb(&mut self, action: Action, obs: &Observation) {
+        if action != Action::Bomb
+            || self.prev.ammo == 0
+            || self
                 .prev
                 .bombs
                 .iter()
                 .any(|b| b.position == self.prev.position)
         {
-            let at = self.prev.position;
-            if let Some(b) = obs
-                .bombs
-                .iter()
-                .find(|b| b.position == at && b.moving.is_none())
-            {
-                let _ = self.bombs.try_push(TrackedBomb {
-                    position: at,
-                    life: b.life,
-                    blast_strength: b.blast_strength,
-                    moving: None,
-                    kicked: false,
-                });
-            }
+            return;
         }
+        let at = self.prev.position;
+        if let Some(b) = obs
+            .bombs
+            .iter()
+            .find(|b| b.position == at && b.moving.is_none())
+        {
+            let _ = self.bombs.try_push(TrackedBomb {
+                position: at,
+                life: b.life,
+                blast_strength: b.blast_strength,
+                moving: None,
+                kicked: false,
+            });
+        }
+    }
 
-        // Deaths of the team.
+    /// `K` for the deaths of the team in this step: the teammate's, and the seat's own
+    /// (which ends its tracking).
+    fn death_rewards(&mut self, obs: &Observation, alive_now: bool) {
         let mate = self.prev.teammate;
         if mate.agent_seat().is_some()
             && self.prev.alive.contains(&mate)
@@ -204,12 +245,6 @@ impl Tracker {
         if !alive_now {
             self.breakdown.kill_reward += self.cfg.own_death;
             self.alive = false;
-        }
-
-        self.prev.clone_from(obs);
-        match self.cfg.mode {
-            RewardMode::Shaped => t,
-            RewardMode::Env => 0.0,
         }
     }
 
