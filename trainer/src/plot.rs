@@ -135,93 +135,22 @@ pub fn moving_band(values: &[f64], window: usize) -> Vec<Band> {
 /// Every run is read before anything is drawn, so a bad metrics file fails before any PNG is
 /// written; a run without game lines is an error.
 pub fn plot(run_dirs: &[PathBuf], options: &PlotOptions) -> anyhow::Result<Vec<PathBuf>> {
-    if run_dirs.is_empty() {
-        bail!("no run directory given");
-    }
-    if options.window == 0 || options.length_window == 0 {
-        bail!("the moving-average windows must be at least 1 game");
-    }
-    let runs = run_dirs
-        .iter()
-        .map(|d| metrics::read(d))
-        .collect::<anyhow::Result<Vec<_>>>()?;
+    let runs = read_runs(run_dirs, options)?;
     register_font()?;
     std::fs::create_dir_all(&options.out)
         .with_context(|| format!("creating {}", options.out.display()))?;
 
-    let w = options.window;
-    let figures: [(&str, &str, &str, usize, GameValue); 6] = [
-        (
-            "env_reward.png",
-            "Environment reward",
-            "environment reward",
-            w,
-            |g| g.env_reward,
-        ),
-        (
-            "total_reward.png",
-            "Total reward R (Eq. 1)",
-            "total reward",
-            w,
-            |g| g.total_reward,
-        ),
-        (
-            "intermediate_reward.png",
-            "Intermediate reward T",
-            "intermediate reward",
-            w,
-            |g| g.intermediate_reward,
-        ),
-        (
-            "game_length.png",
-            "Game length",
-            "steps per game",
-            options.length_window,
-            |g| g.length,
-        ),
-        (
-            "win_rate.png",
-            "Win rate",
-            "fraction of games won",
-            w,
-            |g| if g.result == "win" { 1.0 } else { 0.0 },
-        ),
-        (
-            "exploration_reward.png",
-            "Exploration reward (mean over both learning seats)",
-            "exploration reward",
-            w,
-            |g| g.explore_reward,
-        ),
-    ];
     let max_points = 2 * options.size.0 as usize;
     let phases = runs[0].phase_starts();
     let mut written = Vec::new();
-    for (file, title, y_desc, window, value) in figures {
-        let curves: Vec<Curve> = runs
-            .iter()
-            .map(|r| {
-                let values: Vec<f64> = r.games.iter().map(value).collect();
-                // The first games' windows are too short to mean much (and their swings
-                // would set the y range): a curve starts where its window holds a tenth of
-                // `window` games, or at its last game for a shorter run.
-                let skip = (window / 10).max(1).min(values.len()) - 1;
-                let points: Vec<(f64, Band)> = r
-                    .games
-                    .iter()
-                    .map(|g| g.index as f64)
-                    .zip(moving_band(&values, window))
-                    .skip(skip)
-                    .collect();
-                Curve {
-                    name: &r.name,
-                    points: thin(&points, max_points),
-                }
-            })
-            .collect();
-        let path = options.out.join(file);
-        let title = format!("{title} (moving average over {window} games, 95% band)");
-        draw_bands(&path, &title, y_desc, &curves, &phases, options.size)
+    for figure in band_figures(options) {
+        let curves: Vec<Curve> = runs.iter().map(|r| curve(r, &figure, max_points)).collect();
+        let path = options.out.join(figure.file);
+        let title = format!(
+            "{} (moving average over {} games, 95% band)",
+            figure.title, figure.window
+        );
+        draw_bands(&path, &title, figure.y_desc, &curves, &phases, options.size)
             .with_context(|| format!("drawing {}", path.display()))?;
         written.push(path);
     }
@@ -230,6 +159,98 @@ pub fn plot(run_dirs: &[PathBuf], options: &PlotOptions) -> anyhow::Result<Vec<P
         .with_context(|| format!("drawing {}", path.display()))?;
     written.push(path);
     Ok(written)
+}
+
+/// Checks `options`' windows and reads the metrics of every run in `run_dirs`.
+fn read_runs(run_dirs: &[PathBuf], options: &PlotOptions) -> anyhow::Result<Vec<Run>> {
+    if run_dirs.is_empty() {
+        bail!("no run directory given");
+    }
+    if options.window == 0 || options.length_window == 0 {
+        bail!("the moving-average windows must be at least 1 game");
+    }
+    run_dirs.iter().map(|d| metrics::read(d)).collect()
+}
+
+/// One band figure: the file it is written to, its title and y axis, its moving-average
+/// window in games, and what it plots of each game.
+struct BandFigure {
+    file: &'static str,
+    title: &'static str,
+    y_desc: &'static str,
+    window: usize,
+    value: GameValue,
+}
+
+/// The band figures of the module doc, in its order, with `options`' windows.
+fn band_figures(options: &PlotOptions) -> [BandFigure; 6] {
+    let w = options.window;
+    [
+        BandFigure {
+            file: "env_reward.png",
+            title: "Environment reward",
+            y_desc: "environment reward",
+            window: w,
+            value: |g| g.env_reward,
+        },
+        BandFigure {
+            file: "total_reward.png",
+            title: "Total reward R (Eq. 1)",
+            y_desc: "total reward",
+            window: w,
+            value: |g| g.total_reward,
+        },
+        BandFigure {
+            file: "intermediate_reward.png",
+            title: "Intermediate reward T",
+            y_desc: "intermediate reward",
+            window: w,
+            value: |g| g.intermediate_reward,
+        },
+        BandFigure {
+            file: "game_length.png",
+            title: "Game length",
+            y_desc: "steps per game",
+            window: options.length_window,
+            value: |g| g.length,
+        },
+        BandFigure {
+            file: "win_rate.png",
+            title: "Win rate",
+            y_desc: "fraction of games won",
+            window: w,
+            value: |g| if g.result == "win" { 1.0 } else { 0.0 },
+        },
+        BandFigure {
+            file: "exploration_reward.png",
+            title: "Exploration reward (mean over both learning seats)",
+            y_desc: "exploration reward",
+            window: w,
+            value: |g| g.explore_reward,
+        },
+    ]
+}
+
+/// `run`'s line in `figure`: the moving band of its games' values, thinned to about
+/// `max_points` points.
+fn curve<'a>(run: &'a Run, figure: &BandFigure, max_points: usize) -> Curve<'a> {
+    let window = figure.window;
+    let values: Vec<f64> = run.games.iter().map(figure.value).collect();
+    // The first games' windows are too short to mean much (and their swings would set the
+    // y range): a curve starts where its window holds a tenth of `window` games, or at its
+    // last game for a shorter run.
+    let skip = (window / 10).max(1).min(values.len()) - 1;
+    let points: Vec<(f64, Band)> = run
+        .games
+        .iter()
+        .map(|g| g.index as f64)
+        .zip(moving_band(&values, window))
+        .skip(skip)
+        .collect();
+    Curve {
+        name: &run.name,
+        points: thin(&points, max_points),
+    }
 }
 
 /// What a band figure plots of each game.
