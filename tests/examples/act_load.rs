@@ -23,8 +23,10 @@ use features::NUM_FEATURES;
 use integration::onnx;
 use rules::Observation;
 use serde_json::{json, Value};
-use server::ServerConfig;
+use server::{Running, ServerConfig};
 use std::net::SocketAddr;
+use std::path::Path;
+use std::sync::atomic::Ordering::Relaxed;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
@@ -188,6 +190,16 @@ async fn run(addr: SocketAddr, reqs: Arc<Vec<Vec<u8>>>, conns: usize, secs: f64)
     }
 }
 
+/// The rows of the table: (route, agent, batching), in order.
+const SCENARIOS: [(&str, &str, bool); 6] = [
+    ("/act", "smart_simple", false),
+    ("/act", "ppo:bench", false),
+    ("/act", "ppo:bench", true),
+    ("/action", "smart_simple", false),
+    ("/action", "ppo:bench", false),
+    ("/action", "ppo:bench", true),
+];
+
 fn main() {
     let a = args();
     let tmp = tempfile::tempdir().expect("temp dir");
@@ -196,7 +208,6 @@ fn main() {
     let mlp = onnx::Mlp::random(NUM_FEATURES, &a.hidden, false, 1);
     mlp.write(&policies.join("bench.onnx"))
         .expect("write the policy");
-    let params = mlp.policy_parameters();
 
     let server_rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(a.server_threads)
@@ -215,8 +226,47 @@ fn main() {
     let plain = start(0, "plain");
     let batched = start(a.window_us, "batched");
 
-    // Inference alone, one thread: what batching can gain at most.
-    let policy = policy::Policy::load("ppo:bench", &policies.join("bench.onnx")).expect("policy");
+    time_inference_alone(&policies.join("bench.onnx"));
+    let obs = observations(600);
+    print_header(&a, mlp.policy_parameters());
+
+    let client_rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    for (route, agent, batching) in SCENARIOS {
+        let tag = format!("{route} {agent} {}", if batching { "on" } else { "off" });
+        if a.only.as_deref().is_some_and(|o| !tag.contains(o)) {
+            continue;
+        }
+        let server = if batching { &batched } else { &plain };
+        let reqs = requests(&obs, route, agent);
+        for &conns in &a.conns {
+            let (f, mean_batch) = measure(&client_rt, server, &reqs, agent, conns, &a);
+            let shown_route = if route == "/act" {
+                "/act".to_string()
+            } else {
+                format!("/agents/{agent}/action")
+            };
+            let shown_batching = match (agent.starts_with("ppo"), batching) {
+                (false, _) => "-",
+                (true, true) => "on",
+                (true, false) => "off",
+            };
+            println!(
+                "| {shown_route} | {agent} | {shown_batching} | {conns} | {:.0} | {} | {} | {mean_batch} |",
+                f.rps, f.p50, f.p99
+            );
+        }
+    }
+    plain.shutdown();
+    batched.shutdown();
+}
+
+/// Prints the time of inferences of the policy at `path` alone, one thread, at several
+/// batch sizes: what batching can gain at most.
+fn time_inference_alone(path: &Path) {
+    let policy = policy::Policy::load("ppo:bench", path).expect("policy");
     let rows = policy::sample_rows(features::Layout::Board, 64);
     let mut line = String::from("inference alone (one thread), us per batch / rows per s:");
     for n in [1, 4, 16, 64] {
@@ -231,27 +281,10 @@ fn main() {
         line += &format!(" n={n}: {:.0} / {:.0};", per * 1e6, n as f64 / per);
     }
     println!("{line}");
+}
 
-    let obs = observations(600);
-    let act_reqs = |agent: &str| -> Arc<Vec<Vec<u8>>> {
-        Arc::new(
-            obs.iter()
-                .map(|o| request("/act", &json!({"agent": agent, "obs": o}).to_string()))
-                .collect(),
-        )
-    };
-    let action_reqs = |agent: &str| -> Arc<Vec<Vec<u8>>> {
-        Arc::new(
-            obs.iter()
-                .map(|o| {
-                    let s = Observation::from_json_value(o).unwrap().to_json();
-                    let body = rules::json::to_py_string(&json!({"obs": s, "action_space": "6"}));
-                    request(&format!("/agents/{agent}/action"), &body)
-                })
-                .collect(),
-        )
-    };
-
+/// What the table's rows measured, and its head.
+fn print_header(a: &Args, params: usize) {
     println!(
         "act_load: {} s per run after 0.3 s warm-up, best of {} runs per row; {} cores, {} server worker threads, 1 client thread; policy MLP {NUM_FEATURES}-{}-6 (+value), {params} weights; batching: window {} us, max batch {}",
         a.secs,
@@ -265,71 +298,51 @@ fn main() {
     println!();
     println!("| route | agent | batching | conns | req/s | p50 us | p99 us | mean batch |");
     println!("| --- | --- | --- | ---: | ---: | ---: | ---: | ---: |");
-    let client_rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap();
-    let scenarios: Vec<(&str, &str, bool)> = vec![
-        ("/act", "smart_simple", false),
-        ("/act", "ppo:bench", false),
-        ("/act", "ppo:bench", true),
-        ("/action", "smart_simple", false),
-        ("/action", "ppo:bench", false),
-        ("/action", "ppo:bench", true),
-    ];
-    for (route, agent, batching) in scenarios {
-        let tag = format!("{route} {agent} {}", if batching { "on" } else { "off" });
-        if a.only.as_deref().is_some_and(|o| !tag.contains(o)) {
-            continue;
-        }
-        let server = if batching { &batched } else { &plain };
-        let reqs = if route == "/act" {
-            act_reqs(agent)
+}
+
+/// One request per observation of `obs` for `agent` on `route`: `/act` with the
+/// observation as JSON, or the agent protocol's `/agents/AGENT/action` with it as the
+/// reference's Python-style string.
+fn requests(obs: &[Value], route: &str, agent: &str) -> Arc<Vec<Vec<u8>>> {
+    let one = |o: &Value| {
+        if route == "/act" {
+            request("/act", &json!({"agent": agent, "obs": o}).to_string())
         } else {
-            action_reqs(agent)
-        };
-        for &conns in &a.conns {
-            let hosted = server.state.agents.policy(agent);
-            let stats = hosted
-                .as_ref()
-                .and_then(|h| h.batcher.as_ref())
-                .map(|b| b.stats());
-            use std::sync::atomic::Ordering::Relaxed;
-            let before = stats.map(|s| (s.batches.load(Relaxed), s.rows.load(Relaxed)));
-            // The best of `--repeat` runs: other work on a shared machine only slows a run.
-            let f = (0..a.repeat)
-                .map(|_| client_rt.block_on(run(server.addr, reqs.clone(), conns, a.secs)))
-                .max_by(|x, y| x.rps.total_cmp(&y.rps))
-                .expect("one run at least");
-            let mean = match (stats, before) {
-                (Some(s), Some((b0, r0))) => {
-                    let (b, r) = (s.batches.load(Relaxed) - b0, s.rows.load(Relaxed) - r0);
-                    format!("{:.1}", r as f64 / b.max(1) as f64)
-                }
-                _ => "-".into(),
-            };
-            let shown_route = if route == "/act" {
-                "/act".to_string()
-            } else {
-                format!("/agents/{agent}/action")
-            };
-            println!(
-                "| {shown_route} | {agent} | {} | {conns} | {:.0} | {} | {} | {mean} |",
-                if agent.starts_with("ppo") {
-                    if batching {
-                        "on"
-                    } else {
-                        "off"
-                    }
-                } else {
-                    "-"
-                },
-                f.rps,
-                f.p50,
-                f.p99
-            );
+            let s = Observation::from_json_value(o).unwrap().to_json();
+            let body = rules::json::to_py_string(&json!({"obs": s, "action_space": "6"}));
+            request(&format!("/agents/{agent}/action"), &body)
         }
-    }
-    plain.shutdown();
-    batched.shutdown();
+    };
+    Arc::new(obs.iter().map(one).collect())
+}
+
+/// The best of `--repeat` runs of `reqs` against `server` over `conns` connections, and
+/// the mean batch of `agent`'s batcher over all of them (`-` without one).
+fn measure(
+    client_rt: &tokio::runtime::Runtime,
+    server: &Running,
+    reqs: &Arc<Vec<Vec<u8>>>,
+    agent: &str,
+    conns: usize,
+    a: &Args,
+) -> (Figures, String) {
+    let hosted = server.state.agents.policy(agent);
+    let stats = hosted
+        .as_ref()
+        .and_then(|h| h.batcher.as_ref())
+        .map(|b| b.stats());
+    let before = stats.map(|s| (s.batches.load(Relaxed), s.rows.load(Relaxed)));
+    // The best of `--repeat` runs: other work on a shared machine only slows a run.
+    let f = (0..a.repeat)
+        .map(|_| client_rt.block_on(run(server.addr, reqs.clone(), conns, a.secs)))
+        .max_by(|x, y| x.rps.total_cmp(&y.rps))
+        .expect("one run at least");
+    let mean_batch = match (stats, before) {
+        (Some(s), Some((b0, r0))) => {
+            let (b, r) = (s.batches.load(Relaxed) - b0, s.rows.load(Relaxed) - r0);
+            format!("{:.1}", r as f64 / b.max(1) as f64)
+        }
+        _ => "-".into(),
+    };
+    (f, mean_batch)
 }

@@ -13,11 +13,13 @@
 //! Also times building one observation frame (JSON and gzip) alone.
 
 use futures_util::{SinkExt, StreamExt};
-use rules::{Action, Config, Game};
+use rules::{Action, Config, Game, Observation};
 use server::arena::{NewMatch, Seat};
-use server::ServerConfig;
+use server::db::MatchRecord;
+use server::{AppState, ServerConfig};
 use std::io::Read;
 use std::time::{Duration, Instant};
+use tokio::runtime::Runtime;
 use tokio_tungstenite::tungstenite::Message;
 
 struct Args {
@@ -105,75 +107,114 @@ fn main() {
     let dir = tempfile::tempdir().expect("temp dir");
     let mut config = ServerConfig::for_tests(dir.path());
     config.max_matches = a.matches.max(1) * 2;
-    let server_rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(a.server_threads)
-        .enable_all()
-        .build()
-        .expect("runtime");
-    let client_rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(a.client_threads)
-        .enable_all()
-        .build()
-        .expect("runtime");
+    let server_rt = runtime(a.server_threads);
+    let client_rt = runtime(a.client_threads);
     let running = server_rt
         .block_on(server::app::start(config))
         .expect("server");
-    let state = running.state.clone();
     let url = format!("ws://{}/", running.addr);
 
-    // One frame alone: a mid-game state of a SimpleAgent game.
-    {
-        let game = Game::new(Config::team()).unwrap();
-        let mut st = game.new_initial_state(1);
-        let mut agents: Vec<_> = (0..4)
-            .map(|s| agents::registry::create("simple", s).unwrap())
-            .collect();
-        for _ in 0..60 {
-            let mut acts = [Action::Stop; 4];
-            for (s, ag) in agents.iter_mut().enumerate() {
-                if st.agents[s].alive {
-                    acts[s] = ag.act(&st.observation(s));
-                }
-            }
-            if st.step(&acts).done {
-                break;
-            }
-        }
-        let obs = st.observation(0);
-        let n = 20_000;
-        let t0 = Instant::now();
-        let mut bytes = 0;
-        for _ in 0..n {
-            bytes += server::ws::protocol::obs_frame_json(&obs, "ab12c").len();
-        }
-        let json_us = t0.elapsed().as_secs_f64() * 1e6 / n as f64;
-        let t0 = Instant::now();
-        let mut gz = 0;
-        for _ in 0..n {
-            gz += server::ws::protocol::obs_frame(&obs, "ab12c").len();
-        }
-        let frame_us = t0.elapsed().as_secs_f64() * 1e6 / n as f64;
-        let mut kept = server::ws::protocol::Gzip::default();
-        let t0 = Instant::now();
-        for _ in 0..n {
-            gz += kept.obs_frame(&obs, "ab12c").len();
-        }
-        let kept_us = t0.elapsed().as_secs_f64() * 1e6 / n as f64;
-        println!(
-            "one observation frame: JSON {json_us:.1} µs ({} bytes); JSON + gzip {frame_us:.1} µs \
-             with a new compressor, {kept_us:.1} µs with a kept one (as matches do) ({} bytes)",
-            bytes / n,
-            gz / (2 * n)
-        );
-    }
+    time_one_frame(&mid_game_observation());
 
     let mut rows = Vec::new();
     let t_all = Instant::now();
-    let mut total_steps = 0u64;
     for _ in 0..a.games {
-        let mut ids = Vec::new();
-        for _ in 0..a.matches {
-            let m = server_rt
+        rows.extend(play_batch(
+            &server_rt,
+            &client_rt,
+            &running.state,
+            &url,
+            a.matches,
+        ));
+    }
+    report(&a, &rows, t_all.elapsed().as_secs_f64());
+    running.shutdown();
+}
+
+/// A multi-threaded tokio runtime with `threads` workers.
+fn runtime(threads: usize) -> Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(threads)
+        .enable_all()
+        .build()
+        .expect("runtime")
+}
+
+/// Seat 0's observation of a mid-game state of a SimpleAgent game.
+fn mid_game_observation() -> Observation {
+    let game = Game::new(Config::team()).unwrap();
+    let mut st = game.new_initial_state(1);
+    let mut agents: Vec<_> = (0..4)
+        .map(|s| agents::registry::create("simple", s).unwrap())
+        .collect();
+    for _ in 0..60 {
+        let mut acts = [Action::Stop; 4];
+        for (s, ag) in agents.iter_mut().enumerate() {
+            if st.agents[s].alive {
+                acts[s] = ag.act(&st.observation(s));
+            }
+        }
+        if st.step(&acts).done {
+            break;
+        }
+    }
+    st.observation(0)
+}
+
+/// Times building the observation frame of `obs` alone: its JSON, and JSON + gzip with a
+/// new compressor each time and with a kept one (the gzip size shown is the mean of both).
+fn time_one_frame(obs: &Observation) {
+    let (json_us, json_bytes) =
+        time_frames(|| server::ws::protocol::obs_frame_json(obs, "ab12c").len());
+    let (frame_us, new_gz_bytes) =
+        time_frames(|| server::ws::protocol::obs_frame(obs, "ab12c").len());
+    let mut kept = server::ws::protocol::Gzip::default();
+    let (kept_us, kept_gz_bytes) = time_frames(|| kept.obs_frame(obs, "ab12c").len());
+    println!(
+        "one observation frame: JSON {json_us:.1} µs ({} bytes); JSON + gzip {frame_us:.1} µs \
+         with a new compressor, {kept_us:.1} µs with a kept one (as matches do) ({} bytes)",
+        json_bytes / FRAMES_TIMED,
+        (new_gz_bytes + kept_gz_bytes) / (2 * FRAMES_TIMED)
+    );
+}
+
+/// How many frames [`time_frames`] builds.
+const FRAMES_TIMED: usize = 20_000;
+
+/// Builds [`FRAMES_TIMED`] frames with `frame` (which returns a frame's length): the mean
+/// time per frame in µs, and the frames' bytes in all.
+fn time_frames(mut frame: impl FnMut() -> usize) -> (f64, usize) {
+    let t0 = Instant::now();
+    let mut bytes = 0;
+    for _ in 0..FRAMES_TIMED {
+        bytes += frame();
+    }
+    (
+        t0.elapsed().as_secs_f64() * 1e6 / FRAMES_TIMED as f64,
+        bytes,
+    )
+}
+
+/// One finished match of a batch.
+struct Row {
+    rec: MatchRecord,
+    /// The batch's wall time, seconds.
+    wall: f64,
+    /// The batch's clients' own time per frame, ms.
+    own_ms: f64,
+}
+
+/// One batch: `matches` matches of four remote clients at once, played to the end.
+fn play_batch(
+    server_rt: &Runtime,
+    client_rt: &Runtime,
+    state: &AppState,
+    url: &str,
+    matches: usize,
+) -> Vec<Row> {
+    let ids: Vec<String> = (0..matches)
+        .map(|_| {
+            server_rt
                 .block_on(state.arena.create(NewMatch {
                     config: Config::team(),
                     seats: vec![Seat::Remote; 4],
@@ -181,48 +222,63 @@ fn main() {
                     deadline: Duration::from_secs(1),
                     pace: Duration::ZERO,
                 }))
-                .expect("match");
-            ids.push(m.id);
-        }
-        let t0 = Instant::now();
-        let results: Vec<(u64, Duration)> = client_rt.block_on(async {
-            let mut tasks = Vec::new();
-            for id in &ids {
-                for _ in 0..4 {
-                    tasks.push(tokio::spawn(client(url.clone(), format!("match:{id}"))));
-                }
-            }
-            let mut out = Vec::new();
-            for t in tasks {
-                out.push(t.await.expect("client"));
-            }
-            out
-        });
-        let wall = t0.elapsed().as_secs_f64();
-        let frames: u64 = results.iter().map(|r| r.0).sum();
-        let own: f64 = results.iter().map(|r| r.1.as_secs_f64()).sum();
-        // The results are stored just before the clients hear of the end.
-        for id in &ids {
-            let rec = loop {
-                let rec = server_rt
-                    .block_on(state.db.get_match(id))
-                    .expect("db")
-                    .expect("recorded");
-                if rec.status == "finished" {
-                    break rec;
-                }
-                std::thread::sleep(Duration::from_millis(5));
-            };
-            total_steps += rec.steps.unwrap_or(0) as u64;
-            rows.push((rec, wall, own * 1e3 / frames.max(1) as f64));
+                .expect("match")
+                .id
+        })
+        .collect();
+    let t0 = Instant::now();
+    let results = client_rt.block_on(play_clients(url, &ids));
+    let wall = t0.elapsed().as_secs_f64();
+    let frames: u64 = results.iter().map(|r| r.0).sum();
+    let own: f64 = results.iter().map(|r| r.1.as_secs_f64()).sum();
+    let own_ms = own * 1e3 / frames.max(1) as f64;
+    ids.iter()
+        .map(|id| Row {
+            rec: finished_record(server_rt, state, id),
+            wall,
+            own_ms,
+        })
+        .collect()
+}
+
+/// Four clients per match of `ids`, all at once; each one's (frames answered, own time).
+async fn play_clients(url: &str, ids: &[String]) -> Vec<(u64, Duration)> {
+    let mut tasks = Vec::new();
+    for id in ids {
+        for _ in 0..4 {
+            tasks.push(tokio::spawn(client(url.to_string(), format!("match:{id}"))));
         }
     }
-    let elapsed = t_all.elapsed().as_secs_f64();
+    let mut out = Vec::new();
+    for t in tasks {
+        out.push(t.await.expect("client"));
+    }
+    out
+}
+
+/// Match `id`'s record once it is stored as finished (just before the clients hear of the
+/// end, so it may not be yet).
+fn finished_record(server_rt: &Runtime, state: &AppState, id: &str) -> MatchRecord {
+    loop {
+        let rec = server_rt
+            .block_on(state.db.get_match(id))
+            .expect("db")
+            .expect("recorded");
+        if rec.status == "finished" {
+            return rec;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Prints each match's steps per second and per-step timings, then the steps per second
+/// of all `rows`, played in `elapsed` seconds.
+fn report(a: &Args, rows: &[Row], elapsed: f64) {
     println!(
         "{} match(es) at once x {} game(s), server threads {}, client threads {}",
         a.matches, a.games, a.server_threads, a.client_threads
     );
-    for (rec, wall, own_ms) in &rows {
+    for Row { rec, wall, own_ms } in rows {
         let t = rec.timings.as_ref().expect("timings");
         let w = &t["remote_wait_ms"];
         println!(
@@ -239,9 +295,9 @@ fn main() {
             wall
         );
     }
+    let total_steps: u64 = rows.iter().map(|r| r.rec.steps.unwrap_or(0) as u64).sum();
     println!(
         "in all: {total_steps} steps in {elapsed:.2} s = {:.0} steps/s",
         total_steps as f64 / elapsed
     );
-    running.shutdown();
 }
