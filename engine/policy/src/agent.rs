@@ -9,12 +9,11 @@ use std::sync::Arc;
 
 /// An agent over an ONNX policy: each step is [`Seat::decide`] with the policy's one-row
 /// inference. A decision that fails (inference error, NaN logits — which a loaded
-/// policy's check makes rare) plays Stop and is counted in [`PolicyAgent::failures`].
+/// policy's check makes rare) plays Stop: an agent must answer every step.
 pub struct PolicyAgent {
     policy: Arc<Policy>,
     seat: Seat,
     row: Box<[f32]>,
-    failures: u64,
 }
 
 impl PolicyAgent {
@@ -24,29 +23,16 @@ impl PolicyAgent {
             row: vec![0.0; policy.layout().row_len()].into_boxed_slice(),
             seat: policy.seat(pick, seed),
             policy,
-            failures: 0,
         }
-    }
-
-    /// Decisions that failed and played Stop.
-    pub fn failures(&self) -> u64 {
-        self.failures
     }
 }
 
 impl Agent for PolicyAgent {
     fn act(&mut self, obs: &Observation) -> Action {
         let policy = &self.policy;
-        match self
-            .seat
+        self.seat
             .decide(obs, &mut self.row, |row, out| policy.score(row, out))
-        {
-            Ok(choice) => choice.action,
-            Err(_) => {
-                self.failures += 1;
-                Action::Stop
-            }
-        }
+            .map_or(Action::Stop, |choice| choice.action)
     }
 
     fn reset(&mut self) {

@@ -96,11 +96,6 @@ impl Seat {
         self.meta.layout
     }
 
-    /// How this seat picks.
-    pub fn pick(&self) -> Pick {
-        self.pick
-    }
-
     /// Forgets the game: a fresh memory and the generator back at its seed.
     pub fn reset(&mut self) {
         *self = Seat::new(self.meta, self.pick, self.seed);

@@ -157,11 +157,6 @@ impl Policy {
         self.meta.layout
     }
 
-    /// What the file's metadata tells whoever plays it.
-    pub fn meta(&self) -> Meta {
-        self.meta
-    }
-
     /// A new seat playing this policy ([`Seat`]: the one decision), picking by `pick`, its
     /// samples drawn from `seed`.
     pub fn seat(&self, pick: Pick, seed: u64) -> Seat {
