@@ -5,7 +5,7 @@
 use crate::config::ServerConfig;
 use crate::db::{Db, Finished};
 use crate::ws::lobby::{self, Lobby};
-use crate::{arena, hosted, http, ladder, metrics, viewer, ws};
+use crate::{access, arena, hosted, http, ladder, listen, metrics, retention, viewer, ws};
 use arena::{Arena, MatchSpec};
 use axum::Router;
 use ladder::Ladder;
@@ -24,6 +24,10 @@ pub struct AppState {
     pub lobby: Arc<Lobby>,
     pub ladder: Arc<Ladder>,
     pub metrics: Arc<metrics::Metrics>,
+    /// The API keys.
+    pub keys: Arc<access::keys::Keys>,
+    /// Every client's rate and holdings.
+    pub quotas: Arc<access::quota::Quotas>,
 }
 
 /// A started server: where it listens and the tasks serving it.
@@ -32,14 +36,56 @@ pub struct Running {
     /// The extra agent-protocol ports, as (port asked for, address bound).
     pub agent_addrs: Vec<(String, SocketAddr)>,
     pub state: Arc<AppState>,
+    /// The listening sockets and their connections.
+    pub listen: listen::Listen,
     tasks: Vec<JoinHandle<()>>,
 }
 
+/// What [`Running::drain`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DrainReport {
+    /// Matches that were running and finished within the grace.
+    pub finished: usize,
+    /// Matches still running after the grace, recorded `aborted`.
+    pub aborted: usize,
+    /// How long the drain took.
+    pub took: Duration,
+}
+
 impl Running {
-    /// Stops serving (the tasks are aborted).
+    /// Stops serving (the listeners close, HTTP connections close as they go idle, the
+    /// tasks are aborted).
     pub fn shutdown(self) {
+        self.listen.signal_stop();
         for t in self.tasks {
             t.abort();
+        }
+    }
+
+    /// Stops as on SIGTERM: no new match starts and the listeners close (new connections
+    /// are refused) at once; HTTP requests in flight finish; running matches may finish
+    /// for `grace`, then those still running are recorded `aborted` (their players told);
+    /// then the background tasks stop and the database is closed.
+    pub async fn drain(self, grace: Duration) -> DrainReport {
+        let started = std::time::Instant::now();
+        let arena = self.state.arena.clone();
+        let (drained, idle) = tokio::join!(arena.drain(grace), self.listen.stop(grace));
+        if !idle {
+            tracing::warn!("drain: HTTP connections still busy after the grace");
+        }
+        for t in self.tasks {
+            t.abort();
+        }
+        // Results kept while the database refused them get a last try (the arena logs
+        // those it loses).
+        self.state.arena.write_unwritten_now().await;
+        if let Err(e) = self.state.db.close().await {
+            tracing::error!("drain: closing the database: {e:#}");
+        }
+        DrainReport {
+            finished: drained.finished,
+            aborted: drained.aborted,
+            took: started.elapsed(),
         }
     }
 }
@@ -62,8 +108,8 @@ struct ArenaListener {
 }
 
 impl arena::Listener for ArenaListener {
-    fn waiting(&self, spec: MatchSpec) {
-        self.lobby.add_pending(spec);
+    fn waiting(&self, waiting: arena::Waiting) {
+        self.lobby.add_pending(waiting);
     }
 
     fn storing(
@@ -85,6 +131,9 @@ impl arena::Listener for ArenaListener {
 async fn subsystems(config: ServerConfig) -> anyhow::Result<AppState> {
     std::fs::create_dir_all(&config.data_dir)?;
     let db = Db::open(&config.data_dir.join("pommer.db"))?;
+    if let Some(mb) = config.db_max_mb {
+        db.set_max_bytes(Some(mb.saturating_mul(1 << 20))).await?;
+    }
     let metrics = Arc::new(metrics::Metrics::default());
     let agents = Arc::new(hosted::AgentHost::new(&hosted::Settings {
         policies: config.policies.clone(),
@@ -117,7 +166,14 @@ async fn subsystems(config: ServerConfig) -> anyhow::Result<AppState> {
             db: db.clone(),
             metrics: metrics.clone(),
             listener,
+            max_unwritten: config.max_unwritten_results,
         },
+    ));
+    let keys = Arc::new(access::keys::Keys::new(db.clone()));
+    let quotas = Arc::new(access::quota::Quotas::new(
+        config.key_quotas.limits(),
+        config.anonymous_quotas.limits(),
+        config.registrations_per_hour,
     ));
     Ok(AppState {
         config,
@@ -127,38 +183,44 @@ async fn subsystems(config: ServerConfig) -> anyhow::Result<AppState> {
         lobby,
         ladder,
         metrics,
+        keys,
+        quotas,
     })
 }
 
 /// Opens the database, loads the agents and starts serving; returns once listening.
 pub async fn start(config: ServerConfig) -> anyhow::Result<Running> {
     let state = Arc::new(subsystems(config.clone()).await?);
+    let listen = listen::Listen::new(
+        listen::Settings {
+            header_read_timeout: Duration::from_millis(config.header_read_timeout_ms),
+            max_connections: config.max_connections,
+            max_connections_per_ip: config.max_connections_per_ip,
+            tls: listen::TlsFiles::from_flags(
+                config.tls_cert.as_deref(),
+                config.tls_key.as_deref(),
+            )?,
+        },
+        state.metrics.clone(),
+    )?;
     let listener = tokio::net::TcpListener::bind(config.bind).await?;
     let addr = listener.local_addr()?;
-    let mut tasks = Vec::new();
-    let app = router(state.clone());
-    // TCP_NODELAY: small WebSocket frames (one per step) must not wait for ACKs (Nagle).
-    let listener = axum::serve::ListenerExt::tap_io(listener, |tcp| {
-        let _ = tcp.set_nodelay(true);
-    });
-    tasks.push(tokio::spawn(async move {
-        if let Err(e) = axum::serve(listener, app).await {
-            tracing::error!("server stopped: {e}");
-        }
-    }));
+    let mut tasks = vec![listen.serve(listener, router(state.clone()))];
     let mut agent_addrs = Vec::new();
     for (port, agent) in &config.agent_ports {
         state.agents.check(agent).map_err(anyhow::Error::msg)?;
         let listener = tokio::net::TcpListener::bind((config.bind.ip(), *port)).await?;
         agent_addrs.push((agent.clone(), listener.local_addr()?));
         let routes = http::agent_protocol::root_routes(agent.clone());
-        let app = http::serve(routes, state.clone());
-        tasks.push(tokio::spawn(async move {
-            if let Err(e) = axum::serve(listener, app).await {
-                tracing::error!("agent port stopped: {e}");
-            }
-        }));
+        tasks.push(listen.serve(listener, http::serve(routes, state.clone())));
     }
+    tasks.push(tokio::spawn(access::quota::forget_quiet_clients(
+        state.quotas.clone(),
+    )));
+    tasks.push(tokio::spawn(retention::run(
+        state.db.clone(),
+        config.retain_days,
+    )));
     if config.ladder_concurrency > 0 {
         let scheduler = ladder::Scheduler {
             ladder: state.ladder.clone(),
@@ -179,6 +241,7 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<Running> {
         addr,
         agent_addrs,
         state,
+        listen,
         tasks,
     })
 }

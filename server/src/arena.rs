@@ -18,8 +18,18 @@
 //! ladder, see [`crate::app`]), which seats the matches that wait for remote players,
 //! stores what goes with a result in the transaction that stores it (a ladder match's
 //! rating changes) and hears when a match ends.
+//!
+//! A result the database refuses (a full disk, a locked file) is not dropped: it is kept
+//! in memory, in order, with what the listener stores with it, and retried with back-off
+//! ([`crate::faults`]) until it is written; the listener hears of the match's end once it
+//! is. Its players are told the end at once. While results wait, `/healthz` says so and
+//! the ladder pauses; past `--max-unwritten-results` no new match starts.
 
+use crate::access::quota::Hold;
+use crate::access::Client;
 use crate::db::{self, Db, Finished, MatchRecord};
+use crate::error_throttled;
+use crate::faults::{Backoff, LogThrottle, Unwritten, LOG_INTERVAL, RETRY_FIRST, RETRY_MAX};
 use crate::hosted::AgentHost;
 use crate::metrics::{label, Metrics};
 use crate::viewer::view;
@@ -32,7 +42,7 @@ use rules::{Action, Config, Game, Observation, Outcome, MAX_AGENTS};
 use serde::Serialize;
 use serde_json::json;
 use std::collections::HashMap;
-use std::sync::atomic::{AtomicU32, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::{mpsc, watch};
@@ -77,6 +87,8 @@ pub struct MatchSpec {
     /// The least time each step takes (zero: as fast as the players answer), so that
     /// people can watch.
     pub pace: Duration,
+    /// Who made it, for a match made over HTTP.
+    pub owner: Option<Client>,
 }
 
 impl MatchSpec {
@@ -99,6 +111,7 @@ impl MatchSpec {
             started_at_ms,
             finished_at_ms: None,
             timings: None,
+            owner: self.owner.as_ref().map(Client::owner),
         }
     }
 }
@@ -143,9 +156,9 @@ pub struct Remote {
 /// Who hears what happens to the arena's matches: the arena is handed one when it is made
 /// and knows nothing else of who made a match or waits for its end.
 pub trait Listener: Send + Sync {
-    /// Match `spec`, made with [`Arena::create`], waits for its remote players: the
-    /// listener seats them and starts it ([`Arena::start`]), or lets it expire.
-    fn waiting(&self, spec: MatchSpec);
+    /// A match made with [`Arena::create`] waits for its remote players: the listener
+    /// seats them and starts it ([`Arena::start`]), or lets it expire.
+    fn waiting(&self, match_: Waiting);
 
     /// Match `spec` finished as `finished`: called inside the database transaction that
     /// stores the result, so that what goes with it is stored with it or not at all.
@@ -156,7 +169,9 @@ pub trait Listener: Send + Sync {
         finished: &Finished,
     ) -> rusqlite::Result<()>;
 
-    /// Match `spec` ended (finished or aborted) and gave back its place.
+    /// Match `spec` ended (finished or aborted) and gave back its place; for a finished
+    /// match, once its result is stored (later, for a result kept while the database
+    /// refused it: [`Listener::storing`] is called again on each try until one commits).
     fn ended(&self, spec: &MatchSpec);
 }
 
@@ -170,12 +185,25 @@ pub struct Handles {
     pub metrics: Arc<Metrics>,
     /// Who hears what happens to matches.
     pub listener: Arc<dyn Listener>,
+    /// Most results kept while the database refuses them before new matches are refused
+    /// (`--max-unwritten-results`).
+    pub max_unwritten: usize,
 }
 
 /// One of the server's `max_matches` places; freed when dropped.
 #[derive(Debug)]
 pub struct Slot {
     running: Arc<AtomicUsize>,
+    /// The place the match takes in its owner's quota, given back with the slot.
+    _quota: Option<Hold>,
+}
+
+impl Slot {
+    /// This slot, holding `quota` too until the match ends.
+    pub fn with_quota(mut self, quota: Option<Hold>) -> Slot {
+        self._quota = quota;
+        self
+    }
 }
 
 impl Drop for Slot {
@@ -204,7 +232,39 @@ pub struct Arena {
     db: Db,
     metrics: Arc<Metrics>,
     listener: Arc<dyn Listener>,
+    /// Finished matches whose results the database refused, oldest first.
+    unwritten: Unwritten<Kept>,
+    /// Held while kept results are written, so that one writer tries them at a time.
+    writing: tokio::sync::Mutex<()>,
+    /// Set when the server drains: no match starts any more.
+    draining: AtomicBool,
+    /// `true` once the drain's grace is over: the matches still running stop, `aborted`.
+    stop: watch::Sender<bool>,
+    /// Matches stopped by `stop`.
+    cut_short: AtomicUsize,
 }
+
+/// What [`Arena::drain`] did with the matches running when it began.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Drained {
+    /// Ended within the grace (their results stored as usual).
+    pub finished: usize,
+    /// Still running when the grace was over: recorded `aborted`, their players told the
+    /// match ended.
+    pub aborted: usize,
+}
+
+/// A finished match whose result waits to be written.
+#[derive(Clone)]
+struct Kept {
+    spec: Arc<MatchSpec>,
+    finished: Finished,
+}
+
+/// One line per interval for each error that can repeat per match.
+static RECORD_FAILED: LogThrottle = LogThrottle::new(LOG_INTERVAL);
+static STORE_FAILED: LogThrottle = LogThrottle::new(LOG_INTERVAL);
+static ABORTED: LogThrottle = LogThrottle::new(LOG_INTERVAL);
 
 impl Arena {
     /// An arena of at most `max_matches` running matches.
@@ -217,7 +277,45 @@ impl Arena {
             db: handles.db,
             metrics: handles.metrics,
             listener: handles.listener,
+            unwritten: Unwritten::new(handles.max_unwritten),
+            writing: tokio::sync::Mutex::new(()),
+            draining: AtomicBool::new(false),
+            stop: watch::Sender::new(false),
+            cut_short: AtomicUsize::new(0),
         }
+    }
+
+    /// Results waiting to be written now.
+    pub fn unwritten(&self) -> usize {
+        self.unwritten.len()
+    }
+
+    /// The ids of the matches whose results wait to be written, oldest first.
+    pub fn unwritten_ids(&self) -> Vec<String> {
+        self.unwritten.ids()
+    }
+
+    /// What is wrong now, if anything (for `/healthz` and the ladder): results that wait
+    /// to be written, and the last reason.
+    pub fn fault(&self) -> Option<String> {
+        let n = self.unwritten.len();
+        (n > 0).then(|| {
+            format!(
+                "{n} match results not yet written: {}",
+                self.unwritten.last_error()
+            )
+        })
+    }
+
+    /// Why no new match may start now: as many results wait to be written as
+    /// `--max-unwritten-results` allows.
+    pub fn refusal(&self) -> Option<String> {
+        self.unwritten.is_full().then(|| {
+            format!(
+                "no new matches: {} (the most --max-unwritten-results keeps)",
+                self.fault().unwrap_or_default()
+            )
+        })
     }
 
     /// Matches running now.
@@ -227,11 +325,20 @@ impl Arena {
 
     /// Whether another match may start now.
     pub fn has_room(&self) -> bool {
-        self.running() < self.max_matches
+        !self.draining.load(Ordering::Acquire)
+            && self.running() < self.max_matches
+            && !self.unwritten.is_full()
     }
 
     /// Takes a place for a match, unless `max_matches` are running.
     pub fn try_reserve(&self) -> Option<Slot> {
+        // No match starts while the kept results are at their cap.
+        if self.unwritten.is_full() {
+            return None;
+        }
+        if self.draining.load(Ordering::Acquire) {
+            return None;
+        }
         let mut cur = self.running.load(Ordering::Acquire);
         loop {
             if cur >= self.max_matches {
@@ -245,6 +352,7 @@ impl Arena {
             ) {
                 Ok(_) => {
                     return Some(Slot {
+                        _quota: None,
                         running: self.running.clone(),
                     })
                 }
@@ -313,8 +421,10 @@ impl Arena {
 
     /// Creates a match of hosted agents and remote seats (names checked by the caller).
     /// With no remote seat it starts at once (`running`); otherwise it waits (`waiting`)
-    /// for its remote players, handed to the listener ([`Listener::waiting`]).
-    pub async fn create(self: &Arc<Self>, m: NewMatch) -> Result<MatchRecord, CreateError> {
+    /// for its remote players, handed to the listener ([`Listener::waiting`]) with one
+    /// join token per remote seat. The caller should not cancel it halfway (the row would
+    /// be written and the match never wait): [`crate::http::matches`] runs it in a task.
+    pub async fn create(self: &Arc<Self>, m: NewMatch) -> Result<Created, CreateError> {
         let mut id = new_match_id();
         while self.db.has_match(&id).await.map_err(CreateError::Db)? {
             id = new_match_id();
@@ -330,6 +440,7 @@ impl Arena {
             source: "api",
             created_at_ms: db::now_ms(),
             pace: m.pace,
+            owner: Some(m.owner),
         };
         if remote {
             let record = spec.record("waiting", None);
@@ -337,12 +448,24 @@ impl Arena {
                 .upsert_match(record.clone())
                 .await
                 .map_err(CreateError::Db)?;
-            self.listener.waiting(spec);
-            Ok(record)
+            let tokens: Vec<(usize, String)> = spec
+                .seats
+                .iter()
+                .enumerate()
+                .filter(|(_, s)| **s == Seat::Remote)
+                .map(|(seat, _)| (seat, new_join_token()))
+                .collect();
+            self.listener.waiting(Waiting {
+                spec,
+                tokens: tokens.clone(),
+                quota: m.quota,
+            });
+            Ok(Created { record, tokens })
         } else {
             let slot = self
                 .try_reserve()
-                .ok_or_else(|| CreateError::Full(self.running()))?;
+                .ok_or_else(|| CreateError::Full(self.running()))?
+                .with_quota(m.quota);
             let record = spec.record("running", Some(db::now_ms()));
             self.db
                 .upsert_match(record.clone())
@@ -350,7 +473,44 @@ impl Arena {
                 .map_err(CreateError::Db)?;
             let n = spec.seats.len();
             self.start(spec, (0..n).map(|_| None).collect(), slot);
-            Ok(record)
+            Ok(Created {
+                record,
+                tokens: Vec::new(),
+            })
+        }
+    }
+
+    /// Drains the arena: no match starts from now on; the running ones may finish for
+    /// `grace`, then those still running stop and are recorded `aborted` (waiting at most
+    /// a few seconds more for their records).
+    pub async fn drain(&self, grace: Duration) -> Drained {
+        self.draining.store(true, Ordering::Release);
+        let at_start = self.running();
+        let until = Instant::now() + grace;
+        while self.running() > 0 && Instant::now() < until {
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        if self.running() > 0 {
+            self.stop.send_replace(true);
+            let until = Instant::now() + Duration::from_secs(5);
+            while self.running() > 0 && Instant::now() < until {
+                tokio::time::sleep(Duration::from_millis(10)).await;
+            }
+        }
+        let aborted = self.cut_short.load(Ordering::Acquire);
+        Drained {
+            finished: at_start.saturating_sub(aborted),
+            aborted,
+        }
+    }
+
+    /// Resolves when the drain's grace is over (never, unless the server drains).
+    fn stopped(&self) -> impl std::future::Future<Output = ()> + 'static {
+        let mut stop = self.stop.subscribe();
+        async move {
+            if stop.wait_for(|s| *s).await.is_err() {
+                std::future::pending::<()>().await;
+            }
         }
     }
 
@@ -368,33 +528,56 @@ impl Arena {
             .upsert_match(spec.record("running", Some(db::now_ms())))
             .await
         {
-            tracing::error!(match_id = %id, "cannot record the match: {e:#}");
+            error_throttled!(RECORD_FAILED, match_id = %id, "cannot record the match: {e:#}");
         }
         let played = play(&self, &spec, remotes, &live).await;
         self.metrics.gauge_add("matches_running", String::new(), -1);
-        match played {
+        let stored = match played {
             Ok((finished, seats)) => self.finished(&spec, finished, &seats).await,
-            Err((e, seats)) => self.aborted(id, &e, seats).await,
-        }
-        // Spectators see the end once the result is stored.
+            Err((e, seats)) => {
+                self.aborted(id, &e, seats).await;
+                true
+            }
+        };
+        // Spectators see the end once the result is stored (or kept).
         self.lock_live().remove(id);
         drop(live);
         drop(slot);
-        self.listener.ended(&spec);
+        // A kept result's listener hears of the end when it is written.
+        if stored {
+            self.listener.ended(&spec);
+        }
     }
 
     /// Stores a finished match (with what the listener stores with it) and then tells its
-    /// players, so that they can ask for the replay when they hear of the end.
-    async fn finished(&self, spec: &Arc<MatchSpec>, finished: Finished, seats: &Seats) {
+    /// players, so that they can ask for the replay when they hear of the end. A result the
+    /// database refuses, or one that would overtake results waiting to be written, is kept
+    /// and retried; whether it was stored now.
+    async fn finished(
+        self: &Arc<Self>,
+        spec: &Arc<MatchSpec>,
+        finished: Finished,
+        seats: &Seats,
+    ) -> bool {
         self.metrics
             .inc("matches_finished_total", label("result", &finished.result));
         let rewards = finished.rewards.clone();
-        let (listener, stored) = (self.listener.clone(), spec.clone());
-        let also =
-            move |tx: &rusqlite::Transaction<'_>, f: &Finished| listener.storing(tx, &stored, f);
-        if let Err(e) = self.db.finish_match_with(&spec.id, finished, also).await {
-            tracing::error!(match_id = %spec.id, "cannot store the result: {e:#}");
-        }
+        let kept = Kept {
+            spec: spec.clone(),
+            finished,
+        };
+        let stored = if self.unwritten.is_empty() {
+            match self.write_result(kept.clone()).await {
+                Ok(()) => true,
+                Err(e) => {
+                    self.keep(kept, Some(format!("{e:#}")));
+                    false
+                }
+            }
+        } else {
+            self.keep(kept, None);
+            false
+        };
         for (seat, r) in seats.iter().enumerate() {
             if let Some(r) = r.as_ref().filter(|r| r.connected) {
                 let _ = r.events.send(Event::End {
@@ -403,13 +586,118 @@ impl Arena {
                 });
             }
         }
+        stored
+    }
+
+    /// Writes a finished match's result with what the listener stores with it, in one
+    /// transaction.
+    async fn write_result(&self, kept: Kept) -> anyhow::Result<()> {
+        let (listener, spec) = (self.listener.clone(), kept.spec.clone());
+        let also =
+            move |tx: &rusqlite::Transaction<'_>, f: &Finished| listener.storing(tx, &spec, f);
+        self.db
+            .finish_match_with(&kept.spec.id, kept.finished, also)
+            .await
+    }
+
+    /// Keeps a result the database refused (with `error`, if it was tried) and starts the
+    /// task that retries, unless one runs.
+    fn keep(self: &Arc<Self>, kept: Kept, error: Option<String>) {
+        let id = kept.spec.id.clone();
+        if let Some(e) = &error {
+            self.metrics
+                .inc("result_write_failures_total", String::new());
+            error_throttled!(STORE_FAILED, match_id = %id,
+                "cannot store the result (kept in memory, retried): {e}");
+        }
+        self.metrics
+            .gauge_add("match_results_unwritten", String::new(), 1);
+        if self.unwritten.keep(id, kept, error) {
+            tokio::spawn(self.clone().retry_unwritten());
+        }
+    }
+
+    /// Tries the kept results with back-off until none is left.
+    async fn retry_unwritten(self: Arc<Self>) {
+        let mut backoff = Backoff::new(RETRY_FIRST, RETRY_MAX);
+        let mut written = 0;
+        loop {
+            tokio::time::sleep(backoff.next_wait()).await;
+            let (n, _) = self.write_kept().await;
+            if n > 0 {
+                written += n;
+                backoff.reset();
+            }
+            if self.unwritten.stop_if_empty() {
+                tracing::info!("{written} kept match results written");
+                return;
+            }
+        }
+    }
+
+    /// Writes the kept results, oldest first, until one fails: how many it wrote, and the
+    /// error that stopped it.
+    async fn write_kept(&self) -> (usize, Option<String>) {
+        let _writing = self.writing.lock().await;
+        let mut written = 0;
+        while let Some((id, kept)) = self.unwritten.front() {
+            let spec = kept.spec.clone();
+            // Its first row may have been refused too: the result needs one to land in.
+            let row = spec.record("running", Some(spec.created_at_ms));
+            let r = match self.db.ensure_match(row).await {
+                Ok(()) => self.write_result(kept).await,
+                Err(e) => Err(e),
+            };
+            match r {
+                Ok(()) => {
+                    self.unwritten.written(&id);
+                    self.metrics
+                        .gauge_add("match_results_unwritten", String::new(), -1);
+                    self.listener.ended(&spec);
+                    written += 1;
+                }
+                Err(e) => {
+                    let e = format!("{e:#}");
+                    self.metrics
+                        .inc("result_write_failures_total", String::new());
+                    error_throttled!(STORE_FAILED, match_id = %id, waiting = self.unwritten.len(),
+                        "cannot store the result (kept in memory, retried): {e}");
+                    self.unwritten.failed(e.clone());
+                    return (written, Some(e));
+                }
+            }
+        }
+        (written, None)
+    }
+
+    /// At shutdown: a last try of the kept results; how many are still unwritten (those
+    /// are lost, and logged).
+    pub async fn write_unwritten_now(&self) -> usize {
+        if self.unwritten.is_empty() {
+            return 0;
+        }
+        let (written, error) = self.write_kept().await;
+        let left = self.unwritten.len();
+        if left > 0 {
+            tracing::error!(
+                written,
+                "{left} match results could not be written and are lost: {}",
+                error.unwrap_or_default()
+            );
+        } else {
+            tracing::info!("{written} kept match results written at shutdown");
+        }
+        left
     }
 
     /// Records a match that could not be played and tells its players it ended.
     async fn aborted(&self, id: &str, why: &str, seats: Seats) {
-        tracing::error!(match_id = %id, "match aborted: {why}");
+        error_throttled!(ABORTED, match_id = %id, "match aborted: {why}");
         self.metrics.inc("matches_aborted_total", String::new());
-        let _ = self.db.set_status(id, "aborted").await;
+        if let Err(e) = self.db.set_status(id, "aborted").await {
+            // Left `running`; the next start marks it aborted.
+            error_throttled!(RECORD_FAILED, match_id = %id, "cannot record the match: {e:#}");
+        }
         for (seat, r) in seats.into_iter().enumerate() {
             if let Some(r) = r {
                 let _ = r.events.send(Event::End { reward: 0, seat });
@@ -505,7 +793,20 @@ async fn play(
         .collect();
     let mut table = Table::new(arena, spec, live, seats)?;
     let replies = table.announce_start();
-    let outcome = table.play_out(replies).await;
+    // The drain's grace over, the match stops between two steps (at an await: a match of
+    // hosted agents at full speed has none and runs to its end, in moments).
+    let outcome = {
+        let stopped = arena.stopped();
+        tokio::select! {
+            outcome = table.play_out(replies) => Some(outcome),
+            () = stopped => None,
+        }
+    };
+    let Some(outcome) = outcome else {
+        arena.cut_short.fetch_add(1, Ordering::AcqRel);
+        let why = "the server stopped before the match ended".to_string();
+        return Err((why, table.seats));
+    };
     Ok(table.finish(&outcome, started.elapsed()))
 }
 
@@ -846,7 +1147,7 @@ impl<'a> Table<'a> {
 }
 
 /// A match asked for over HTTP.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct NewMatch {
     pub config: Config,
     pub seats: Vec<Seat>,
@@ -854,6 +1155,37 @@ pub struct NewMatch {
     pub deadline: Duration,
     /// The least time per step (see [`MatchSpec::pace`]).
     pub pace: Duration,
+    /// Who asks for it.
+    pub owner: Client,
+    /// Its place in the owner's quota (waiting or running matches), held while it waits
+    /// or runs.
+    pub quota: Option<Hold>,
+}
+
+/// A match made over HTTP waiting for its remote players (see [`Listener::waiting`]).
+#[derive(Debug)]
+pub struct Waiting {
+    pub spec: MatchSpec,
+    /// Per remote seat, the token that joins it (room `match:<id>:<token>`).
+    pub tokens: Vec<(usize, String)>,
+    /// Its place in the owner's quota of waiting matches.
+    pub quota: Option<Hold>,
+}
+
+/// A match made with [`Arena::create`].
+#[derive(Debug)]
+pub struct Created {
+    pub record: MatchRecord,
+    /// Per remote seat, its join token: told only to the match's maker.
+    pub tokens: Vec<(usize, String)>,
+}
+
+/// A join token: 128 random bits in hex.
+fn new_join_token() -> String {
+    rand::random::<[u8; 16]>()
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
 }
 
 /// Why a match could not be created.
@@ -863,4 +1195,7 @@ pub enum CreateError {
     Full(usize),
     #[error("database: {0:#}")]
     Db(anyhow::Error),
+    /// Results wait to be written (see [`Arena::refusal`]).
+    #[error("{0}")]
+    Unwritten(String),
 }

@@ -14,7 +14,7 @@ pub struct ServerConfig {
     pub bind: SocketAddr,
 
     /// Directory for the SQLite database (`pommer.db`, created with its schema on first start).
-    #[arg(long, env = "POMMER_DATA_DIR", default_value = "./data")]
+    #[arg(long, env = "POMMER_DATA_DIR", default_value = "./data", global = true)]
     pub data_dir: PathBuf,
 
     /// Directory of ONNX policy files; each `NAME.onnx` is hosted as agent `ppo:NAME`.
@@ -90,7 +90,175 @@ pub struct ServerConfig {
     /// Least milliseconds per step of a ladder match (0: full speed), to watch them live.
     #[arg(long, env = "POMMER_LADDER_STEP_MS", default_value_t = 0)]
     pub ladder_step_ms: u64,
+
+    // Connections (listen.rs).
+    /// Milliseconds a client has to send a whole request head, on a new connection and
+    /// between the requests of a kept-alive one (and for a TLS handshake); then the
+    /// connection is closed.
+    #[arg(long, env = "POMMER_HEADER_READ_TIMEOUT_MS", default_value_t = 10_000,
+          value_parser = clap::value_parser!(u64).range(1..))]
+    pub header_read_timeout_ms: u64,
+
+    /// Most TCP connections open at once on all ports (WebSockets included); a connection
+    /// over it is answered 503 and closed.
+    #[arg(long, env = "POMMER_MAX_CONNECTIONS", default_value_t = 20_000)]
+    pub max_connections: usize,
+
+    /// Most TCP connections open at once from one IP address (an IPv6 address counts by its
+    /// /64 network); a connection over it is answered 429 and closed.
+    #[arg(long, env = "POMMER_MAX_CONNECTIONS_PER_IP", default_value_t = 512)]
+    pub max_connections_per_ip: usize,
+
+    /// PEM certificate chain to serve HTTPS and `wss://` with (needs `--tls-key`).
+    #[arg(long, env = "POMMER_TLS_CERT", requires = "tls_key")]
+    pub tls_cert: Option<PathBuf>,
+
+    /// PEM private key of `--tls-cert`.
+    #[arg(long, env = "POMMER_TLS_KEY", requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
+
+    /// Seconds running matches may take to finish after SIGTERM or Ctrl-C; those still
+    /// running then are recorded `aborted`.
+    #[arg(long, env = "POMMER_DRAIN_GRACE_S", default_value_t = 30)]
+    pub drain_grace_s: u64,
+
+    // WebSocket connections (ws).
+    /// Seconds a connection to `ws://ADDR/` may go without a request while it neither
+    /// waits in a room nor plays; then it is told `fail` and closed (0: never).
+    #[arg(long, env = "POMMER_WS_JOIN_TIMEOUT_S", default_value_t = 5)]
+    pub ws_join_timeout_s: u64,
+
+    // Identity and quotas (access/).
+    /// Whether clients without an API key may play (the reference's own clients send
+    /// none): `allow` (under the anonymous quotas, counted per IP address) or `deny`
+    /// (they may only read: GET routes other than the WebSocket upgrade).
+    #[arg(long, env = "POMMER_ANONYMOUS", value_enum, default_value_t = Anonymous::Allow)]
+    pub anonymous: Anonymous,
+
+    /// Lets anyone make an API key with `POST /keys` `{"name": NAME}` (at most
+    /// `--registrations-per-hour` per IP address, and ten times that in all).
+    #[arg(long, env = "POMMER_OPEN_REGISTRATION")]
+    pub open_registration: bool,
+
+    /// Keys one IP address may register per hour with `--open-registration`.
+    #[arg(long, env = "POMMER_REGISTRATIONS_PER_HOUR", default_value_t = 3)]
+    pub registrations_per_hour: u32,
+
+    /// Addresses of reverse proxies in front of the server (repeatable): a request from one
+    /// of them is counted against the client address its `X-Forwarded-For` ends with.
+    #[arg(
+        long = "trusted-proxy",
+        env = "POMMER_TRUSTED_PROXIES",
+        value_delimiter = ','
+    )]
+    pub trusted_proxies: Vec<std::net::IpAddr>,
+
+    // Faults (results, retention).
+    /// Most finished matches' results kept in memory while the database refuses them (a
+    /// full disk, a locked file); they are retried with back-off, and past this many new
+    /// matches are refused (503) rather than results dropped.
+    #[arg(long, env = "POMMER_MAX_UNWRITTEN_RESULTS", default_value_t = 10_000)]
+    pub max_unwritten_results: usize,
+
+    /// Days the rows of expired matches (made with `POST /matches`, never filled) are kept;
+    /// older ones are deleted hourly and at start (0: at the next purge).
+    #[arg(long, env = "POMMER_RETAIN_DAYS", default_value_t = 7)]
+    pub retain_days: u64,
+
+    /// Largest size of the database file in MiB (SQLite's `max_page_count`): a write that
+    /// would grow it past is refused as on a full disk, and handled the same way. Unset:
+    /// no cap.
+    #[arg(long, env = "POMMER_DB_MAX_MB")]
+    pub db_max_mb: Option<u64>,
+
+    #[command(flatten)]
+    pub key_quotas: KeyQuotas,
+
+    #[command(flatten)]
+    pub anonymous_quotas: AnonymousQuotas,
+
+    /// Offline work on the database (`server keys create NAME`); without one, serve.
+    #[command(subcommand)]
+    pub command: Option<Command>,
 }
+
+/// Whether clients without an API key may play.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Anonymous {
+    Allow,
+    Deny,
+}
+
+/// What `server` does instead of serving.
+#[derive(clap::Subcommand, Debug, Clone)]
+pub enum Command {
+    /// API keys, on the database in `--data-dir` (the server may be running).
+    Keys {
+        #[command(subcommand)]
+        action: KeysCommand,
+    },
+}
+
+/// `server keys ...`.
+#[derive(clap::Subcommand, Debug, Clone)]
+pub enum KeysCommand {
+    /// Makes key NAME and prints it (once: only its hash is kept).
+    Create { name: String },
+    /// Lists the keys' names, origins and dates.
+    List,
+    /// Revokes key NAME: requests with it are refused from then on.
+    Revoke { name: String },
+}
+
+/// Generates the quota flags of one kind of client: `$prefix` names the flags
+/// (`--key-rate`, `--anonymous-rate`, ...), `$who` says whom each counts in its help.
+macro_rules! quota_flags {
+    ($name:ident, $prefix:literal, $env:literal, $who:literal,
+     rate: $rate:literal, burst: $burst:literal, sockets: $sockets:literal,
+     waiting: $waiting:literal, running: $running:literal, sessions: $sessions:literal,
+     entrants: $entrants:literal) => {
+        #[doc = concat!("The quotas of ", $who, ".")]
+        #[derive(clap::Args, Debug, Clone)]
+        pub struct $name {
+            #[arg(id = concat!($prefix, "-rate"), long = concat!($prefix, "-rate"), env = concat!($env, "_RATE"), default_value_t = $rate, help = concat!("Requests per second of ", $who, " (0: no limit); over it, 429."))]
+            pub rate: u32,
+            #[arg(id = concat!($prefix, "-burst"), long = concat!($prefix, "-burst"), env = concat!($env, "_BURST"), default_value_t = $burst, help = concat!("Requests ", $who, " may send at once above the rate."))]
+            pub burst: u32,
+            #[arg(id = concat!($prefix, "-sockets"), long = concat!($prefix, "-sockets"), env = concat!($env, "_SOCKETS"), default_value_t = $sockets, help = concat!("WebSocket connections open at once of ", $who, "."))]
+            pub sockets: usize,
+            #[arg(id = concat!($prefix, "-waiting-matches"), long = concat!($prefix, "-waiting-matches"), env = concat!($env, "_WAITING_MATCHES"), default_value_t = $waiting, help = concat!("Matches made with POST /matches waiting for remote players, of ", $who, "."))]
+            pub waiting_matches: usize,
+            #[arg(id = concat!($prefix, "-running-matches"), long = concat!($prefix, "-running-matches"), env = concat!($env, "_RUNNING_MATCHES"), default_value_t = $running, help = concat!("Matches made with POST /matches running at once, of ", $who, "."))]
+            pub running_matches: usize,
+            #[arg(id = concat!($prefix, "-act-sessions"), long = concat!($prefix, "-act-sessions"), env = concat!($env, "_ACT_SESSIONS"), default_value_t = $sessions, help = concat!("`/act` sessions alive at once of ", $who, "."))]
+            pub act_sessions: usize,
+            #[arg(id = concat!($prefix, "-ladder-entrants"), long = concat!($prefix, "-ladder-entrants"), env = concat!($env, "_LADDER_ENTRANTS"), default_value_t = $entrants, help = concat!("Remote ladder entrants registered by ", $who, "."))]
+            pub ladder_entrants: usize,
+        }
+
+        impl $name {
+            /// These flags as the access layer's limits.
+            pub fn limits(&self) -> crate::access::quota::Limits {
+                crate::access::quota::Limits {
+                    rate: self.rate,
+                    burst: self.burst,
+                    sockets: self.sockets,
+                    waiting_matches: self.waiting_matches,
+                    running_matches: self.running_matches,
+                    act_sessions: self.act_sessions,
+                    ladder_entrants: self.ladder_entrants,
+                }
+            }
+        }
+    };
+}
+
+quota_flags!(KeyQuotas, "key", "POMMER_KEY", "each API key",
+    rate: 1000, burst: 2000, sockets: 64, waiting: 16, running: 8, sessions: 1024,
+    entrants: 16);
+quota_flags!(AnonymousQuotas, "anonymous", "POMMER_ANONYMOUS", "each IP address without an API key",
+    rate: 200, burst: 400, sockets: 16, waiting: 4, running: 2, sessions: 64,
+    entrants: 2);
 
 fn parse_agent_port(s: &str) -> Result<(u16, String), String> {
     let (port, agent) = s
@@ -134,6 +302,9 @@ impl ServerConfig {
         c.bind = "127.0.0.1:0".parse().expect("address");
         c.data_dir = dir.join("data");
         c.policies = dir.join("policies");
+        // Functional tests send thousands of requests a second from one address; the
+        // abuse tests set the rates they test.
+        c.anonymous_quotas.rate = 0;
         c
     }
 }

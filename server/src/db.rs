@@ -66,6 +66,19 @@ pub const MIGRATIONS: &[&str] = &[
         PRIMARY KEY (match_id, entrant)
     );
     CREATE INDEX ladder_results_by_entrant ON ladder_results (entrant, finished_at_ms DESC);",
+    // 3: API keys (stored hashed, see `crate::access::keys`), and the owner of each match
+    // made over HTTP and each remote ladder entrant: `key:NAME` or `ip:ADDR` for an
+    // anonymous client (what its quotas count; only the name is ever shown).
+    "CREATE TABLE api_keys (
+        name          TEXT PRIMARY KEY,
+        key_hash      TEXT NOT NULL UNIQUE,
+        origin        TEXT NOT NULL,
+        created_at_ms INTEGER NOT NULL,
+        revoked_at_ms INTEGER
+    );
+    ALTER TABLE matches ADD COLUMN owner TEXT;
+    ALTER TABLE ladder_entrants ADD COLUMN owner TEXT;
+    CREATE INDEX ladder_entrants_by_owner ON ladder_entrants (owner);",
 ];
 
 /// One match as the database holds it and `GET /matches` shows it.
@@ -94,6 +107,18 @@ pub struct MatchRecord {
     pub finished_at_ms: Option<i64>,
     /// Wall time, step rate, per-step waits for remote players, per-seat answer counts.
     pub timings: Option<Value>,
+    /// Who made it (a match made over HTTP): `key:NAME` or `ip:ADDR` as stored, shown by
+    /// name only (see [`crate::access::display_owner`]).
+    #[serde(serialize_with = "owner_name")]
+    pub owner: Option<String>,
+}
+
+/// Serializes a stored owner by its name only (see [`crate::access::display_owner`]).
+pub fn owner_name<S: serde::Serializer>(owner: &Option<String>, s: S) -> Result<S::Ok, S::Error> {
+    match owner {
+        Some(o) => s.serialize_some(crate::access::display_owner(o)),
+        None => s.serialize_none(),
+    }
 }
 
 /// How a match ended, for [`Db::finish_match_with`].
@@ -109,10 +134,10 @@ pub struct Finished {
     pub replay_json: String,
 }
 
-/// The database: one connection, used from blocking threads.
+/// The database: one connection, used from blocking threads (`None` once closed).
 #[derive(Clone)]
 pub struct Db {
-    conn: Arc<Mutex<Connection>>,
+    conn: Arc<Mutex<Option<Connection>>>,
 }
 
 /// Milliseconds since the Unix epoch.
@@ -143,7 +168,7 @@ pub fn migrate(conn: &mut Connection) -> anyhow::Result<usize> {
 }
 
 const COLUMNS: &str = "id, env, seed, seats, source, room, status, result, winners, rewards, \
-     steps, deadline_ms, created_at_ms, started_at_ms, finished_at_ms, timings";
+     steps, deadline_ms, created_at_ms, started_at_ms, finished_at_ms, timings, owner";
 
 fn json_col<T: serde::de::DeserializeOwned>(s: Option<String>) -> Option<T> {
     s.and_then(|s| serde_json::from_str(&s).ok())
@@ -169,12 +194,26 @@ fn record(row: &rusqlite::Row<'_>) -> rusqlite::Result<MatchRecord> {
         started_at_ms: row.get(13)?,
         finished_at_ms: row.get(14)?,
         timings: json_col(row.get(15)?),
+        owner: row.get(16)?,
     })
+}
+
+/// Opens (creating with its schema) the database at `path` for a tool beside a server
+/// that may be running on it (`server keys`): it waits for the server's writes, and leaves
+/// the server's matches as they are.
+pub fn open_beside_server(path: &Path) -> anyhow::Result<Connection> {
+    let mut conn = Connection::open(path)?;
+    conn.busy_timeout(std::time::Duration::from_secs(5))?;
+    conn.pragma_update(None, "journal_mode", "WAL")?;
+    conn.pragma_update(None, "foreign_keys", "ON")?;
+    migrate(&mut conn)?;
+    Ok(conn)
 }
 
 impl Db {
     /// Opens (creating with its schema) the database at `path`. Matches that were waiting
-    /// or running when the server last stopped are marked `aborted`.
+    /// for their players when the server last stopped are marked `expired` (they never
+    /// started, and the retention purge deletes them in time), those running `aborted`.
     pub fn open(path: &Path) -> anyhow::Result<Db> {
         let mut conn = Connection::open(path)?;
         conn.busy_timeout(std::time::Duration::from_secs(5))?;
@@ -183,11 +222,15 @@ impl Db {
         conn.pragma_update(None, "foreign_keys", "ON")?;
         migrate(&mut conn)?;
         conn.execute(
-            "UPDATE matches SET status = 'aborted' WHERE status IN ('waiting', 'running')",
+            "UPDATE matches SET status = 'expired' WHERE status = 'waiting'",
+            [],
+        )?;
+        conn.execute(
+            "UPDATE matches SET status = 'aborted' WHERE status = 'running'",
             [],
         )?;
         Ok(Db {
-            conn: Arc::new(Mutex::new(conn)),
+            conn: Arc::new(Mutex::new(Some(conn))),
         })
     }
 
@@ -199,10 +242,30 @@ impl Db {
         let conn = self.conn.clone();
         let out = tokio::task::spawn_blocking(move || {
             let mut c = conn.lock().unwrap_or_else(|e| e.into_inner());
-            f(&mut c)
+            c.as_mut().map(f)
         })
         .await?;
-        Ok(out?)
+        Ok(out.ok_or_else(|| anyhow::anyhow!("the database is closed: the server is stopping"))??)
+    }
+
+    /// Closes the database (calls made afterwards fail): the write-ahead log is written
+    /// into the database file and truncated, then the connection is closed.
+    pub async fn close(&self) -> anyhow::Result<()> {
+        let conn = self.conn.clone();
+        tokio::task::spawn_blocking(move || {
+            let mut c = conn.lock().unwrap_or_else(|e| e.into_inner());
+            let Some(open) = c.take() else {
+                return Ok(());
+            };
+            // Its one row: whether another connection kept it from finishing (`server
+            // keys` may be writing); then SQLite checkpoints what is left on its next open.
+            let busy: i64 = open.query_row("PRAGMA wal_checkpoint(TRUNCATE)", [], |r| r.get(0))?;
+            if busy != 0 {
+                tracing::warn!("the WAL checkpoint was not complete: another connection is busy");
+            }
+            open.close().map_err(|(_, e)| anyhow::Error::from(e))
+        })
+        .await?
     }
 
     /// Writes a new match, or updates its status, seats and start time when it exists
@@ -212,7 +275,7 @@ impl Db {
             c.execute(
                 &format!(
                     "INSERT INTO matches ({COLUMNS}) VALUES \
-                     (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16)
+                     (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17)
                      ON CONFLICT (id) DO UPDATE SET status = excluded.status,
                         seats = excluded.seats, started_at_ms = excluded.started_at_ms"
                 ),
@@ -233,6 +296,7 @@ impl Db {
                     m.started_at_ms,
                     m.finished_at_ms,
                     m.timings.map(|t| t.to_string()),
+                    m.owner,
                 ],
             )?;
             Ok(())
@@ -335,6 +399,67 @@ impl Db {
         .await
     }
 
+    /// Writes match `m` unless a row with its id exists (a result kept while the database
+    /// refused writes may belong to a match whose first row was refused too).
+    pub async fn ensure_match(&self, m: MatchRecord) -> anyhow::Result<()> {
+        self.with(move |c| {
+            c.execute(
+                "INSERT INTO matches (id, env, seed, seats, source, room, status,
+                    deadline_ms, created_at_ms, started_at_ms)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)
+                 ON CONFLICT (id) DO NOTHING",
+                params![
+                    m.id,
+                    m.env,
+                    m.seed.to_string(),
+                    serde_json::to_string(&m.seats).expect("names"),
+                    m.source,
+                    m.room,
+                    m.status,
+                    m.deadline_ms as i64,
+                    m.created_at_ms,
+                    m.started_at_ms,
+                ],
+            )
+            .map(drop)
+        })
+        .await
+    }
+
+    /// Deletes the rows of the matches that expired (never filled, never played) and were
+    /// created before `before_ms`; how many. Nothing else is deleted: finished and aborted
+    /// matches stay, and so does any row a replay or a ladder result refers to.
+    pub async fn purge_expired(&self, before_ms: i64) -> anyhow::Result<usize> {
+        self.with(move |c| {
+            c.execute(
+                "DELETE FROM matches WHERE status = 'expired' AND created_at_ms < ?1
+                    AND NOT EXISTS (SELECT 1 FROM replays WHERE match_id = matches.id)
+                    AND NOT EXISTS (SELECT 1 FROM ladder_results WHERE match_id = matches.id)",
+                params![before_ms],
+            )
+        })
+        .await
+    }
+
+    /// Caps the database file at about `bytes` (SQLite's `max_page_count`; `None` lifts
+    /// the cap): a write that would grow the file past it fails with `SQLITE_FULL`
+    /// ("database or disk is full"), exactly as on a full disk. This is how operators
+    /// bound the file (`--db-max-mb`) and how tests make writes fail: a cap of 0 holds the
+    /// file at the pages it has now. The cap in bytes it set (never below the file's size).
+    pub async fn set_max_bytes(&self, bytes: Option<u64>) -> anyhow::Result<u64> {
+        self.with(move |c| {
+            let page: i64 = c.pragma_query_value(None, "page_size", |r| r.get(0))?;
+            let page = page.max(1) as u64;
+            // SQLite raises this to the file's pages and lowers it to its own largest
+            // count; 0 would only ask for the cap.
+            let pages = bytes.map_or(u64::from(u32::MAX), |b| (b / page).max(1));
+            let set: i64 =
+                c.pragma_update_and_check(None, "max_page_count", pages as i64, |r| r.get(0))?;
+            Ok(set.max(0) as u64 * page)
+        })
+        .await
+    }
+
     /// The replay JSON of match `id`, once it has finished.
     pub async fn get_replay(&self, id: &str) -> anyhow::Result<Option<String>> {
         let id = id.to_string();
@@ -372,6 +497,7 @@ mod tests {
             started_at_ms: Some(created),
             finished_at_ms: None,
             timings: None,
+            owner: Some("ip:10.0.0.1".into()),
         }
     }
 
@@ -411,6 +537,10 @@ mod tests {
         let a = db.get_match("a").await.unwrap().unwrap();
         assert_eq!(a.status, "finished");
         assert_eq!(a.winners, Some(vec![0, 2]));
+        // The owner is stored whole and shown by name only.
+        assert_eq!(a.owner.as_deref(), Some("ip:10.0.0.1"));
+        let shown = serde_json::to_value(&a).unwrap();
+        assert_eq!(shown["owner"], "anonymous");
         assert_eq!(db.get_match("b").await.unwrap().unwrap().status, "aborted");
         assert_eq!(
             db.get_replay("a").await.unwrap().as_deref(),
@@ -419,6 +549,80 @@ mod tests {
         assert_eq!(db.get_replay("b").await.unwrap(), None);
         let mut conn = Connection::open(&path).unwrap();
         assert_eq!(migrate(&mut conn).unwrap(), MIGRATIONS.len());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[tokio::test]
+    async fn waiting_ones_expire_on_reopen_old_expired_ones_go_and_a_size_cap_fails_writes() {
+        let dir = std::env::temp_dir().join(format!("pommer-db-{}", uuid::Uuid::new_v4()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("pommer.db");
+        let with_status = |id: &str, created: i64, status: &str| MatchRecord {
+            status: status.into(),
+            ..sample(id, created)
+        };
+        {
+            let db = Db::open(&path).unwrap();
+            db.upsert_match(with_status("waiting", 1, "waiting"))
+                .await
+                .unwrap();
+            db.upsert_match(sample("running", 2)).await.unwrap();
+            db.upsert_match(with_status("old", 3, "expired"))
+                .await
+                .unwrap();
+            db.upsert_match(with_status("new", 100, "expired"))
+                .await
+                .unwrap();
+        }
+        let db = Db::open(&path).unwrap();
+        let status = |m: Option<MatchRecord>| m.map(|m| m.status);
+        assert_eq!(
+            status(db.get_match("waiting").await.unwrap()).as_deref(),
+            Some("expired")
+        );
+        assert_eq!(
+            status(db.get_match("running").await.unwrap()).as_deref(),
+            Some("aborted")
+        );
+        assert_eq!(db.purge_expired(50).await.unwrap(), 2, "waiting and old");
+        let left: Vec<String> = db
+            .list_matches(10, 0)
+            .await
+            .unwrap()
+            .into_iter()
+            .map(|m| m.id)
+            .collect();
+        assert_eq!(left, ["new", "running"]);
+
+        let cap = db.set_max_bytes(Some(0)).await.unwrap();
+        assert!(cap > 0, "never below the file's size");
+        let finished = Finished {
+            result: "Tie".into(),
+            winners: vec![],
+            rewards: vec![0; 4],
+            steps: 800,
+            finished_at_ms: 200,
+            timings: serde_json::json!({}),
+            replay_json: "x".repeat(1 << 20),
+        };
+        let refused = db
+            .finish_match_with("running", finished.clone(), |_, _| Ok(()))
+            .await
+            .unwrap_err();
+        assert!(format!("{refused:#}").contains("full"), "{refused:#}");
+        assert_eq!(
+            status(db.get_match("running").await.unwrap()).as_deref(),
+            Some("aborted"),
+            "nothing of it was written"
+        );
+        assert!(db.set_max_bytes(None).await.unwrap() > cap << 10);
+        db.finish_match_with("running", finished, |_, _| Ok(()))
+            .await
+            .unwrap();
+        assert_eq!(
+            status(db.get_match("running").await.unwrap()).as_deref(),
+            Some("finished")
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

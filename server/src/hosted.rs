@@ -3,6 +3,8 @@
 //! SimpleAgent remembers where it has been) or a policy's [`Seat`] (its memory, for a
 //! feature layout that uses one, and its sampling generator) across the requests of one game.
 
+use crate::access::quota::{Hold, OverQuota, Quotas, Resource};
+use crate::access::Client;
 use crate::batcher::{Batcher, Hosted};
 use agents::{registry, Agent};
 use policy::{Pick, Policy, PolicyAgent, Seat};
@@ -70,6 +72,16 @@ pub enum SessionError {
     TooMany,
     #[error("session: must be 1 to {MAX_SESSION_ID} bytes")]
     BadId,
+    #[error("{0}")]
+    OverQuota(OverQuota),
+}
+
+/// Who uses a session: the session ids of different clients never meet (each client has
+/// its own), and each session a client opens takes a place in its quota until it expires.
+#[derive(Clone, Copy)]
+pub struct SessionOwner<'a> {
+    pub client: &'a Client,
+    pub quotas: &'a Quotas,
 }
 
 /// The version of the engine's agents: the server's version.
@@ -286,12 +298,13 @@ impl AgentHost {
     /// seeded by `seed()`) when the session is new or has been idle too long.
     pub fn act_in_session(
         &self,
+        owner: SessionOwner<'_>,
         session: &str,
         agent: &'static str,
         seed: impl FnOnce() -> u64,
         obs: &Observation,
     ) -> Result<Action, SessionError> {
-        let entry = self.sessions.get_or_open(session, agent, || {
+        let entry = self.sessions.get_or_open(owner, session, agent, || {
             Held::Agent(registry::create(agent, seed()).expect("a registry name creates an agent"))
         })?;
         let mut held = entry.lock();
@@ -307,6 +320,7 @@ impl AgentHost {
     /// opened.
     pub fn policy_seat(
         &self,
+        owner: SessionOwner<'_>,
         session: Option<&str>,
         agent: &str,
         make: impl FnOnce() -> Seat,
@@ -317,7 +331,7 @@ impl AgentHost {
         };
         let entry = self
             .sessions
-            .get_or_open(session, agent, || Held::Seat(fresh))?;
+            .get_or_open(owner, session, agent, || Held::Seat(fresh))?;
         if matches!(*entry.lock(), Held::Agent(_)) {
             return Err(entry.wrong_agent(session, agent));
         }
@@ -373,6 +387,8 @@ pub struct Session {
     /// Milliseconds since the store's start at the last use.
     last_used: AtomicU64,
     held: Mutex<Held>,
+    /// Its place in its owner's quota of sessions.
+    _place: Hold,
 }
 
 impl Session {
@@ -414,6 +430,7 @@ impl Sessions {
 
     fn get_or_open(
         &self,
+        owner: SessionOwner<'_>,
         id: &str,
         agent: &str,
         make: impl FnOnce() -> Held,
@@ -421,12 +438,14 @@ impl Sessions {
         if id.is_empty() || id.len() > MAX_SESSION_ID {
             return Err(SessionError::BadId);
         }
+        let (raw, key) = (id, format!("{}\n{id}", owner.client.owner()));
+        let id = key.as_str();
         let now = self.now_ms();
         let mut map = self.map.lock().unwrap_or_else(|p| p.into_inner());
         if let Some(s) = map.get(id) {
             if !self.expired(s, now) {
                 if &*s.agent_name != agent {
-                    return Err(s.wrong_agent(id, agent));
+                    return Err(s.wrong_agent(raw, agent));
                 }
                 s.last_used.store(now, Ordering::Relaxed);
                 return Ok(s.clone());
@@ -440,10 +459,15 @@ impl Sessions {
                 return Err(SessionError::TooMany);
             }
         }
+        let place = owner
+            .quotas
+            .hold(owner.client, Resource::ActSessions)
+            .map_err(SessionError::OverQuota)?;
         let s = Arc::new(Session {
             agent_name: agent.into(),
             last_used: AtomicU64::new(now),
             held: Mutex::new(make()),
+            _place: place,
         });
         map.insert(id.to_string(), s.clone());
         Ok(s)
@@ -523,34 +547,92 @@ mod tests {
     #[test]
     fn sessions_keep_their_agent_refuse_another_and_expire() {
         let sessions = Sessions::new(Duration::from_millis(300));
+        let quotas = test_quotas(2);
+        let alice = Client::Key("alice".into());
+        let owner = SessionOwner {
+            client: &alice,
+            quotas: &quotas,
+        };
         let make = |name: &str| Held::Agent(registry::create(name, 1).unwrap());
         let a = sessions
-            .get_or_open("a", "simple", || make("simple"))
+            .get_or_open(owner, "a", "simple", || make("simple"))
             .unwrap();
         let again = sessions
-            .get_or_open("a", "simple", || make("simple"))
+            .get_or_open(owner, "a", "simple", || make("simple"))
             .unwrap();
         assert!(Arc::ptr_eq(&a, &again), "the same agent");
         assert_eq!(sessions.len(), 1);
         let err = sessions
-            .get_or_open("a", "random", || make("random"))
+            .get_or_open(owner, "a", "random", || make("random"))
             .err()
             .unwrap();
         assert!(matches!(err, SessionError::WrongAgent { .. }), "{err}");
         assert_eq!(
-            sessions.get_or_open("", "simple", || make("simple")).err(),
+            sessions
+                .get_or_open(owner, "", "simple", || make("simple"))
+                .err(),
             Some(SessionError::BadId)
         );
         assert_eq!(sessions.sweep(), 0);
         std::thread::sleep(Duration::from_millis(400));
         // Idle too long: the id is free again, for another agent too.
         let b = sessions
-            .get_or_open("a", "random", || make("random"))
+            .get_or_open(owner, "a", "random", || make("random"))
             .unwrap();
         assert!(!Arc::ptr_eq(&a, &b));
         std::thread::sleep(Duration::from_millis(400));
         assert_eq!(sessions.sweep(), 1);
         assert_eq!(sessions.len(), 0);
+        assert_eq!(quotas.held(&alice, Resource::ActSessions), 0, "given back");
+    }
+
+    fn test_quotas(sessions: usize) -> Quotas {
+        let limits = crate::access::quota::Limits {
+            rate: 0,
+            burst: 0,
+            sockets: 1,
+            waiting_matches: 1,
+            running_matches: 1,
+            act_sessions: sessions,
+            ladder_entrants: 1,
+        };
+        Quotas::new(limits.clone(), limits, 0)
+    }
+
+    #[test]
+    fn clients_have_their_own_session_ids_and_a_quota_of_them() {
+        let sessions = Sessions::new(Duration::from_secs(300));
+        let quotas = test_quotas(2);
+        let (alice, bob) = (Client::Key("alice".into()), Client::Key("bob".into()));
+        let of = |client| SessionOwner {
+            client,
+            quotas: &quotas,
+        };
+        let make = || Held::Agent(registry::create("simple", 1).unwrap());
+        let a = sessions
+            .get_or_open(of(&alice), "x", "simple", make)
+            .unwrap();
+        let b = sessions.get_or_open(of(&bob), "x", "simple", make).unwrap();
+        assert!(
+            !Arc::ptr_eq(&a, &b),
+            "the same id, two clients, two sessions"
+        );
+        sessions
+            .get_or_open(of(&alice), "y", "simple", make)
+            .unwrap();
+        // Reusing a session costs nothing; a third one is over the quota.
+        sessions
+            .get_or_open(of(&alice), "x", "simple", make)
+            .unwrap();
+        let e = sessions
+            .get_or_open(of(&alice), "z", "simple", make)
+            .err()
+            .unwrap();
+        assert!(
+            matches!(&e, SessionError::OverQuota(o) if o.quota == "act_sessions"),
+            "{e}"
+        );
+        sessions.get_or_open(of(&bob), "z", "simple", make).unwrap();
     }
 
     #[test]
@@ -561,8 +643,13 @@ mod tests {
             .new_initial_state(1)
             .observation(0);
         let mut fresh = registry::create("simple", 7).unwrap();
+        let quotas = test_quotas(1);
+        let owner = SessionOwner {
+            client: &Client::Admin,
+            quotas: &quotas,
+        };
         for _ in 0..3 {
-            let got = h.act_in_session("s", "simple", || 7, &obs).unwrap();
+            let got = h.act_in_session(owner, "s", "simple", || 7, &obs).unwrap();
             assert_eq!(got, fresh.act(&obs));
         }
         assert_eq!(h.session_count(), 1);

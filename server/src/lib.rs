@@ -4,6 +4,7 @@
 //!
 //! Modules, each owning one concept:
 //! - [`config`]: flags and environment variables.
+//! - [`access`]: who calls (API keys, anonymous clients by address) and their quotas.
 //! - [`app`]: the shared state and the router that joins every handler.
 //! - [`hosted`]: agents by name (engine agents and `ppo:<name>` policies), `/act` sessions.
 //! - [`batcher`]: the dynamic batching of ONNX policy inference (policies themselves are
@@ -14,17 +15,25 @@
 //! - [`viewer`]: the web viewer's pages and the spectator WebSocket.
 //! - [`db`]: the SQLite database of matches, replays and the ladder.
 //! - [`http`]: the HTTP routes.
+//! - [`faults`]: what repeats when something fails: log throttling, back-off, the
+//!   results kept while the database refuses them.
+//! - [`retention`]: expired matches' rows deleted after `--retain-days`.
+//! - [`listen`]: the listening sockets: connection caps, header timeout, TLS, stopping.
 //! - [`metrics`]: counters and latencies for `/metrics`.
 
+pub mod access;
 pub mod app;
 pub mod arena;
 pub mod batcher;
 pub mod config;
 pub mod db;
+pub mod faults;
 pub mod hosted;
 pub mod http;
 pub mod ladder;
+pub mod listen;
 pub mod metrics;
+pub mod retention;
 pub mod viewer;
 pub mod ws;
 

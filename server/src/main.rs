@@ -1,6 +1,8 @@
 //! `server`: start the Pommerman server (see `server --help`).
 
 use clap::Parser;
+use server::access::keys::{self, Origin};
+use server::config::{Command, KeysCommand};
 use server::ServerConfig;
 
 #[tokio::main]
@@ -11,21 +13,85 @@ async fn main() {
         )
         .init();
     let config = ServerConfig::parse();
+    if let Some(Command::Keys { action }) = &config.command {
+        if let Err(e) = keys(&config, action) {
+            eprintln!("error: {e:#}");
+            std::process::exit(2);
+        }
+        return;
+    }
+    let grace = std::time::Duration::from_secs(config.drain_grace_s);
     match server::app::start(config).await {
         Ok(running) => {
-            println!(
-                "listening on http://{} (WebSocket ws://{}/)",
-                running.addr, running.addr
-            );
+            let (http, ws) = match running.listen.is_tls() {
+                true => ("https", "wss"),
+                false => ("http", "ws"),
+            };
+            let addr = running.addr;
+            println!("listening on {http}://{addr} (WebSocket {ws}://{addr}/)");
             for (agent, addr) in &running.agent_addrs {
-                println!("agent {agent} on http://{addr}/ (reference HTTP agent protocol)");
+                println!("agent {agent} on {http}://{addr}/ (reference HTTP agent protocol)");
             }
-            let _ = tokio::signal::ctrl_c().await;
-            running.shutdown();
+            stop_signal().await;
+            tracing::info!(grace_s = grace.as_secs(), "stopping: draining");
+            let report = running.drain(grace).await;
+            tracing::info!(
+                finished = report.finished,
+                aborted = report.aborted,
+                took_ms = report.took.as_millis() as u64,
+                "drained"
+            );
         }
         Err(e) => {
             eprintln!("error: {e:#}");
             std::process::exit(2);
         }
     }
+}
+
+/// `server keys ...`: works on the database directly, so it needs no running server (and
+/// no admin token) and may run beside one.
+fn keys(config: &ServerConfig, action: &KeysCommand) -> anyhow::Result<()> {
+    std::fs::create_dir_all(&config.data_dir)?;
+    let c = server::db::open_beside_server(&config.data_dir.join("pommer.db"))?;
+    match action {
+        KeysCommand::Create { name } => {
+            let key = keys::create(&c, name, Origin::Cli)?;
+            eprintln!("key '{name}' made; it is shown only now:");
+            println!("{key}");
+        }
+        KeysCommand::List => {
+            for k in keys::list(&c)? {
+                let state = match k.revoked_at_ms {
+                    Some(ms) => format!("revoked at {ms}"),
+                    None => "active".to_string(),
+                };
+                println!("{}\t{}\t{}\t{state}", k.name, k.origin, k.created_at_ms);
+            }
+        }
+        KeysCommand::Revoke { name } => {
+            keys::revoke(&c, name)?;
+            println!("key '{name}' revoked");
+        }
+    }
+    Ok(())
+}
+
+/// Resolves on SIGTERM (what service managers and `docker stop` send) or Ctrl-C.
+async fn stop_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = term.recv() => {}
+                    _ = tokio::signal::ctrl_c() => {}
+                }
+                return;
+            }
+            Err(e) => tracing::warn!("cannot listen for SIGTERM: {e}"),
+        }
+    }
+    let _ = tokio::signal::ctrl_c().await;
 }

@@ -14,7 +14,8 @@
 
 use futures_util::{SinkExt, StreamExt};
 use rules::{Action, Config, Game, Observation};
-use server::arena::{NewMatch, Seat};
+use server::access::Client;
+use server::arena::{Created, NewMatch, Seat};
 use server::db::MatchRecord;
 use server::{AppState, ServerConfig};
 use std::io::Read;
@@ -212,7 +213,7 @@ fn play_batch(
     url: &str,
     matches: usize,
 ) -> Vec<Row> {
-    let ids: Vec<String> = (0..matches)
+    let created: Vec<Created> = (0..matches)
         .map(|_| {
             server_rt
                 .block_on(state.arena.create(NewMatch {
@@ -221,13 +222,22 @@ fn play_batch(
                     seed: rand::random(),
                     deadline: Duration::from_secs(1),
                     pace: Duration::ZERO,
+                    owner: Client::Admin,
+                    quota: None,
                 }))
                 .expect("match")
-                .id
+        })
+        .collect();
+    let ids: Vec<String> = created.iter().map(|c| c.record.id.clone()).collect();
+    let rooms: Vec<String> = created
+        .iter()
+        .flat_map(|c| {
+            let id = &c.record.id;
+            c.tokens.iter().map(move |(_, t)| format!("match:{id}:{t}"))
         })
         .collect();
     let t0 = Instant::now();
-    let results = client_rt.block_on(play_clients(url, &ids));
+    let results = client_rt.block_on(play_clients(url, &rooms));
     let wall = t0.elapsed().as_secs_f64();
     let frames: u64 = results.iter().map(|r| r.0).sum();
     let own: f64 = results.iter().map(|r| r.1.as_secs_f64()).sum();
@@ -241,13 +251,11 @@ fn play_batch(
         .collect()
 }
 
-/// Four clients per match of `ids`, all at once; each one's (frames answered, own time).
-async fn play_clients(url: &str, ids: &[String]) -> Vec<(u64, Duration)> {
+/// A client per seat room of `rooms`, all at once; each one's (frames answered, own time).
+async fn play_clients(url: &str, rooms: &[String]) -> Vec<(u64, Duration)> {
     let mut tasks = Vec::new();
-    for id in ids {
-        for _ in 0..4 {
-            tasks.push(tokio::spawn(client(url.to_string(), format!("match:{id}"))));
-        }
+    for room in rooms {
+        tasks.push(tokio::spawn(client(url.to_string(), room.clone())));
     }
     let mut out = Vec::new();
     for t in tasks {

@@ -204,17 +204,48 @@ async fn remote_seats_are_filled_by_websocket_players_joining_the_match_room() {
     let id = created["id"].as_str().unwrap().to_string();
     assert_eq!(created["status"], "waiting");
     assert_eq!(created["room"], format!("match:{id}"));
-    assert_eq!(
-        get(&s, &format!("/matches/{id}")).await.1["status"],
-        "waiting"
-    );
+    assert_eq!(created["owner"], "anonymous");
+    let join = created["join"].as_array().unwrap();
+    let token_seats: Vec<u64> = join.iter().map(|j| j["seat"].as_u64().unwrap()).collect();
+    assert_eq!(token_seats, [0, 2], "a token per remote seat");
+    let rooms: Vec<String> = join
+        .iter()
+        .map(|j| {
+            let token = j["token"].as_str().unwrap();
+            assert_eq!(token.len(), 32);
+            assert_eq!(j["room"], format!("match:{id}:{token}"));
+            j["room"].as_str().unwrap().to_string()
+        })
+        .collect();
+    let (_, shown) = get(&s, &format!("/matches/{id}")).await;
+    assert_eq!(shown["status"], "waiting");
+    let (_, listed) = get(&s, "/matches").await;
+    for token in join.iter().map(|j| j["token"].as_str().unwrap()) {
+        for seen in [&shown, &listed] {
+            assert!(!seen.to_string().contains(token), "a token shown: {seen}");
+        }
+    }
     let (status, _) = get(&s, &format!("/replays/{id}")).await;
     assert_eq!(status, 404);
+    // Without a seat's token, or with a made-up one, the match is not joined.
+    let mut outsider = Client::connect(&s.ws_url()).await;
+    for room in [
+        format!("match:{id}"),
+        format!("match:{id}:{}", "0".repeat(32)),
+    ] {
+        let reply = outsider.join(Some(&room)).await;
+        assert_eq!(reply["intent"], 11, "{reply}");
+        assert!(
+            reply["error"].as_str().unwrap().contains("token"),
+            "{reply}"
+        );
+    }
 
     let mut tasks = Vec::new();
-    for _ in 0..2 {
+    // Joined in the reverse order: each token seats its own seat.
+    for room in rooms.iter().rev() {
         let mut c = Client::connect(&s.ws_url()).await;
-        let reply = c.join(Some(&format!("match:{id}"))).await;
+        let reply = c.join(Some(room)).await;
         assert_eq!(reply["intent"], 13, "{reply}");
         assert_eq!(reply["mode"], "PommeTeamCompetition-v0");
         tasks.push(tokio::spawn(async move {
@@ -236,7 +267,11 @@ async fn remote_seats_are_filled_by_websocket_players_joining_the_match_room() {
         assert_eq!(end.reward, Some(-1), "both bombed themselves");
         seats.push(seat.unwrap());
     }
-    assert_eq!(seats, [0, 2], "seats in the order of joining");
+    assert_eq!(
+        seats,
+        [2, 0],
+        "each token's seat, whatever the order of joining"
+    );
     let m = finished(&s, &id).await;
     assert_eq!(m["winners"], json!([1, 3]));
     assert_eq!(m["seed"], 3);
@@ -245,7 +280,7 @@ async fn remote_seats_are_filled_by_websocket_players_joining_the_match_room() {
     r.resimulate().unwrap();
     // The room is gone once the match started.
     let mut late = Client::connect(&s.ws_url()).await;
-    assert_eq!(late.join(Some(&format!("match:{id}"))).await["intent"], 11);
+    assert_eq!(late.join(Some(&rooms[0])).await["intent"], 11);
 
     // A one-vs-one match: the client is told its mode and sees a 1v1 game.
     let (_, duel) = post(
@@ -253,8 +288,7 @@ async fn remote_seats_are_filled_by_websocket_players_joining_the_match_room() {
         r#"{"env": "1v1", "seats": ["static", "remote"], "deadline_ms": 2000}"#,
     )
     .await;
-    let id = duel["id"].as_str().unwrap();
-    let reply = late.join(Some(&format!("match:{id}"))).await;
+    let reply = late.join(duel["join"][0]["room"].as_str()).await;
     assert_eq!(reply["mode"], "OneVsOne-v0");
     late.wait_start().await;
     let end = late
@@ -299,7 +333,7 @@ async fn a_restarted_server_still_lists_old_matches_and_serves_their_replays() {
     assert_eq!(list.len(), 2);
     assert_eq!(list[0]["id"], waiting);
     assert_eq!(
-        list[0]["status"], "aborted",
+        list[0]["status"], "expired",
         "it never started; the server stopped"
     );
     assert_eq!(list[1], before);
@@ -314,9 +348,10 @@ async fn a_match_whose_players_do_not_all_join_expires() {
         post(&s, r#"{"seats": ["remote", "static", "remote", "static"]}"#).await;
     assert_eq!(status, 201, "{created}");
     let id = created["id"].as_str().unwrap().to_string();
+    let room = created["join"][0]["room"].as_str().unwrap();
     // One of the two remote players joins; the other never comes.
     let mut c = Client::connect(&s.ws_url()).await;
-    assert_eq!(c.join(Some(&format!("match:{id}"))).await["intent"], 13);
+    assert_eq!(c.join(Some(room)).await["intent"], 13);
     let told = c.recv_json().await;
     assert_eq!(told["intent"], 11, "{told}");
     assert!(
@@ -334,6 +369,6 @@ async fn a_match_whose_players_do_not_all_join_expires() {
     assert!(!c.wait_start().await.is_empty());
     // A room of an expired match is no longer open.
     let mut late = Client::connect(&s.ws_url()).await;
-    let reply = late.join(Some(&format!("match:{id}"))).await;
+    let reply = late.join(Some(room)).await;
     assert_eq!(reply["intent"], 11, "{reply}");
 }

@@ -355,7 +355,12 @@ async fn a_team_room_seats_two_clients_as_teammates_against_hosted_agents() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sixty_four_clients_play_sixteen_matches_at_once() {
-    let s = server(5000).await;
+    // Sixty-four sockets from one address: more than the anonymous quota allows.
+    let s = TestServer::start_with(|c| {
+        c.deadline_ms = 5000;
+        c.anonymous_quotas.sockets = 64;
+    })
+    .await;
     let t0 = Instant::now();
     let mut tasks = Vec::new();
     for _ in 0..64 {
@@ -410,9 +415,9 @@ async fn remote_match(s: &TestServer, deadline_ms: u64) -> (String, Vec<Client>)
     let id = m["id"].as_str().unwrap().to_string();
     assert_eq!(m["room"], format!("match:{id}"));
     let mut clients = Vec::new();
-    for _ in 0..4 {
+    for seat in 0..4 {
         let mut c = Client::connect(&s.ws_url()).await;
-        assert_eq!(c.join(Some(&format!("match:{id}"))).await["intent"], 13);
+        assert_eq!(c.join(m["join"][seat]["room"].as_str()).await["intent"], 13);
         clients.push(c);
     }
     (id, clients)

@@ -4,6 +4,8 @@
 //! `/act` takes `{"agent": NAME, "obs": OBS, "session": ID?, "sample": BOOL?, "seed": N?}`
 //! and answers `{"action": 0-5, "agent": NAME, "version": V}`. OBS is the reference's
 //! observation dict as a JSON object, or a JSON string of one (what `HttpAgent` sends).
+//! Session ids are the client's own (two API keys, or two addresses, never share one),
+//! and each client may keep `--key-act-sessions` (`--anonymous-act-sessions`) alive.
 //! With a `session`, an engine agent keeps its state across requests (until it is idle for
 //! `--session-idle-s`; a session plays one agent, another on it is a 409); without one,
 //! each request gets a fresh agent. `seed` seeds a fresh agent (a session's when it is
@@ -24,8 +26,9 @@
 //! the message naming the field too (`obs.board[3]: ...`); an unknown agent (404) lists the
 //! hosted ones.
 
+use crate::access::Client;
 use crate::batcher::Hosted;
-use crate::hosted::{Resolved, SessionError};
+use crate::hosted::{Resolved, SessionError, SessionOwner};
 use crate::http::api::{error_response, json_bytes, parse_obs, read_json, scan, ApiError};
 use crate::metrics::label;
 use crate::AppState;
@@ -34,7 +37,7 @@ use axum::extract::{Request, State};
 use axum::http::StatusCode;
 use axum::response::Response;
 use axum::routing::post;
-use axum::Router;
+use axum::{Extension, Router};
 use policy::{NoAction, Pick};
 use rules::Observation;
 use serde::Deserialize;
@@ -58,6 +61,7 @@ impl From<SessionError> for ApiError {
             SessionError::WrongAgent { .. } => StatusCode::CONFLICT,
             SessionError::TooMany => StatusCode::SERVICE_UNAVAILABLE,
             SessionError::BadId => StatusCode::BAD_REQUEST,
+            SessionError::OverQuota(over) => return over.into(),
         };
         ApiError::new(status, e.to_string())
     }
@@ -192,17 +196,29 @@ struct ActReply<'a> {
     version: &'a str,
 }
 
-async fn act(State(s): State<Arc<AppState>>, request: Request) -> Response {
+async fn act(
+    State(s): State<Arc<AppState>>,
+    Extension(client): Extension<Client>,
+    request: Request,
+) -> Response {
     let started = Instant::now();
     s.metrics.inc("http_requests_total", label("route", "/act"));
     let r = match read_json(request, s.config.max_frame_bytes).await {
-        Ok(b) => act_one(&s, &b).await,
+        Ok(b) => act_one(&s, &b, &client).await,
         Err(e) => Err(e),
     };
     finish(&s, "/act", started, r)
 }
 
-async fn act_one(s: &AppState, body: &[u8]) -> Result<(Vec<u8>, String), ApiError> {
+async fn act_one(
+    s: &AppState,
+    body: &[u8],
+    client: &Client,
+) -> Result<(Vec<u8>, String), ApiError> {
+    let owner = SessionOwner {
+        client,
+        quotas: &s.quotas,
+    };
     let f = body_fields(body)?;
     if f.sessions.is_some() {
         return Err(
@@ -220,7 +236,7 @@ async fn act_one(s: &AppState, body: &[u8]) -> Result<(Vec<u8>, String), ApiErro
             let obs = parse_obs(raw_obs, "obs")?;
             let seed = || c.seed.unwrap_or_else(rand::random);
             match &session {
-                Some(id) => s.agents.act_in_session(id, name, seed, &obs)?.id(),
+                Some(id) => s.agents.act_in_session(owner, id, name, seed, &obs)?.id(),
                 None => {
                     let mut a = agents::registry::create(name, seed())
                         .expect("a resolved name creates an agent");
@@ -233,9 +249,11 @@ async fn act_one(s: &AppState, body: &[u8]) -> Result<(Vec<u8>, String), ApiErro
             let ticket = h.announce();
             let obs = parse_obs(raw_obs, "obs")?;
             let seed = c.seed.unwrap_or_else(rand::random);
-            let mut seat = s.agents.policy_seat(session.as_deref(), &c.agent, || {
-                h.policy.seat(c.pick(), seed)
-            })?;
+            let mut seat = s
+                .agents
+                .policy_seat(owner, session.as_deref(), &c.agent, || {
+                    h.policy.seat(c.pick(), seed)
+                })?;
             let mut row = vec![0.0; h.policy.layout().row_len()].into_boxed_slice();
             seat.with(|seat| seat.featurize(&obs, &mut row));
             let logits = h.logits(ticket, row).await.map_err(ApiError::internal)?;
@@ -262,12 +280,16 @@ struct BatchReply<'a> {
     version: &'a str,
 }
 
-async fn act_batch(State(s): State<Arc<AppState>>, request: Request) -> Response {
+async fn act_batch(
+    State(s): State<Arc<AppState>>,
+    Extension(client): Extension<Client>,
+    request: Request,
+) -> Response {
     let started = Instant::now();
     s.metrics
         .inc("http_requests_total", label("route", "/act/batch"));
     let r = match read_json(request, s.config.max_frame_bytes).await {
-        Ok(b) => act_many(&s, b).await,
+        Ok(b) => act_many(&s, b, client).await,
         Err(e) => Err(e),
     };
     finish(&s, "/act/batch", started, r)
@@ -294,11 +316,17 @@ impl Items {
     }
 }
 
-async fn act_many(s: &Arc<AppState>, body: Bytes) -> Result<(Vec<u8>, String), ApiError> {
+async fn act_many(
+    s: &Arc<AppState>,
+    body: Bytes,
+    client: Client,
+) -> Result<(Vec<u8>, String), ApiError> {
     let (common, items) = read_batch(s, &body)?;
     let actions = match common.resolved.clone() {
-        Resolved::Builtin(name) => builtin_actions(s, name, items, obs_len_small(&body)).await?,
-        Resolved::Policy(h, _) => policy_actions(s, &h, &common, &items).await?,
+        Resolved::Builtin(name) => {
+            builtin_actions(s, name, items, obs_len_small(&body), client).await?
+        }
+        Resolved::Policy(h, _) => policy_actions(s, &h, &common, &items, &client).await?,
     };
     let version = common.resolved.version();
     let body = serde_json::to_vec(&BatchReply {
@@ -383,14 +411,19 @@ async fn builtin_actions(
     name: &'static str,
     items: Items,
     small: bool,
+    client: Client,
 ) -> Result<Vec<u8>, ApiError> {
     let state = s.clone();
     let run = move || -> Result<Vec<u8>, ApiError> {
+        let owner = SessionOwner {
+            client: &client,
+            quotas: &state.quotas,
+        };
         let mut out = Vec::with_capacity(items.obs.len());
         for (i, o) in items.obs.iter().enumerate() {
             let seed = items.seed(i);
             let a = match items.session(i) {
-                Some(id) => state.agents.act_in_session(id, name, || seed, o)?,
+                Some(id) => state.agents.act_in_session(owner, id, name, || seed, o)?,
                 None => agents::registry::create(name, seed)
                     .expect("a resolved name creates an agent")
                     .act(o),
@@ -415,7 +448,12 @@ async fn policy_actions(
     h: &Hosted,
     common: &Common<'_>,
     items: &Items,
+    client: &Client,
 ) -> Result<Vec<u8>, ApiError> {
+    let owner = SessionOwner {
+        client,
+        quotas: &s.quotas,
+    };
     let row_len = h.policy.layout().row_len();
     let mut rows = vec![0.0f32; items.obs.len() * row_len];
     let mut seats = Vec::with_capacity(items.obs.len());
@@ -425,9 +463,11 @@ async fn policy_actions(
         .zip(rows.chunks_exact_mut(row_len))
         .enumerate()
     {
-        let mut seat = s.agents.policy_seat(items.session(i), &common.agent, || {
-            h.policy.seat(common.pick(), items.seed(i))
-        })?;
+        let mut seat = s
+            .agents
+            .policy_seat(owner, items.session(i), &common.agent, || {
+                h.policy.seat(common.pick(), items.seed(i))
+            })?;
         seat.with(|seat| seat.featurize(o, row));
         seats.push(seat);
     }

@@ -12,6 +12,7 @@
 //! says so); 422 for a model that does not load or play. Errors are
 //! `{"error": WHY, "field": NAME}` (see [`crate::http::api`]).
 
+use crate::access::identify::same;
 use crate::hosted::SwapError;
 use crate::http::api::{discard_body, error_response, json_bytes, read_body, ApiError};
 use crate::metrics::label;
@@ -69,9 +70,9 @@ async fn swap(s: &Arc<AppState>, name: &str, request: Request) -> Result<Vec<u8>
     Ok(serde_json::to_vec(&swapped).expect("a swap serializes"))
 }
 
-/// Checks the bearer token against the server's (in time that does not depend on where
-/// they differ).
-fn authorize(token: Option<&str>, headers: &HeaderMap) -> Result<(), ApiError> {
+/// Checks the bearer token against the server's admin token: 403 when there is none
+/// (the admin routes are off), 401 when the request does not carry it.
+pub fn authorize(token: Option<&str>, headers: &HeaderMap) -> Result<(), ApiError> {
     let Some(want) = token else {
         return Err(ApiError::new(
             StatusCode::FORBIDDEN,
@@ -83,13 +84,7 @@ fn authorize(token: Option<&str>, headers: &HeaderMap) -> Result<(), ApiError> {
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.strip_prefix("Bearer "))
         .unwrap_or("");
-    let same = given.len() == want.len()
-        && given
-            .bytes()
-            .zip(want.bytes())
-            .fold(0u8, |acc, (a, b)| acc | (a ^ b))
-            == 0;
-    if same {
+    if same(given, want) {
         Ok(())
     } else {
         Err(ApiError::new(

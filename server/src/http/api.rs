@@ -20,6 +20,7 @@
 
 pub mod scan;
 
+use crate::access::quota::OverQuota;
 use crate::metrics::{label, Metrics};
 use axum::body::Bytes;
 use axum::extract::Request;
@@ -44,6 +45,12 @@ pub struct ApiError {
     /// The names a bad agent name could have been.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub known: Option<Vec<String>>,
+    /// The quota a 429 is for (`rate`, `sockets`, ...; see [`crate::access::quota`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub quota: Option<&'static str>,
+    /// Seconds to wait before trying again, sent as `Retry-After`.
+    #[serde(skip)]
+    pub retry_after_s: Option<u64>,
 }
 
 impl ApiError {
@@ -54,6 +61,8 @@ impl ApiError {
             message: message.into(),
             field: None,
             known: None,
+            quota: None,
+            retry_after_s: None,
         }
     }
 
@@ -80,10 +89,25 @@ impl ApiError {
     }
 }
 
+impl From<OverQuota> for ApiError {
+    fn from(e: OverQuota) -> ApiError {
+        let mut error = ApiError::new(StatusCode::TOO_MANY_REQUESTS, e.to_string());
+        error.quota = Some(e.quota);
+        error.retry_after_s = Some(e.retry_after_s);
+        error
+    }
+}
+
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let body = serde_json::to_vec(&self).expect("an error serializes");
-        json_bytes(self.status, body)
+        let mut response = json_bytes(self.status, body);
+        if let Some(s) = self.retry_after_s {
+            response
+                .headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from(s));
+        }
+        response
     }
 }
 

@@ -1,6 +1,7 @@
 //! What every request of a port passes through around its route: browsers' CORS answers
 //! for the `--allowed-origin`s, the refusal of requests that change anything from other
-//! origins, and errors that axum's extractors answer in plain text (a path that is not
+//! origins, the naming of its client and the count of its rate
+//! ([`crate::access::identify`]), and errors that axum's extractors answer in plain text (a path that is not
 //! UTF-8, a bad query, a failed WebSocket upgrade) answered in the shape of every route's.
 
 use crate::http::api::{error_response, is_json, ApiError};
@@ -23,6 +24,10 @@ const MAX_PLAIN_ERROR: usize = 4096;
 /// `router` behind this module's layers; its routes and fallbacks already in.
 pub fn layered(router: Router<Arc<AppState>>, state: &Arc<AppState>) -> Router<Arc<AppState>> {
     router
+        .layer(middleware::from_fn_with_state(
+            state.clone(),
+            crate::access::identify::identify,
+        ))
         .layer(middleware::from_fn_with_state(state.clone(), json_errors))
         .layer(middleware::from_fn_with_state(state.clone(), same_origin))
         .layer(cors(&state.config.allowed_origins))

@@ -4,15 +4,18 @@
 //!   `rating`, `uncertainty`, `score` (`rating - 3 uncertainty`), `games`, `wins`,
 //!   `losses`, `ties`, and whether it can play now (`active`: a hosted agent at that
 //!   version is hosted; `connected`: a remote entrant's seats waiting); also the `recent`
-//!   ladder matches and counts. A browser asking for HTML gets the viewer's page.
+//!   ladder matches and counts; a remote entrant's `owner` (the name of the API key that
+//!   registered it, or `anonymous`). A browser asking for HTML gets the viewer's page.
 //! - `GET /ladder/entrants/<name>?limit=N`: one entrant with its `history` (most recent
 //!   first, 100 by default, at most 1000), each with its replay link.
 //! - `POST /ladder/entrants` `{"name": NAME}`: registers a remote entrant; 201 with its
 //!   `token`, shown this once (the server keeps its hash) and the WebSocket `room`
-//!   (`ladder:<token>`) its two connections join. 409 when the name is taken.
+//!   (`ladder:<token>`) its two connections join. 409 when the name is taken; 429
+//!   (`"quota": "ladder_entrants"`) when its client has registered its quota of entrants.
 //!
 //! Errors are `{"error": WHY, "field": NAME}` (see [`crate::http::api`]).
 
+use crate::access::Client;
 use crate::hosted::POLICY_PREFIX;
 use crate::http::api::{answer, read_json, ApiError};
 use crate::ladder::{self, store, RegisterError};
@@ -21,7 +24,7 @@ use axum::extract::{Path, Query, Request, State};
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
-use axum::{Json, Router};
+use axum::{Extension, Json, Router};
 use serde_json::{json, Value};
 use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
@@ -143,16 +146,26 @@ async fn entrant(
     answer(&state.metrics, "/ladder/entrants/{name}", r.await)
 }
 
-async fn register(State(state): State<Arc<AppState>>, request: Request) -> Response {
+async fn register(
+    State(state): State<Arc<AppState>>,
+    Extension(client): Extension<Client>,
+    request: Request,
+) -> Response {
     let r = async {
         let body = read_json(request, state.config.max_frame_bytes).await?;
         let name = entrant_name(&body)?;
-        match state.ladder.register(&state.agents, &state.db, &name).await {
+        let limit = state.quotas.limits(&client).map(|l| l.ladder_entrants);
+        let registered = state
+            .ladder
+            .register(&state.agents, &state.db, &name, &client, limit)
+            .await;
+        match registered {
             Ok(r) => Ok((StatusCode::CREATED, Json(r)).into_response()),
             Err(e @ RegisterError::BadName(_)) => Err(ApiError::bad(e.to_string()).at("name")),
             Err(e @ RegisterError::Taken(_)) => {
                 Err(ApiError::new(StatusCode::CONFLICT, e.to_string()).at("name"))
             }
+            Err(RegisterError::OverQuota(over)) => Err(over.into()),
             Err(RegisterError::Db(e)) => Err(internal(e)),
         }
     };

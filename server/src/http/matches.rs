@@ -4,8 +4,11 @@
 //!   "deadline_ms": MS?, "step_ms": MS?}` creates a match (`env` defaults to `team`, `seed`
 //!   is random, `deadline_ms` is the server's `--deadline-ms`; `step_ms`, 0 by default, is
 //!   the least time per step, to watch it live) and answers 201 with its record: the
-//!   `id`, and `status` `running`, or `waiting` with the `room` (`match:<id>`) that
-//!   WebSocket players join (intent 3) to fill the `remote` seats, in seat order.
+//!   `id`, the `owner` (the API key's name, or `anonymous`), and `status` `running`, or
+//!   `waiting` with `join`: per remote seat `{"seat", "token", "room"}`, the room
+//!   (`match:<id>:<token>`) that the seat's WebSocket player joins (intent 3). The tokens
+//!   are in this answer only: give each to the player of its seat. A match counts
+//!   against its maker's quota of waiting or running matches (429 naming the quota).
 //! - `GET /matches?limit=N&offset=M`: recorded matches, most recent first (`limit` 50 by
 //!   default, at most 1000).
 //! - `GET /matches/<id>`: one match (a running one with its current `step`).
@@ -18,7 +21,9 @@
 //! input (an unknown agent also lists the `known` ones), 404 for unknown ids, 503 when
 //! `max_matches` run.
 
-use crate::arena::{CreateError, NewMatch, Seat};
+use crate::access::quota::Resource;
+use crate::access::Client;
+use crate::arena::{CreateError, Created, NewMatch, Seat};
 use crate::http::api::{answer, read_json, ApiError};
 use crate::viewer::view;
 use crate::AppState;
@@ -26,7 +31,7 @@ use axum::extract::{Path, Query, Request, State};
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
-use axum::{Json, Router};
+use axum::{Extension, Json, Router};
 use rules::Config;
 use serde_json::{json, Value};
 use std::collections::HashMap;
@@ -59,7 +64,7 @@ fn internal(e: anyhow::Error) -> ApiError {
 }
 
 /// Reads a `POST /matches` body; the error names the bad field.
-fn parse_new_match(state: &AppState, body: &[u8]) -> Result<NewMatch, ApiError> {
+fn parse_new_match(state: &AppState, body: &[u8], owner: Client) -> Result<NewMatch, ApiError> {
     let v: Value = serde_json::from_slice(body)
         .map_err(|e| ApiError::bad(format!("the body is not JSON: {e}")))?;
     let Value::Object(m) = v else {
@@ -117,6 +122,8 @@ fn parse_new_match(state: &AppState, body: &[u8]) -> Result<NewMatch, ApiError> 
         seed,
         deadline: Duration::from_millis(deadline_ms),
         pace: Duration::from_millis(step_ms),
+        owner,
+        quota: None,
     })
 }
 
@@ -174,13 +181,29 @@ fn parse_seats(
     Ok(out)
 }
 
-async fn create(State(state): State<Arc<AppState>>, request: Request) -> Response {
+async fn create(
+    State(state): State<Arc<AppState>>,
+    Extension(client): Extension<Client>,
+    request: Request,
+) -> Response {
     let r = async {
         let body = read_json(request, state.config.max_frame_bytes).await?;
-        let m = parse_new_match(&state, &body)?;
-        match state.arena.create(m).await {
-            Ok(record) => Ok((StatusCode::CREATED, Json(record)).into_response()),
-            Err(e @ CreateError::Full(_)) => Err(ApiError::new(
+        let mut m = parse_new_match(&state, &body, client)?;
+        let resource = if m.seats.contains(&Seat::Remote) {
+            Resource::WaitingMatches
+        } else {
+            Resource::RunningMatches
+        };
+        m.quota = Some(state.quotas.hold(&m.owner, resource)?);
+        // In a task of its own: a client that goes away mid-request cannot leave the
+        // match half made (its row written, never seated).
+        let arena = state.arena.clone();
+        let made = tokio::spawn(async move { arena.create(m).await })
+            .await
+            .map_err(|e| ApiError::internal(e.to_string()))?;
+        match made {
+            Ok(created) => Ok((StatusCode::CREATED, Json(created_answer(created))).into_response()),
+            Err(e @ (CreateError::Full(_) | CreateError::Unwritten(_))) => Err(ApiError::new(
                 StatusCode::SERVICE_UNAVAILABLE,
                 e.to_string(),
             )),
@@ -188,6 +211,25 @@ async fn create(State(state): State<Arc<AppState>>, request: Request) -> Respons
         }
     };
     answer(&state.metrics, "/matches", r.await)
+}
+
+/// The answer to `POST /matches`: the match's record and, for a match that waits, how
+/// each remote seat is joined (`join`: its seat, token and room). Only this answer holds
+/// the tokens.
+fn created_answer(created: Created) -> Value {
+    let mut v = serde_json::to_value(&created.record).expect("a record serializes");
+    if !created.tokens.is_empty() {
+        let id = &created.record.id;
+        let join: Vec<Value> = created
+            .tokens
+            .iter()
+            .map(|(seat, token)| {
+                json!({"seat": seat, "token": token, "room": format!("match:{id}:{token}")})
+            })
+            .collect();
+        v["join"] = Value::Array(join);
+    }
+    v
 }
 
 async fn list(

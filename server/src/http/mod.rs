@@ -8,6 +8,7 @@ pub mod admin;
 pub mod agent_protocol;
 pub mod api;
 pub mod guard;
+pub mod keys;
 pub mod ladder;
 pub mod matches;
 pub mod meta;
@@ -29,6 +30,7 @@ pub fn routes() -> Router<Arc<AppState>> {
         .merge(agent_protocol::routes())
         .merge(matches::routes())
         .merge(admin::routes())
+        .merge(keys::routes())
         .merge(ladder::routes())
 }
 

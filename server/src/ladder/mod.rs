@@ -17,20 +17,25 @@
 //! The [`Scheduler`] starts ordinary arena matches (`source` `ladder`) and keeps their
 //! entrants; the arena's listener (see [`crate::app`]) brings their ends back:
 //! [`Ladder::store_result`] inside the transaction that stores a result,
-//! [`Ladder::match_ended`] once a match is over.
+//! [`Ladder::match_ended`] once a match is over and its result stored. A result the
+//! database refused is retried by the arena; its match keeps its entrants (and counts
+//! against `--ladder-concurrency`) until it is written, and the scheduler pauses meanwhile.
 
 pub mod rating;
 pub mod store;
 
+use crate::access::quota::OverQuota;
+use crate::access::{keys, Client};
 use crate::arena::{self, Arena, MatchSpec, Seat, DEFAULT_ENV};
 use crate::db::{self, Db, Finished};
+use crate::error_throttled;
+use crate::faults::{Backoff, LogThrottle, LOG_INTERVAL, RETRY_FIRST, RETRY_MAX};
 use crate::hosted::{AgentHost, POLICY_PREFIX};
 use crate::ws::lobby::Lobby;
 use rand::seq::IndexedRandom;
 use rand::Rng;
 use rating::SideResult;
 use rules::Config;
-use sha2::{Digest, Sha256};
 use std::collections::{HashMap, HashSet};
 use std::sync::{Arc, Mutex, RwLock};
 use std::time::Duration;
@@ -76,6 +81,8 @@ pub enum RegisterError {
     BadName(String),
     #[error("name '{0}' is taken")]
     Taken(String),
+    #[error("{0}")]
+    OverQuota(OverQuota),
     #[error("database: {0:#}")]
     Db(anyhow::Error),
 }
@@ -87,14 +94,6 @@ pub struct Registered {
     pub token: String,
     /// The WebSocket room its two connections join: `ladder:<token>`.
     pub room: String,
-}
-
-/// The hex SHA-256 of a token, as the database keeps it.
-pub fn hash_token(token: &str) -> String {
-    Sha256::digest(token.as_bytes())
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
 }
 
 /// The entrant name of hosted agent `agent` at `version`: the agent's name for the
@@ -166,7 +165,7 @@ impl Ladder {
 
     /// The remote entrant whose token this is.
     pub fn entrant_of_token(&self, token: &str) -> Option<String> {
-        let h = hash_token(token);
+        let h = keys::hash(token);
         self.tokens
             .read()
             .unwrap_or_else(|e| e.into_inner())
@@ -180,7 +179,9 @@ impl Ladder {
     }
 
     /// Inside the transaction that stores match `match_id`'s result: if it is a ladder
-    /// match, its entrants' rating changes, counts and result rows.
+    /// match, its entrants' rating changes, counts and result rows. A kept result is
+    /// stored again on each try; the ratings are read and written inside the transaction,
+    /// so they change once, when one commits.
     pub fn store_result(
         &self,
         tx: &rusqlite::Transaction<'_>,
@@ -211,13 +212,15 @@ impl Ladder {
                 .any(|a| a == agent || (a == "ppo:*" && agent.starts_with(POLICY_PREFIX)))
     }
 
-    /// Registers remote entrant `name` (not a hosted agent's): a new token, stored hashed
-    /// in `db`.
+    /// Registers remote entrant `name` (not a hosted agent's) for `owner`, who may own
+    /// `limit` entrants (`None`: any number): a new token, stored hashed in `db`.
     pub async fn register(
         &self,
         agents: &AgentHost,
         db: &Db,
         name: &str,
+        owner: &Client,
+        limit: Option<usize>,
     ) -> Result<Registered, RegisterError> {
         check_name(name).map_err(RegisterError::BadName)?;
         if agents.check(name).is_ok() {
@@ -227,14 +230,28 @@ impl Ladder {
             .iter()
             .map(|b| format!("{b:02x}"))
             .collect();
-        let hash = hash_token(&token);
-        let (n, h) = (name.to_string(), hash.clone());
+        let hash = keys::hash(&token);
+        let (n, h, o) = (name.to_string(), hash.clone(), owner.owner());
+        let limit = limit.unwrap_or(usize::MAX);
         let added = db
-            .with(move |c| store::add_remote(c, &n, &h, db::now_ms()))
+            .with(move |c| {
+                let tx = c.transaction()?;
+                if store::owned_by(&tx, &o)? >= limit {
+                    return Ok(None);
+                }
+                let added = store::add_remote(&tx, &n, &h, &o, db::now_ms())?;
+                tx.commit()?;
+                Ok(Some(added))
+            })
             .await
             .map_err(RegisterError::Db)?;
-        if !added {
-            return Err(RegisterError::Taken(name.to_string()));
+        match added {
+            None => {
+                let over = OverQuota::full("ladder_entrants", limit, owner);
+                return Err(RegisterError::OverQuota(over));
+            }
+            Some(false) => return Err(RegisterError::Taken(name.to_string())),
+            Some(true) => {}
         }
         self.tokens
             .write()
@@ -302,20 +319,42 @@ pub struct Scheduler {
 impl Scheduler {
     /// Runs the scheduler for as long as the server runs: starts matches while fewer than
     /// `--ladder-concurrency` run, then waits for one to end or an entrant to get ready.
+    /// While match results wait to be written, or the database fails, it starts nothing
+    /// and waits with back-off (woken early when a kept result is written).
     pub async fn run(self) {
+        static FAILED: LogThrottle = LogThrottle::new(LOG_INTERVAL);
+        let mut backoff = Backoff::new(RETRY_FIRST, RETRY_MAX);
+        let mut paused = false;
         loop {
-            loop {
-                match self.schedule_one().await {
-                    Ok(true) => continue,
-                    Ok(false) => break,
-                    Err(e) => {
-                        tracing::error!("ladder: {e:#}");
-                        break;
+            let mut failed = false;
+            if let Some(why) = self.arena.fault() {
+                if !std::mem::replace(&mut paused, true) {
+                    tracing::warn!("ladder paused: {why}");
+                }
+                failed = true;
+            } else {
+                if std::mem::take(&mut paused) {
+                    tracing::info!("ladder resumed");
+                }
+                loop {
+                    match self.schedule_one().await {
+                        Ok(true) => continue,
+                        Ok(false) => break,
+                        Err(e) => {
+                            error_throttled!(FAILED, "ladder: {e:#}");
+                            failed = true;
+                            break;
+                        }
                     }
                 }
             }
-            let _ =
-                tokio::time::timeout(Duration::from_millis(500), self.ladder.wake.notified()).await;
+            let wait = if failed {
+                backoff.next_wait()
+            } else {
+                backoff.reset();
+                Duration::from_millis(500)
+            };
+            let _ = tokio::time::timeout(wait, self.ladder.wake.notified()).await;
         }
     }
 
@@ -419,6 +458,7 @@ impl Scheduler {
             room: None,
             created_at_ms: db::now_ms(),
             pace: ladder.settings.pace,
+            owner: None,
         };
         lock(&ladder.matches).insert(spec.id.clone(), sides);
         self.arena.start(spec, remotes, slot);
@@ -489,10 +529,5 @@ mod tests {
         assert!(check_name("bob_1.x-y").is_ok());
         assert!(check_name("").is_err() && check_name("a:b").is_err());
         assert!(check_name(&"x".repeat(65)).is_err());
-        assert_eq!(hash_token("abc").len(), 64);
-        assert_eq!(
-            hash_token("abc"),
-            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
-        );
     }
 }

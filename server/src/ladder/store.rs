@@ -30,6 +30,9 @@ pub struct Entrant {
     pub losses: u32,
     pub ties: u32,
     pub created_at_ms: i64,
+    /// Who registered it (a remote entrant), shown by name only.
+    #[serde(serialize_with = "crate::db::owner_name")]
+    pub owner: Option<String>,
 }
 
 impl Entrant {
@@ -42,8 +45,8 @@ impl Entrant {
     }
 }
 
-const ENTRANT_COLUMNS: &str =
-    "name, kind, agent, version, rating, uncertainty, games, wins, losses, ties, created_at_ms";
+const ENTRANT_COLUMNS: &str = "name, kind, agent, version, rating, uncertainty, games, wins, \
+     losses, ties, created_at_ms, owner";
 
 fn entrant(row: &rusqlite::Row<'_>) -> rusqlite::Result<Entrant> {
     let (rating, uncertainty): (f64, f64) = (row.get(4)?, row.get(5)?);
@@ -64,6 +67,7 @@ fn entrant(row: &rusqlite::Row<'_>) -> rusqlite::Result<Entrant> {
         losses: row.get(8)?,
         ties: row.get(9)?,
         created_at_ms: row.get(10)?,
+        owner: row.get(11)?,
     })
 }
 
@@ -105,21 +109,33 @@ pub fn ensure_hosted(
     .map(drop)
 }
 
-/// Adds remote entrant `name` with the hash of its token; `false` if the name is taken.
+/// Adds remote entrant `name` of `owner` with the hash of its token; `false` if the name
+/// is taken.
 pub fn add_remote(
     c: &Connection,
     name: &str,
     token_hash: &str,
+    owner: &str,
     now_ms: i64,
 ) -> rusqlite::Result<bool> {
     let r = Rating::default();
     let n = c.execute(
         "INSERT OR IGNORE INTO ladder_entrants
-            (name, kind, token_hash, rating, uncertainty, created_at_ms)
-         VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
-        params![name, REMOTE, token_hash, r.mu, r.sigma, now_ms],
+            (name, kind, token_hash, rating, uncertainty, created_at_ms, owner)
+         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
+        params![name, REMOTE, token_hash, r.mu, r.sigma, now_ms, owner],
     )?;
     Ok(n == 1)
+}
+
+/// How many entrants `owner` registered.
+pub fn owned_by(c: &Connection, owner: &str) -> rusqlite::Result<usize> {
+    c.query_row(
+        "SELECT COUNT(*) FROM ladder_entrants WHERE owner = ?1",
+        params![owner],
+        |r| r.get::<_, i64>(0),
+    )
+    .map(|n| n as usize)
 }
 
 /// The remote entrants' (token hash, name).
@@ -415,9 +431,17 @@ mod tests {
         let mut c = db();
         ensure_hosted(&c, "a", "simple", "1", 0).unwrap();
         ensure_hosted(&c, "a", "simple", "1", 0).unwrap();
-        assert!(add_remote(&c, "b", "hash", 0).unwrap());
-        assert!(!add_remote(&c, "b", "hash2", 0).unwrap(), "name taken");
-        assert!(!add_remote(&c, "a", "hash3", 0).unwrap(), "a hosted name");
+        assert!(add_remote(&c, "b", "hash", "key:k", 0).unwrap());
+        assert!(
+            !add_remote(&c, "b", "hash2", "key:k", 0).unwrap(),
+            "name taken"
+        );
+        assert!(
+            !add_remote(&c, "a", "hash3", "key:k", 0).unwrap(),
+            "a hosted name"
+        );
+        assert_eq!(owned_by(&c, "key:k").unwrap(), 1);
+        assert_eq!(owned_by(&c, "ip:1.2.3.4").unwrap(), 0);
         let sides = ["a".to_string(), "b".to_string()];
         for (i, r) in [SideResult::Side0, SideResult::Side0, SideResult::Tie]
             .into_iter()

@@ -10,7 +10,9 @@
 //!   then `{"type":"state","state":VIEW}` for each step (see [`view`]; a slow spectator
 //!   skips to the latest), then `{"type":"end","match":RECORD}` when the match is over
 //!   (at once for a match that is not running), or `{"type":"error","error":WHY}` for an
-//!   unknown match. Messages from the spectator are ignored.
+//!   unknown match. Messages from the spectator are ignored. A spectator that takes no
+//!   message for [`SPECTATOR_SEND_TIMEOUT`] is dropped; one that reads is never idle: the
+//!   socket lives as long as the match it follows.
 
 pub mod view;
 
@@ -23,6 +25,7 @@ use axum::routing::get;
 use axum::Router;
 use serde_json::json;
 use std::sync::Arc;
+use std::time::Duration;
 
 /// The page (every viewer path serves it; its script draws the page the path names).
 pub const INDEX_HTML: &str = include_str!("static/index.html");
@@ -74,8 +77,25 @@ async fn spectate(
     Path(id): Path<String>,
     ws: WebSocketUpgrade,
 ) -> Response {
-    ws.max_message_size(4096)
+    crate::ws::small_buffers(ws)
+        .max_message_size(4096)
+        .max_frame_size(4096)
         .on_upgrade(move |socket| follow(socket, state, id))
+}
+
+/// How long one message to a spectator may take to be written: longer, and the spectator
+/// (gone, or a client that never reads) is dropped rather than holding its task and
+/// socket until TCP gives up. A spectator skips to the latest state, so one that reads at
+/// all keeps up.
+pub const SPECTATOR_SEND_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// Writes `msg` to a spectator; false if it failed or took longer than
+/// [`SPECTATOR_SEND_TIMEOUT`].
+async fn send(socket: &mut WebSocket, msg: Message) -> bool {
+    matches!(
+        tokio::time::timeout(SPECTATOR_SEND_TIMEOUT, socket.send(msg)).await,
+        Ok(Ok(()))
+    )
 }
 
 async fn record_json(state: &AppState, id: &str) -> Result<Option<serde_json::Value>, String> {
@@ -94,11 +114,11 @@ async fn follow(mut socket: WebSocket, state: Arc<AppState>, id: String) {
         (None, Ok(Some(m))) => json!({"type": "end", "match": m}),
         (Some(_), Ok(m)) => json!({"type": "match", "match": m}),
     };
-    if socket.send(Message::text(first.to_string())).await.is_err() {
+    if !send(&mut socket, Message::text(first.to_string())).await {
         return;
     }
     let Some(mut rx) = rx else {
-        let _ = socket.send(Message::Close(None)).await;
+        send(&mut socket, Message::Close(None)).await;
         return;
     };
     loop {
@@ -110,7 +130,7 @@ async fn follow(mut socket: WebSocket, state: Arc<AppState>, id: String) {
                 let view = rx.borrow_and_update().clone();
                 if let Some(v) = view {
                     let msg = format!("{{\"type\":\"state\",\"state\":{v}}}");
-                    if socket.send(Message::text(msg)).await.is_err() {
+                    if !send(&mut socket, Message::text(msg)).await {
                         return;
                     }
                 }
@@ -125,6 +145,7 @@ async fn follow(mut socket: WebSocket, state: Arc<AppState>, id: String) {
         Ok(m) => json!({"type": "end", "match": m}),
         Err(e) => json!({"type": "error", "error": e}),
     };
-    let _ = socket.send(Message::text(end.to_string())).await;
-    let _ = socket.send(Message::Close(None)).await;
+    if send(&mut socket, Message::text(end.to_string())).await {
+        send(&mut socket, Message::Close(None)).await;
+    }
 }

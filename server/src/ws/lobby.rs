@@ -1,5 +1,6 @@
 //! Matchmaking: the public room, named rooms, our rooms with hosted agents (`vs:<agent>`,
-//! `team:<agent>:<tag>`), the rooms of matches made over HTTP (`match:<id>`) and the
+//! `team:<agent>:<tag>`), the seats of matches made over HTTP (`match:<id>:<token>`,
+//! each remote seat's token told only to the match's maker) and the
 //! ladder's rooms (`ladder:<token>`: the two connections of a remote entrant, waiting for
 //! the ladder's scheduler to seat them, see [`crate::ladder`]; the connection's handler
 //! reads the token, [`Lobby::join_ladder`] seats the entrant's connection).
@@ -15,8 +16,12 @@
 //! last player joins. A match made over HTTP that its players do not fill within
 //! `--join-timeout-s` expires.
 
+use crate::access::identify::same;
+use crate::access::quota::{Hold, Resource};
 use crate::arena::{self, Arena, MatchSpec, Remote, Seat, DEFAULT_ENV};
 use crate::db::{self, Db};
+use crate::error_throttled;
+use crate::faults::{LogThrottle, LOG_INTERVAL};
 use crate::hosted::AgentHost;
 use rules::Config;
 use std::collections::HashMap;
@@ -43,14 +48,21 @@ impl Waiter {
 /// A match made over HTTP, waiting for its remote players.
 struct Pending {
     spec: MatchSpec,
-    joined: Vec<Waiter>,
+    /// Per remote seat, its join token.
+    tokens: Vec<(usize, String)>,
+    /// The players seated so far, by seat.
+    joined: Vec<(usize, Waiter)>,
+    /// Its place in its owner's quota of waiting matches.
+    quota: Option<Hold>,
 }
 
 impl Pending {
-    fn remote_seats(&self) -> Vec<usize> {
-        (0..self.spec.seats.len())
-            .filter(|&s| self.spec.seats[s] == Seat::Remote)
-            .collect()
+    /// The remote seat whose token is `token`.
+    fn seat_of(&self, token: &str) -> Option<usize> {
+        self.tokens
+            .iter()
+            .find(|(_, t)| same(t, token))
+            .map(|&(seat, _)| seat)
     }
 }
 
@@ -86,8 +98,9 @@ pub enum RoomKind {
     Vs(String),
     /// `team:<agent>:<tag>`: the first two players in seats 0 and 2, `<agent>` in 1 and 3.
     Team(String),
-    /// `match:<id>`: the remote seats of a match made with `POST /matches`.
-    Api(String),
+    /// `match:<id>:<token>`: the remote seat whose join token is `token` of match `id`,
+    /// made with `POST /matches`.
+    Api { id: String, token: Option<String> },
     /// `ladder:<token>`: a remote ladder entrant's connection.
     Ladder(String),
 }
@@ -136,8 +149,15 @@ impl RoomKind {
         } else if let Some(rest) = name.strip_prefix("team:") {
             let agent = rest.split_once(':').map_or(rest, |(a, _)| a);
             RoomKind::Team(agent.to_string())
-        } else if let Some(id) = name.strip_prefix("match:") {
-            RoomKind::Api(id.to_string())
+        } else if let Some(rest) = name.strip_prefix("match:") {
+            let (id, token) = match rest.split_once(':') {
+                Some((id, token)) => (id, Some(token.to_string())),
+                None => (rest, None),
+            };
+            RoomKind::Api {
+                id: id.to_string(),
+                token,
+            }
         } else {
             RoomKind::Plain
         }
@@ -210,15 +230,17 @@ impl Lobby {
     }
 
     /// Adds a match made over HTTP, whose remote seats players fill by joining room
-    /// `match:<id>`; it expires (status `expired`, the players who joined told) if they do
-    /// not within the join timeout.
-    pub fn add_pending(self: &Arc<Self>, spec: MatchSpec) {
-        let id = spec.id.clone();
+    /// `match:<id>:<token>` with their seat's token; it expires (status `expired`, the
+    /// players who joined told) if they do not within the join timeout.
+    pub fn add_pending(self: &Arc<Self>, waiting: arena::Waiting) {
+        let id = waiting.spec.id.clone();
         self.lock().pending.insert(
             id.clone(),
             Pending {
-                spec,
+                spec: waiting.spec,
+                tokens: waiting.tokens,
                 joined: Vec::new(),
+                quota: waiting.quota,
             },
         );
         let lobby = self.clone();
@@ -227,7 +249,9 @@ impl Lobby {
             if let Some(spec) = lobby.expire_pending(&id) {
                 tracing::info!(match_id = %id, "no players joined in time: expired");
                 if let Err(e) = lobby.db.upsert_match(spec.record("expired", None)).await {
-                    tracing::error!(match_id = %id, "recording the expiry: {e:#}");
+                    // Left `waiting`; the next start marks it expired.
+                    static FAILED: LogThrottle = LogThrottle::new(LOG_INTERVAL);
+                    error_throttled!(FAILED, match_id = %id, "recording the expiry: {e:#}");
                 }
             }
         });
@@ -269,7 +293,9 @@ impl Lobby {
                 RoomKind::Team(agent) => self
                     .join_team(arena, g, waiter, agent, name, deadline)
                     .map(|()| default_mode()),
-                RoomKind::Api(id) => self.join_match(arena, g, waiter, &id),
+                RoomKind::Api { id, token } => {
+                    self.join_match(arena, g, waiter, &id, token.as_deref())
+                }
                 RoomKind::Ladder(_) => Err(Joined::Fail(
                     "a ladder room is joined with its entrant's token (Lobby::join_ladder)".into(),
                 )),
@@ -419,14 +445,16 @@ impl Lobby {
         self.start_group(arena, g, group)
     }
 
-    /// `match:<id>`: a remote seat of match `id` made over HTTP, which starts once its
-    /// last remote seat is filled; the mode is the match's env.
+    /// `match:<id>:<token>`: the remote seat of match `id` made over HTTP whose join
+    /// token is `token`; the match starts once its last remote seat is filled; the mode is
+    /// the match's env.
     fn join_match(
         &self,
         arena: &Arc<Arena>,
         g: &mut Inner,
         waiter: Waiter,
         id: &str,
+        token: Option<&str>,
     ) -> Result<String, Joined> {
         let conn = waiter.conn;
         let Some(p) = g.pending.get_mut(id) else {
@@ -434,9 +462,25 @@ impl Lobby {
                 "no match '{id}' waits for players (see POST /matches)"
             )));
         };
+        let Some(token) = token else {
+            return Err(Joined::Fail(format!(
+                "match '{id}': join a seat with its token, room match:{id}:<token> as \
+                 POST /matches answered"
+            )));
+        };
+        let Some(seat) = p.seat_of(token) else {
+            return Err(Joined::Fail(format!(
+                "match '{id}': that is not the join token of any of its seats"
+            )));
+        };
+        if p.joined.iter().any(|(s, _)| *s == seat) {
+            return Err(Joined::Fail(format!(
+                "match '{id}': seat {seat} is taken (its player joined with its token)"
+            )));
+        }
         let mode = p.spec.config.env_id.clone();
-        p.joined.push(waiter);
-        let complete = p.joined.len() >= p.remote_seats().len();
+        p.joined.push((seat, waiter));
+        let complete = p.joined.len() >= p.tokens.len();
         g.registered.insert(conn, Place::Pending(id.to_string()));
         if complete {
             self.start_pending(arena, g, id)?;
@@ -520,6 +564,7 @@ impl Lobby {
             room: group.room.map(str::to_string),
             created_at_ms: db::now_ms(),
             pace: Duration::ZERO,
+            owner: None,
         };
         let remotes = group
             .players
@@ -536,13 +581,14 @@ impl Lobby {
             return Err(Joined::Full);
         };
         let p = g.pending.remove(id).expect("checked by the caller");
-        let seats = p.remote_seats();
         let mut remotes: Vec<Option<Remote>> = (0..p.spec.seats.len()).map(|_| None).collect();
-        for (seat, w) in seats.into_iter().zip(p.joined) {
+        for (seat, w) in p.joined {
             g.registered.insert(w.conn, Place::Playing);
             remotes[seat] = Some(w.remote());
         }
-        arena.start(p.spec, remotes, slot);
+        // The owner's waiting match becomes a running one.
+        let quota = p.quota.map(|h| h.into_resource(Resource::RunningMatches));
+        arena.start(p.spec, remotes, slot.with_quota(quota));
         Ok(())
     }
 
@@ -551,7 +597,7 @@ impl Lobby {
     fn expire_pending(&self, id: &str) -> Option<MatchSpec> {
         let mut g = self.lock();
         let p = g.pending.remove(id)?;
-        for w in p.joined {
+        for (_, w) in p.joined {
             g.registered.remove(&w.conn);
             let _ = w.events.send(arena::Event::Expired {
                 match_id: id.to_string(),
@@ -614,7 +660,7 @@ fn remove_waiter(g: &mut Inner, conn: u64) {
         }
         Some(Place::Pending(id)) => {
             if let Some(p) = g.pending.get_mut(&id) {
-                p.joined.retain(|w| w.conn != conn);
+                p.joined.retain(|(_, w)| w.conn != conn);
             }
         }
         Some(Place::Ladder(name)) => {
@@ -642,7 +688,20 @@ mod tests {
             RoomKind::Team("static".into())
         );
         assert_eq!(RoomKind::of("team:static"), RoomKind::Team("static".into()));
-        assert_eq!(RoomKind::of("match:ab-12"), RoomKind::Api("ab-12".into()));
+        assert_eq!(
+            RoomKind::of("match:ab-12"),
+            RoomKind::Api {
+                id: "ab-12".into(),
+                token: None
+            }
+        );
+        assert_eq!(
+            RoomKind::of("match:ab-12:f00d"),
+            RoomKind::Api {
+                id: "ab-12".into(),
+                token: Some("f00d".into())
+            }
+        );
         assert_eq!(RoomKind::of("ladder:x?y"), RoomKind::Ladder("x?y".into()));
         assert_eq!(
             RoomKind::of("vs:simple?deadline_ms=5"),

@@ -7,35 +7,93 @@
 //!
 //! Each connection is one task: it answers the client's messages, forwards its actions to
 //! its match and writes what its match sends it ([`crate::arena::Event`]) to the socket.
+//! A connection that neither waits in a room nor plays is closed once it has sent no
+//! request for `--ws-join-timeout-s`, and every WebSocket of the server (here and the
+//! viewer's spectators) gets the small buffers of [`small_buffers`].
 
 pub mod lobby;
 pub mod protocol;
 
+use crate::access::quota::{OverQuota, Resource};
+use crate::access::Client;
 use crate::arena::{Event, Reply};
+use crate::error_throttled;
+use crate::faults::{LogThrottle, LOG_INTERVAL};
 use crate::metrics::label;
 use crate::AppState;
-use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::ws::{close_code, CloseFrame, Message, WebSocket, WebSocketUpgrade};
 use axum::extract::State;
 use axum::response::Response;
 use axum::routing::get;
-use axum::Router;
+use axum::{Extension, Router};
 use lobby::{Joined, RoomKind};
 use protocol::Request;
 use rules::Action;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
+use std::time::Duration;
 use tokio::sync::mpsc;
+use tokio::time::Instant;
 
 /// The WebSocket endpoint at `/`.
 pub fn routes() -> Router<Arc<AppState>> {
     Router::new().route("/", get(upgrade))
 }
 
-async fn upgrade(State(state): State<Arc<AppState>>, ws: WebSocketUpgrade) -> Response {
+async fn upgrade(
+    State(state): State<Arc<AppState>>,
+    Extension(client): Extension<Client>,
+    ws: WebSocketUpgrade,
+) -> Response {
     let max = state.config.max_frame_bytes;
-    ws.max_message_size(max)
+    // Counted before the upgrade; a client over its quota is told so on the socket (the
+    // reference's client reads no HTTP refusal), then the socket is closed.
+    let place = state.quotas.hold(&client, Resource::Sockets);
+    small_buffers(ws)
+        .max_message_size(max)
         .max_frame_size(max)
-        .on_upgrade(move |socket| connection(socket, state))
+        .on_upgrade(move |socket| async move {
+            match place {
+                Ok(_place) => connection(socket, state).await,
+                Err(over) => refuse(socket, &state, over).await,
+            }
+        })
+}
+
+/// Tells a client over its quota `over` why, and closes its socket.
+async fn refuse(mut socket: WebSocket, state: &AppState, over: OverQuota) {
+    state
+        .metrics
+        .inc("ws_errors_total", label("kind", "over_quota"));
+    let _ = socket
+        .send(Message::text(protocol::fail_reply(&over.to_string())))
+        .await;
+    let _ = socket
+        .send(Message::Close(Some(CloseFrame {
+            code: close_code::POLICY,
+            reason: over.quota.into(),
+        })))
+        .await;
+}
+
+/// Bytes of the read buffer each connection allocates up front (tungstenite's default,
+/// 128 KiB, made 10,000 idle connections cost 1.3 GB). Clients send actions and requests
+/// of about 100 bytes; a larger message (up to `--max-frame-bytes`) still arrives, the
+/// buffer growing for it.
+const READ_BUFFER_BYTES: usize = 4096;
+
+/// Largest frame the server queues for one connection. The connection task flushes each
+/// message before the next, so this bounds one outgoing message: observation frames are
+/// under 1 KiB gzipped, a replay frame tens of KiB.
+const MAX_WRITE_BUFFER_BYTES: usize = 16 << 20;
+
+/// `ws` with the server's per-connection buffer sizes: a small read buffer, and messages
+/// written out at once rather than gathered (tungstenite's default gathers 128 KiB; each
+/// message is flushed anyway).
+pub fn small_buffers(ws: WebSocketUpgrade) -> WebSocketUpgrade {
+    ws.read_buffer_size(READ_BUFFER_BYTES)
+        .write_buffer_size(0)
+        .max_write_buffer_size(MAX_WRITE_BUFFER_BYTES)
 }
 
 static NEXT_CONN: AtomicU64 = AtomicU64::new(1);
@@ -69,12 +127,23 @@ async fn connection(mut socket: WebSocket, state: Arc<AppState>) {
         events,
     };
     state.metrics.gauge_add("ws_connections", String::new(), 1);
+    let idle_limit = state.config.ws_join_timeout_s;
+    // Since the last request, or since a match that ended or expired: the reference's
+    // client asks for the server's status, a replay or another match on the socket it has.
+    let mut idle_since = Instant::now();
     loop {
+        let deadline = idle_deadline(&conn.role, idle_since, idle_limit);
         tokio::select! {
             msg = socket.recv() => {
                 let reply = match msg {
-                    Some(Ok(Message::Text(t))) => handle(&state, &mut conn, t.as_str().as_bytes()).await,
-                    Some(Ok(Message::Binary(b))) => handle(&state, &mut conn, &b).await,
+                    Some(Ok(Message::Text(t))) => {
+                        idle_since = Instant::now();
+                        handle(&state, &mut conn, t.as_str().as_bytes()).await
+                    }
+                    Some(Ok(Message::Binary(b))) => {
+                        idle_since = Instant::now();
+                        handle(&state, &mut conn, &b).await
+                    }
                     Some(Ok(Message::Ping(_) | Message::Pong(_))) => None,
                     Some(Ok(Message::Close(_))) | None => break,
                     Some(Err(e)) => {
@@ -84,7 +153,8 @@ async fn connection(mut socket: WebSocket, state: Arc<AppState>) {
                     }
                 };
                 if let Some(reply) = reply {
-                    if socket.send(reply).await.is_err() {
+                    let deadline = idle_deadline(&conn.role, idle_since, idle_limit);
+                    if !send_by(&mut socket, reply, deadline).await {
                         break;
                     }
                 }
@@ -101,19 +171,27 @@ async fn connection(mut socket: WebSocket, state: Arc<AppState>) {
                         state.lobby.unregister(conn.id);
                         conn.role = Role::Idle;
                         conn.player_id = None;
+                        idle_since = Instant::now();
                         Message::text(protocol::match_end(reward, seat))
                     }
                     Event::Expired { match_id } => {
                         conn.role = Role::Idle;
                         conn.player_id = None;
+                        idle_since = Instant::now();
                         Message::text(protocol::fail_reply(&format!(
                             "match {match_id} expired: its other players did not join in time"
                         )))
                     }
                 };
-                if socket.send(msg).await.is_err() {
+                let deadline = idle_deadline(&conn.role, idle_since, idle_limit);
+                if !send_by(&mut socket, msg, deadline).await {
                     break;
                 }
+            }
+            () = until(deadline) => {
+                state.metrics.inc("ws_errors_total", label("kind", "join_timeout"));
+                close_idle(&mut socket, idle_limit).await;
+                break;
             }
         }
     }
@@ -126,6 +204,63 @@ async fn connection(mut socket: WebSocket, state: Arc<AppState>) {
         }
     }
     state.metrics.gauge_add("ws_connections", String::new(), -1);
+}
+
+/// When a connection in `role`, idle since `since`, is closed: only one that neither
+/// waits in a room nor plays is, `limit_s` seconds after its last request (never for 0).
+fn idle_deadline(role: &Role, since: Instant, limit_s: u64) -> Option<Instant> {
+    (limit_s > 0 && matches!(role, Role::Idle)).then(|| since + Duration::from_secs(limit_s))
+}
+
+/// Waits until `deadline`; forever for none.
+async fn until(deadline: Option<Instant>) {
+    match deadline {
+        Some(d) => tokio::time::sleep_until(d).await,
+        None => std::future::pending().await,
+    }
+}
+
+/// Writes `msg`; false if the connection failed or, with a `deadline`, if the client has
+/// not taken it by then (an idle client that sends requests without reading the answers
+/// would otherwise hold its task in this write forever).
+async fn send_by(socket: &mut WebSocket, msg: Message, deadline: Option<Instant>) -> bool {
+    match deadline {
+        None => socket.send(msg).await.is_ok(),
+        Some(d) => matches!(
+            tokio::time::timeout_at(d, socket.send(msg)).await,
+            Ok(Ok(()))
+        ),
+    }
+}
+
+/// How long the last words to a connection closed for idling may take: the `fail`, the
+/// Close frame, the client's Close in answer.
+const CLOSE_GRACE: Duration = Duration::from_secs(2);
+
+/// Tells an idle connection why it is closed (`fail`, then a Close frame) and waits
+/// briefly for the client's Close, so that its kernel gets both before the socket goes.
+async fn close_idle(socket: &mut WebSocket, limit_s: u64) {
+    let why = format!(
+        "closed: joined no room within {limit_s} s of connecting or of its last request \
+         (the server's --ws-join-timeout-s)"
+    );
+    let close = CloseFrame {
+        code: close_code::POLICY,
+        reason: "join timeout".into(),
+    };
+    let _ = tokio::time::timeout(CLOSE_GRACE, async {
+        socket
+            .send(Message::text(protocol::fail_reply(&why)))
+            .await?;
+        socket.send(Message::Close(Some(close))).await?;
+        while let Some(Ok(msg)) = socket.recv().await {
+            if matches!(msg, Message::Close(_)) {
+                break;
+            }
+        }
+        Ok::<(), axum::Error>(())
+    })
+    .await;
 }
 
 /// Registers `conn` in `room` (the public room when `None`). A ladder room's token names
@@ -259,7 +394,8 @@ async fn replay_reply(state: &AppState, id: &str) -> Message {
         match state.db.get_replay(id).await {
             Ok(r) => r,
             Err(e) => {
-                tracing::error!("replay {id}: {e:#}");
+                static FAILED: LogThrottle = LogThrottle::new(LOG_INTERVAL);
+                error_throttled!(FAILED, "replay {id}: {e:#}");
                 None
             }
         }

@@ -1,0 +1,292 @@
+//! API keys: `pmk_` and 64 hex digits of the operating system's randomness, shown once
+//! when made and stored only as their SHA-256 (table `api_keys`, made by
+//! [`crate::db::MIGRATIONS`] step 3). A key has a name, which is what answers show of its
+//! owner. Keys are made by the operator (`POST /admin/keys`, or `server keys create`
+//! offline on the database) or by self-registration (`POST /keys`, with
+//! `--open-registration`), and revoked by the operator.
+//!
+//! [`Keys`] answers which key a request's key is from a cache of the table, refreshed
+//! from it once an entry is older than [`CACHE_TTL`]: keys made or revoked by another
+//! process on the same database (`server keys` while the server runs) count within that
+//! time.
+
+use crate::db::{self, Db};
+use rusqlite::{params, Connection, OptionalExtension};
+use serde::Serialize;
+use sha2::{Digest, Sha256};
+use std::collections::HashMap;
+use std::sync::{Arc, RwLock};
+use std::time::{Duration, Instant};
+
+/// The prefix of every key, so that a key pasted somewhere it should not be is known for
+/// what it is.
+pub const KEY_PREFIX: &str = "pmk_";
+/// How long a looked-up key is trusted before the database is asked again.
+pub const CACHE_TTL: Duration = Duration::from_secs(30);
+/// Longest key name.
+pub const MAX_NAME: usize = 64;
+/// Most keys the cache remembers (unknown keys are not remembered).
+const MAX_CACHED: usize = 100_000;
+
+/// Where a key came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Origin {
+    /// `POST /admin/keys`.
+    Admin,
+    /// `server keys create`.
+    Cli,
+    /// `POST /keys` (`--open-registration`).
+    Registration,
+}
+
+impl Origin {
+    fn as_str(self) -> &'static str {
+        match self {
+            Origin::Admin => "admin",
+            Origin::Cli => "cli",
+            Origin::Registration => "registration",
+        }
+    }
+}
+
+/// A key as listings show it (never the key itself, nor its hash).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct KeyInfo {
+    pub name: String,
+    pub origin: String,
+    pub created_at_ms: i64,
+    pub revoked_at_ms: Option<i64>,
+}
+
+/// Why a key could not be made or revoked.
+#[derive(Debug, thiserror::Error)]
+pub enum KeyError {
+    #[error("key name '{0}': expected 1 to {MAX_NAME} of A-Z a-z 0-9 _ . -")]
+    BadName(String),
+    #[error("a key named '{0}' exists")]
+    Taken(String),
+    #[error("no active key named '{0}'")]
+    Unknown(String),
+    #[error("the database: {0:#}")]
+    Db(anyhow::Error),
+}
+
+/// A fresh key.
+pub fn new_key() -> String {
+    let bytes: [u8; 32] = rand::random();
+    let hex: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
+    format!("{KEY_PREFIX}{hex}")
+}
+
+/// The SHA-256 of `key`, in hex, as the table keeps it. Keys are 256 random bits, so a
+/// fast hash is enough: there is no dictionary to try.
+pub fn hash(key: &str) -> String {
+    Sha256::digest(key.as_bytes())
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// Checks a key name: what owners show, so plain characters only.
+pub fn check_name(name: &str) -> Result<(), KeyError> {
+    let ok = !name.is_empty()
+        && name.len() <= MAX_NAME
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'.' | b'-'));
+    if ok {
+        Ok(())
+    } else {
+        Err(KeyError::BadName(name.chars().take(MAX_NAME + 8).collect()))
+    }
+}
+
+/// Makes key `name` in the table of `c`; answers the key.
+pub fn create(c: &Connection, name: &str, origin: Origin) -> Result<String, KeyError> {
+    check_name(name)?;
+    let key = new_key();
+    let added = c
+        .execute(
+            "INSERT INTO api_keys (name, key_hash, origin, created_at_ms) VALUES (?1, ?2, ?3, ?4)
+             ON CONFLICT (name) DO NOTHING",
+            params![name, hash(&key), origin.as_str(), db::now_ms()],
+        )
+        .map_err(|e| KeyError::Db(e.into()))?;
+    if added == 0 {
+        return Err(KeyError::Taken(name.to_string()));
+    }
+    Ok(key)
+}
+
+/// Revokes key `name` in the table of `c`.
+pub fn revoke(c: &Connection, name: &str) -> Result<(), KeyError> {
+    let n = c
+        .execute(
+            "UPDATE api_keys SET revoked_at_ms = ?2 WHERE name = ?1 AND revoked_at_ms IS NULL",
+            params![name, db::now_ms()],
+        )
+        .map_err(|e| KeyError::Db(e.into()))?;
+    if n == 0 {
+        return Err(KeyError::Unknown(name.to_string()));
+    }
+    Ok(())
+}
+
+/// Every key of the table of `c`, by name.
+pub fn list(c: &Connection) -> rusqlite::Result<Vec<KeyInfo>> {
+    let mut q =
+        c.prepare("SELECT name, origin, created_at_ms, revoked_at_ms FROM api_keys ORDER BY name")?;
+    let rows = q.query_map([], |r| {
+        Ok(KeyInfo {
+            name: r.get(0)?,
+            origin: r.get(1)?,
+            created_at_ms: r.get(2)?,
+            revoked_at_ms: r.get(3)?,
+        })
+    })?;
+    rows.collect()
+}
+
+/// The name of the unrevoked key whose hash is `key_hash`.
+fn name_of(c: &Connection, key_hash: &str) -> rusqlite::Result<Option<String>> {
+    c.query_row(
+        "SELECT name FROM api_keys WHERE key_hash = ?1 AND revoked_at_ms IS NULL",
+        params![key_hash],
+        |r| r.get(0),
+    )
+    .optional()
+}
+
+/// The keys of the database, looked up through a cache.
+pub struct Keys {
+    db: Db,
+    /// Key hash → (name, when read from the table).
+    cache: RwLock<HashMap<String, (Arc<str>, Instant)>>,
+}
+
+impl Keys {
+    /// The keys of `db`.
+    pub fn new(db: Db) -> Keys {
+        Keys {
+            db,
+            cache: RwLock::new(HashMap::new()),
+        }
+    }
+
+    /// The name of the key `key`, if it is a key and not revoked.
+    pub async fn lookup(&self, key: &str) -> anyhow::Result<Option<Arc<str>>> {
+        if !key.starts_with(KEY_PREFIX) {
+            return Ok(None);
+        }
+        let h = hash(key);
+        if let Some((name, read)) = self.read_cache().get(&h) {
+            if read.elapsed() < CACHE_TTL {
+                return Ok(Some(name.clone()));
+            }
+        }
+        let name = self
+            .db
+            .with({
+                let h = h.clone();
+                move |c| name_of(c, &h)
+            })
+            .await?;
+        let mut cache = self.cache.write().unwrap_or_else(|e| e.into_inner());
+        match &name {
+            Some(n) => {
+                if cache.len() >= MAX_CACHED {
+                    cache.clear();
+                }
+                let n: Arc<str> = n.as_str().into();
+                cache.insert(h, (n.clone(), Instant::now()));
+                Ok(Some(n))
+            }
+            None => {
+                cache.remove(&h);
+                Ok(None)
+            }
+        }
+    }
+
+    /// Makes key `name` (from `origin`); answers the key.
+    pub async fn create(&self, name: &str, origin: Origin) -> Result<String, KeyError> {
+        let name = name.to_string();
+        self.db
+            .with(move |c| Ok(create(c, &name, origin)))
+            .await
+            .map_err(KeyError::Db)?
+    }
+
+    /// Revokes key `name`; requests with it are refused at once on this server.
+    pub async fn revoke(&self, name: &str) -> Result<(), KeyError> {
+        let n = name.to_string();
+        self.db
+            .with(move |c| Ok(revoke(c, &n)))
+            .await
+            .map_err(KeyError::Db)??;
+        self.cache
+            .write()
+            .unwrap_or_else(|e| e.into_inner())
+            .retain(|_, (kept, _)| &**kept != name);
+        Ok(())
+    }
+
+    /// Every key, by name.
+    pub async fn list(&self) -> anyhow::Result<Vec<KeyInfo>> {
+        self.db.with(|c| list(c)).await
+    }
+
+    fn read_cache(&self) -> std::sync::RwLockReadGuard<'_, HashMap<String, (Arc<str>, Instant)>> {
+        self.cache.read().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn conn() -> Connection {
+        let mut c = Connection::open_in_memory().unwrap();
+        db::migrate(&mut c).unwrap();
+        c
+    }
+
+    #[test]
+    fn keys_are_stored_hashed_found_by_hash_and_revoked() {
+        let c = conn();
+        let key = create(&c, "alice", Origin::Cli).unwrap();
+        assert!(key.starts_with(KEY_PREFIX) && key.len() == KEY_PREFIX.len() + 64);
+        let stored: String = c
+            .query_row("SELECT key_hash FROM api_keys", [], |r| r.get(0))
+            .unwrap();
+        assert_ne!(stored, key);
+        assert_eq!(stored, hash(&key));
+        assert_eq!(name_of(&c, &hash(&key)).unwrap().as_deref(), Some("alice"));
+        assert!(matches!(
+            create(&c, "alice", Origin::Admin),
+            Err(KeyError::Taken(_))
+        ));
+        revoke(&c, "alice").unwrap();
+        assert_eq!(name_of(&c, &hash(&key)).unwrap(), None);
+        assert!(matches!(revoke(&c, "alice"), Err(KeyError::Unknown(_))));
+        let listed = list(&c).unwrap();
+        assert_eq!(listed.len(), 1);
+        assert!(listed[0].revoked_at_ms.is_some());
+    }
+
+    #[test]
+    fn the_hash_is_sha256_in_hex() {
+        assert_eq!(
+            hash("abc"),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
+    }
+
+    #[test]
+    fn names_are_plain() {
+        for bad in ["", "a b", "a:b", "ü", &"x".repeat(MAX_NAME + 1)] {
+            assert!(check_name(bad).is_err(), "{bad:?}");
+        }
+        check_name("bot-1.v2_x").unwrap();
+    }
+}

@@ -1,0 +1,373 @@
+//! Quotas: how fast each client may send requests, and how much of what the server has
+//! for everyone one client may hold at once — WebSocket connections, matches waiting for
+//! players, running matches, `/act` sessions and ladder entrants. API keys and anonymous
+//! clients (counted per IP address) have their own limits, each a flag (see
+//! [`crate::config`]). The operator's admin token has none.
+//!
+//! Rates are counted by `governor`'s keyed GCRA limiters; held resources by [`Hold`]s,
+//! which give their place back when dropped, however the holder ends (a match that
+//! finishes or is aborted, a session swept, a socket closed). Ladder entrants live in the
+//! database and are counted there (see [`crate::ladder`]).
+
+use super::Client;
+use governor::clock::{Clock, DefaultClock};
+use governor::{DefaultDirectRateLimiter, DefaultKeyedRateLimiter, Quota};
+use std::collections::HashMap;
+use std::num::NonZeroU32;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+/// The limits of one kind of client.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Limits {
+    /// Requests per second (0: no limit).
+    pub rate: u32,
+    /// Requests sent at once above the rate.
+    pub burst: u32,
+    pub sockets: usize,
+    pub waiting_matches: usize,
+    pub running_matches: usize,
+    pub act_sessions: usize,
+    pub ladder_entrants: usize,
+}
+
+/// What a client holds, one count each.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Resource {
+    Sockets,
+    WaitingMatches,
+    RunningMatches,
+    ActSessions,
+}
+
+impl Resource {
+    /// The quota's name, as answers name it.
+    pub fn quota(self) -> &'static str {
+        match self {
+            Resource::Sockets => "sockets",
+            Resource::WaitingMatches => "waiting_matches",
+            Resource::RunningMatches => "running_matches",
+            Resource::ActSessions => "act_sessions",
+        }
+    }
+
+    fn limit(self, l: &Limits) -> usize {
+        match self {
+            Resource::Sockets => l.sockets,
+            Resource::WaitingMatches => l.waiting_matches,
+            Resource::RunningMatches => l.running_matches,
+            Resource::ActSessions => l.act_sessions,
+        }
+    }
+}
+
+/// A refusal: the quota that is full, its limit, and when to try again.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("over quota {quota}: {why}")]
+pub struct OverQuota {
+    /// The quota's name (`rate`, `sockets`, ..., `ladder_entrants`).
+    pub quota: &'static str,
+    pub why: String,
+    /// Seconds until the client may try again.
+    pub retry_after_s: u64,
+}
+
+impl OverQuota {
+    /// A held-resource quota of `limit` that is full for `client`.
+    pub fn full(quota: &'static str, limit: usize, client: &Client) -> OverQuota {
+        let whose = if client.is_anonymous() {
+            "this address without an API key"
+        } else {
+            "this API key"
+        };
+        OverQuota {
+            quota,
+            why: format!("{whose} may have {limit} at once"),
+            retry_after_s: 5,
+        }
+    }
+}
+
+type Counts = Mutex<HashMap<(String, Resource), usize>>;
+
+/// Every client's rate and holdings.
+pub struct Quotas {
+    key: Limits,
+    anonymous: Limits,
+    key_rate: Option<DefaultKeyedRateLimiter<String>>,
+    anonymous_rate: Option<DefaultKeyedRateLimiter<String>>,
+    /// Self-registrations per address, and in all (ten times as many).
+    registrations: Option<(DefaultKeyedRateLimiter<String>, DefaultDirectRateLimiter)>,
+    held: Arc<Counts>,
+}
+
+/// One resource held by one client: given back when dropped.
+pub struct Hold {
+    counts: Arc<Counts>,
+    owner: String,
+    resource: Resource,
+}
+
+impl std::fmt::Debug for Hold {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Hold({} {:?})", self.owner, self.resource)
+    }
+}
+
+impl Hold {
+    /// This place given back for one of `resource`, taken whatever the client holds of it:
+    /// for what was allowed under another quota (a waiting match that starts running).
+    pub fn into_resource(self, resource: Resource) -> Hold {
+        let next = Hold {
+            counts: self.counts.clone(),
+            owner: self.owner.clone(),
+            resource,
+        };
+        let mut counts = self.counts.lock().unwrap_or_else(|e| e.into_inner());
+        *counts.entry((next.owner.clone(), resource)).or_insert(0) += 1;
+        drop(counts);
+        // `self` is dropped here, giving back the old place.
+        next
+    }
+}
+
+impl Drop for Hold {
+    fn drop(&mut self) {
+        let mut counts = self.counts.lock().unwrap_or_else(|e| e.into_inner());
+        let k = (std::mem::take(&mut self.owner), self.resource);
+        if let Some(n) = counts.get_mut(&k) {
+            *n -= 1;
+            if *n == 0 {
+                counts.remove(&k);
+            }
+        }
+    }
+}
+
+fn limiter(l: &Limits) -> Option<DefaultKeyedRateLimiter<String>> {
+    let rate = NonZeroU32::new(l.rate)?;
+    let burst = NonZeroU32::new(l.burst.max(l.rate)).unwrap_or(rate);
+    Some(DefaultKeyedRateLimiter::keyed(
+        Quota::per_second(rate).allow_burst(burst),
+    ))
+}
+
+impl Quotas {
+    /// Quotas with `key`'s limits for API keys and `anonymous`'s per address, and
+    /// `registrations_per_hour` self-registered keys per address (0: none).
+    pub fn new(key: Limits, anonymous: Limits, registrations_per_hour: u32) -> Quotas {
+        let registrations = NonZeroU32::new(registrations_per_hour).map(|n| {
+            let all = n.saturating_mul(NonZeroU32::new(10).expect("ten"));
+            (
+                DefaultKeyedRateLimiter::keyed(Quota::per_hour(n)),
+                DefaultDirectRateLimiter::direct(Quota::per_hour(all)),
+            )
+        });
+        Quotas {
+            key_rate: limiter(&key),
+            anonymous_rate: limiter(&anonymous),
+            registrations,
+            key,
+            anonymous,
+            held: Arc::default(),
+        }
+    }
+
+    /// The limits `client` is under (`None`: the operator, unlimited).
+    pub fn limits(&self, client: &Client) -> Option<&Limits> {
+        match client {
+            Client::Admin => None,
+            Client::Key(_) => Some(&self.key),
+            Client::Anonymous(_) => Some(&self.anonymous),
+        }
+    }
+
+    /// Counts one request of `client` against its rate.
+    pub fn check_rate(&self, client: &Client) -> Result<(), OverQuota> {
+        let limiter = match client {
+            Client::Admin => return Ok(()),
+            Client::Key(_) => &self.key_rate,
+            Client::Anonymous(_) => &self.anonymous_rate,
+        };
+        let Some(limiter) = limiter else {
+            return Ok(());
+        };
+        limiter.check_key(&client.owner()).map_err(|not_until| {
+            let wait = not_until.wait_time_from(DefaultClock::default().now());
+            let rate = self.limits(client).map_or(0, |l| l.rate);
+            OverQuota {
+                quota: "rate",
+                why: format!("more than {rate} requests per second"),
+                retry_after_s: wait.as_secs_f64().ceil().max(1.0) as u64,
+            }
+        })
+    }
+
+    /// Counts one self-registration of a key from `client` (per address, and in all).
+    pub fn check_registration(&self, client: &Client) -> Result<(), OverQuota> {
+        let Some((per_address, all)) = &self.registrations else {
+            return Err(OverQuota {
+                quota: "registrations",
+                why: "self-registration takes no keys (--registrations-per-hour 0)".into(),
+                retry_after_s: 3600,
+            });
+        };
+        let now = DefaultClock::default().now();
+        let refused = |wait: Duration, whose: &str| OverQuota {
+            quota: "registrations",
+            why: format!("too many keys registered {whose} this hour"),
+            retry_after_s: wait.as_secs().max(1),
+        };
+        per_address
+            .check_key(&client.owner())
+            .map_err(|n| refused(n.wait_time_from(now), "from this address"))?;
+        all.check()
+            .map_err(|n| refused(n.wait_time_from(now), "on this server"))
+    }
+
+    /// Takes one `resource` for `client`, unless it holds its limit already.
+    pub fn hold(&self, client: &Client, resource: Resource) -> Result<Hold, OverQuota> {
+        let limit = self
+            .limits(client)
+            .map_or(usize::MAX, |l| resource.limit(l));
+        self.take(client, resource, limit)
+            .ok_or_else(|| OverQuota::full(resource.quota(), limit, client))
+    }
+
+    fn take(&self, client: &Client, resource: Resource, limit: usize) -> Option<Hold> {
+        let owner = client.owner();
+        let mut counts = self.held.lock().unwrap_or_else(|e| e.into_inner());
+        let n = counts.entry((owner.clone(), resource)).or_insert(0);
+        if *n >= limit {
+            return None;
+        }
+        *n += 1;
+        Some(Hold {
+            counts: self.held.clone(),
+            owner,
+            resource,
+        })
+    }
+
+    /// How many of `resource` `client` holds.
+    pub fn held(&self, client: &Client, resource: Resource) -> usize {
+        let counts = self.held.lock().unwrap_or_else(|e| e.into_inner());
+        counts
+            .get(&(client.owner(), resource))
+            .copied()
+            .unwrap_or(0)
+    }
+
+    /// Forgets the rate state of clients quiet for a while, so that clients that come and
+    /// go (many addresses) do not grow the limiters without bound.
+    pub fn forget_quiet(&self) {
+        let registrations = self
+            .registrations
+            .as_ref()
+            .map(|(per_address, _)| per_address);
+        for l in [
+            self.key_rate.as_ref(),
+            self.anonymous_rate.as_ref(),
+            registrations,
+        ]
+        .into_iter()
+        .flatten()
+        {
+            l.retain_recent();
+            l.shrink_to_fit();
+        }
+    }
+}
+
+/// How often [`forget_quiet_clients`] runs.
+const FORGET_EVERY: Duration = Duration::from_secs(60);
+
+/// Runs [`Quotas::forget_quiet`] every minute, for as long as the server runs.
+pub async fn forget_quiet_clients(quotas: Arc<Quotas>) {
+    let mut every = tokio::time::interval(FORGET_EVERY);
+    loop {
+        every.tick().await;
+        quotas.forget_quiet();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn limits(rate: u32, n: usize) -> Limits {
+        Limits {
+            rate,
+            burst: rate,
+            sockets: n,
+            waiting_matches: n,
+            running_matches: n,
+            act_sessions: n,
+            ladder_entrants: n,
+        }
+    }
+
+    #[test]
+    fn holds_are_counted_per_owner_and_given_back_on_drop() {
+        let q = Quotas::new(limits(0, 2), limits(0, 1), 0);
+        let a = Client::Anonymous("10.0.0.1".parse().unwrap());
+        let b = Client::Anonymous("10.0.0.2".parse().unwrap());
+        let k = Client::Key("alice".into());
+        let first = q.hold(&a, Resource::Sockets).unwrap();
+        let e = q.hold(&a, Resource::Sockets).unwrap_err();
+        assert_eq!(e.quota, "sockets");
+        assert!(e.why.contains("without an API key"), "{e}");
+        // Another address, another resource and a key are counted apart.
+        let _b = q.hold(&b, Resource::Sockets).unwrap();
+        let _s = q.hold(&a, Resource::ActSessions).unwrap();
+        let _k1 = q.hold(&k, Resource::Sockets).unwrap();
+        let _k2 = q.hold(&k, Resource::Sockets).unwrap();
+        assert!(q.hold(&k, Resource::Sockets).is_err());
+        let over = q.hold(&a, Resource::WaitingMatches).unwrap();
+        let over = over.into_resource(Resource::Sockets);
+        assert_eq!(q.held(&a, Resource::Sockets), 2, "moved past the limit");
+        let moved = q.hold(&b, Resource::WaitingMatches).unwrap();
+        let moved = moved.into_resource(Resource::RunningMatches);
+        assert_eq!(q.held(&b, Resource::WaitingMatches), 0);
+        assert_eq!(q.held(&b, Resource::RunningMatches), 1);
+        drop(moved);
+        assert_eq!(q.held(&b, Resource::RunningMatches), 0);
+        drop(first);
+        drop(over);
+        assert_eq!(q.held(&a, Resource::Sockets), 0);
+        q.hold(&a, Resource::Sockets).unwrap();
+        for _ in 0..100 {
+            drop(q.hold(&Client::Admin, Resource::RunningMatches).unwrap());
+        }
+    }
+
+    #[test]
+    fn rates_refuse_past_the_burst_and_say_when_to_retry() {
+        let q = Quotas::new(limits(1000, 1), limits(2, 1), 0);
+        let a = Client::Anonymous("10.0.0.1".parse().unwrap());
+        assert!(q.check_rate(&a).is_ok());
+        assert!(q.check_rate(&a).is_ok());
+        let e = q.check_rate(&a).unwrap_err();
+        assert_eq!(e.quota, "rate");
+        assert!(e.retry_after_s >= 1);
+        // Another address has its own budget; the operator has none to spend.
+        assert!(q
+            .check_rate(&Client::Anonymous("10.0.0.2".parse().unwrap()))
+            .is_ok());
+        for _ in 0..10 {
+            assert!(q.check_rate(&Client::Admin).is_ok());
+        }
+        let off = Quotas::new(limits(0, 1), limits(0, 1), 2);
+        for _ in 0..10_000 {
+            assert!(off.check_rate(&a).is_ok());
+        }
+        // Two registrations an hour per address.
+        assert!(off.check_registration(&a).is_ok());
+        assert!(off.check_registration(&a).is_ok());
+        assert_eq!(
+            off.check_registration(&a).unwrap_err().quota,
+            "registrations"
+        );
+        assert!(q.check_registration(&a).is_err(), "0 an hour takes none");
+    }
+}

@@ -1,0 +1,145 @@
+//! API keys over HTTP (see [`crate::access::keys`]):
+//!
+//! - `POST /admin/keys` `{"name": NAME}` with the admin token: makes a key; 201
+//!   `{"name", "key"}` — the only time the key is shown.
+//! - `GET /admin/keys` with the admin token: `{"keys": [{"name", "origin",
+//!   "created_at_ms", "revoked_at_ms"}]}`.
+//! - `DELETE /admin/keys/<name>` with the admin token: revokes it; requests with it are
+//!   refused (401) from then on.
+//! - `POST /keys` `{"name": NAME}`, with `--open-registration`: anyone makes a key, at most
+//!   `--registrations-per-hour` from one address (429 `"quota": "registrations"` past it);
+//!   403 when registration is off.
+//!
+//! 409 when the name is taken, 400 for a bad name.
+
+use crate::access::keys::{KeyError, Origin};
+use crate::access::Client;
+use crate::http::admin::authorize;
+use crate::http::api::{answer, discard_body, read_json, ApiError};
+use crate::AppState;
+use axum::extract::{Path, Request, State};
+use axum::http::{HeaderMap, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{delete, post};
+use axum::{Extension, Json, Router};
+use serde_json::{json, Value};
+use std::sync::Arc;
+
+/// Largest body of a key request (`{"name": ...}`).
+const MAX_BODY: usize = 4096;
+
+/// The routes of this module.
+pub fn routes() -> Router<Arc<AppState>> {
+    Router::new()
+        .route("/admin/keys", post(admin_create).get(admin_list))
+        .route("/admin/keys/{name}", delete(admin_revoke))
+        .route("/keys", post(register))
+}
+
+impl From<KeyError> for ApiError {
+    fn from(e: KeyError) -> ApiError {
+        match e {
+            KeyError::BadName(_) => ApiError::bad(e.to_string()).at("name"),
+            KeyError::Taken(_) => ApiError::new(StatusCode::CONFLICT, e.to_string()).at("name"),
+            KeyError::Unknown(_) => ApiError::new(StatusCode::NOT_FOUND, e.to_string()).at("name"),
+            KeyError::Db(_) => ApiError::internal(e.to_string()),
+        }
+    }
+}
+
+fn admin(s: &AppState, headers: &HeaderMap) -> Result<(), ApiError> {
+    authorize(s.config.admin_token(), headers)
+}
+
+/// Reads `{"name": NAME}`.
+async fn name_of(request: Request) -> Result<String, ApiError> {
+    let body = read_json(request, MAX_BODY).await?;
+    let v: Value = serde_json::from_slice(&body)
+        .map_err(|e| ApiError::bad(format!("the body is not JSON: {e}")))?;
+    let Value::Object(m) = v else {
+        return Err(ApiError::bad("the body must be a JSON object"));
+    };
+    if let Some(k) = m.keys().find(|k| k.as_str() != "name") {
+        return Err(ApiError::bad(format!("unknown field '{k}' (the one field is name)")).at(k));
+    }
+    match m.get("name") {
+        Some(Value::String(s)) => Ok(s.clone()),
+        Some(other) => Err(ApiError::bad(format!("expected a string, found {other}")).at("name")),
+        None => Err(ApiError::bad("missing: the key's name").at("name")),
+    }
+}
+
+/// A made key's answer.
+fn made(name: String, key: String) -> Response {
+    (
+        StatusCode::CREATED,
+        Json(json!({ "name": name, "key": key })),
+    )
+        .into_response()
+}
+
+async fn admin_create(State(s): State<Arc<AppState>>, request: Request) -> Response {
+    let r = async {
+        if let Err(e) = admin(&s, request.headers()) {
+            discard_body(request, MAX_BODY);
+            return Err(e);
+        }
+        let name = name_of(request).await?;
+        let key = s.keys.create(&name, Origin::Admin).await?;
+        tracing::info!(key = %name, "API key made by the operator");
+        Ok(made(name, key))
+    };
+    answer(&s.metrics, "/admin/keys", r.await)
+}
+
+async fn admin_list(State(s): State<Arc<AppState>>, headers: HeaderMap) -> Response {
+    let r = async {
+        admin(&s, &headers)?;
+        let keys = s
+            .keys
+            .list()
+            .await
+            .map_err(|e| ApiError::internal(format!("{e:#}")))?;
+        Ok(Json(json!({ "keys": keys })).into_response())
+    };
+    answer(&s.metrics, "/admin/keys", r.await)
+}
+
+async fn admin_revoke(
+    State(s): State<Arc<AppState>>,
+    Path(name): Path<String>,
+    headers: HeaderMap,
+) -> Response {
+    let r = async {
+        admin(&s, &headers)?;
+        s.keys.revoke(&name).await?;
+        tracing::info!(key = %name, "API key revoked");
+        Ok(Json(json!({ "name": name, "revoked": true })).into_response())
+    };
+    answer(&s.metrics, "/admin/keys/{name}", r.await)
+}
+
+async fn register(
+    State(s): State<Arc<AppState>>,
+    Extension(client): Extension<Client>,
+    request: Request,
+) -> Response {
+    let r = async {
+        if !s.config.open_registration {
+            discard_body(request, MAX_BODY);
+            return Err(ApiError::new(
+                StatusCode::FORBIDDEN,
+                "self-registration is off: ask the operator for a key (or start the server \
+                 with --open-registration)",
+            ));
+        }
+        // The name is checked before the registration counts, so a typo costs nothing.
+        let name = name_of(request).await?;
+        crate::access::keys::check_name(&name)?;
+        s.quotas.check_registration(&client)?;
+        let key = s.keys.create(&name, Origin::Registration).await?;
+        tracing::info!(key = %name, "API key registered");
+        Ok(made(name, key))
+    };
+    answer(&s.metrics, "/keys", r.await)
+}
