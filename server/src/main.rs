@@ -23,9 +23,10 @@ async fn main() {
     let grace = std::time::Duration::from_secs(config.drain_grace_s);
     match server::app::start(config).await {
         Ok(running) => {
-            let (http, ws) = match running.listen.is_tls() {
-                true => ("https", "wss"),
-                false => ("http", "ws"),
+            let (http, ws) = if running.listen.is_tls() {
+                ("https", "wss")
+            } else {
+                ("http", "ws")
             };
             let addr = running.addr;
             println!("listening on {http}://{addr} (WebSocket {ws}://{addr}/)");

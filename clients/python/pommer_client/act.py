@@ -16,19 +16,30 @@ class ActError(Exception):
 
 
 class ActClient:
-    """`ActClient("http://127.0.0.1:5050").act("smart_simple", obs)` -> action 0-5."""
+    """`ActClient("http://127.0.0.1:5050").act("smart_simple", obs)` -> action 0-5. An
+    `https://` URL is verified with `ssl_context` (an `ssl.SSLContext`; None: the system's
+    default trust)."""
 
-    def __init__(self, base_url, timeout=10.0):
+    def __init__(self, base_url, timeout=10.0, ssl_context=None):
         parts = urlsplit(base_url)
-        self._host, self._port = parts.hostname, parts.port or 80
+        self._tls = parts.scheme == "https"
+        self._host, self._port = parts.hostname, parts.port or (443 if self._tls else 80)
         self._timeout = timeout
+        self._ssl_context = ssl_context
         self._conn = None
+
+    def _connect(self):
+        if self._tls:
+            return http.client.HTTPSConnection(
+                self._host, self._port, timeout=self._timeout, context=self._ssl_context
+            )
+        return http.client.HTTPConnection(self._host, self._port, timeout=self._timeout)
 
     def _post(self, path, body):
         data = json.dumps(body).encode("utf-8")
         for attempt in range(2):
             if self._conn is None:
-                self._conn = http.client.HTTPConnection(self._host, self._port, timeout=self._timeout)
+                self._conn = self._connect()
             try:
                 self._conn.request("POST", path, data, {"Content-Type": "application/json"})
                 resp = self._conn.getresponse()

@@ -1,6 +1,10 @@
 """Playing matches over the server's WebSocket match protocol (the reference's IonPlayer
 protocol): join a room, receive gzip-compressed observation frames, answer each with an
-action and its turn id, until the match-end message."""
+action and its turn id, until the match-end message.
+
+Every function takes `ssl_context`: None connects with `ws://`; an `ssl.SSLContext` (e.g.
+`ssl.create_default_context(cafile="cert.pem")`) connects with `wss://` to a server started
+with `--tls-cert`/`--tls-key`, or behind a TLS reverse proxy."""
 
 import gzip
 import json
@@ -39,9 +43,17 @@ def _recv_json(ws):
         raise ProtocolError("expected a JSON message, got %r" % (raw[:80],)) from e
 
 
-def server_status(address):
+def _connect(address, ssl_context):
+    """A WebSocket to the server at `address` ("host:port"): `wss://` verified by
+    `ssl_context` when one is given, else `ws://`."""
+    if ssl_context is None:
+        return websocket.create_connection("ws://" + address)
+    return websocket.create_connection("wss://" + address, sslopt={"context": ssl_context})
+
+
+def server_status(address, ssl_context=None):
     """(players, matches) now on the server at `address` ("host:port")."""
-    ws = websocket.create_connection("ws://" + address)
+    ws = _connect(address, ssl_context)
     try:
         _send(ws, intent=CHECK)
         reply = _recv_json(ws)
@@ -88,15 +100,15 @@ def _play_one(ws, agent, room):
         _send(ws, intent=MATCH_ACT, player_id=player_id, act=action, match_id=match_id, turn_id=frame["i"])
 
 
-def play(address, agent, matches=1, room=None):
+def play(address, agent, matches=1, room=None, ssl_context=None):
     """Plays `matches` matches on the server at `address` ("host:port") with `agent`, any
     object with `act(obs, action_space)`; `obs` is the observation dict with teammate and
     enemies as item names ("Agent1"). `room`: None for the public room, else a room name,
-    e.g. "vs:smart_simple" (hosted agents fill the other seats). Returns a MatchResult per
-    match."""
+    e.g. "vs:smart_simple" (hosted agents fill the other seats). `ssl_context`: see the
+    module's doc. Returns a MatchResult per match."""
     results = []
     for _ in range(matches):
-        ws = websocket.create_connection("ws://" + address)
+        ws = _connect(address, ssl_context)
         try:
             results.append(_play_one(ws, agent, room))
         finally:
@@ -104,9 +116,9 @@ def play(address, agent, matches=1, room=None):
     return results
 
 
-def get_replay(address, match_id):
+def get_replay(address, match_id, ssl_context=None):
     """The replay of match `match_id` (reference fields: board, actions, mode, reward)."""
-    ws = websocket.create_connection("ws://" + address)
+    ws = _connect(address, ssl_context)
     try:
         _send(ws, intent=REPLAY, replay_id=match_id)
         status, replay = json.loads(gzip.decompress(ws.recv()).decode("utf-8"))
