@@ -425,6 +425,9 @@ impl Arena {
     /// join token per remote seat. The caller should not cancel it halfway (the row would
     /// be written and the match never wait): [`crate::http::matches`] runs it in a task.
     pub async fn create(self: &Arc<Self>, m: NewMatch) -> Result<Created, CreateError> {
+        if let Some(why) = self.refusal() {
+            return Err(CreateError::Unwritten(why));
+        }
         let mut id = new_match_id();
         while self.db.has_match(&id).await.map_err(CreateError::Db)? {
             id = new_match_id();
@@ -523,17 +526,21 @@ impl Arena {
         slot: Slot,
     ) {
         let id = &spec.id;
-        if let Err(e) = self
+        let row_refused = match self
             .db
             .upsert_match(spec.record("running", Some(db::now_ms())))
             .await
         {
-            error_throttled!(RECORD_FAILED, match_id = %id, "cannot record the match: {e:#}");
-        }
+            Ok(()) => None,
+            Err(e) => {
+                error_throttled!(RECORD_FAILED, match_id = %id, "cannot record the match: {e:#}");
+                Some(format!("{e:#}"))
+            }
+        };
         let played = play(&self, &spec, remotes, &live).await;
         self.metrics.gauge_add("matches_running", String::new(), -1);
         let stored = match played {
-            Ok((finished, seats)) => self.finished(&spec, finished, &seats).await,
+            Ok((finished, seats)) => self.finished(&spec, finished, &seats, row_refused).await,
             Err((e, seats)) => {
                 self.aborted(id, &e, seats).await;
                 true
@@ -551,13 +558,15 @@ impl Arena {
 
     /// Stores a finished match (with what the listener stores with it) and then tells its
     /// players, so that they can ask for the replay when they hear of the end. A result the
-    /// database refuses, or one that would overtake results waiting to be written, is kept
-    /// and retried; whether it was stored now.
+    /// database refuses, one whose match row it refused at the start (`row_refused`, the
+    /// error), or one that would overtake results waiting to be written, is kept and
+    /// retried; whether it was stored now.
     async fn finished(
         self: &Arc<Self>,
         spec: &Arc<MatchSpec>,
         finished: Finished,
         seats: &Seats,
+        row_refused: Option<String>,
     ) -> bool {
         self.metrics
             .inc("matches_finished_total", label("result", &finished.result));
@@ -566,7 +575,10 @@ impl Arena {
             spec: spec.clone(),
             finished,
         };
-        let stored = if self.unwritten.is_empty() {
+        let stored = if row_refused.is_some() {
+            self.keep(kept, row_refused);
+            false
+        } else if self.unwritten.is_empty() {
             match self.write_result(kept.clone()).await {
                 Ok(()) => true,
                 Err(e) => {
