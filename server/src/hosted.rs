@@ -583,6 +583,9 @@ mod tests {
         std::thread::sleep(Duration::from_millis(400));
         assert_eq!(sessions.sweep(), 1);
         assert_eq!(sessions.len(), 0);
+        // A session's place is given back once nothing uses it any more.
+        assert_eq!(quotas.held(&alice, Resource::ActSessions), 2);
+        drop((a, again, b));
         assert_eq!(quotas.held(&alice, Resource::ActSessions), 0, "given back");
     }
 

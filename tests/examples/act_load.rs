@@ -5,10 +5,15 @@
 //!
 //!     cargo run --release -p integration --example act_load -- [--secs 2] [--conns 1,16,64]
 //!         [--hidden 256,256] [--window-us 500] [--max-batch 64] [--only SUBSTRING]
-//!         [--server-threads N] [--repeat N]
+//!         [--server-threads N] [--repeat N] [--auth]
 //!
 //! `--repeat N` runs each row N times and shows the fastest run (batch means are over all
 //! N), for a machine that other work shares.
+//!
+//! `--auth` sends every request with an API key (`Authorization: Bearer`), checked and
+//! counted against the key's rate (set high enough, 10^6 per second, never to refuse):
+//! what identity and rate limiting cost. Without it requests are anonymous and the
+//! anonymous rate is off, as in the tests.
 //!
 //! `--only` keeps the rows whose "ROUTE AGENT on|off" contains SUBSTRING (e.g.
 //! `--only "/act ppo"`, `--only "bench on"`).
@@ -23,6 +28,7 @@ use features::NUM_FEATURES;
 use integration::onnx;
 use rules::Observation;
 use serde_json::{json, Value};
+use server::access::keys::Origin;
 use server::{Running, ServerConfig};
 use std::net::SocketAddr;
 use std::path::Path;
@@ -41,6 +47,7 @@ struct Args {
     only: Option<String>,
     server_threads: usize,
     repeat: usize,
+    auth: bool,
 }
 
 fn args() -> Args {
@@ -53,6 +60,7 @@ fn args() -> Args {
         only: None,
         server_threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
         repeat: 1,
+        auth: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -69,6 +77,7 @@ fn args() -> Args {
             "--only" => a.only = Some(value()),
             "--server-threads" => a.server_threads = value().parse().expect("a number"),
             "--repeat" => a.repeat = value().parse::<usize>().expect("a number").max(1),
+            "--auth" => a.auth = true,
             other => panic!("unknown flag {other} (see the file's header)"),
         }
     }
@@ -98,10 +107,11 @@ fn observations(n: usize) -> Vec<Value> {
     out
 }
 
-/// One complete HTTP/1.1 request.
-fn request(path: &str, body: &str) -> Vec<u8> {
+/// One complete HTTP/1.1 request, with `key` if there is one.
+fn request(path: &str, body: &str, key: Option<&str>) -> Vec<u8> {
+    let auth = key.map_or(String::new(), |k| format!("Authorization: Bearer {k}\r\n"));
     format!(
-        "POST {path} HTTP/1.1\r\nHost: bench\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+        "POST {path} HTTP/1.1\r\nHost: bench\r\n{auth}Content-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
         body.len()
     )
     .into_bytes()
@@ -219,12 +229,19 @@ fn main() {
         c.policies = policies.clone();
         c.batch_window_us = window_us;
         c.max_batch = a.max_batch;
-        server_rt
+        c.key_quotas.rate = 1_000_000;
+        c.key_quotas.burst = 1_000_000;
+        let running = server_rt
             .block_on(server::app::start(c))
-            .expect("server starts")
+            .expect("server starts");
+        let key = a.auth.then(|| {
+            let made = running.state.keys.create("bench", Origin::Admin);
+            server_rt.block_on(made).expect("a key")
+        });
+        (running, key)
     };
-    let plain = start(0, "plain");
-    let batched = start(a.window_us, "batched");
+    let (plain, plain_key) = start(0, "plain");
+    let (batched, batched_key) = start(a.window_us, "batched");
 
     time_inference_alone(&policies.join("bench.onnx"));
     let obs = observations(600);
@@ -239,8 +256,12 @@ fn main() {
         if a.only.as_deref().is_some_and(|o| !tag.contains(o)) {
             continue;
         }
-        let server = if batching { &batched } else { &plain };
-        let reqs = requests(&obs, route, agent);
+        let (server, key) = if batching {
+            (&batched, &batched_key)
+        } else {
+            (&plain, &plain_key)
+        };
+        let reqs = requests(&obs, route, agent, key.as_deref());
         for &conns in &a.conns {
             let (f, mean_batch) = measure(&client_rt, server, &reqs, agent, conns, &a);
             let shown_route = if route == "/act" {
@@ -286,14 +307,19 @@ fn time_inference_alone(path: &Path) {
 /// What the table's rows measured, and its head.
 fn print_header(a: &Args, params: usize) {
     println!(
-        "act_load: {} s per run after 0.3 s warm-up, best of {} runs per row; {} cores, {} server worker threads, 1 client thread; policy MLP {NUM_FEATURES}-{}-6 (+value), {params} weights; batching: window {} us, max batch {}",
+        "act_load: {} s per run after 0.3 s warm-up, best of {} runs per row; {} cores, {} server worker threads, 1 client thread; policy MLP {NUM_FEATURES}-{}-6 (+value), {params} weights; batching: window {} us, max batch {}; requests {}",
         a.secs,
         a.repeat,
         std::thread::available_parallelism().map_or(0, |n| n.get()),
         a.server_threads,
         a.hidden.iter().map(|h| h.to_string()).collect::<Vec<_>>().join("-"),
         a.window_us,
-        a.max_batch
+        a.max_batch,
+        if a.auth {
+            "with an API key, rate-limited"
+        } else {
+            "anonymous, no rate limit"
+        }
     );
     println!();
     println!("| route | agent | batching | conns | req/s | p50 us | p99 us | mean batch |");
@@ -303,14 +329,14 @@ fn print_header(a: &Args, params: usize) {
 /// One request per observation of `obs` for `agent` on `route`: `/act` with the
 /// observation as JSON, or the agent protocol's `/agents/AGENT/action` with it as the
 /// reference's Python-style string.
-fn requests(obs: &[Value], route: &str, agent: &str) -> Arc<Vec<Vec<u8>>> {
+fn requests(obs: &[Value], route: &str, agent: &str, key: Option<&str>) -> Arc<Vec<Vec<u8>>> {
     let one = |o: &Value| {
         if route == "/act" {
-            request("/act", &json!({"agent": agent, "obs": o}).to_string())
+            request("/act", &json!({"agent": agent, "obs": o}).to_string(), key)
         } else {
             let s = Observation::from_json_value(o).unwrap().to_json();
             let body = rules::json::to_py_string(&json!({"obs": s, "action_space": "6"}));
-            request(&format!("/agents/{agent}/action"), &body)
+            request(&format!("/agents/{agent}/action"), &body, key)
         }
     };
     Arc::new(obs.iter().map(one).collect())

@@ -1,7 +1,7 @@
 //! The HTTP edges of a server on the open internet: an empty admin token turns the admin
 //! routes off; a refused or oversized body is answered before it is sent; JSON routes take
 //! only `application/json`; requests that change anything from other web origins are
-//! refused, with CORS for `--allowed-origin`; every error, the router's and axum's
+//! refused (WebSocket upgrades too), with CORS for `--allowed-origin`; every error, the router's and axum's
 //! extractors' too, is `{"error": ...}` JSON.
 
 use integration::TestServer;
@@ -287,6 +287,33 @@ async fn other_origins_cannot_change_anything_and_allowed_ones_get_cors() {
             .unwrap();
         let allow = r.headers().get("access-control-allow-origin");
         assert_eq!(allow.is_some(), allowed, "{origin}: {:?}", r.headers());
+    }
+
+    // A page of another site cannot open a WebSocket to play either; the server's own
+    // pages (the viewer's Play page) and allowed ones can.
+    let addr = server.running.addr;
+    for (origin, want) in [
+        ("http://evil".to_string(), 403),
+        (format!("http://{addr}"), 101),
+        (viewer.to_string(), 101),
+    ] {
+        let head = format!(
+            "GET / HTTP/1.1\r\nHost: {addr}\r\nOrigin: {origin}\r\nUpgrade: websocket\r\n\
+             Connection: Upgrade\r\nSec-WebSocket-Version: 13\r\n\
+             Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\r\n"
+        );
+        let mut tcp = TcpStream::connect(addr).await.unwrap();
+        tcp.write_all(head.as_bytes()).await.unwrap();
+        let mut buf = [0u8; 512];
+        let n = tokio::time::timeout(Duration::from_secs(5), tcp.read(&mut buf))
+            .await
+            .expect("an answer")
+            .unwrap();
+        let status = String::from_utf8_lossy(&buf[..n]);
+        assert!(
+            status.starts_with(&format!("HTTP/1.1 {want}")),
+            "{origin}: {status}"
+        );
     }
 }
 

@@ -74,17 +74,24 @@ pub enum KeyError {
 /// A fresh key.
 pub fn new_key() -> String {
     let bytes: [u8; 32] = rand::random();
-    let hex: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
-    format!("{KEY_PREFIX}{hex}")
+    format!("{KEY_PREFIX}{}", hex(&bytes))
 }
 
-/// The SHA-256 of `key`, in hex, as the table keeps it. Keys are 256 random bits, so a
-/// fast hash is enough: there is no dictionary to try.
+/// `bytes` in lowercase hex (every key, token and hash the server shows or keeps).
+pub fn hex(bytes: &[u8]) -> String {
+    const DIGITS: &[u8; 16] = b"0123456789abcdef";
+    let mut s = String::with_capacity(bytes.len() * 2);
+    for b in bytes {
+        s.push(DIGITS[usize::from(b >> 4)] as char);
+        s.push(DIGITS[usize::from(b & 15)] as char);
+    }
+    s
+}
+
+/// The SHA-256 of `key`, in hex, as the table keeps it (every request with a key hashes
+/// it). Keys are 256 random bits, so a fast hash is enough: there is no dictionary to try.
 pub fn hash(key: &str) -> String {
-    Sha256::digest(key.as_bytes())
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
+    hex(&Sha256::digest(key.as_bytes()))
 }
 
 /// Checks a key name: what owners show, so plain characters only.

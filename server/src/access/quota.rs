@@ -94,10 +94,10 @@ type Counts = Mutex<HashMap<(String, Resource), usize>>;
 pub struct Quotas {
     key: Limits,
     anonymous: Limits,
-    key_rate: Option<DefaultKeyedRateLimiter<String>>,
-    anonymous_rate: Option<DefaultKeyedRateLimiter<String>>,
+    key_rate: Option<DefaultKeyedRateLimiter<Client>>,
+    anonymous_rate: Option<DefaultKeyedRateLimiter<Client>>,
     /// Self-registrations per address, and in all (ten times as many).
-    registrations: Option<(DefaultKeyedRateLimiter<String>, DefaultDirectRateLimiter)>,
+    registrations: Option<(DefaultKeyedRateLimiter<Client>, DefaultDirectRateLimiter)>,
     held: Arc<Counts>,
 }
 
@@ -144,7 +144,7 @@ impl Drop for Hold {
     }
 }
 
-fn limiter(l: &Limits) -> Option<DefaultKeyedRateLimiter<String>> {
+fn limiter(l: &Limits) -> Option<DefaultKeyedRateLimiter<Client>> {
     let rate = NonZeroU32::new(l.rate)?;
     let burst = NonZeroU32::new(l.burst.max(l.rate)).unwrap_or(rate);
     Some(DefaultKeyedRateLimiter::keyed(
@@ -192,7 +192,8 @@ impl Quotas {
         let Some(limiter) = limiter else {
             return Ok(());
         };
-        limiter.check_key(&client.owner()).map_err(|not_until| {
+        // Keyed by the client itself: no string made per request.
+        limiter.check_key(client).map_err(|not_until| {
             let wait = not_until.wait_time_from(DefaultClock::default().now());
             let rate = self.limits(client).map_or(0, |l| l.rate);
             OverQuota {
@@ -219,7 +220,7 @@ impl Quotas {
             retry_after_s: wait.as_secs().max(1),
         };
         per_address
-            .check_key(&client.owner())
+            .check_key(client)
             .map_err(|n| refused(n.wait_time_from(now), "from this address"))?;
         all.check()
             .map_err(|n| refused(n.wait_time_from(now), "on this server"))

@@ -56,14 +56,16 @@ fn label(route: &Option<MatchedPath>) -> &str {
 }
 
 /// Refuses (403) a request that may change something (any method but GET, HEAD and
-/// OPTIONS) from a web page of another origin than the server's own or an allowed one: a
+/// OPTIONS, and a WebSocket upgrade) from a web page of another origin than the server's own or an allowed one: a
 /// page of any site a user visits could otherwise create matches on, or play through, a
 /// server on their machine. Clients that are not browsers send no `Origin` and pass.
 async fn same_origin(State(s): State<Arc<AppState>>, request: Request, next: Next) -> Response {
+    // A WebSocket upgrade is a GET, but it plays: a page of another site must not open a
+    // socket to a server on its visitor's machine (browsers send `Origin` with it).
     let safe = matches!(
         *request.method(),
         Method::GET | Method::HEAD | Method::OPTIONS
-    );
+    ) && !request.headers().contains_key(header::UPGRADE);
     match request.headers().get(header::ORIGIN) {
         Some(origin) if !safe && !origin_allowed(&s, origin, request.headers()) => {
             let e = ApiError::new(

@@ -226,10 +226,7 @@ impl Ladder {
         if agents.check(name).is_ok() {
             return Err(RegisterError::Taken(name.to_string()));
         }
-        let token: String = rand::random::<[u8; 24]>()
-            .iter()
-            .map(|b| format!("{b:02x}"))
-            .collect();
+        let token = keys::hex(&rand::random::<[u8; 24]>());
         let hash = keys::hash(&token);
         let (n, h, o) = (name.to_string(), hash.clone(), owner.owner());
         let limit = limit.unwrap_or(usize::MAX);
@@ -484,6 +481,7 @@ mod tests {
             losses: 0,
             ties: 0,
             created_at_ms: 0,
+            owner: None,
         }
     }
 
