@@ -338,9 +338,12 @@ async fn tls_serves_https_and_wss() {
     let s = TestServer::start_with(|c| {
         c.tls_cert = Some(certs.path().join("cert.pem"));
         c.tls_key = Some(certs.path().join("key.pem"));
+        c.header_read_timeout_ms = 1_000;
     })
     .await;
     let addr = s.running.addr;
+    // A client that never starts its handshake is closed after the header timeout.
+    let mut silent = TcpStream::connect(addr).await.unwrap();
     let tls = connector(cert);
     let name = ServerName::try_from("localhost").unwrap();
     // HTTPS.
@@ -377,6 +380,14 @@ async fn tls_serves_https_and_wss() {
         .await
         .unwrap();
     assert!(!String::from_utf8_lossy(&raw).contains("200"), "{raw:?}");
+    let closed = read_until_closed(&mut silent, Duration::from_secs(5)).await;
+    assert_eq!(closed, Some(Vec::new()), "the silent client is still open");
+    let timed_out = s
+        .running
+        .state
+        .metrics
+        .counter("connections_timed_out_total", "phase=\"tls_handshake\"");
+    assert_eq!(timed_out, 1);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
