@@ -21,6 +21,7 @@ async fn main() {
         return;
     }
     let grace = std::time::Duration::from_secs(config.drain_grace_s);
+    trim_after_closes();
     match server::app::start(config).await {
         Ok(running) => {
             let (http, ws) = if running.listen.is_tls() {
@@ -76,6 +77,33 @@ fn keys(config: &ServerConfig, action: &KeysCommand) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// WebSocket connections closed since the last trim that make [`trim_after_closes`] trim.
+#[cfg(target_env = "gnu")]
+const TRIM_AFTER_CLOSES: u64 = 256;
+
+/// Gives the memory of closed connections back to the system, every few seconds after
+/// [`TRIM_AFTER_CLOSES`] of them closed. glibc's malloc keeps what they freed: 10,000 idle
+/// WebSockets took RSS from 15 to 103 MB, and 3 s or 15 s after they closed it was still
+/// 100 MB; `malloc_trim(0)` brought it to 16 MB. (mimalloc kept 92 MB 15 s after, jemalloc
+/// 75 MB, 20 MB only with its background thread on: no reason to change allocators.)
+/// Measured with `tests/examples/ws_idle.rs`.
+fn trim_after_closes() {
+    #[cfg(target_env = "gnu")]
+    std::thread::spawn(|| {
+        let mut trimmed_at = 0;
+        loop {
+            std::thread::sleep(std::time::Duration::from_secs(5));
+            let closed = server::ws::closed_total();
+            if closed - trimmed_at >= TRIM_AFTER_CLOSES {
+                trimmed_at = closed;
+                // SAFETY: malloc_trim only returns free pages of malloc's heaps to the
+                // system; it is safe to call from any thread at any time.
+                unsafe { libc::malloc_trim(0) };
+            }
+        }
+    });
 }
 
 /// Resolves on SIGTERM (what service managers and `docker stop` send) or Ctrl-C.

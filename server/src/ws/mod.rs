@@ -98,6 +98,14 @@ pub fn small_buffers(ws: WebSocketUpgrade) -> WebSocketUpgrade {
 
 static NEXT_CONN: AtomicU64 = AtomicU64::new(1);
 
+static CLOSED: AtomicU64 = AtomicU64::new(0);
+
+/// Connections to `/` closed since the server started: the binary gives the memory of
+/// many closed connections back to the system after them (see `main.rs`).
+pub fn closed_total() -> u64 {
+    CLOSED.load(Ordering::Relaxed)
+}
+
 /// What a connection is doing.
 enum Role {
     Idle,
@@ -204,6 +212,7 @@ async fn connection(mut socket: WebSocket, state: Arc<AppState>) {
         }
     }
     state.metrics.gauge_add("ws_connections", String::new(), -1);
+    CLOSED.fetch_add(1, Ordering::Relaxed);
 }
 
 /// When a connection in `role`, idle since `since`, is closed: only one that neither
