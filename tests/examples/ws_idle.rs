@@ -3,7 +3,7 @@
 //! server's resident memory (`VmRSS` of `/proc/PID/status`) at start, with all of them
 //! open, and a few seconds after they all closed.
 //!
-//!     cargo build --release --workspace --examples
+//!     cargo build --release --workspace --bins --examples
 //!     target/release/examples/ws_idle -- [--conns 10000] [--mode idle|waiting|both]
 //!         [--server target/release/server] [--sources 20] [--settle-s 8]
 //!
@@ -17,6 +17,11 @@
 //! `sh -c 'ulimit -n N; exec ...'` so that it may hold the connections, and this process
 //! raises its own open-file limit to its hard limit. Flags that raise the server's
 //! connection caps are passed when its `--help` lists them.
+//!
+//! On the development machine (2 cores), 10,000 connections: before the server's small
+//! buffers and `malloc_trim`, RSS 13 → 1,412 MB idle (140 KB each), 62 MB 8 s after they
+//! closed; waiting in rooms 1,389 MB, then 768 MB kept. After: 16 → 106 MB idle (9.0 KB
+//! each), 17 MB after; waiting 109 MB, 19 MB after.
 
 use futures_util::{stream, SinkExt, StreamExt};
 use std::net::{Ipv4Addr, SocketAddr};
