@@ -1194,10 +1194,7 @@ pub struct Created {
 
 /// A join token: 128 random bits in hex.
 fn new_join_token() -> String {
-    rand::random::<[u8; 16]>()
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
+    crate::access::keys::hex(&rand::random::<[u8; 16]>())
 }
 
 /// Why a match could not be created.

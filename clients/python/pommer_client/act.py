@@ -7,25 +7,32 @@ from urllib.parse import urlsplit
 
 
 class ActError(Exception):
-    """The server refused a request; `status` is the HTTP status, `message` its error."""
+    """The server refused a request; `status` is the HTTP status, `message` its error,
+    `quota` the quota it is over (a 429), else None."""
 
-    def __init__(self, status, message):
+    def __init__(self, status, message, quota=None):
         super().__init__("%d: %s" % (status, message))
         self.status = status
         self.message = message
+        self.quota = quota
 
 
 class ActClient:
     """`ActClient("http://127.0.0.1:5050").act("smart_simple", obs)` -> action 0-5. An
     `https://` URL is verified with `ssl_context` (an `ssl.SSLContext`; None: the system's
-    default trust)."""
+    default trust). `key`: an API key, sent as `Authorization: Bearer` (None: anonymous).
+    A refusal over a quota is an ActError with status 429 and the quota's name in
+    `quota`."""
 
-    def __init__(self, base_url, timeout=10.0, ssl_context=None):
+    def __init__(self, base_url, timeout=10.0, ssl_context=None, key=None):
         parts = urlsplit(base_url)
         self._tls = parts.scheme == "https"
         self._host, self._port = parts.hostname, parts.port or (443 if self._tls else 80)
         self._timeout = timeout
         self._ssl_context = ssl_context
+        self._headers = {"Content-Type": "application/json"}
+        if key is not None:
+            self._headers["Authorization"] = "Bearer " + key
         self._conn = None
 
     def _connect(self):
@@ -41,7 +48,7 @@ class ActClient:
             if self._conn is None:
                 self._conn = self._connect()
             try:
-                self._conn.request("POST", path, data, {"Content-Type": "application/json"})
+                self._conn.request("POST", path, data, self._headers)
                 resp = self._conn.getresponse()
                 payload = resp.read()
                 break
@@ -53,7 +60,8 @@ class ActClient:
                     raise
         reply = json.loads(payload) if payload else {}
         if resp.status >= 400:
-            raise ActError(resp.status, reply.get("error", payload.decode("utf-8", "replace")))
+            message = reply.get("error", payload.decode("utf-8", "replace"))
+            raise ActError(resp.status, message, reply.get("quota"))
         return reply
 
     def act(self, agent, obs, session=None, sample=False):

@@ -4,7 +4,9 @@ action and its turn id, until the match-end message.
 
 Every function takes `ssl_context`: None connects with `ws://`; an `ssl.SSLContext` (e.g.
 `ssl.create_default_context(cafile="cert.pem")`) connects with `wss://` to a server started
-with `--tls-cert`/`--tls-key`, or behind a TLS reverse proxy."""
+with `--tls-cert`/`--tls-key`, or behind a TLS reverse proxy. And `key`: an API key
+(`pmk_...`), sent as `Authorization: Bearer` on the upgrade; None plays anonymously, under
+the server's anonymous quotas (or not at all on a server run with `--anonymous deny`)."""
 
 import gzip
 import json
@@ -43,17 +45,20 @@ def _recv_json(ws):
         raise ProtocolError("expected a JSON message, got %r" % (raw[:80],)) from e
 
 
-def _connect(address, ssl_context):
+def _connect(address, ssl_context, key):
     """A WebSocket to the server at `address` ("host:port"): `wss://` verified by
-    `ssl_context` when one is given, else `ws://`."""
+    `ssl_context` when one is given, else `ws://`; with API key `key` if not None."""
+    header = [] if key is None else ["Authorization: Bearer " + key]
     if ssl_context is None:
-        return websocket.create_connection("ws://" + address)
-    return websocket.create_connection("wss://" + address, sslopt={"context": ssl_context})
+        return websocket.create_connection("ws://" + address, header=header)
+    return websocket.create_connection(
+        "wss://" + address, header=header, sslopt={"context": ssl_context}
+    )
 
 
-def server_status(address, ssl_context=None):
+def server_status(address, ssl_context=None, key=None):
     """(players, matches) now on the server at `address` ("host:port")."""
-    ws = _connect(address, ssl_context)
+    ws = _connect(address, ssl_context, key)
     try:
         _send(ws, intent=CHECK)
         reply = _recv_json(ws)
@@ -100,15 +105,16 @@ def _play_one(ws, agent, room):
         _send(ws, intent=MATCH_ACT, player_id=player_id, act=action, match_id=match_id, turn_id=frame["i"])
 
 
-def play(address, agent, matches=1, room=None, ssl_context=None):
+def play(address, agent, matches=1, room=None, ssl_context=None, key=None):
     """Plays `matches` matches on the server at `address` ("host:port") with `agent`, any
     object with `act(obs, action_space)`; `obs` is the observation dict with teammate and
     enemies as item names ("Agent1"). `room`: None for the public room, else a room name,
-    e.g. "vs:smart_simple" (hosted agents fill the other seats). `ssl_context`: see the
+    e.g. "vs:smart_simple" (hosted agents fill the other seats), or a seat of a match made
+    with POST /matches ("match:ID:TOKEN", its answer's `join`). `ssl_context`, `key`: see the
     module's doc. Returns a MatchResult per match."""
     results = []
     for _ in range(matches):
-        ws = _connect(address, ssl_context)
+        ws = _connect(address, ssl_context, key)
         try:
             results.append(_play_one(ws, agent, room))
         finally:
@@ -116,9 +122,9 @@ def play(address, agent, matches=1, room=None, ssl_context=None):
     return results
 
 
-def get_replay(address, match_id, ssl_context=None):
+def get_replay(address, match_id, ssl_context=None, key=None):
     """The replay of match `match_id` (reference fields: board, actions, mode, reward)."""
-    ws = _connect(address, ssl_context)
+    ws = _connect(address, ssl_context, key)
     try:
         _send(ws, intent=REPLAY, replay_id=match_id)
         status, replay = json.loads(gzip.decompress(ws.recv()).decode("utf-8"))

@@ -19,30 +19,44 @@ def _free_port():
         return s.getsockname()[1]
 
 
-@pytest.fixture(scope="session")
-def server(tmp_path_factory):
+def server_binary():
+    """The server binary the tests run (`POMMER_SERVER_BIN`, else target/release/server)."""
     binary = os.environ.get("POMMER_SERVER_BIN", str(REPO / "target" / "release" / "server"))
     if not Path(binary).exists():
         pytest.fail("server binary %s missing: run `cargo build --release -p server`" % binary)
+    return binary
+
+
+def start_server(data, *flags, ready=None):
+    """The server binary on a free loopback port with its data under `data` and `flags`:
+    (process, port) once `ready(port)` (by default: a TCP connect) succeeds."""
     port = _free_port()
-    data = tmp_path_factory.mktemp("server")
     proc = subprocess.Popen(
-        [binary, "--bind", "127.0.0.1:%d" % port, "--data-dir", str(data / "data"),
-         "--policies", str(data / "policies"), "--deadline-ms", "200"],
+        [server_binary(), "--bind", "127.0.0.1:%d" % port, "--data-dir", str(data / "data"),
+         "--policies", str(data / "policies"), "--deadline-ms", "200", *flags],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
     )
+
+    def connects(port):
+        socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
+
     deadline = time.time() + 30
-    while time.time() < deadline:
+    while True:
         try:
-            socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
-            break
+            (ready or connects)(port)
+            return proc, port
         except OSError:
             if proc.poll() is not None:
                 pytest.fail("server exited: %s" % proc.stdout.read().decode())
+            if time.time() > deadline:
+                proc.kill()
+                pytest.fail("the server did not start")
             time.sleep(0.05)
-    else:
-        proc.kill()
-        pytest.fail("server did not start")
+
+
+@pytest.fixture(scope="session")
+def server(tmp_path_factory):
+    proc, port = start_server(tmp_path_factory.mktemp("server"))
     yield "127.0.0.1:%d" % port
     proc.terminate()
     proc.wait(timeout=10)

@@ -2,26 +2,16 @@
 (with the `openssl` command), played over `wss://` and asked over `https://`, trusting
 that certificate only."""
 
-import os
 import shutil
 import socket
 import ssl
 import subprocess
-import time
-from pathlib import Path
 
 import pytest
 
+from conftest import start_server
 from pommer_client import ActClient, play
 from pommer_client.match import server_status
-
-REPO = Path(__file__).resolve().parents[3]
-
-
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _make_cert(directory):
@@ -41,32 +31,18 @@ def _make_cert(directory):
 @pytest.fixture(scope="module")
 def tls_server(tmp_path_factory):
     """("localhost:PORT", an SSL context trusting the server's certificate only)."""
-    binary = os.environ.get("POMMER_SERVER_BIN", str(REPO / "target" / "release" / "server"))
-    if not Path(binary).exists():
-        pytest.fail("server binary %s missing: run `cargo build --release -p server`" % binary)
     data = tmp_path_factory.mktemp("tls-server")
     cert, key = _make_cert(data)
-    port = _free_port()
-    proc = subprocess.Popen(
-        [binary, "--bind", "127.0.0.1:%d" % port, "--data-dir", str(data / "data"),
-         "--policies", str(data / "policies"), "--deadline-ms", "200",
-         "--tls-cert", str(cert), "--tls-key", str(key)],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-    )
     context = ssl.create_default_context(cafile=str(cert))
-    deadline = time.time() + 30
-    while True:
-        try:
-            with socket.create_connection(("127.0.0.1", port), timeout=0.5) as raw:
-                with context.wrap_socket(raw, server_hostname="localhost"):
-                    break
-        except OSError:
-            if proc.poll() is not None:
-                pytest.fail("server exited: %s" % proc.stdout.read().decode())
-            if time.time() > deadline:
-                proc.kill()
-                pytest.fail("the TLS server did not start")
-            time.sleep(0.05)
+
+    def handshakes(port):
+        with socket.create_connection(("127.0.0.1", port), timeout=0.5) as raw:
+            with context.wrap_socket(raw, server_hostname="localhost"):
+                pass
+
+    proc, port = start_server(
+        data, "--tls-cert", str(cert), "--tls-key", str(key), ready=handshakes
+    )
     yield "localhost:%d" % port, context
     proc.terminate()
     assert proc.wait(timeout=40) == 0
