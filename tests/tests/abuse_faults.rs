@@ -98,40 +98,55 @@ async fn results_refused_by_the_database_are_kept_retried_and_written_once() {
     })
     .await;
     assert_eq!(get(&s, "/healthz").await, (200, json!({"status": "ok"})));
+    // Four static agents play all 800 steps (1.6 s at 2 ms a step): a replay too big for
+    // the room left in the file's pages.
+    let statics = json!({"seats": ["static", "static", "static", "static"], "step_ms": 2});
+    let (status, long) = post(&s, "/matches", &statics).await;
+    assert_eq!(status, 201, "{long}");
+    let long = long["id"].as_str().unwrap().to_string();
 
-    // Writes fail from now on, as on a full disk.
+    // Writes fail from now on, as on a full disk: its result is refused when it ends.
     state.db.set_max_bytes(Some(0)).await.unwrap();
-    let health = until(60, "/healthz degraded", async || {
-        let (status, h) = get(&s, "/healthz").await;
-        assert_eq!(status, 200, "degraded is still 200: {h}");
-        (h["status"] == "degraded").then_some(h)
+    let kept = until(30, "its result kept", async || {
+        let kept = state.arena.unwritten_ids();
+        kept.contains(&long).then_some(kept)
     })
     .await;
-    let reason = health["reasons"][0].as_str().unwrap().to_string();
-    assert!(
-        reason.starts_with("1 match results not yet written: ") && reason.contains("full"),
+    // A ladder match ending after the cap may be kept too, at most one: the ladder pauses.
+    assert!(kept.len() <= 2, "{kept:?}");
+    let (status, health) = get(&s, "/healthz").await;
+    assert_eq!(
+        (status, &health["status"]),
+        (200, &json!("degraded")),
         "{health}"
     );
-    let kept = state.arena.unwritten_ids();
-    assert_eq!(kept.len(), 1, "one ladder match at a time: {kept:?}");
+    let reason = health["reasons"][0].as_str().unwrap();
+    let n = kept.len();
+    assert!(
+        reason.starts_with(&format!("{n} match results not yet written: "))
+            && reason.contains("database or disk is full"),
+        "{health}"
+    );
+    let (status, m) = get(&s, &format!("/matches/{long}")).await;
+    assert_eq!(
+        (status, m["status"].as_str()),
+        (200, Some("running")),
+        "{m}"
+    );
 
-    // The ladder starts nothing while the result waits.
+    // The ladder starts nothing while results wait.
     let paused_at = started();
     tokio::time::sleep(Duration::from_secs(3)).await;
     assert_eq!(started(), paused_at, "the ladder went on starting matches");
+    assert_eq!(state.arena.unwritten_ids(), kept, "kept until written");
     // At --max-unwritten-results kept, new matches are refused, naming why.
-    let (status, refused) = post(
-        &s,
-        "/matches",
-        &json!({"seats": ["static", "static", "static", "static"]}),
-    )
-    .await;
+    let (status, refused) = post(&s, "/matches", &statics).await;
     assert_eq!(status, 503, "{refused}");
     assert!(
         refused["error"]
             .as_str()
             .unwrap()
-            .contains("1 match results not yet written"),
+            .contains("match results not yet written"),
         "{refused}"
     );
     // Tried again and again (0.5 s, 1.5 s, 3.5 s after the first), logged once.
@@ -141,46 +156,50 @@ async fn results_refused_by_the_database_are_kept_retried_and_written_once() {
     assert_eq!(lines.len(), 1, "{failures} failures: {lines:#?}");
     assert_eq!(log_lines("ladder paused").len(), 1);
 
-    // Writes work again: the kept result lands, once, and all is well.
+    // Writes work again: the kept results land, once each, and all is well.
     state.db.set_max_bytes(None).await.unwrap();
     until(40, "/healthz ok", async || {
         (get(&s, "/healthz").await.1 == json!({"status": "ok"})).then_some(())
     })
     .await;
     assert!(state.arena.unwritten_ids().is_empty());
-    let id = kept[0].clone();
-    let (status, m) = get(&s, &format!("/matches/{id}")).await;
-    assert_eq!(
-        (status, m["status"].as_str()),
-        (200, Some("finished")),
-        "{m}"
-    );
-    assert!(m["result"].is_string() && m["steps"].is_u64(), "{m}");
-    let (status, _) = get(&s, &format!("/replays/{id}")).await;
-    assert_eq!(status, 200);
-    let rows = state
+    for id in &kept {
+        let (status, m) = get(&s, &format!("/matches/{id}")).await;
+        assert_eq!(
+            (status, m["status"].as_str()),
+            (200, Some("finished")),
+            "{m}"
+        );
+        assert!(m["result"].is_string() && m["steps"].is_u64(), "{m}");
+        assert_eq!(get(&s, &format!("/replays/{id}")).await.0, 200);
+    }
+    // Every finished ladder match has its two result rows, written once (the primary key
+    // holds them to one each), and the ratings and counts agree with them.
+    let uncounted = state
         .db
-        .with(move |c| {
+        .with(|c| {
             c.query_row(
-                "SELECT COUNT(*) FROM ladder_results WHERE match_id = ?1",
-                [id],
+                "SELECT COUNT(*) FROM matches m WHERE m.source = 'ladder'
+                    AND m.status = 'finished'
+                    AND (SELECT COUNT(*) FROM ladder_results r WHERE r.match_id = m.id) != 2",
+                [],
                 |r| r.get::<_, i64>(0),
             )
         })
         .await
         .unwrap();
-    assert_eq!(rows, 2, "one result row per entrant, written once");
-    // The ladder goes on by itself; ratings and counts agree with the results.
+    assert_eq!(uncounted, 0, "ladder matches whose ratings were lost");
+    server::ladder::store::check_file(&s.dir.path().join("data/pommer.db"))
+        .unwrap_or_else(|e| panic!("ratings inconsistent: {e}"));
+    // The ladder goes on by itself, and new matches are taken again.
     until(30, "the ladder resumed", async || {
         (started() >= paused_at + 3).then_some(())
     })
     .await;
-    server::ladder::store::check_file(&s.dir.path().join("data/pommer.db"))
-        .unwrap_or_else(|e| panic!("ratings inconsistent: {e}"));
     let (status, created) = post(
         &s,
         "/matches",
-        &json!({"seats": ["static", "static", "static", "static"]}),
+        &json!({"seats": ["static", "random", "static", "random"]}),
     )
     .await;
     assert_eq!(status, 201, "{created}");
