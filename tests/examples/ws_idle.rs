@@ -4,7 +4,7 @@
 //! open, and a few seconds after they all closed.
 //!
 //!     cargo build --release --workspace --bins --examples
-//!     target/release/examples/ws_idle -- [--conns 10000] [--mode idle|waiting|both]
+//!     target/release/examples/ws_idle [--conns 10000] [--mode idle|waiting|both]
 //!         [--server target/release/server] [--sources 20] [--settle-s 8]
 //!
 //! `--sources N` spreads the connections over N loopback addresses (127.0.0.1 to
