@@ -210,6 +210,41 @@ pub fn open_beside_server(path: &Path) -> anyhow::Result<Connection> {
     Ok(conn)
 }
 
+/// Inserts match `m`; `on_conflict` says what to do when a row with its id exists.
+fn insert_match(c: &Connection, m: &MatchRecord, on_conflict: &str) -> rusqlite::Result<()> {
+    c.execute(
+        &format!(
+            "INSERT INTO matches ({COLUMNS}) VALUES \
+             (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17)
+             ON CONFLICT (id) {on_conflict}"
+        ),
+        params![
+            m.id,
+            m.env,
+            m.seed.to_string(),
+            serde_json::to_string(&m.seats).expect("names"),
+            m.source,
+            m.room,
+            m.status,
+            m.result,
+            m.winners
+                .as_ref()
+                .map(|w| serde_json::to_string(w).expect("ints")),
+            m.rewards
+                .as_ref()
+                .map(|r| serde_json::to_string(r).expect("ints")),
+            m.steps,
+            m.deadline_ms as i64,
+            m.created_at_ms,
+            m.started_at_ms,
+            m.finished_at_ms,
+            m.timings.as_ref().map(|t| t.to_string()),
+            m.owner,
+        ],
+    )
+    .map(drop)
+}
+
 impl Db {
     /// Opens (creating with its schema) the database at `path`. Matches that were waiting
     /// for their players when the server last stopped are marked `expired` (they never
@@ -272,34 +307,12 @@ impl Db {
     /// (a waiting match that starts).
     pub async fn upsert_match(&self, m: MatchRecord) -> anyhow::Result<()> {
         self.with(move |c| {
-            c.execute(
-                &format!(
-                    "INSERT INTO matches ({COLUMNS}) VALUES \
-                     (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17)
-                     ON CONFLICT (id) DO UPDATE SET status = excluded.status,
-                        seats = excluded.seats, started_at_ms = excluded.started_at_ms"
-                ),
-                params![
-                    m.id,
-                    m.env,
-                    m.seed.to_string(),
-                    serde_json::to_string(&m.seats).expect("names"),
-                    m.source,
-                    m.room,
-                    m.status,
-                    m.result,
-                    m.winners.map(|w| serde_json::to_string(&w).expect("ints")),
-                    m.rewards.map(|r| serde_json::to_string(&r).expect("ints")),
-                    m.steps,
-                    m.deadline_ms as i64,
-                    m.created_at_ms,
-                    m.started_at_ms,
-                    m.finished_at_ms,
-                    m.timings.map(|t| t.to_string()),
-                    m.owner,
-                ],
-            )?;
-            Ok(())
+            insert_match(
+                c,
+                &m,
+                "DO UPDATE SET status = excluded.status, seats = excluded.seats,
+                    started_at_ms = excluded.started_at_ms",
+            )
         })
         .await
     }
@@ -402,28 +415,7 @@ impl Db {
     /// Writes match `m` unless a row with its id exists (a result kept while the database
     /// refused writes may belong to a match whose first row was refused too).
     pub async fn ensure_match(&self, m: MatchRecord) -> anyhow::Result<()> {
-        self.with(move |c| {
-            c.execute(
-                "INSERT INTO matches (id, env, seed, seats, source, room, status,
-                    deadline_ms, created_at_ms, started_at_ms)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)
-                 ON CONFLICT (id) DO NOTHING",
-                params![
-                    m.id,
-                    m.env,
-                    m.seed.to_string(),
-                    serde_json::to_string(&m.seats).expect("names"),
-                    m.source,
-                    m.room,
-                    m.status,
-                    m.deadline_ms as i64,
-                    m.created_at_ms,
-                    m.started_at_ms,
-                ],
-            )
-            .map(drop)
-        })
-        .await
+        self.with(move |c| insert_match(c, &m, "DO NOTHING")).await
     }
 
     /// Deletes the rows of the matches that expired (never filled, never played) and were

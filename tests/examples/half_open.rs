@@ -52,22 +52,6 @@ fn args() -> Args {
     a
 }
 
-/// Lifts the open-file limit to the hard limit; the limit now.
-fn raise_fd_limit() -> u64 {
-    let mut lim = libc::rlimit {
-        rlim_cur: 0,
-        rlim_max: 0,
-    };
-    // SAFETY: getrlimit and setrlimit only read and write the struct given.
-    unsafe {
-        if libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) == 0 && lim.rlim_cur < lim.rlim_max {
-            lim.rlim_cur = lim.rlim_max;
-            libc::setrlimit(libc::RLIMIT_NOFILE, &lim);
-        }
-    }
-    lim.rlim_cur
-}
-
 /// `n` connections to `addr` spread over `sources` addresses, each sent half a head.
 async fn open_half(addr: SocketAddr, n: usize, sources: u8) -> Vec<TcpStream> {
     let mut held = Vec::with_capacity(n);
@@ -121,7 +105,7 @@ fn percentile(sorted: &[Duration], p: f64) -> Duration {
 
 fn main() {
     let a = args();
-    let limit = raise_fd_limit();
+    let limit = integration::raise_fd_limit();
     let most = a.half_open.iter().copied().max().unwrap_or(0) as u64;
     assert!(
         limit > 2 * most + 500,

@@ -74,25 +74,6 @@ fn args() -> Args {
     a
 }
 
-/// Raises this process's open-file limit to its hard limit; the limit it has then.
-fn raise_nofile() -> u64 {
-    let mut lim = libc::rlimit {
-        rlim_cur: 0,
-        rlim_max: 0,
-    };
-    // SAFETY: getrlimit and setrlimit only read and write the struct handed to them.
-    unsafe {
-        if libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) != 0 {
-            return 1024;
-        }
-        lim.rlim_cur = lim.rlim_max;
-        if libc::setrlimit(libc::RLIMIT_NOFILE, &lim) != 0 {
-            libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim);
-        }
-    }
-    lim.rlim_cur
-}
-
 /// The server process, killed when dropped.
 struct Server {
     child: Child,
@@ -321,7 +302,7 @@ async fn run_mode(a: &Args, mode: &'static str, nofile: u64) -> Row {
 #[tokio::main]
 async fn main() {
     let a = args();
-    let nofile = raise_nofile();
+    let nofile = integration::raise_fd_limit();
     let need = a.conns as u64 + 100;
     if nofile < need {
         eprintln!("open-file limit {nofile} < {need}: raise the hard limit (ulimit -Hn) first");

@@ -161,29 +161,12 @@ async fn a_request_head_not_sent_in_time_is_closed_also_when_idle() {
     assert_eq!(get_closing(&mut ok, "/healthz").await.status, 200);
 }
 
-/// Lifts this process's open-file limit to its hard limit (thousands of sockets, both
-/// ends in this process).
-fn raise_fd_limit() -> u64 {
-    let mut lim = libc::rlimit {
-        rlim_cur: 0,
-        rlim_max: 0,
-    };
-    // SAFETY: getrlimit and setrlimit only read and write the struct given.
-    unsafe {
-        if libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) == 0 && lim.rlim_cur < lim.rlim_max {
-            lim.rlim_cur = lim.rlim_max;
-            libc::setrlimit(libc::RLIMIT_NOFILE, &lim);
-        }
-    }
-    lim.rlim_cur
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn thousands_of_half_open_connections_do_not_stop_healthz() {
     const SOURCES: u8 = 8;
     const PER_SOURCE: usize = 220;
     let total = SOURCES as usize * PER_SOURCE;
-    let limit = raise_fd_limit();
+    let limit = integration::raise_fd_limit();
     assert!(
         limit > 2 * total as u64 + 200,
         "open-file limit {limit}: run with `ulimit -n 8192`"
