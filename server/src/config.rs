@@ -177,7 +177,8 @@ pub struct ServerConfig {
     #[command(flatten)]
     pub anonymous_quotas: AnonymousQuotas,
 
-    /// Offline work on the database (`server keys create NAME`); without one, serve.
+    /// Offline work on the database (`server keys create NAME`, `server backup PATH`);
+    /// without one, serve.
     #[command(subcommand)]
     pub command: Option<Command>,
 }
@@ -197,6 +198,10 @@ pub enum Command {
         #[command(subcommand)]
         action: KeysCommand,
     },
+    /// Writes a consistent copy of the database in `--data-dir` to PATH (a new file), also
+    /// while the server runs; to restore, stop the server and put the copy in place of
+    /// `pommer.db`.
+    Backup { path: PathBuf },
 }
 
 /// `server keys ...`.
@@ -208,6 +213,21 @@ pub enum KeysCommand {
     List,
     /// Revokes key NAME: requests with it are refused from then on.
     Revoke { name: String },
+}
+
+/// The quotas of one kind of client (API keys, or anonymous addresses), as
+/// [`crate::access::quota::Quotas`] counts them.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct QuotaLimits {
+    /// Requests per second (0: no limit).
+    pub rate: u32,
+    /// Requests sent at once above the rate.
+    pub burst: u32,
+    pub sockets: usize,
+    pub waiting_matches: usize,
+    pub running_matches: usize,
+    pub act_sessions: usize,
+    pub ladder_entrants: usize,
 }
 
 /// Generates the quota flags of one kind of client: `$prefix` names the flags
@@ -238,8 +258,8 @@ macro_rules! quota_flags {
 
         impl $name {
             /// These flags as the access layer's limits.
-            pub fn limits(&self) -> crate::access::quota::Limits {
-                crate::access::quota::Limits {
+            pub fn limits(&self) -> QuotaLimits {
+                QuotaLimits {
                     rate: self.rate,
                     burst: self.burst,
                     sockets: self.sockets,

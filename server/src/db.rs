@@ -108,15 +108,25 @@ pub struct MatchRecord {
     /// Wall time, step rate, per-step waits for remote players, per-seat answer counts.
     pub timings: Option<Value>,
     /// Who made it (a match made over HTTP): `key:NAME` or `ip:ADDR` as stored, shown by
-    /// name only (see [`crate::access::display_owner`]).
+    /// name only (see [`display_owner`]).
     #[serde(serialize_with = "owner_name")]
     pub owner: Option<String>,
 }
 
-/// Serializes a stored owner by its name only (see [`crate::access::display_owner`]).
+/// A stored owner (`key:NAME`, `ip:ADDR`, `admin`; see [`crate::access::Client::owner`])
+/// as answers show it: a key's name, `anonymous` (never the address) or `admin`.
+pub fn display_owner(owner: &str) -> &str {
+    match owner.split_once(':') {
+        Some(("key", name)) => name,
+        Some(("ip", _)) => "anonymous",
+        _ => owner,
+    }
+}
+
+/// Serializes a stored owner by its name only ([`display_owner`]).
 pub fn owner_name<S: serde::Serializer>(owner: &Option<String>, s: S) -> Result<S::Ok, S::Error> {
     match owner {
-        Some(o) => s.serialize_some(crate::access::display_owner(o)),
+        Some(o) => s.serialize_some(display_owner(o)),
         None => s.serialize_none(),
     }
 }
@@ -243,6 +253,19 @@ fn insert_match(c: &Connection, m: &MatchRecord, on_conflict: &str) -> rusqlite:
         ],
     )
     .map(drop)
+}
+
+/// Writes a consistent copy of the database of `c` to `to`, which must not exist: SQLite's
+/// `VACUUM INTO` reads one snapshot (writers go on meanwhile) and writes it compacted.
+pub fn backup(c: &Connection, to: &Path) -> anyhow::Result<()> {
+    if to.exists() {
+        anyhow::bail!("{} exists: a backup is written to a new file", to.display());
+    }
+    let path = to
+        .to_str()
+        .ok_or_else(|| anyhow::anyhow!("{}: the path is not UTF-8", to.display()))?;
+    c.execute("VACUUM INTO ?1", [path])?;
+    Ok(())
 }
 
 impl Db {

@@ -590,7 +590,7 @@ mod tests {
     }
 
     fn test_quotas(sessions: usize) -> Quotas {
-        let limits = crate::access::quota::Limits {
+        let limits = crate::config::QuotaLimits {
             rate: 0,
             burst: 0,
             sockets: 1,

@@ -13,8 +13,12 @@ async fn main() {
         )
         .init();
     let config = ServerConfig::parse();
-    if let Some(Command::Keys { action }) = &config.command {
-        if let Err(e) = keys(&config, action) {
+    if let Some(command) = &config.command {
+        let done = match command {
+            Command::Keys { action } => keys(&config, action),
+            Command::Backup { path } => backup(&config, path),
+        };
+        if let Err(e) = done {
             eprintln!("error: {e:#}");
             std::process::exit(2);
         }
@@ -49,6 +53,18 @@ async fn main() {
             std::process::exit(2);
         }
     }
+}
+
+/// `server backup PATH`: a consistent copy of the database, while the server may run.
+fn backup(config: &ServerConfig, to: &std::path::Path) -> anyhow::Result<()> {
+    let from = config.data_dir.join("pommer.db");
+    if !from.exists() {
+        anyhow::bail!("no database at {}", from.display());
+    }
+    let c = server::db::open_beside_server(&from)?;
+    server::db::backup(&c, to)?;
+    println!("{} written from {}", to.display(), from.display());
+    Ok(())
 }
 
 /// `server keys ...`: works on the database directly, so it needs no running server (and

@@ -433,3 +433,54 @@ async fn a_match_request_cut_off_halfway_leaves_no_match_waiting_forever() {
     let waiting = matches.iter().filter(|m| m["status"] == "waiting").count();
     assert_eq!(waiting, 0, "of {} matches", matches.len());
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn each_client_has_its_own_agent_protocol_agent() {
+    let s = TestServer::start_with(|c| c.anonymous_quotas.act_sessions = 1).await;
+    let base = s.url("/agents/simple");
+    let post = |from: &str, op: &str, body: Value| {
+        client(from, None)
+            .post(format!("{base}/{op}"))
+            .header("content-type", "application/json")
+            .body(body.to_string())
+    };
+    let (status, _, _) = send(post("127.0.0.1", "init_agent", json!({"id": "0"}))).await;
+    assert_eq!(status, 200);
+    let mut local = agents::registry::create("simple", 0).unwrap();
+    let game = integration::simple_game_seen_by_seat_0(5, 120);
+    let other = integration::simple_game_seen_by_seat_0(6, 1).remove(0);
+    for (step, obs) in game.iter().enumerate() {
+        let want = local.act(&rules::Observation::from_json(obs).unwrap()).id();
+        let (status, _, v) = send(post("127.0.0.1", "action", json!({ "obs": obs }))).await;
+        assert_eq!(
+            (status, v["action"].as_u64()),
+            (200, Some(want as u64)),
+            "step {step}"
+        );
+        // Another client's calls on the same route never touch this client's agent.
+        for (op, body) in [
+            ("init_agent", json!({"id": "3"})),
+            ("action", json!({ "obs": other })),
+            ("episode_end", json!({"reward": "1"})),
+            ("shutdown", json!({})),
+        ] {
+            let (status, _, v) = send(post("127.0.0.2", op, body)).await;
+            assert_eq!(status, 200, "{op}: {v}");
+        }
+    }
+    // Each agent a client keeps takes a place in its quota, given back at shutdown.
+    let random = |op: &str, body: Value| {
+        client("127.0.0.1", None)
+            .post(s.url(&format!("/agents/random/{op}")))
+            .header("content-type", "application/json")
+            .body(body.to_string())
+    };
+    assert_quota(
+        send(random("init_agent", json!({"id": "1"}))).await,
+        "act_sessions",
+    );
+    let (status, _, _) = send(post("127.0.0.1", "shutdown", json!({}))).await;
+    assert_eq!(status, 200);
+    let (status, _, v) = send(random("init_agent", json!({"id": "1"}))).await;
+    assert_eq!(status, 200, "{v}");
+}

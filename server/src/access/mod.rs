@@ -4,13 +4,12 @@
 //!   API key, or an anonymous client counted by its IP address.
 //! - [`keys`]: API keys: made by the operator or by self-registration, stored hashed.
 //! - [`quota`]: per-client request rates and the resources a client holds at once.
-//! - [`identify`]: the layer that names every request's client and applies its rate.
 //!
-//! Everything a client can make the server hold is counted against its owner string
+//! [`crate::http::identify`] is the layer that names every request's client. Everything a
+//! client can make the server hold is counted against its owner string
 //! ([`Client::owner`]), which is also what the database records as a match's or an
-//! entrant's owner; answers show only [`display_owner`] of it.
+//! entrant's owner; answers show only [`crate::db::display_owner`] of it.
 
-pub mod identify;
 pub mod keys;
 pub mod quota;
 
@@ -45,18 +44,17 @@ impl Client {
     }
 }
 
-/// An owner as answers show it: a key's name, `anonymous` (never the address) or `admin`.
-pub fn display_owner(owner: &str) -> &str {
-    match owner.split_once(':') {
-        Some(("key", name)) => name,
-        Some(("ip", _)) => "anonymous",
-        _ => owner,
-    }
+/// Compares secrets (tokens, keys) in time that does not depend on where they first
+/// differ.
+pub fn same_secret(a: &str, b: &str) -> bool {
+    let (a, b) = (a.as_bytes(), b.as_bytes());
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::db::display_owner;
 
     #[test]
     fn owners_show_names_and_never_addresses() {
@@ -67,5 +65,7 @@ mod tests {
         assert_eq!(display_owner(&key.owner()), "alice");
         assert_eq!(display_owner(&anon.owner()), "anonymous");
         assert_eq!(display_owner(&Client::Admin.owner()), "admin");
+        assert!(same_secret("abc", "abc") && !same_secret("abc", "abd"));
+        assert!(!same_secret("abc", "ab"));
     }
 }

@@ -10,26 +10,13 @@
 //! database and are counted there (see [`crate::ladder`]).
 
 use super::Client;
+use crate::config::QuotaLimits;
 use governor::clock::{Clock, DefaultClock};
 use governor::{DefaultDirectRateLimiter, DefaultKeyedRateLimiter, Quota};
 use std::collections::HashMap;
 use std::num::NonZeroU32;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
-
-/// The limits of one kind of client.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Limits {
-    /// Requests per second (0: no limit).
-    pub rate: u32,
-    /// Requests sent at once above the rate.
-    pub burst: u32,
-    pub sockets: usize,
-    pub waiting_matches: usize,
-    pub running_matches: usize,
-    pub act_sessions: usize,
-    pub ladder_entrants: usize,
-}
 
 /// What a client holds, one count each.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -51,7 +38,7 @@ impl Resource {
         }
     }
 
-    fn limit(self, l: &Limits) -> usize {
+    fn limit(self, l: &QuotaLimits) -> usize {
         match self {
             Resource::Sockets => l.sockets,
             Resource::WaitingMatches => l.waiting_matches,
@@ -92,8 +79,8 @@ type Counts = Mutex<HashMap<(String, Resource), usize>>;
 
 /// Every client's rate and holdings.
 pub struct Quotas {
-    key: Limits,
-    anonymous: Limits,
+    key: QuotaLimits,
+    anonymous: QuotaLimits,
     key_rate: Option<DefaultKeyedRateLimiter<Client>>,
     anonymous_rate: Option<DefaultKeyedRateLimiter<Client>>,
     /// Self-registrations per address, and in all (ten times as many).
@@ -144,7 +131,7 @@ impl Drop for Hold {
     }
 }
 
-fn limiter(l: &Limits) -> Option<DefaultKeyedRateLimiter<Client>> {
+fn limiter(l: &QuotaLimits) -> Option<DefaultKeyedRateLimiter<Client>> {
     let rate = NonZeroU32::new(l.rate)?;
     let burst = NonZeroU32::new(l.burst.max(l.rate)).unwrap_or(rate);
     Some(DefaultKeyedRateLimiter::keyed(
@@ -155,7 +142,7 @@ fn limiter(l: &Limits) -> Option<DefaultKeyedRateLimiter<Client>> {
 impl Quotas {
     /// Quotas with `key`'s limits for API keys and `anonymous`'s per address, and
     /// `registrations_per_hour` self-registered keys per address (0: none).
-    pub fn new(key: Limits, anonymous: Limits, registrations_per_hour: u32) -> Quotas {
+    pub fn new(key: QuotaLimits, anonymous: QuotaLimits, registrations_per_hour: u32) -> Quotas {
         let registrations = NonZeroU32::new(registrations_per_hour).map(|n| {
             let all = n.saturating_mul(NonZeroU32::new(10).expect("ten"));
             (
@@ -174,7 +161,7 @@ impl Quotas {
     }
 
     /// The limits `client` is under (`None`: the operator, unlimited).
-    pub fn limits(&self, client: &Client) -> Option<&Limits> {
+    pub fn limits(&self, client: &Client) -> Option<&QuotaLimits> {
         match client {
             Client::Admin => None,
             Client::Key(_) => Some(&self.key),
@@ -296,8 +283,8 @@ pub async fn forget_quiet_clients(quotas: Arc<Quotas>) {
 mod tests {
     use super::*;
 
-    fn limits(rate: u32, n: usize) -> Limits {
-        Limits {
+    fn limits(rate: u32, n: usize) -> QuotaLimits {
+        QuotaLimits {
             rate,
             burst: rate,
             sockets: n,

@@ -12,7 +12,7 @@
 //! says so); 422 for a model that does not load or play. Errors are
 //! `{"error": WHY, "field": NAME}` (see [`crate::http::api`]).
 
-use crate::access::identify::same;
+use crate::access::same_secret;
 use crate::hosted::SwapError;
 use crate::http::api::{discard_body, error_response, json_bytes, read_body, ApiError};
 use crate::metrics::label;
@@ -84,7 +84,7 @@ pub fn authorize(token: Option<&str>, headers: &HeaderMap) -> Result<(), ApiErro
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.strip_prefix("Bearer "))
         .unwrap_or("");
-    if same(given, want) {
+    if same_secret(given, want) {
         Ok(())
     } else {
         Err(ApiError::new(

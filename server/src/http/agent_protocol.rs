@@ -10,12 +10,17 @@
 //! - `POST /shutdown` `{}` → `{"success":true}`; drops the agent
 //!
 //! Answers are byte for byte Flask's `jsonify`: `application/json`, compact, one trailing
-//! newline. Each route has one agent instance, as a reference container has one; `/action`
-//! before `init_agent` creates it with seed 0. The reference answers malformed requests
+//! newline. Each client (an API key, or an anonymous address) has its own agent instance
+//! per route, as each user of the reference has its own container: one client's
+//! `init_agent`, `episode_end` or `shutdown` never touches another's game. Each instance
+//! takes a place in the client's `act_sessions` quota until `shutdown` (429 past it).
+//! `/action` before `init_agent` creates it with seed 0. The reference answers malformed requests
 //! with an HTML 400/500 page; this server answers 400 with `{"error": "...", "field": "..."}`
 //! (see [`crate::http::api`]). Plain numbers (not JSON strings) are accepted for `id`, `game_type` and `reward`,
 //! and an object for `obs`.
 
+use crate::access::quota::{Hold, Resource};
+use crate::access::Client;
 use crate::batcher::Hosted;
 use crate::hosted::Resolved;
 use crate::http::api::{error_response, json_bytes, parse_obs, read_body, scan, ApiError};
@@ -27,7 +32,7 @@ use axum::extract::{Path, Request, State};
 use axum::http::StatusCode;
 use axum::response::Response;
 use axum::routing::{get, post};
-use axum::Router;
+use axum::{Extension, Router};
 use policy::Seat;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -35,53 +40,76 @@ use std::sync::{Arc, Mutex};
 /// Flask's `jsonify(success=True)`.
 pub const SUCCESS: &[u8] = b"{\"success\":true}\n";
 
-/// The routes under `/agents/<name>/` of the main port: one agent instance per name.
+/// The routes under `/agents/<name>/` of the main port.
 pub fn routes() -> Router<Arc<AppState>> {
-    Router::new().nest(
-        "/agents/{name}",
-        protocol(Arc::new(Slots::ByName(Mutex::default()))),
-    )
+    Router::new().nest("/agents/{name}", protocol(Arc::new(Slots::new(None))))
 }
 
 /// The agent protocol for one agent at the root path of an extra port.
 pub fn root_routes(agent: String) -> Router<Arc<AppState>> {
-    protocol(Arc::new(Slots::Fixed(Arc::new(Slot::new(agent)))))
+    protocol(Arc::new(Slots::new(Some(agent))))
 }
 
-/// Where a route finds its agent.
-enum Slots {
-    /// An extra port's one agent.
-    Fixed(Arc<Slot>),
-    /// `/agents/<name>/…`: one slot per hosted name, made on first use.
-    ByName(Mutex<HashMap<String, Arc<Slot>>>),
+/// Where a route finds its agent: one slot per client and agent, made on first use.
+struct Slots {
+    /// An extra port's one agent; `None`: the agent named in the path.
+    fixed: Option<String>,
+    /// (the client's owner string, the agent) → its slot.
+    map: Mutex<HashMap<(String, String), Arc<Slot>>>,
 }
 
 impl Slots {
-    fn get(&self, s: &AppState, name: Option<String>) -> Result<Arc<Slot>, ApiError> {
-        match (self, name) {
-            (Slots::Fixed(slot), _) => Ok(slot.clone()),
-            (Slots::ByName(map), Some(name)) => {
+    fn new(fixed: Option<String>) -> Slots {
+        Slots {
+            fixed,
+            map: Mutex::default(),
+        }
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<(String, String), Arc<Slot>>> {
+        self.map.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// The agent a request is for: the port's, or the hosted one its path names.
+    fn agent(&self, s: &AppState, name: Option<String>) -> Result<String, ApiError> {
+        match (&self.fixed, name) {
+            (Some(agent), _) => Ok(agent.clone()),
+            (None, Some(name)) => {
                 s.agents
                     .check(&name)
                     .map_err(|e| ApiError::new(StatusCode::NOT_FOUND, e).at("name"))?;
-                let mut map = map.lock().unwrap_or_else(|p| p.into_inner());
-                Ok(map
-                    .entry(name.clone())
-                    .or_insert_with(|| Arc::new(Slot::new(name)))
-                    .clone())
+                Ok(name)
             }
-            (Slots::ByName(_), None) => Err(ApiError::new(
+            (None, None) => Err(ApiError::new(
                 StatusCode::NOT_FOUND,
                 "no agent named in the path",
             )),
         }
     }
 
+    /// `client`'s slot of `agent`, made (taking a place in its quota) if it has none.
+    fn get(&self, s: &AppState, client: &Client, agent: String) -> Result<Arc<Slot>, ApiError> {
+        let key = (client.owner(), agent);
+        let mut map = self.lock();
+        if let Some(slot) = map.get(&key) {
+            return Ok(slot.clone());
+        }
+        let place = s.quotas.hold(client, Resource::ActSessions)?;
+        let slot = Arc::new(Slot::new(key.1.clone(), place));
+        map.insert(key, slot.clone());
+        Ok(slot)
+    }
+
+    /// Drops `client`'s slot of `agent` (after `shutdown`), giving back its place.
+    fn forget(&self, client: &Client, agent: &str) {
+        self.lock().remove(&(client.owner(), agent.to_string()));
+    }
+
     /// The metrics label of a route.
     fn route(&self, op: Op) -> String {
-        let prefix = match self {
-            Slots::Fixed(_) => "agent_port",
-            Slots::ByName(_) => "/agents/{name}",
+        let prefix = match self.fixed {
+            Some(_) => "agent_port",
+            None => "/agents/{name}",
         };
         format!("{prefix}/{}", op.path())
     }
@@ -113,19 +141,32 @@ impl Op {
 fn protocol(slots: Arc<Slots>) -> Router<Arc<AppState>> {
     let handler = |op: Op| {
         let slots = slots.clone();
-        move |State(s): State<Arc<AppState>>, name: Option<Path<String>>, body: Request| async move {
+        move |State(s): State<Arc<AppState>>,
+              Extension(client): Extension<Client>,
+              name: Option<Path<String>>,
+              body: Request| async move {
             let route = slots.route(op);
             s.metrics.inc("http_requests_total", label("route", &route));
-            let response = match slots.get(&s, name.map(|p| p.0)) {
-                Ok(slot) => match op {
+            let response = async {
+                let agent = slots.agent(&s, name.map(|p| p.0))?;
+                let slot = match op {
+                    // A ping makes no agent.
+                    Op::Ping => return Ok(flask(SUCCESS.to_vec())),
+                    _ => slots.get(&s, &client, agent)?,
+                };
+                match op {
                     Op::Ping => Ok(flask(SUCCESS.to_vec())),
                     Op::InitAgent => init_agent(&s, &slot, body).await,
                     Op::Action => action(&s, &slot, body).await,
                     Op::EpisodeEnd => episode_end(&s, &slot, body).await,
-                    Op::Shutdown => shutdown(&s, &slot, body).await,
-                },
-                Err(e) => Err(e),
-            };
+                    Op::Shutdown => {
+                        let done = shutdown(&s, &slot, body).await;
+                        slots.forget(&client, &slot.name);
+                        done
+                    }
+                }
+            }
+            .await;
             response.unwrap_or_else(|e| error_response(&s.metrics, &route, e))
         }
     };
@@ -141,6 +182,8 @@ fn protocol(slots: Arc<Slots>) -> Router<Arc<AppState>> {
 struct Slot {
     name: String,
     state: Mutex<SlotState>,
+    /// Its place in its client's quota.
+    _place: Hold,
 }
 
 #[derive(Default)]
@@ -161,10 +204,11 @@ enum SlotAgent {
 }
 
 impl Slot {
-    fn new(name: String) -> Slot {
+    fn new(name: String, place: Hold) -> Slot {
         Slot {
             name,
             state: Mutex::new(SlotState::default()),
+            _place: place,
         }
     }
 

@@ -1,7 +1,7 @@
 //! What every request of a port passes through around its route: browsers' CORS answers
 //! for the `--allowed-origin`s, the refusal of requests that change anything from other
 //! origins, the naming of its client and the count of its rate
-//! ([`crate::access::identify`]), and errors that axum's extractors answer in plain text (a path that is not
+//! ([`crate::http::identify`]), and errors that axum's extractors answer in plain text (a path that is not
 //! UTF-8, a bad query, a failed WebSocket upgrade) answered in the shape of every route's.
 
 use crate::http::api::{error_response, is_json, ApiError};
@@ -26,7 +26,7 @@ pub fn layered(router: Router<Arc<AppState>>, state: &Arc<AppState>) -> Router<A
     router
         .layer(middleware::from_fn_with_state(
             state.clone(),
-            crate::access::identify::identify,
+            super::identify::identify,
         ))
         .layer(middleware::from_fn_with_state(state.clone(), json_errors))
         .layer(middleware::from_fn_with_state(state.clone(), same_origin))

@@ -8,6 +8,7 @@ pub mod admin;
 pub mod agent_protocol;
 pub mod api;
 pub mod guard;
+pub mod identify;
 pub mod keys;
 pub mod ladder;
 pub mod matches;

@@ -16,8 +16,8 @@
 //! last player joins. A match made over HTTP that its players do not fill within
 //! `--join-timeout-s` expires.
 
-use crate::access::identify::same;
 use crate::access::quota::{Hold, Resource};
+use crate::access::same_secret;
 use crate::arena::{self, Arena, MatchSpec, Remote, Seat, DEFAULT_ENV};
 use crate::db::{self, Db};
 use crate::error_throttled;
@@ -61,7 +61,7 @@ impl Pending {
     fn seat_of(&self, token: &str) -> Option<usize> {
         self.tokens
             .iter()
-            .find(|(_, t)| same(t, token))
+            .find(|(_, t)| same_secret(t, token))
             .map(|&(seat, _)| seat)
     }
 }

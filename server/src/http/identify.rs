@@ -9,7 +9,7 @@
 //! read (GET and HEAD, but not the WebSocket upgrade) and register a key.
 //! Refused requests' bodies are dropped unread ([`discard_body`]).
 
-use super::Client;
+use crate::access::{same_secret, Client};
 use crate::config::Anonymous;
 use crate::http::api::{discard_body, error_response, ApiError};
 use crate::AppState;
@@ -75,7 +75,7 @@ fn known_or_key(
     let Some((key, field)) = credential(request) else {
         return anonymous(s, request, ip).map(Ok);
     };
-    if s.config.admin_token().is_some_and(|t| same(t, key)) {
+    if s.config.admin_token().is_some_and(|t| same_secret(t, key)) {
         return Ok(Ok(Client::Admin));
     }
     // The admin routes judge their own token: a wrong one is theirs to answer.
@@ -138,12 +138,6 @@ fn credential(request: &Request) -> Option<(&str, &'static str)> {
         .map(|k| (k, "key"))
 }
 
-/// Compares secrets in time that does not depend on where they first differ.
-pub fn same(a: &str, b: &str) -> bool {
-    let (a, b) = (a.as_bytes(), b.as_bytes());
-    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -177,6 +171,5 @@ mod tests {
         assert_eq!(forwarded_for(&h), "3.3.3.3".parse().ok());
         h.insert("x-forwarded-for", "nonsense".parse().unwrap());
         assert_eq!(forwarded_for(&h), None);
-        assert!(same("abc", "abc") && !same("abc", "abd") && !same("abc", "ab"));
     }
 }
