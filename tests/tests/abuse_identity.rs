@@ -385,6 +385,14 @@ async fn sockets_over_the_quota_are_told_why_on_the_socket_and_closed() {
         "{told}"
     );
     assert!(matches!(third.recv().await, Frame::Closed));
+    // A spectator's socket counts too.
+    let mut spectator = Client::connect(&format!("{}spectate/nope", s.ws_url())).await;
+    let told = spectator.recv_json().await;
+    assert_eq!(told["type"], "error", "{told}");
+    assert!(
+        told["error"].as_str().unwrap().contains("sockets"),
+        "{told}"
+    );
     // The others are not touched; a closed one gives its place back.
     assert_eq!(first.check().await["intent"], 10);
     drop(first);

@@ -16,13 +16,15 @@
 
 pub mod view;
 
+use crate::access::quota::Resource;
+use crate::access::Client;
 use crate::AppState;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::{Path, State};
 use axum::http::{header, HeaderMap};
 use axum::response::{Html, IntoResponse, Redirect, Response};
 use axum::routing::get;
-use axum::Router;
+use axum::{Extension, Router};
 use serde_json::json;
 use std::sync::Arc;
 use std::time::Duration;
@@ -74,13 +76,26 @@ async fn style_css() -> Response {
 
 async fn spectate(
     State(state): State<Arc<AppState>>,
+    Extension(client): Extension<Client>,
     Path(id): Path<String>,
     ws: WebSocketUpgrade,
 ) -> Response {
+    // A spectator's socket counts in its client's quota of sockets, as a player's does.
+    let place = state.quotas.hold(&client, Resource::Sockets);
     crate::ws::small_buffers(ws)
         .max_message_size(4096)
         .max_frame_size(4096)
-        .on_upgrade(move |socket| follow(socket, state, id))
+        .on_upgrade(move |mut socket| async move {
+            match place {
+                Ok(_place) => follow(socket, state, id).await,
+                Err(over) => {
+                    let refused = json!({"type": "error", "error": over.to_string()});
+                    if send(&mut socket, Message::text(refused.to_string())).await {
+                        send(&mut socket, Message::Close(None)).await;
+                    }
+                }
+            }
+        })
 }
 
 /// How long one message to a spectator may take to be written: longer, and the spectator
