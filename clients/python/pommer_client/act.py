@@ -42,13 +42,14 @@ class ActClient:
             )
         return http.client.HTTPConnection(self._host, self._port, timeout=self._timeout)
 
-    def _post(self, path, body):
+    def _post(self, path, body, headers=None):
         data = json.dumps(body).encode("utf-8")
+        headers = dict(self._headers, **(headers or {}))
         for attempt in range(2):
             if self._conn is None:
                 self._conn = self._connect()
             try:
-                self._conn.request("POST", path, data, self._headers)
+                self._conn.request("POST", path, data, headers)
                 resp = self._conn.getresponse()
                 payload = resp.read()
                 break
@@ -67,13 +68,17 @@ class ActClient:
     def act(self, agent, obs, session=None, sample=False):
         """The action of hosted `agent` for observation `obs` (a dict as the reference's
         HTTP agents get it, or its JSON string). `session` keeps a stateful agent's memory
-        (an engine agent's, or a memory-layout policy's) across calls of one game."""
+        (an engine agent's, or a memory-layout policy's) across calls of one game; it is
+        also sent as the `X-Pommer-Session` header, so that a load balancer in front of
+        several servers can send a session's requests to the one server that holds it."""
         body = {"agent": agent, "obs": obs}
+        headers = {}
         if session is not None:
             body["session"] = session
+            headers["X-Pommer-Session"] = str(session)
         if sample:
             body["sample"] = True
-        return self._post("/act", body)["action"]
+        return self._post("/act", body, headers)["action"]
 
     def act_batch(self, agent, observations):
         """Actions of hosted `agent` for many observations at once."""

@@ -106,3 +106,36 @@ def test_act_errors_name_the_problem(server, reference_observation):
     with pytest.raises(ActError) as e:
         client.act("simple", bad)
     assert (e.value.status, e.value.message) == (400, "obs.board: missing")
+
+
+def test_the_session_is_also_sent_as_a_header_for_load_balancers():
+    """What a load balancer routes by (`hash $http_x_pommer_session` in nginx): the
+    session id in `X-Pommer-Session`, on a request to a stand-in that records headers."""
+    import http.server
+    import threading
+
+    seen = []
+
+    class Recorder(http.server.BaseHTTPRequestHandler):
+        def do_POST(self):
+            self.rfile.read(int(self.headers["Content-Length"]))
+            seen.append(self.headers.get("X-Pommer-Session"))
+            body = b'{"action": 0}'
+            self.send_response(200)
+            self.send_header("Content-Type", "application/json")
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+
+        def log_message(self, *args):
+            pass
+
+    stand_in = http.server.HTTPServer(("127.0.0.1", 0), Recorder)
+    threading.Thread(target=stand_in.serve_forever, daemon=True).start()
+    try:
+        client = ActClient("http://127.0.0.1:%d" % stand_in.server_port)
+        assert client.act("static", {}, session="game-7") == 0
+        assert client.act("static", {}) == 0
+        assert seen == ["game-7", None]
+    finally:
+        stand_in.shutdown()
