@@ -14,7 +14,7 @@
 //! `header_read_timeout` closes a connection whose request head is not complete in time,
 //! and since hyper 1.x starts that timer again whenever a kept-alive connection goes idle,
 //! the same timeout closes a connection that sends nothing at all, before its first request
-//! or between two (checked by `tests/tests/abuse_connections.rs`). A WebSocket, once
+//! or between two (checked by `tests/tests/abuse/connections.rs`). A WebSocket, once
 //! upgraded, is no longer HTTP and is not subject to it.
 
 use crate::metrics::{label, Metrics};
