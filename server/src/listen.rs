@@ -26,7 +26,7 @@ use hyper_util::server::conn::auto;
 use hyper_util::service::TowerToHyperService;
 use std::collections::HashMap;
 use std::io;
-use std::net::{IpAddr, Ipv6Addr, SocketAddr};
+use std::net::{IpAddr, SocketAddr};
 use std::path::{Path, PathBuf};
 use std::pin::Pin;
 use std::sync::{Arc, Mutex};
@@ -351,21 +351,6 @@ fn refuse(tcp: TcpStream, quota: Quota, tls: bool) {
     drop(tcp);
 }
 
-/// The key a connection is counted under: an IPv4 address (also when mapped into IPv6),
-/// or the /64 network of an IPv6 address, since one host commonly holds a whole /64.
-fn ip_key(ip: IpAddr) -> IpAddr {
-    match ip {
-        IpAddr::V4(_) => ip,
-        IpAddr::V6(v6) => match v6.to_ipv4_mapped() {
-            Some(v4) => IpAddr::V4(v4),
-            None => {
-                let s = v6.segments();
-                IpAddr::V6(Ipv6Addr::new(s[0], s[1], s[2], s[3], 0, 0, 0, 0))
-            }
-        },
-    }
-}
-
 /// The open connections and their caps.
 struct Open {
     max_total: usize,
@@ -388,7 +373,7 @@ impl Open {
 
     /// A place for a connection from `ip`, or the cap it is over.
     fn admit(self: &Arc<Self>, ip: IpAddr) -> Result<Guard, Quota> {
-        let key = ip_key(ip);
+        let key = crate::access::counted_address(ip);
         let quota = {
             let mut c = self.lock();
             let from_ip = c.per_ip.get(&key).copied().unwrap_or(0);
@@ -489,17 +474,6 @@ impl<S: AsyncWrite + Unpin> AsyncWrite for Counted<S> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn ipv6_counts_by_its_64_network_and_mapped_ipv4_as_ipv4() {
-        let a: IpAddr = "2001:db8:1:2:aaaa::1".parse().unwrap();
-        let b: IpAddr = "2001:db8:1:2:bbbb::9".parse().unwrap();
-        let c: IpAddr = "2001:db8:1:3::1".parse().unwrap();
-        assert_eq!(ip_key(a), ip_key(b));
-        assert_ne!(ip_key(a), ip_key(c));
-        let mapped: IpAddr = "::ffff:10.0.0.7".parse().unwrap();
-        assert_eq!(ip_key(mapped), "10.0.0.7".parse::<IpAddr>().unwrap());
-    }
 
     #[test]
     fn places_are_freed_when_guards_drop() {

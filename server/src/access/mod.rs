@@ -13,7 +13,7 @@
 pub mod keys;
 pub mod quota;
 
-use std::net::IpAddr;
+use std::net::{IpAddr, Ipv6Addr};
 use std::sync::Arc;
 
 /// The caller of a request, put in its extensions by [`identify`].
@@ -44,6 +44,22 @@ impl Client {
     }
 }
 
+/// The address a client without a key is counted under (its connections and its
+/// quotas): an IPv4 address (also when mapped into IPv6), or the /64 network of an IPv6
+/// address, since one host commonly holds a whole /64.
+pub fn counted_address(ip: IpAddr) -> IpAddr {
+    match ip {
+        IpAddr::V4(_) => ip,
+        IpAddr::V6(v6) => match v6.to_ipv4_mapped() {
+            Some(v4) => IpAddr::V4(v4),
+            None => {
+                let s = v6.segments();
+                IpAddr::V6(Ipv6Addr::new(s[0], s[1], s[2], s[3], 0, 0, 0, 0))
+            }
+        },
+    }
+}
+
 /// Compares secrets (tokens, keys) in time that does not depend on where they first
 /// differ.
 pub fn same_secret(a: &str, b: &str) -> bool {
@@ -55,6 +71,20 @@ pub fn same_secret(a: &str, b: &str) -> bool {
 mod tests {
     use super::*;
     use crate::db::display_owner;
+
+    #[test]
+    fn ipv6_counts_by_its_64_network_and_mapped_ipv4_as_ipv4() {
+        let a: IpAddr = "2001:db8:1:2:aaaa::1".parse().unwrap();
+        let b: IpAddr = "2001:db8:1:2:bbbb::9".parse().unwrap();
+        let c: IpAddr = "2001:db8:1:3::1".parse().unwrap();
+        assert_eq!(counted_address(a), counted_address(b));
+        assert_ne!(counted_address(a), counted_address(c));
+        let mapped: IpAddr = "::ffff:10.0.0.7".parse().unwrap();
+        assert_eq!(
+            counted_address(mapped),
+            "10.0.0.7".parse::<IpAddr>().unwrap()
+        );
+    }
 
     #[test]
     fn owners_show_names_and_never_addresses() {

@@ -9,7 +9,7 @@
 //! read (GET and HEAD, but not the WebSocket upgrade) and register a key.
 //! Refused requests' bodies are dropped unread ([`discard_body`]).
 
-use crate::access::{same_secret, Client};
+use crate::access::{counted_address, same_secret, Client};
 use crate::config::Anonymous;
 use crate::http::api::{discard_body, error_response, ApiError};
 use crate::AppState;
@@ -102,17 +102,20 @@ fn anonymous(s: &AppState, request: &Request, ip: IpAddr) -> Result<Client, ApiE
     Ok(Client::Anonymous(ip))
 }
 
-/// The client's address: the peer's, or what a trusted proxy says it forwards for.
+/// The client's address: the peer's, or what a trusted proxy says it forwards for; an
+/// IPv6 address by its /64 ([`counted_address`]).
 fn address(s: &AppState, request: &Request) -> Result<IpAddr, ApiError> {
     let peer = request
         .extensions()
         .get::<ConnectInfo<SocketAddr>>()
         .map(|c| c.0.ip())
         .ok_or_else(|| ApiError::internal("the connection's address is unknown"))?;
-    if !s.config.trusted_proxies.contains(&peer) {
-        return Ok(peer);
-    }
-    Ok(forwarded_for(request.headers()).unwrap_or(peer))
+    let ip = if s.config.trusted_proxies.contains(&peer) {
+        forwarded_for(request.headers()).unwrap_or(peer)
+    } else {
+        peer
+    };
+    Ok(counted_address(ip))
 }
 
 /// The last address of `X-Forwarded-For`: the one the trusted proxy itself added.
