@@ -2,7 +2,7 @@
 //! the pieces that make it wait, keep and say so instead of spinning, dropping and
 //! flooding the log.
 //!
-//! - [`LogThrottle`] and [`error_throttled!`]: an error that repeats is logged at most once
+//! - [`LogThrottle`] and [`error_throttled!`](crate::error_throttled): an error that repeats is logged at most once
 //!   per interval, with the count of repeats held back since the last line.
 //! - [`Backoff`]: exponential back-off between tries.
 //! - [`Unwritten`]: what the database refused, kept in memory in order (bounded) until it

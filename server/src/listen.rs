@@ -3,7 +3,7 @@
 //! send a request head, and stopping (no more accepting, HTTP connections finishing what
 //! they serve).
 //!
-//! Each accepted connection is counted by a [`Guard`] that travels inside the connection's
+//! Each accepted connection is counted by a `Guard` that travels inside the connection's
 //! I/O object, so that it is freed exactly when the socket is dropped — when an HTTP
 //! connection ends, and also when a connection upgraded to a WebSocket (whose I/O hyper
 //! hands to the socket's own task) closes. A connection over a cap is answered with one

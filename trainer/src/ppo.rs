@@ -3,7 +3,7 @@
 //!
 //! - [`gae`]: advantages and returns of one trajectory (it ends in a terminal step: games
 //!   always end, by a result or the step limit).
-//! - [`policy_loss`], [`value_loss`]: the losses on burn tensors; [`reference`] computes
+//! - [`policy_loss`], [`value_loss`]: the losses on burn tensors; [`reference`](mod@reference) computes
 //!   the same by hand in f64 for the tests.
 //! - [`Learner::update`]: epochs × shuffled minibatches over the whole cycle's batch; with
 //!   `value_only` (the warm-up) the policy is frozen and only the value network steps.

@@ -4,7 +4,7 @@
 //! - [`decision`]: featurize with the seat's memory, score, filter, pick ([`Seat`]) — what
 //!   the server's routes and match seats and the trainer's rollouts all call;
 //! - [`meta`]: what a file's metadata says (layout, filter: [`Meta`]), which a seat carries;
-//! - [`file`]: ONNX policy files run with tract ([`Policy`]), checked before anyone plays them;
+//! - [`file`](mod@file): ONNX policy files run with tract ([`Policy`]), checked before anyone plays them;
 //! - [`agent`]: a policy as an engine agent ([`PolicyAgent`]), for match seats.
 
 pub mod agent;

@@ -16,7 +16,7 @@ pub mod quota;
 use std::net::{IpAddr, Ipv6Addr};
 use std::sync::Arc;
 
-/// The caller of a request, put in its extensions by [`identify`].
+/// The caller of a request, put in its extensions by [`crate::http::identify`].
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub enum Client {
     /// Sent the admin token: no quotas.

@@ -178,7 +178,7 @@ fn over(request: &Request, limit: usize) -> bool {
 const DISCARD_TIME: Duration = Duration::from_secs(10);
 
 /// Drops the body of `request`, refused before it was read, as it comes: at most `limit`
-/// bytes, for at most [`DISCARD_TIME`], off the route's task, so the answer goes out at
+/// bytes, for at most `DISCARD_TIME` (10 s), off the route's task, so the answer goes out at
 /// once. Most clients send their whole body before they read the answer; one whose body is
 /// left unread fails on a broken pipe instead of reading why it was refused. Nothing is
 /// kept, and a body declared over `limit` is not read at all.
