@@ -99,6 +99,12 @@ pub struct ServerConfig {
           value_parser = clap::value_parser!(u64).range(1..))]
     pub header_read_timeout_ms: u64,
 
+    /// Most milliseconds a request's whole body may take to arrive once its head has
+    /// (a body trickled in slowly holds its connection); past it, 408.
+    #[arg(long, env = "POMMER_BODY_READ_TIMEOUT_MS", default_value_t = 60_000,
+          value_parser = clap::value_parser!(u64).range(1..))]
+    pub body_read_timeout_ms: u64,
+
     /// Most TCP connections open at once on all ports (WebSockets included); a connection
     /// over it is answered 503 and closed.
     #[arg(long, env = "POMMER_MAX_CONNECTIONS", default_value_t = 20_000)]
@@ -314,6 +320,11 @@ impl ServerConfig {
     /// that `POMMER_ADMIN_TOKEN=` cannot open them to requests without a token.
     pub fn admin_token(&self) -> Option<&str> {
         self.admin_token.as_deref().filter(|t| !t.trim().is_empty())
+    }
+
+    /// How long a request's body may take to arrive (`--body-read-timeout-ms`).
+    pub fn body_read_timeout(&self) -> std::time::Duration {
+        std::time::Duration::from_millis(self.body_read_timeout_ms)
     }
 
     /// Defaults for tests: loopback on a free port, data in `dir`.

@@ -347,3 +347,19 @@ async fn every_error_is_json() {
     assert_eq!(status, 413, "{e}");
     assert!(e["error"].is_string(), "{e}");
 }
+
+#[tokio::test]
+async fn a_body_trickled_in_is_answered_408_at_the_body_timeout() {
+    let server = TestServer::start_with(|c| c.body_read_timeout_ms = 300).await;
+    let addr = server.running.addr;
+    // The head says 100 bytes; ten come, then nothing.
+    let head = "POST /matches HTTP/1.1\r\nContent-Type: application/json\r\nContent-Length: 100";
+    let (status, v, took) = raw(addr, head, b"{\"seats\": ").await;
+    assert_eq!(status, 408, "{v}");
+    assert!(
+        v["error"].as_str().unwrap().contains("body-read-timeout"),
+        "{v}"
+    );
+    assert!(took >= Duration::from_millis(250), "{took:?}");
+    assert!(took < Duration::from_secs(4), "{took:?}");
+}

@@ -203,7 +203,13 @@ async fn act(
 ) -> Response {
     let started = Instant::now();
     s.metrics.inc("http_requests_total", label("route", "/act"));
-    let r = match read_json(request, s.config.max_frame_bytes).await {
+    let r = match read_json(
+        request,
+        s.config.max_frame_bytes,
+        s.config.body_read_timeout(),
+    )
+    .await
+    {
         Ok(b) => act_one(&s, &b, &client).await,
         Err(e) => Err(e),
     };
@@ -288,7 +294,13 @@ async fn act_batch(
     let started = Instant::now();
     s.metrics
         .inc("http_requests_total", label("route", "/act/batch"));
-    let r = match read_json(request, s.config.max_frame_bytes).await {
+    let r = match read_json(
+        request,
+        s.config.max_frame_bytes,
+        s.config.body_read_timeout(),
+    )
+    .await
+    {
         Ok(b) => act_many(&s, b, client).await,
         Err(e) => Err(e),
     };

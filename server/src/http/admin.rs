@@ -50,7 +50,12 @@ async fn swap(s: &Arc<AppState>, name: &str, request: Request) -> Result<Vec<u8>
         discard_body(request, s.config.max_policy_bytes);
         return Err(refused);
     }
-    let bytes = read_body(request, s.config.max_policy_bytes).await?;
+    let bytes = read_body(
+        request,
+        s.config.max_policy_bytes,
+        s.config.body_read_timeout(),
+    )
+    .await?;
     let (state, name) = (s.clone(), name.to_string());
     // Loading and checking a model takes tens of milliseconds: off the async workers.
     let swapped = tokio::task::spawn_blocking(move || {

@@ -248,7 +248,7 @@ struct Fields<'a> {
 /// `HttpAgent` sends `application/json`, but the clients of agent containers are not ours
 /// to change, so these routes take the body as it comes.
 async fn fields_of(s: &AppState, body: Request) -> Result<Bytes, ApiError> {
-    read_body(body, s.config.max_frame_bytes).await
+    read_body(body, s.config.max_frame_bytes, s.config.body_read_timeout()).await
 }
 
 fn parse_fields(body: &[u8]) -> Result<Fields<'_>, ApiError> {

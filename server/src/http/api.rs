@@ -139,29 +139,38 @@ pub fn json_bytes(status: StatusCode, body: Vec<u8>) -> Response {
         .into_response()
 }
 
-/// Reads the whole body of `request`, at most `limit` bytes: a `Content-Length` over the
-/// limit is answered 413 before any of the body is read (a client cannot make the server
-/// wait for, or hold, what it will refuse); a body without one (chunked) is refused once it
-/// passes the limit.
-pub async fn read_body(request: Request, limit: usize) -> Result<Bytes, ApiError> {
+/// Reads the whole body of `request`, at most `limit` bytes within `time`: a
+/// `Content-Length` over the limit is answered 413 before any of the body is read (a client
+/// cannot make the server wait for, or hold, what it will refuse); a body without one
+/// (chunked) is refused once it passes the limit; a body still coming after `time` is
+/// answered 408 (a client trickling its body in cannot hold the connection).
+pub async fn read_body(request: Request, limit: usize, time: Duration) -> Result<Bytes, ApiError> {
     if over(&request, limit) {
         return Err(too_large(limit));
     }
-    axum::body::to_bytes(request.into_body(), limit)
-        .await
-        .map_err(|e| {
-            let mut length_limit = false;
-            let mut cause: Option<&dyn std::error::Error> = Some(&e);
-            while let Some(c) = cause {
-                length_limit |= c.to_string().contains("length limit");
-                cause = c.source();
-            }
-            if length_limit {
-                too_large(limit)
-            } else {
-                ApiError::bad(format!("cannot read the body: {e}"))
-            }
-        })
+    let read = axum::body::to_bytes(request.into_body(), limit);
+    let Ok(read) = tokio::time::timeout(time, read).await else {
+        return Err(ApiError::new(
+            StatusCode::REQUEST_TIMEOUT,
+            format!(
+                "the body did not arrive within {} ms (--body-read-timeout-ms)",
+                time.as_millis()
+            ),
+        ));
+    };
+    read.map_err(|e| {
+        let mut length_limit = false;
+        let mut cause: Option<&dyn std::error::Error> = Some(&e);
+        while let Some(c) = cause {
+            length_limit |= c.to_string().contains("length limit");
+            cause = c.source();
+        }
+        if length_limit {
+            too_large(limit)
+        } else {
+            ApiError::bad(format!("cannot read the body: {e}"))
+        }
+    })
 }
 
 /// Whether `request` declares a body longer than `limit` bytes.
@@ -209,7 +218,7 @@ fn too_large(limit: usize) -> ApiError {
 /// (with parameters, such as `; charset=utf-8`) is answered 415 before the body is read.
 /// A web page may send `text/plain` and form bodies to any site without asking (no CORS
 /// preflight); `application/json` it may send only where the server's CORS answer allows.
-pub async fn read_json(request: Request, limit: usize) -> Result<Bytes, ApiError> {
+pub async fn read_json(request: Request, limit: usize, time: Duration) -> Result<Bytes, ApiError> {
     let given = request.headers().get(header::CONTENT_TYPE);
     if !given.is_some_and(is_json) {
         let found = match given {
@@ -221,7 +230,7 @@ pub async fn read_json(request: Request, limit: usize) -> Result<Bytes, ApiError
             format!("Content-Type: expected application/json, found {found}"),
         ));
     }
-    read_body(request, limit).await
+    read_body(request, limit, time).await
 }
 
 /// Whether a `Content-Type` value is JSON (`application/json`, maybe with parameters).

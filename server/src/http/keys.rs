@@ -52,8 +52,8 @@ fn admin(s: &AppState, headers: &HeaderMap) -> Result<(), ApiError> {
 }
 
 /// Reads `{"name": NAME}`.
-async fn name_of(request: Request) -> Result<String, ApiError> {
-    let body = read_json(request, MAX_BODY).await?;
+async fn name_of(s: &AppState, request: Request) -> Result<String, ApiError> {
+    let body = read_json(request, MAX_BODY, s.config.body_read_timeout()).await?;
     let v: Value = serde_json::from_slice(&body)
         .map_err(|e| ApiError::bad(format!("the body is not JSON: {e}")))?;
     let Value::Object(m) = v else {
@@ -84,7 +84,7 @@ async fn admin_create(State(s): State<Arc<AppState>>, request: Request) -> Respo
             discard_body(request, MAX_BODY);
             return Err(e);
         }
-        let name = name_of(request).await?;
+        let name = name_of(&s, request).await?;
         let key = s.keys.create(&name, Origin::Admin).await?;
         tracing::info!(key = %name, "API key made by the operator");
         Ok(made(name, key))
@@ -134,7 +134,7 @@ async fn register(
             ));
         }
         // The name is checked before the registration counts, so a typo costs nothing.
-        let name = name_of(request).await?;
+        let name = name_of(&s, request).await?;
         crate::access::keys::check_name(&name)?;
         s.quotas.check_registration(&client)?;
         let key = s.keys.create(&name, Origin::Registration).await?;

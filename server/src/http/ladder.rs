@@ -152,7 +152,12 @@ async fn register(
     request: Request,
 ) -> Response {
     let r = async {
-        let body = read_json(request, state.config.max_frame_bytes).await?;
+        let body = read_json(
+            request,
+            state.config.max_frame_bytes,
+            state.config.body_read_timeout(),
+        )
+        .await?;
         let name = entrant_name(&body)?;
         let limit = state.quotas.limits(&client).map(|l| l.ladder_entrants);
         let registered = state

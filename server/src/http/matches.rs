@@ -187,7 +187,12 @@ async fn create(
     request: Request,
 ) -> Response {
     let r = async {
-        let body = read_json(request, state.config.max_frame_bytes).await?;
+        let body = read_json(
+            request,
+            state.config.max_frame_bytes,
+            state.config.body_read_timeout(),
+        )
+        .await?;
         let mut m = parse_new_match(&state, &body, client)?;
         let resource = if m.seats.contains(&Seat::Remote) {
             Resource::WaitingMatches
