@@ -182,15 +182,29 @@ impl Keys {
 
     /// The name of the key `key`, if it is a key and not revoked.
     pub async fn lookup(&self, key: &str) -> anyhow::Result<Option<Arc<str>>> {
+        match self.cached(key) {
+            Some(name) => Ok(Some(name)),
+            None => self.fetch(key).await,
+        }
+    }
+
+    /// The name of the key `key` if the cache knows it (read from the table less than
+    /// [`CACHE_TTL`] ago): no database work.
+    pub fn cached(&self, key: &str) -> Option<Arc<str>> {
+        if !key.starts_with(KEY_PREFIX) {
+            return None;
+        }
+        let cache = self.read_cache();
+        let (name, read) = cache.get(&hash(key))?;
+        (read.elapsed() < CACHE_TTL).then(|| name.clone())
+    }
+
+    /// The name of the key `key` as the table has it now (remembered in the cache).
+    pub async fn fetch(&self, key: &str) -> anyhow::Result<Option<Arc<str>>> {
         if !key.starts_with(KEY_PREFIX) {
             return Ok(None);
         }
         let h = hash(key);
-        if let Some((name, read)) = self.read_cache().get(&h) {
-            if read.elapsed() < CACHE_TTL {
-                return Ok(Some(name.clone()));
-            }
-        }
         let name = self
             .db
             .with({

@@ -14,9 +14,10 @@ use crate::config::QuotaLimits;
 use governor::clock::{Clock, DefaultClock};
 use governor::{DefaultDirectRateLimiter, DefaultKeyedRateLimiter, Quota};
 use std::collections::HashMap;
+use std::net::IpAddr;
 use std::num::NonZeroU32;
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// What a client holds, one count each.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -85,8 +86,18 @@ pub struct Quotas {
     anonymous_rate: Option<DefaultKeyedRateLimiter<Client>>,
     /// Self-registrations per address, and in all (ten times as many).
     registrations: Option<(DefaultKeyedRateLimiter<Client>, DefaultDirectRateLimiter)>,
+    /// Unknown keys per address ([`WRONG_KEYS_PER_MINUTE`]), and the addresses refused
+    /// for sending too many, until when.
+    wrong_keys: DefaultKeyedRateLimiter<IpAddr>,
+    guessing: Mutex<HashMap<IpAddr, Instant>>,
     held: Arc<Counts>,
 }
+
+/// Unknown or revoked keys one address may send per minute: each costs a database
+/// look-up (a key the cache does not know), so past these the address's requests with
+/// keys the cache does not know are refused (429, `"quota": "wrong_keys"`) until the
+/// minute's budget refills.
+pub const WRONG_KEYS_PER_MINUTE: u32 = 10;
 
 /// One resource held by one client: given back when dropped.
 pub struct Hold {
@@ -154,9 +165,43 @@ impl Quotas {
             key_rate: limiter(&key),
             anonymous_rate: limiter(&anonymous),
             registrations,
+            wrong_keys: DefaultKeyedRateLimiter::keyed(Quota::per_minute(
+                NonZeroU32::new(WRONG_KEYS_PER_MINUTE).expect("not zero"),
+            )),
+            guessing: Mutex::default(),
             key,
             anonymous,
             held: Arc::default(),
+        }
+    }
+
+    /// Refuses an address that sent too many unknown keys lately, before its next key
+    /// that the cache does not know costs a database look-up.
+    pub fn check_guessing(&self, ip: IpAddr) -> Result<(), OverQuota> {
+        let guessing = self.guessing.lock().unwrap_or_else(|e| e.into_inner());
+        match guessing.get(&ip) {
+            Some(until) if *until > Instant::now() => Err(OverQuota {
+                quota: "wrong_keys",
+                why: format!(
+                    "more than {WRONG_KEYS_PER_MINUTE} unknown or revoked keys a minute \
+                     from this address"
+                ),
+                retry_after_s: until
+                    .saturating_duration_since(Instant::now())
+                    .as_secs()
+                    .max(1),
+            }),
+            _ => Ok(()),
+        }
+    }
+
+    /// Counts an unknown or revoked key sent from `ip`; past the budget, the address is
+    /// refused by [`Quotas::check_guessing`] until it refills.
+    pub fn wrong_key(&self, ip: IpAddr) {
+        if let Err(not_until) = self.wrong_keys.check_key(&ip) {
+            let wait = not_until.wait_time_from(DefaultClock::default().now());
+            let mut guessing = self.guessing.lock().unwrap_or_else(|e| e.into_inner());
+            guessing.insert(ip, Instant::now() + wait);
         }
     }
 
@@ -264,6 +309,10 @@ impl Quotas {
             l.retain_recent();
             l.shrink_to_fit();
         }
+        self.wrong_keys.retain_recent();
+        let now = Instant::now();
+        let mut guessing = self.guessing.lock().unwrap_or_else(|e| e.into_inner());
+        guessing.retain(|_, until| *until > now);
     }
 }
 

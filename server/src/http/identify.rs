@@ -33,9 +33,18 @@ pub async fn identify(
     // lookup (its body is not `Sync`).
     let client = match known_or_key(&s, &request) {
         Ok(Ok(client)) => client,
-        Ok(Err((key, field))) => match lookup(&s, &key, field).await {
-            Ok(client) => client,
-            Err(e) => return refuse(&s, request, e),
+        Ok(Err((key, field, ip))) => match s.keys.cached(&key) {
+            Some(name) => Client::Key(name),
+            // A key the cache does not know costs a database look-up: an address that
+            // sent too many unknown keys is refused before it does, so that made-up keys
+            // cannot flood the database.
+            None => match s.quotas.check_guessing(ip) {
+                Err(over) => return refuse(&s, request, over.into()),
+                Ok(()) => match fetch(&s, &key, field, ip).await {
+                    Ok(client) => client,
+                    Err(e) => return refuse(&s, request, e),
+                },
+            },
         },
         Err(e) => return refuse(&s, request, e),
     };
@@ -51,11 +60,18 @@ fn refuse(s: &AppState, request: Request, e: ApiError) -> Response {
     error_response(&s.metrics, ROUTE, e)
 }
 
-/// The holder of `key` (sent in `field`).
-async fn lookup(s: &AppState, key: &str, field: &'static str) -> Result<Client, ApiError> {
-    match s.keys.lookup(key).await {
+/// The holder of `key` (sent in `field` from `ip`), as the database says; an unknown key
+/// counts against the address's budget of them.
+async fn fetch(
+    s: &AppState,
+    key: &str,
+    field: &'static str,
+    ip: IpAddr,
+) -> Result<Client, ApiError> {
+    match s.keys.fetch(key).await {
         Ok(Some(name)) => Ok(Client::Key(name)),
         Ok(None) => {
+            s.quotas.wrong_key(ip);
             Err(ApiError::new(StatusCode::UNAUTHORIZED, "unknown or revoked API key").at(field))
         }
         Err(e) => Err(ApiError::new(
@@ -65,12 +81,12 @@ async fn lookup(s: &AppState, key: &str, field: &'static str) -> Result<Client, 
     }
 }
 
+/// A key a request sends: the key, where it was sent, and the sender's address.
+type SentKey = (String, &'static str, IpAddr);
+
 /// The client of `request` when it is known without the keys (the operator, or anonymous),
-/// or else the key it sends and where.
-fn known_or_key(
-    s: &AppState,
-    request: &Request,
-) -> Result<Result<Client, (String, &'static str)>, ApiError> {
+/// or else the key it sends.
+fn known_or_key(s: &AppState, request: &Request) -> Result<Result<Client, SentKey>, ApiError> {
     let ip = address(s, request)?;
     let Some((key, field)) = credential(request) else {
         return anonymous(s, request, ip).map(Ok);
@@ -82,7 +98,7 @@ fn known_or_key(
     if request.uri().path().starts_with("/admin/") {
         return Ok(Ok(Client::Anonymous(ip)));
     }
-    Ok(Err((key.to_string(), field)))
+    Ok(Err((key.to_string(), field, ip)))
 }
 
 /// An anonymous client at `ip`, if anonymous clients may send `request`.

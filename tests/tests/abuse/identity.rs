@@ -241,6 +241,19 @@ async fn the_request_rate_is_per_client() {
         let (status, _, _) = send(client("127.0.0.1", Some(&key)).get(s.url("/healthz"))).await;
         assert_eq!(status, 200);
     }
+    // Made-up keys cost a database look-up each: ten a minute per address, then 429.
+    let guesser = client("127.0.0.4", Some("pmk_guess"));
+    let mut answers = Vec::new();
+    for _ in 0..20 {
+        answers.push(send(guesser.get(s.url("/matches"))).await);
+    }
+    let statuses: Vec<u16> = answers.iter().map(|a| a.0).collect();
+    assert_eq!(statuses[..10], [401; 10], "{statuses:?}");
+    let refused = answers.into_iter().find(|a| a.0 == 429).expect("refused");
+    assert_quota(refused, "wrong_keys");
+    // A key the cache knows still works from that address: it costs no look-up.
+    let (status, _, _) = send(client("127.0.0.4", Some(&key)).get(s.url("/healthz"))).await;
+    assert_eq!(status, 200);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
