@@ -285,11 +285,6 @@ impl Arena {
         }
     }
 
-    /// Results waiting to be written now.
-    pub fn unwritten(&self) -> usize {
-        self.unwritten.len()
-    }
-
     /// The ids of the matches whose results wait to be written, oldest first.
     pub fn unwritten_ids(&self) -> Vec<String> {
         self.unwritten.ids()
@@ -323,20 +318,20 @@ impl Arena {
         self.running.load(Ordering::Acquire)
     }
 
+    /// Whether matches may start at all: not while the server drains, nor while the kept
+    /// results are at their cap.
+    fn accepting(&self) -> bool {
+        !self.draining.load(Ordering::Acquire) && !self.unwritten.is_full()
+    }
+
     /// Whether another match may start now.
     pub fn has_room(&self) -> bool {
-        !self.draining.load(Ordering::Acquire)
-            && self.running() < self.max_matches
-            && !self.unwritten.is_full()
+        self.accepting() && self.running() < self.max_matches
     }
 
     /// Takes a place for a match, unless `max_matches` are running.
     pub fn try_reserve(&self) -> Option<Slot> {
-        // No match starts while the kept results are at their cap.
-        if self.unwritten.is_full() {
-            return None;
-        }
-        if self.draining.load(Ordering::Acquire) {
+        if !self.accepting() {
             return None;
         }
         let mut cur = self.running.load(Ordering::Acquire);

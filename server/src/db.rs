@@ -209,8 +209,8 @@ fn record(row: &rusqlite::Row<'_>) -> rusqlite::Result<MatchRecord> {
 }
 
 /// Opens (creating with its schema) the database at `path` for a tool beside a server
-/// that may be running on it (`server keys`): it waits for the server's writes, and leaves
-/// the server's matches as they are.
+/// that may be running on it (`server keys`, `server backup`): it waits for the server's
+/// writes, and leaves the server's matches as they are. [`Db::open`] starts from it.
 pub fn open_beside_server(path: &Path) -> anyhow::Result<Connection> {
     let mut conn = Connection::open(path)?;
     conn.busy_timeout(std::time::Duration::from_secs(5))?;
@@ -273,12 +273,8 @@ impl Db {
     /// for their players when the server last stopped are marked `expired` (they never
     /// started, and the retention purge deletes them in time), those running `aborted`.
     pub fn open(path: &Path) -> anyhow::Result<Db> {
-        let mut conn = Connection::open(path)?;
-        conn.busy_timeout(std::time::Duration::from_secs(5))?;
-        conn.pragma_update(None, "journal_mode", "WAL")?;
+        let conn = open_beside_server(path)?;
         conn.pragma_update(None, "synchronous", "NORMAL")?;
-        conn.pragma_update(None, "foreign_keys", "ON")?;
-        migrate(&mut conn)?;
         conn.execute(
             "UPDATE matches SET status = 'expired' WHERE status = 'waiting'",
             [],

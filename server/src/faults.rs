@@ -24,7 +24,10 @@ pub const RETRY_FIRST: Duration = Duration::from_millis(500);
 /// The longest wait between tries of a failed write.
 pub const RETRY_MAX: Duration = Duration::from_secs(30);
 
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+/// Locks `m`, also when a holder panicked: what it guards is counts and queues that stay
+/// consistent between statements, and a panic in one request must not fail every later
+/// one.
+pub fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 

@@ -180,14 +180,6 @@ impl Keys {
         }
     }
 
-    /// The name of the key `key`, if it is a key and not revoked.
-    pub async fn lookup(&self, key: &str) -> anyhow::Result<Option<Arc<str>>> {
-        match self.cached(key) {
-            Some(name) => Ok(Some(name)),
-            None => self.fetch(key).await,
-        }
-    }
-
     /// The name of the key `key` if the cache knows it (read from the table less than
     /// [`CACHE_TTL`] ago): no database work.
     pub fn cached(&self, key: &str) -> Option<Arc<str>> {

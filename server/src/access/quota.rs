@@ -11,6 +11,7 @@
 
 use super::Client;
 use crate::config::QuotaLimits;
+use crate::faults::lock;
 use governor::clock::{Clock, DefaultClock};
 use governor::{DefaultDirectRateLimiter, DefaultKeyedRateLimiter, Quota};
 use std::collections::HashMap;
@@ -121,7 +122,7 @@ impl Hold {
             owner: self.owner.clone(),
             resource,
         };
-        let mut counts = self.counts.lock().unwrap_or_else(|e| e.into_inner());
+        let mut counts = lock(&self.counts);
         *counts.entry((next.owner.clone(), resource)).or_insert(0) += 1;
         drop(counts);
         // `self` is dropped here, giving back the old place.
@@ -131,7 +132,7 @@ impl Hold {
 
 impl Drop for Hold {
     fn drop(&mut self) {
-        let mut counts = self.counts.lock().unwrap_or_else(|e| e.into_inner());
+        let mut counts = lock(&self.counts);
         let k = (std::mem::take(&mut self.owner), self.resource);
         if let Some(n) = counts.get_mut(&k) {
             *n -= 1;
@@ -178,7 +179,7 @@ impl Quotas {
     /// Refuses an address that sent too many unknown keys lately, before its next key
     /// that the cache does not know costs a database look-up.
     pub fn check_guessing(&self, ip: IpAddr) -> Result<(), OverQuota> {
-        let guessing = self.guessing.lock().unwrap_or_else(|e| e.into_inner());
+        let guessing = lock(&self.guessing);
         match guessing.get(&ip) {
             Some(until) if *until > Instant::now() => Err(OverQuota {
                 quota: "wrong_keys",
@@ -200,7 +201,7 @@ impl Quotas {
     pub fn wrong_key(&self, ip: IpAddr) {
         if let Err(not_until) = self.wrong_keys.check_key(&ip) {
             let wait = not_until.wait_time_from(DefaultClock::default().now());
-            let mut guessing = self.guessing.lock().unwrap_or_else(|e| e.into_inner());
+            let mut guessing = lock(&self.guessing);
             guessing.insert(ip, Instant::now() + wait);
         }
     }
@@ -269,7 +270,7 @@ impl Quotas {
 
     fn take(&self, client: &Client, resource: Resource, limit: usize) -> Option<Hold> {
         let owner = client.owner();
-        let mut counts = self.held.lock().unwrap_or_else(|e| e.into_inner());
+        let mut counts = lock(&self.held);
         let n = counts.entry((owner.clone(), resource)).or_insert(0);
         if *n >= limit {
             return None;
@@ -284,7 +285,7 @@ impl Quotas {
 
     /// How many of `resource` `client` holds.
     pub fn held(&self, client: &Client, resource: Resource) -> usize {
-        let counts = self.held.lock().unwrap_or_else(|e| e.into_inner());
+        let counts = lock(&self.held);
         counts
             .get(&(client.owner(), resource))
             .copied()
@@ -311,7 +312,7 @@ impl Quotas {
         }
         self.wrong_keys.retain_recent();
         let now = Instant::now();
-        let mut guessing = self.guessing.lock().unwrap_or_else(|e| e.into_inner());
+        let mut guessing = lock(&self.guessing);
         guessing.retain(|_, until| *until > now);
     }
 }

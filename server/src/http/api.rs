@@ -233,6 +233,26 @@ pub async fn read_json(request: Request, limit: usize, time: Duration) -> Result
     read_body(request, limit, time).await
 }
 
+/// Reads a body that is `{"name": NAME}` and nothing else (a ladder entrant's, a key's);
+/// `what` names the thing in the error for a missing name ("the key's name").
+pub fn name_body(body: &[u8], what: &str) -> Result<String, ApiError> {
+    let v: serde_json::Value = serde_json::from_slice(body)
+        .map_err(|e| ApiError::bad(format!("the body is not JSON: {e}")))?;
+    let serde_json::Value::Object(m) = v else {
+        return Err(ApiError::bad("the body must be a JSON object"));
+    };
+    if let Some(key) = m.keys().find(|k| k.as_str() != "name") {
+        return Err(
+            ApiError::bad(format!("unknown field '{key}' (the one field is name)")).at(key),
+        );
+    }
+    match m.get("name") {
+        Some(serde_json::Value::String(s)) => Ok(s.clone()),
+        Some(other) => Err(ApiError::bad(format!("expected a string, found {other}")).at("name")),
+        None => Err(ApiError::bad(format!("missing: {what}")).at("name")),
+    }
+}
+
 /// Whether a `Content-Type` value is JSON (`application/json`, maybe with parameters).
 pub fn is_json(content_type: &HeaderValue) -> bool {
     let essence = content_type.as_bytes().split(|&b| b == b';').next();

@@ -15,14 +15,14 @@
 use crate::access::keys::{KeyError, Origin};
 use crate::access::Client;
 use crate::http::admin::authorize;
-use crate::http::api::{answer, discard_body, read_json, ApiError};
+use crate::http::api::{answer, discard_body, name_body, read_json, ApiError};
 use crate::AppState;
 use axum::extract::{Path, Request, State};
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{delete, post};
 use axum::{Extension, Json, Router};
-use serde_json::{json, Value};
+use serde_json::json;
 use std::sync::Arc;
 
 /// Largest body of a key request (`{"name": ...}`).
@@ -54,19 +54,7 @@ fn admin(s: &AppState, headers: &HeaderMap) -> Result<(), ApiError> {
 /// Reads `{"name": NAME}`.
 async fn name_of(s: &AppState, request: Request) -> Result<String, ApiError> {
     let body = read_json(request, MAX_BODY, s.config.body_read_timeout()).await?;
-    let v: Value = serde_json::from_slice(&body)
-        .map_err(|e| ApiError::bad(format!("the body is not JSON: {e}")))?;
-    let Value::Object(m) = v else {
-        return Err(ApiError::bad("the body must be a JSON object"));
-    };
-    if let Some(k) = m.keys().find(|k| k.as_str() != "name") {
-        return Err(ApiError::bad(format!("unknown field '{k}' (the one field is name)")).at(k));
-    }
-    match m.get("name") {
-        Some(Value::String(s)) => Ok(s.clone()),
-        Some(other) => Err(ApiError::bad(format!("expected a string, found {other}")).at("name")),
-        None => Err(ApiError::bad("missing: the key's name").at("name")),
-    }
+    name_body(&body, "the key's name")
 }
 
 /// A made key's answer.

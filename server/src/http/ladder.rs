@@ -17,7 +17,7 @@
 
 use crate::access::Client;
 use crate::hosted::POLICY_PREFIX;
-use crate::http::api::{answer, read_json, ApiError};
+use crate::http::api::{answer, name_body, read_json, ApiError};
 use crate::ladder::{self, store, RegisterError};
 use crate::{viewer, AppState};
 use axum::extract::{Path, Query, Request, State};
@@ -179,23 +179,7 @@ async fn register(
 
 /// Reads a `POST /ladder/entrants` body: `{"name": NAME}`.
 fn entrant_name(body: &[u8]) -> Result<String, ApiError> {
-    let v: Value = serde_json::from_slice(body)
-        .map_err(|e| ApiError::bad(format!("the body is not JSON: {e}")))?;
-    let Value::Object(m) = v else {
-        return Err(ApiError::bad("the body must be a JSON object"));
-    };
-    if let Some(key) = m.keys().find(|k| k.as_str() != "name") {
-        return Err(
-            ApiError::bad(format!("unknown field '{key}' (the one field is name)")).at(key),
-        );
-    }
-    let name = match m.get("name") {
-        Some(Value::String(s)) => s.clone(),
-        Some(other) => {
-            return Err(ApiError::bad(format!("expected a string, found {other}")).at("name"))
-        }
-        None => return Err(ApiError::bad("missing: the entrant's name").at("name")),
-    };
+    let name = name_body(body, "the entrant's name")?;
     if name.starts_with(POLICY_PREFIX) {
         return Err(ApiError::bad(format!(
             "'{name}': names starting with '{POLICY_PREFIX}' are hosted policies'"

@@ -29,7 +29,7 @@ use crate::access::{keys, Client};
 use crate::arena::{self, Arena, MatchSpec, Seat, DEFAULT_ENV};
 use crate::db::{self, Db, Finished};
 use crate::error_throttled;
-use crate::faults::{Backoff, LogThrottle, LOG_INTERVAL, RETRY_FIRST, RETRY_MAX};
+use crate::faults::{lock, Backoff, LogThrottle, LOG_INTERVAL, RETRY_FIRST, RETRY_MAX};
 use crate::hosted::{AgentHost, POLICY_PREFIX};
 use crate::ws::lobby::Lobby;
 use rand::seq::IndexedRandom;
@@ -128,10 +128,6 @@ fn side_result(winners: &[u8]) -> SideResult {
         Some(_) => SideResult::Side1,
         None => SideResult::Tie,
     }
-}
-
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 impl Ladder {

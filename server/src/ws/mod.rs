@@ -65,15 +65,7 @@ async fn refuse(mut socket: WebSocket, state: &AppState, over: OverQuota) {
     state
         .metrics
         .inc("ws_errors_total", label("kind", "over_quota"));
-    let _ = socket
-        .send(Message::text(protocol::fail_reply(&over.to_string())))
-        .await;
-    let _ = socket
-        .send(Message::Close(Some(CloseFrame {
-            code: close_code::POLICY,
-            reason: over.quota.into(),
-        })))
-        .await;
+    close_with(&mut socket, &over.to_string(), over.quota).await;
 }
 
 /// Bytes of the read buffer each connection allocates up front (tungstenite's default,
@@ -246,20 +238,26 @@ async fn send_by(socket: &mut WebSocket, msg: Message, deadline: Option<Instant>
 /// Close frame, the client's Close in answer.
 const CLOSE_GRACE: Duration = Duration::from_secs(2);
 
-/// Tells an idle connection why it is closed (`fail`, then a Close frame) and waits
-/// briefly for the client's Close, so that its kernel gets both before the socket goes.
+/// Tells an idle connection why it is closed.
 async fn close_idle(socket: &mut WebSocket, limit_s: u64) {
     let why = format!(
         "closed: joined no room within {limit_s} s of connecting or of its last request \
          (the server's --ws-join-timeout-s)"
     );
+    close_with(socket, &why, "join timeout").await;
+}
+
+/// Closes a connection the server refuses: `fail` with `why`, then a Close frame (1008,
+/// `reason`), then a brief wait for the client's Close, so that its kernel gets both
+/// before the socket goes; all within [`CLOSE_GRACE`], as the client may not read.
+async fn close_with(socket: &mut WebSocket, why: &str, reason: &'static str) {
     let close = CloseFrame {
         code: close_code::POLICY,
-        reason: "join timeout".into(),
+        reason: reason.into(),
     };
     let _ = tokio::time::timeout(CLOSE_GRACE, async {
         socket
-            .send(Message::text(protocol::fail_reply(&why)))
+            .send(Message::text(protocol::fail_reply(why)))
             .await?;
         socket.send(Message::Close(Some(close))).await?;
         while let Some(Ok(msg)) = socket.recv().await {
