@@ -3,7 +3,7 @@
 //! [`arena::Listener`] that tells the lobby and the ladder what happens to matches.
 
 use crate::config::ServerConfig;
-use crate::db::{Db, Finished};
+use crate::db::{Db, Finished, Rated};
 use crate::ws::lobby::{self, Lobby};
 use crate::{access, arena, hosted, http, ladder, listen, metrics, retention, viewer, ws};
 use arena::{Arena, MatchSpec};
@@ -112,13 +112,8 @@ impl arena::Listener for ArenaListener {
         self.lobby.add_pending(waiting);
     }
 
-    fn storing(
-        &self,
-        tx: &rusqlite::Transaction<'_>,
-        spec: &MatchSpec,
-        finished: &Finished,
-    ) -> rusqlite::Result<()> {
-        self.ladder.store_result(tx, &spec.id, finished)
+    fn rated(&self, spec: &MatchSpec, finished: &Finished) -> Option<Rated> {
+        self.ladder.rated(&spec.id, finished)
     }
 
     fn ended(&self, spec: &MatchSpec) {
@@ -130,7 +125,11 @@ impl arena::Listener for ArenaListener {
 /// lobby, the ladder, and the arena that tells the lobby and the ladder of its matches.
 async fn subsystems(config: ServerConfig) -> anyhow::Result<AppState> {
     std::fs::create_dir_all(&config.data_dir)?;
-    let db = Db::open(&config.data_dir.join("pommer.db"))?;
+    let at = config.location();
+    let db = Db::open(&at, &config.replica_name())
+        .await
+        .map_err(|e| e.context(format!("opening the database {at}")))?;
+    tracing::info!(database = %at, replica = db.replica(), "database open");
     if let Some(mb) = config.db_max_mb {
         db.set_max_bytes(Some(mb.saturating_mul(1 << 20))).await?;
     }
@@ -170,11 +169,14 @@ async fn subsystems(config: ServerConfig) -> anyhow::Result<AppState> {
         },
     ));
     let keys = Arc::new(access::keys::Keys::new(db.clone()));
-    let quotas = Arc::new(access::quota::Quotas::new(
-        config.key_quotas.limits(),
-        config.anonymous_quotas.limits(),
-        config.registrations_per_hour,
-    ));
+    let quotas = Arc::new(
+        access::quota::Quotas::new(
+            config.key_quotas.limits(),
+            config.anonymous_quotas.limits(),
+            config.registrations_per_hour,
+        )
+        .shared_in(&db),
+    );
     Ok(AppState {
         config,
         agents,
@@ -186,6 +188,28 @@ async fn subsystems(config: ServerConfig) -> anyhow::Result<AppState> {
         keys,
         quotas,
     })
+}
+
+/// Writes this replica's heartbeat every [`crate::db::HEARTBEAT_MS`], frees what dead
+/// replicas left, and keeps the claims of the `/act` sessions alive here (dropping the
+/// others'). With SQLite, nothing to do.
+async fn heartbeat(db: Db, agents: Arc<hosted::AgentHost>) {
+    static FAILED: crate::faults::LogThrottle =
+        crate::faults::LogThrottle::new(crate::faults::LOG_INTERVAL);
+    if !db.replicated() {
+        return;
+    }
+    let mut every = tokio::time::interval(Duration::from_millis(crate::db::HEARTBEAT_MS));
+    loop {
+        every.tick().await;
+        let beat = async {
+            db.reap(false).await?;
+            db.keep_sessions(agents.session_keys()).await
+        };
+        if let Err(e) = beat.await {
+            crate::error_throttled!(FAILED, "replica heartbeat: {e:#}");
+        }
+    }
 }
 
 /// Opens the database, loads the agents and starts serving; returns once listening.
@@ -216,6 +240,15 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<Running> {
     }
     tasks.push(tokio::spawn(access::quota::forget_quiet_clients(
         state.quotas.clone(),
+    )));
+    tasks.push(tokio::spawn(heartbeat(
+        state.db.clone(),
+        state.agents.clone(),
+    )));
+    tasks.push(tokio::spawn(crate::policy_sync::run(
+        state.db.clone(),
+        state.agents.clone(),
+        config.policies.clone(),
     )));
     tasks.push(tokio::spawn(retention::run(
         state.db.clone(),

@@ -27,7 +27,7 @@
 
 use crate::access::quota::Hold;
 use crate::access::Client;
-use crate::db::{self, Db, Finished, MatchRecord};
+use crate::db::{self, Db, Finished, MatchRecord, Rated};
 use crate::error_throttled;
 use crate::faults::{Backoff, LogThrottle, Unwritten, LOG_INTERVAL, RETRY_FIRST, RETRY_MAX};
 use crate::hosted::AgentHost;
@@ -160,18 +160,14 @@ pub trait Listener: Send + Sync {
     /// seats them and starts it ([`Arena::start`]), or lets it expire.
     fn waiting(&self, match_: Waiting);
 
-    /// Match `spec` finished as `finished`: called inside the database transaction that
-    /// stores the result, so that what goes with it is stored with it or not at all.
-    fn storing(
-        &self,
-        tx: &rusqlite::Transaction<'_>,
-        spec: &MatchSpec,
-        finished: &Finished,
-    ) -> rusqlite::Result<()>;
+    /// Match `spec` finished as `finished`: the rating change its result is stored with
+    /// (in one transaction, so both are stored or neither), if it is rated. Asked again
+    /// on each try of a kept result.
+    fn rated(&self, spec: &MatchSpec, finished: &Finished) -> Option<Rated>;
 
     /// Match `spec` ended (finished or aborted) and gave back its place; for a finished
     /// match, once its result is stored (later, for a result kept while the database
-    /// refused it: [`Listener::storing`] is called again on each try until one commits).
+    /// refused it: [`Listener::rated`] is called again on each try until one commits).
     fn ended(&self, spec: &MatchSpec);
 }
 
@@ -596,14 +592,12 @@ impl Arena {
         stored
     }
 
-    /// Writes a finished match's result with what the listener stores with it, in one
-    /// transaction.
+    /// Writes a finished match's result with the rating change the listener gives it, in
+    /// one transaction.
     async fn write_result(&self, kept: Kept) -> anyhow::Result<()> {
-        let (listener, spec) = (self.listener.clone(), kept.spec.clone());
-        let also =
-            move |tx: &rusqlite::Transaction<'_>, f: &Finished| listener.storing(tx, &spec, f);
+        let rated = self.listener.rated(&kept.spec, &kept.finished);
         self.db
-            .finish_match_with(&kept.spec.id, kept.finished, also)
+            .finish_match(&kept.spec.id, kept.finished, rated)
             .await
     }
 

@@ -1,5 +1,6 @@
 //! The server's settings: command-line flags, each also read from an environment variable.
 
+use crate::db::Location;
 use clap::Parser;
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -13,9 +14,22 @@ pub struct ServerConfig {
     #[arg(long, env = "POMMER_BIND", default_value = "127.0.0.1:5050")]
     pub bind: SocketAddr,
 
-    /// Directory for the SQLite database (`pommer.db`, created with its schema on first start).
+    /// Directory for the server's data: the SQLite database `pommer.db` unless
+    /// `--database` says otherwise.
     #[arg(long, env = "POMMER_DATA_DIR", default_value = "./data", global = true)]
     pub data_dir: PathBuf,
+
+    /// The database: `sqlite://PATH` (default `sqlite://DATA_DIR/pommer.db`; one server
+    /// process) or `postgres://USER@HOST/DB` (several replicas may share it; see
+    /// docs/deploy.md). Created with its schema on first start.
+    #[arg(long, env = "POMMER_DATABASE", global = true, value_parser = parse_location)]
+    pub database: Option<Location>,
+
+    /// This server process's name among the replicas of one PostgreSQL database (default:
+    /// the host's name). Two processes running at once need two names: what a replica
+    /// left running is marked aborted when a replica of its name starts.
+    #[arg(long, env = "POMMER_REPLICA")]
+    pub replica: Option<String>,
 
     /// Directory of ONNX policy files; each `NAME.onnx` is hosted as agent `ppo:NAME`.
     #[arg(long, env = "POMMER_POLICIES", default_value = "./policies")]
@@ -199,15 +213,19 @@ pub enum Anonymous {
 /// What `server` does instead of serving.
 #[derive(clap::Subcommand, Debug, Clone)]
 pub enum Command {
-    /// API keys, on the database in `--data-dir` (the server may be running).
+    /// API keys, on the database (the server may be running).
     Keys {
         #[command(subcommand)]
         action: KeysCommand,
     },
-    /// Writes a consistent copy of the database in `--data-dir` to PATH (a new file), also
-    /// while the server runs; to restore, stop the server and put the copy in place of
-    /// `pommer.db`.
+    /// Writes a consistent copy of the SQLite database to PATH (a new file), also while
+    /// the server runs; to restore, stop the server and put the copy in place of
+    /// `pommer.db`. (PostgreSQL: `pg_dump`.)
     Backup { path: PathBuf },
+    /// Checks the ladder's ratings against its recorded matches (the server may be
+    /// running): every rating chain unbroken, every game counted once. Exits 1 when they
+    /// disagree, naming the first disagreement.
+    CheckLadder,
 }
 
 /// `server keys ...`.
@@ -286,6 +304,10 @@ quota_flags!(AnonymousQuotas, "anonymous", "POMMER_ANONYMOUS", "each IP address 
     rate: 200, burst: 400, sockets: 16, waiting: 4, running: 2, sessions: 64,
     entrants: 2);
 
+fn parse_location(s: &str) -> Result<Location, String> {
+    s.parse()
+}
+
 fn parse_agent_port(s: &str) -> Result<(u16, String), String> {
     let (port, agent) = s
         .split_once('=')
@@ -327,12 +349,36 @@ impl ServerConfig {
         std::time::Duration::from_millis(self.body_read_timeout_ms)
     }
 
+    /// Where the database is: `--database`, or the SQLite file in `--data-dir`.
+    pub fn location(&self) -> Location {
+        self.database
+            .clone()
+            .unwrap_or_else(|| Location::Sqlite(self.data_dir.join("pommer.db")))
+    }
+
+    /// This process's replica name: `--replica`, or the host's name.
+    pub fn replica_name(&self) -> String {
+        if let Some(r) = self.replica.as_ref().filter(|r| !r.trim().is_empty()) {
+            return r.clone();
+        }
+        std::fs::read_to_string("/etc/hostname")
+            .ok()
+            .map(|h| h.trim().to_string())
+            .filter(|h| !h.is_empty())
+            .unwrap_or_else(|| "server".to_string())
+    }
+
     /// Defaults for tests: loopback on a free port, data in `dir`.
     pub fn for_tests(dir: &std::path::Path) -> ServerConfig {
         let mut c = ServerConfig::parse_from(["server"]);
         c.bind = "127.0.0.1:0".parse().expect("address");
         c.data_dir = dir.join("data");
         c.policies = dir.join("policies");
+        // Servers of one test may share a PostgreSQL database: each is its own replica.
+        c.replica = Some(format!(
+            "test-{}",
+            &uuid::Uuid::new_v4().simple().to_string()[..8]
+        ));
         // Functional tests send thousands of requests a second from one address; the
         // abuse tests set the rates they test.
         c.anonymous_quotas.rate = 0;

@@ -343,6 +343,16 @@ impl AgentHost {
         self.sessions.len()
     }
 
+    /// Whether `client`'s session `id` is alive here.
+    pub fn holds_session(&self, client: &Client, id: &str) -> bool {
+        self.sessions.holds(&session_key(client, id))
+    }
+
+    /// The keys ([`session_key`]) of the sessions alive here.
+    pub fn session_keys(&self) -> Vec<String> {
+        self.sessions.live_keys()
+    }
+
     /// Drops the sessions idle for longer than the idle timeout; returns how many.
     pub fn sweep_sessions(&self) -> usize {
         self.sessions.sweep()
@@ -352,6 +362,12 @@ impl AgentHost {
 // ---------------------------------------------------------------------------------------
 // Sessions
 // ---------------------------------------------------------------------------------------
+
+/// The key of `client`'s session `id`: session ids are per client, so two clients may
+/// each have a session `a`.
+pub fn session_key(client: &Client, id: &str) -> String {
+    format!("{}\n{id}", client.owner())
+}
 
 /// What a session keeps between requests.
 enum Held {
@@ -438,7 +454,7 @@ impl Sessions {
         if id.is_empty() || id.len() > MAX_SESSION_ID {
             return Err(SessionError::BadId);
         }
-        let (raw, key) = (id, format!("{}\n{id}", owner.client.owner()));
+        let (raw, key) = (id, session_key(owner.client, id));
         let id = key.as_str();
         let now = self.now_ms();
         let mut map = self.map.lock().unwrap_or_else(|p| p.into_inner());
@@ -475,6 +491,22 @@ impl Sessions {
 
     fn len(&self) -> usize {
         self.map.lock().unwrap_or_else(|p| p.into_inner()).len()
+    }
+
+    /// The keys of the sessions alive now.
+    fn live_keys(&self) -> Vec<String> {
+        let now = self.now_ms();
+        let map = self.map.lock().unwrap_or_else(|p| p.into_inner());
+        map.iter()
+            .filter(|(_, s)| !self.expired(s, now))
+            .map(|(k, _)| k.clone())
+            .collect()
+    }
+
+    fn holds(&self, key: &str) -> bool {
+        let now = self.now_ms();
+        let map = self.map.lock().unwrap_or_else(|p| p.into_inner());
+        map.get(key).is_some_and(|s| !self.expired(s, now))
     }
 
     fn sweep(&self) -> usize {

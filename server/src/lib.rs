@@ -13,7 +13,9 @@
 //! - [`ws`]: the reference's WebSocket match protocol, rooms and matchmaking.
 //! - [`ladder`]: ladder entrants, team ratings and the scheduler of ladder matches.
 //! - [`viewer`]: the web viewer's pages and the spectator WebSocket.
-//! - [`db`]: the SQLite database of matches, replays and the ladder.
+//! - [`db`]: the storage of matches, replays, the ladder and keys: SQLite (one process)
+//!   or PostgreSQL (replicas).
+//! - [`policy_sync`]: policies uploaded to one replica served by all.
 //! - [`http`]: the HTTP routes.
 //! - [`faults`]: what repeats when something fails: log throttling, back-off, the
 //!   results kept while the database refuses them.
@@ -33,6 +35,7 @@ pub mod http;
 pub mod ladder;
 pub mod listen;
 pub mod metrics;
+pub mod policy_sync;
 pub mod retention;
 pub mod viewer;
 pub mod ws;

@@ -1,8 +1,9 @@
 //! `server`: start the Pommerman server (see `server --help`).
 
 use clap::Parser;
-use server::access::keys::{self, Origin};
+use server::access::keys::{Keys, Origin};
 use server::config::{Command, KeysCommand};
+use server::db::{Db, Location};
 use server::ServerConfig;
 
 #[tokio::main]
@@ -15,8 +16,9 @@ async fn main() {
     let config = ServerConfig::parse();
     if let Some(command) = &config.command {
         let done = match command {
-            Command::Keys { action } => keys(&config, action),
-            Command::Backup { path } => backup(&config, path),
+            Command::Keys { action } => keys(&config, action).await,
+            Command::Backup { path } => backup(&config, path).await,
+            Command::CheckLadder => check_ladder(&config).await,
         };
         if let Err(e) = done {
             eprintln!("error: {e:#}");
@@ -55,31 +57,51 @@ async fn main() {
     }
 }
 
-/// `server backup PATH`: a consistent copy of the database, while the server may run.
-fn backup(config: &ServerConfig, to: &std::path::Path) -> anyhow::Result<()> {
-    let from = config.data_dir.join("pommer.db");
-    if !from.exists() {
-        anyhow::bail!("no database at {}", from.display());
+/// `server backup PATH`: a consistent copy of the SQLite database, while the server may run.
+async fn backup(config: &ServerConfig, to: &std::path::Path) -> anyhow::Result<()> {
+    let at = config.location();
+    if let Location::Sqlite(from) = &at {
+        if !from.exists() {
+            anyhow::bail!("no database at {}", from.display());
+        }
     }
-    let c = server::db::open_beside_server(&from)?;
-    server::db::backup(&c, to)?;
-    println!("{} written from {}", to.display(), from.display());
+    let db = Db::open_beside_server(&at).await?;
+    let done = db.backup(to).await;
+    db.close().await?;
+    done?;
+    println!("{} written from {at}", to.display());
     Ok(())
+}
+
+/// `server check-ladder`: the ladder's consistency check, printed.
+async fn check_ladder(config: &ServerConfig) -> anyhow::Result<()> {
+    match server::ladder::check::check_database(&config.location()).await {
+        Ok(c) => {
+            println!(
+                "consistent: {} entrants, {} ladder matches",
+                c.entrants, c.matches
+            );
+            Ok(())
+        }
+        Err(e) => {
+            eprintln!("inconsistent: {e}");
+            std::process::exit(1);
+        }
+    }
 }
 
 /// `server keys ...`: works on the database directly, so it needs no running server (and
 /// no admin token) and may run beside one.
-fn keys(config: &ServerConfig, action: &KeysCommand) -> anyhow::Result<()> {
-    std::fs::create_dir_all(&config.data_dir)?;
-    let c = server::db::open_beside_server(&config.data_dir.join("pommer.db"))?;
+async fn keys(config: &ServerConfig, action: &KeysCommand) -> anyhow::Result<()> {
+    let keys = Keys::new(Db::open_beside_server(&config.location()).await?);
     match action {
         KeysCommand::Create { name } => {
-            let key = keys::create(&c, name, Origin::Cli)?;
+            let key = keys.create(name, Origin::Cli).await?;
             eprintln!("key '{name}' made; it is shown only now:");
             println!("{key}");
         }
         KeysCommand::List => {
-            for k in keys::list(&c)? {
+            for k in keys.list().await? {
                 let state = match k.revoked_at_ms {
                     Some(ms) => format!("revoked at {ms}"),
                     None => "active".to_string(),
@@ -88,11 +110,11 @@ fn keys(config: &ServerConfig, action: &KeysCommand) -> anyhow::Result<()> {
             }
         }
         KeysCommand::Revoke { name } => {
-            keys::revoke(&c, name)?;
+            keys.revoke(name).await?;
             println!("key '{name}' revoked");
         }
     }
-    Ok(())
+    keys.close().await
 }
 
 /// WebSocket connections closed since the last trim that make [`trim_after_closes`] trim.

@@ -1,22 +1,34 @@
 //! The server's commands that work on a data directory, as an operator runs them (the real
 //! binary, `CARGO_BIN_EXE_server`):
-//! - `server keys create|list|revoke`: the key is printed once, the database keeps only its
-//!   hash, the listing never shows it, revoking twice is an error, and a bad name is
-//!   refused with a message and exit status 2;
+//! - `server keys create|list|revoke`, on SQLite and on PostgreSQL (`--database`): the key
+//!   is printed once, the database keeps only its hash, the listing never shows it,
+//!   revoking twice is an error, and a bad name is refused with a message and exit
+//!   status 2;
 //! - `server backup PATH`: a copy of the database taken while it is open and being written
 //!   (in WAL mode, as a running server has it), holding what was committed; never over an
 //!   existing file.
 
 use server::access::keys;
+use server::db::{Db, Location};
 use std::path::Path;
 use std::process::{Command, Output};
 
 fn server_cmd(data: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_server"))
-        .args(args)
-        .arg("--data-dir")
-        .arg(data)
-        .env("RUST_LOG", "warn")
+    server_on(data, None, args)
+}
+
+/// The server binary with `args`, on `--data-dir data` and `--database at` if given.
+fn server_on(data: &Path, at: Option<&Location>, args: &[&str]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_server"));
+    c.args(args).arg("--data-dir").arg(data);
+    if let Some(at) = at {
+        let url = match at {
+            Location::Sqlite(p) => format!("sqlite://{}", p.display()),
+            Location::Postgres(url) => url.clone(),
+        };
+        c.arg("--database").arg(url);
+    }
+    c.env("RUST_LOG", "warn")
         .output()
         .expect("the server binary runs")
 }
@@ -25,11 +37,9 @@ fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).trim().to_string()
 }
 
-#[test]
-fn keys_are_made_listed_and_revoked_offline() {
-    let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("data");
-    let made = server_cmd(&data, &["keys", "create", "alice"]);
+/// The keys commands on the database at `at`.
+async fn keys_offline(at: Location, data: &Path) {
+    let made = server_on(data, Some(&at), &["keys", "create", "alice"]);
     assert!(made.status.success(), "{made:?}");
     let key = stdout(&made);
     assert!(
@@ -37,17 +47,16 @@ fn keys_are_made_listed_and_revoked_offline() {
         "{key:?}"
     );
 
-    let c = server::db::open_beside_server(&data.join("pommer.db")).unwrap();
-    let stored: String = c
-        .query_row(
-            "SELECT key_hash FROM api_keys WHERE name = 'alice'",
-            [],
-            |r| r.get(0),
-        )
-        .unwrap();
-    assert_eq!(stored, keys::hash(&key));
+    // Only its hash is stored: found by the hash, not by the key.
+    let db = Db::open_beside_server(&at).await.unwrap();
+    assert_eq!(
+        db.key_name(&keys::hash(&key)).await.unwrap().as_deref(),
+        Some("alice")
+    );
+    assert_eq!(db.key_name(&key).await.unwrap(), None);
+    db.close().await.unwrap();
 
-    let listed = server_cmd(&data, &["keys", "list"]);
+    let listed = server_on(data, Some(&at), &["keys", "list"]);
     let text = stdout(&listed);
     assert!(
         text.starts_with("alice\tcli\t") && text.ends_with("active"),
@@ -55,20 +64,37 @@ fn keys_are_made_listed_and_revoked_offline() {
     );
     assert!(!text.contains(&key[4..]), "{text}");
 
-    let again = server_cmd(&data, &["keys", "create", "alice"]);
+    let again = server_on(data, Some(&at), &["keys", "create", "alice"]);
     assert_eq!(again.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&again.stderr).contains("exists"));
-    let bad = server_cmd(&data, &["keys", "create", "no spaces"]);
+    let bad = server_on(data, Some(&at), &["keys", "create", "no spaces"]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("key name"));
 
-    assert!(server_cmd(&data, &["keys", "revoke", "alice"])
+    assert!(server_on(data, Some(&at), &["keys", "revoke", "alice"])
         .status
         .success());
-    assert!(stdout(&server_cmd(&data, &["keys", "list"])).contains("revoked at"));
-    let twice = server_cmd(&data, &["keys", "revoke", "alice"]);
+    assert!(stdout(&server_on(data, Some(&at), &["keys", "list"])).contains("revoked at"));
+    let twice = server_on(data, Some(&at), &["keys", "revoke", "alice"]);
     assert_eq!(twice.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&twice.stderr).contains("no active key named"));
+}
+
+#[tokio::test]
+async fn keys_are_made_listed_and_revoked_offline_on_sqlite() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    keys_offline(Location::Sqlite(data.join("pommer.db")), &data).await;
+}
+
+#[tokio::test]
+async fn keys_are_made_listed_and_revoked_offline_on_postgres() {
+    let dir = tempfile::tempdir().unwrap();
+    let admin = server::db::postgres::test_admin_url();
+    let url = server::db::postgres::scratch_database(&admin)
+        .await
+        .unwrap();
+    keys_offline(Location::Postgres(url), &dir.path().join("data")).await;
 }
 
 #[tokio::test]
@@ -81,7 +107,8 @@ async fn a_backup_is_taken_while_the_database_is_open_and_never_over_a_file() {
 
     std::fs::create_dir_all(&data).unwrap();
     // The database open as a running server holds it, with a match written.
-    let db = server::db::Db::open(&data.join("pommer.db")).unwrap();
+    let at = Location::Sqlite(data.join("pommer.db"));
+    let db = Db::open(&at, "test").await.unwrap();
     let record = server::db::MatchRecord {
         id: "m1".into(),
         env: "PommeTeamCompetition-v0".into(),
@@ -110,7 +137,8 @@ async fn a_backup_is_taken_while_the_database_is_open_and_never_over_a_file() {
     // The copy is a whole database of its own: opened alone, it has the match.
     let restored = tempfile::tempdir().unwrap();
     std::fs::copy(&copy, restored.path().join("pommer.db")).unwrap();
-    let back = server::db::Db::open(&restored.path().join("pommer.db")).unwrap();
+    let back = Location::Sqlite(restored.path().join("pommer.db"));
+    let back = Db::open(&back, "test").await.unwrap();
     assert_eq!(back.get_match("m1").await.unwrap(), Some(record));
 
     let again = server_cmd(&data, &["backup", &copy_arg]);

@@ -4,8 +4,60 @@
 pub mod onnx;
 pub mod ws_client;
 
+use server::db::Location;
 use server::{Running, ServerConfig};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+/// The storage backends that the storage tests run on (see [`on_both_backends`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Backend {
+    Sqlite,
+    Postgres,
+}
+
+impl Backend {
+    /// A fresh database of this backend for one test: a file in `dir`, or a new database
+    /// in the test cluster (`POMMER_TEST_POSTGRES`, started by `tools/pg.sh`; without it
+    /// the test fails, it never skips).
+    pub async fn fresh(self, dir: &Path) -> Location {
+        match self {
+            Backend::Sqlite => Location::Sqlite(dir.join("data/pommer.db")),
+            Backend::Postgres => {
+                let admin = server::db::postgres::test_admin_url();
+                let url = server::db::postgres::scratch_database(&admin)
+                    .await
+                    .expect("a scratch PostgreSQL database");
+                Location::Postgres(url)
+            }
+        }
+    }
+}
+
+/// Generates the test `async fn NAME(backend: Backend) { ... }` twice, as `NAME::sqlite`
+/// and `NAME::postgres` (each a two-worker tokio test), so that one test body covers both
+/// storage backends.
+#[macro_export]
+macro_rules! on_both_backends {
+    ($(#[$meta:meta])* async fn $name:ident($backend:ident: Backend) $body:block) => {
+        $(#[$meta])*
+        mod $name {
+            #[allow(unused_imports)]
+            use super::*;
+
+            async fn body($backend: $crate::Backend) $body
+
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn sqlite() {
+                body($crate::Backend::Sqlite).await
+            }
+
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn postgres() {
+                body($crate::Backend::Postgres).await
+            }
+        }
+    };
+}
 
 /// A server started for one test; its data directory lives as long as it does.
 pub struct TestServer {
@@ -21,6 +73,29 @@ impl TestServer {
         edit(&mut config);
         let running = server::app::start(config).await.expect("server starts");
         TestServer { running, dir }
+    }
+
+    /// Starts a server with the test defaults on a fresh database of `backend`, changed
+    /// by `edit`.
+    pub async fn start_on(backend: Backend, edit: impl FnOnce(&mut ServerConfig)) -> TestServer {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let mut config = ServerConfig::for_tests(dir.path());
+        config.database = Some(backend.fresh(dir.path()).await);
+        edit(&mut config);
+        let running = server::app::start(config).await.expect("server starts");
+        TestServer { running, dir }
+    }
+
+    /// Where its database is.
+    pub fn location(&self) -> Location {
+        self.running.state.config.location()
+    }
+
+    /// The ladder's consistency check on its database (while it runs).
+    pub async fn check_ladder(&self) -> server::ladder::check::Checked {
+        server::ladder::check::check_database(&self.location())
+            .await
+            .unwrap_or_else(|e| panic!("ratings inconsistent: {e}"))
     }
 
     /// Starts a server with the test defaults.

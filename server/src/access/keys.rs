@@ -10,9 +10,8 @@
 //! process on the same database (`server keys` while the server runs) count within that
 //! time.
 
-use crate::db::{self, Db};
-use rusqlite::{params, Connection, OptionalExtension};
-use serde::Serialize;
+use crate::db::Db;
+pub use crate::db::KeyInfo;
 use sha2::{Digest, Sha256};
 use std::collections::HashMap;
 use std::sync::{Arc, RwLock};
@@ -47,15 +46,6 @@ impl Origin {
             Origin::Registration => "registration",
         }
     }
-}
-
-/// A key as listings show it (never the key itself, nor its hash).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
-pub struct KeyInfo {
-    pub name: String,
-    pub origin: String,
-    pub created_at_ms: i64,
-    pub revoked_at_ms: Option<i64>,
 }
 
 /// Why a key could not be made or revoked.
@@ -108,62 +98,6 @@ pub fn check_name(name: &str) -> Result<(), KeyError> {
     }
 }
 
-/// Makes key `name` in the table of `c`; answers the key.
-pub fn create(c: &Connection, name: &str, origin: Origin) -> Result<String, KeyError> {
-    check_name(name)?;
-    let key = new_key();
-    let added = c
-        .execute(
-            "INSERT INTO api_keys (name, key_hash, origin, created_at_ms) VALUES (?1, ?2, ?3, ?4)
-             ON CONFLICT (name) DO NOTHING",
-            params![name, hash(&key), origin.as_str(), db::now_ms()],
-        )
-        .map_err(|e| KeyError::Db(e.into()))?;
-    if added == 0 {
-        return Err(KeyError::Taken(name.to_string()));
-    }
-    Ok(key)
-}
-
-/// Revokes key `name` in the table of `c`.
-pub fn revoke(c: &Connection, name: &str) -> Result<(), KeyError> {
-    let n = c
-        .execute(
-            "UPDATE api_keys SET revoked_at_ms = ?2 WHERE name = ?1 AND revoked_at_ms IS NULL",
-            params![name, db::now_ms()],
-        )
-        .map_err(|e| KeyError::Db(e.into()))?;
-    if n == 0 {
-        return Err(KeyError::Unknown(name.to_string()));
-    }
-    Ok(())
-}
-
-/// Every key of the table of `c`, by name.
-pub fn list(c: &Connection) -> rusqlite::Result<Vec<KeyInfo>> {
-    let mut q =
-        c.prepare("SELECT name, origin, created_at_ms, revoked_at_ms FROM api_keys ORDER BY name")?;
-    let rows = q.query_map([], |r| {
-        Ok(KeyInfo {
-            name: r.get(0)?,
-            origin: r.get(1)?,
-            created_at_ms: r.get(2)?,
-            revoked_at_ms: r.get(3)?,
-        })
-    })?;
-    rows.collect()
-}
-
-/// The name of the unrevoked key whose hash is `key_hash`.
-fn name_of(c: &Connection, key_hash: &str) -> rusqlite::Result<Option<String>> {
-    c.query_row(
-        "SELECT name FROM api_keys WHERE key_hash = ?1 AND revoked_at_ms IS NULL",
-        params![key_hash],
-        |r| r.get(0),
-    )
-    .optional()
-}
-
 /// The keys of the database, looked up through a cache.
 pub struct Keys {
     db: Db,
@@ -197,13 +131,7 @@ impl Keys {
             return Ok(None);
         }
         let h = hash(key);
-        let name = self
-            .db
-            .with({
-                let h = h.clone();
-                move |c| name_of(c, &h)
-            })
-            .await?;
+        let name = self.db.key_name(&h).await?;
         let mut cache = self.cache.write().unwrap_or_else(|e| e.into_inner());
         match &name {
             Some(n) => {
@@ -223,20 +151,25 @@ impl Keys {
 
     /// Makes key `name` (from `origin`); answers the key.
     pub async fn create(&self, name: &str, origin: Origin) -> Result<String, KeyError> {
-        let name = name.to_string();
-        self.db
-            .with(move |c| Ok(create(c, &name, origin)))
+        check_name(name)?;
+        let key = new_key();
+        let added = self
+            .db
+            .insert_key(name, &hash(&key), origin.as_str())
             .await
-            .map_err(KeyError::Db)?
+            .map_err(KeyError::Db)?;
+        if !added {
+            return Err(KeyError::Taken(name.to_string()));
+        }
+        Ok(key)
     }
 
-    /// Revokes key `name`; requests with it are refused at once on this server.
+    /// Revokes key `name`; requests with it are refused at once on this server (on other
+    /// replicas and processes within [`CACHE_TTL`]).
     pub async fn revoke(&self, name: &str) -> Result<(), KeyError> {
-        let n = name.to_string();
-        self.db
-            .with(move |c| Ok(revoke(c, &n)))
-            .await
-            .map_err(KeyError::Db)??;
+        if !self.db.revoke_key(name).await.map_err(KeyError::Db)? {
+            return Err(KeyError::Unknown(name.to_string()));
+        }
         self.cache
             .write()
             .unwrap_or_else(|e| e.into_inner())
@@ -246,7 +179,12 @@ impl Keys {
 
     /// Every key, by name.
     pub async fn list(&self) -> anyhow::Result<Vec<KeyInfo>> {
-        self.db.with(|c| list(c)).await
+        self.db.list_keys().await
+    }
+
+    /// Closes the database under the keys (a tool's, when it is done).
+    pub async fn close(&self) -> anyhow::Result<()> {
+        self.db.close().await
     }
 
     fn read_cache(&self) -> std::sync::RwLockReadGuard<'_, HashMap<String, (Arc<str>, Instant)>> {
@@ -258,32 +196,40 @@ impl Keys {
 mod tests {
     use super::*;
 
-    fn conn() -> Connection {
-        let mut c = Connection::open_in_memory().unwrap();
-        db::migrate(&mut c).unwrap();
-        c
-    }
-
-    #[test]
-    fn keys_are_stored_hashed_found_by_hash_and_revoked() {
-        let c = conn();
-        let key = create(&c, "alice", Origin::Cli).unwrap();
+    #[tokio::test]
+    async fn keys_are_stored_hashed_found_by_hash_and_revoked() {
+        let dir = tempfile::tempdir().unwrap();
+        let at = crate::db::Location::Sqlite(dir.path().join("k.db"));
+        let keys = Keys::new(Db::open(&at, "test").await.unwrap());
+        let key = keys.create("alice", Origin::Cli).await.unwrap();
         assert!(key.starts_with(KEY_PREFIX) && key.len() == KEY_PREFIX.len() + 64);
-        let stored: String = c
-            .query_row("SELECT key_hash FROM api_keys", [], |r| r.get(0))
-            .unwrap();
-        assert_ne!(stored, key);
-        assert_eq!(stored, hash(&key));
-        assert_eq!(name_of(&c, &hash(&key)).unwrap().as_deref(), Some("alice"));
+        // Only the hash is kept: the table answers by hash, not by key.
+        assert_eq!(keys.db.key_name(&key).await.unwrap(), None);
+        assert_eq!(
+            keys.db.key_name(&hash(&key)).await.unwrap().as_deref(),
+            Some("alice")
+        );
+        assert_eq!(keys.cached(&key), None, "not looked up yet");
+        assert_eq!(keys.fetch(&key).await.unwrap().as_deref(), Some("alice"));
+        assert_eq!(keys.cached(&key).as_deref(), Some("alice"));
         assert!(matches!(
-            create(&c, "alice", Origin::Admin),
+            keys.create("alice", Origin::Admin).await,
             Err(KeyError::Taken(_))
         ));
-        revoke(&c, "alice").unwrap();
-        assert_eq!(name_of(&c, &hash(&key)).unwrap(), None);
-        assert!(matches!(revoke(&c, "alice"), Err(KeyError::Unknown(_))));
-        let listed = list(&c).unwrap();
+        assert!(matches!(
+            keys.create("a b", Origin::Admin).await,
+            Err(KeyError::BadName(_))
+        ));
+        keys.revoke("alice").await.unwrap();
+        assert_eq!(keys.cached(&key), None, "revoked here: dropped at once");
+        assert_eq!(keys.fetch(&key).await.unwrap(), None);
+        assert!(matches!(
+            keys.revoke("alice").await,
+            Err(KeyError::Unknown(_))
+        ));
+        let listed = keys.list().await.unwrap();
         assert_eq!(listed.len(), 1);
+        assert_eq!(listed[0].origin, "cli");
         assert!(listed[0].revoked_at_ms.is_some());
     }
 

@@ -8,9 +8,15 @@
 //! which give their place back when dropped, however the holder ends (a match that
 //! finishes or is aborted, a session swept, a socket closed). Ladder entrants live in the
 //! database and are counted there (see [`crate::ladder`]).
+//!
+//! With replicas on one PostgreSQL database, the per-key quotas of what lasts — waiting
+//! and running matches — are counted in the database too ([`Quotas::hold_shared`]), so a
+//! client gets its limit across all replicas, not on each. Request rates, sockets and
+//! `/act` sessions are counted by each replica: they are held by one process.
 
 use super::Client;
 use crate::config::QuotaLimits;
+use crate::db::Db;
 use crate::faults::lock;
 use governor::clock::{Clock, DefaultClock};
 use governor::{DefaultDirectRateLimiter, DefaultKeyedRateLimiter, Quota};
@@ -92,6 +98,18 @@ pub struct Quotas {
     wrong_keys: DefaultKeyedRateLimiter<IpAddr>,
     guessing: Mutex<HashMap<IpAddr, Instant>>,
     held: Arc<Counts>,
+    /// The database that counts the shared quotas, when replicas share one.
+    shared: Option<Db>,
+}
+
+/// Why [`Quotas::hold_shared`] refused.
+#[derive(Debug, thiserror::Error)]
+pub enum HoldError {
+    #[error("{0}")]
+    Over(OverQuota),
+    /// The database that counts it across replicas did not answer.
+    #[error("the quota count across replicas is unavailable: {0:#}")]
+    Unavailable(anyhow::Error),
 }
 
 /// Unknown or revoked keys one address may send per minute: each costs a database
@@ -105,6 +123,8 @@ pub struct Hold {
     counts: Arc<Counts>,
     owner: String,
     resource: Resource,
+    /// Its place in the database's count (replicas), given back when dropped too.
+    shared: Option<(Db, i64)>,
 }
 
 impl std::fmt::Debug for Hold {
@@ -116,11 +136,16 @@ impl std::fmt::Debug for Hold {
 impl Hold {
     /// This place given back for one of `resource`, taken whatever the client holds of it:
     /// for what was allowed under another quota (a waiting match that starts running).
-    pub fn into_resource(self, resource: Resource) -> Hold {
+    pub fn into_resource(mut self, resource: Resource) -> Hold {
+        let shared = self.shared.take();
+        if let Some((db, id)) = shared.clone() {
+            spawn_db(async move { db.move_hold(id, resource.quota()).await });
+        }
         let next = Hold {
             counts: self.counts.clone(),
             owner: self.owner.clone(),
             resource,
+            shared,
         };
         let mut counts = lock(&self.counts);
         *counts.entry((next.owner.clone(), resource)).or_insert(0) += 1;
@@ -130,8 +155,26 @@ impl Hold {
     }
 }
 
+/// Runs a database update of a hold in the background: a hold is given back from `Drop`,
+/// which cannot wait. Outside a runtime (the process is ending) there is nothing to do:
+/// the replica's places are freed when it is found dead or starts again.
+fn spawn_db(f: impl std::future::Future<Output = anyhow::Result<()>> + Send + 'static) {
+    static FAILED: crate::faults::LogThrottle =
+        crate::faults::LogThrottle::new(crate::faults::LOG_INTERVAL);
+    if let Ok(rt) = tokio::runtime::Handle::try_current() {
+        rt.spawn(async move {
+            if let Err(e) = f.await {
+                crate::error_throttled!(FAILED, "a shared quota place: {e:#}");
+            }
+        });
+    }
+}
+
 impl Drop for Hold {
     fn drop(&mut self) {
+        if let Some((db, id)) = self.shared.take() {
+            spawn_db(async move { db.release_hold(id).await });
+        }
         let mut counts = lock(&self.counts);
         let k = (std::mem::take(&mut self.owner), self.resource);
         if let Some(n) = counts.get_mut(&k) {
@@ -173,7 +216,14 @@ impl Quotas {
             key,
             anonymous,
             held: Arc::default(),
+            shared: None,
         }
+    }
+
+    /// These quotas, counting waiting and running matches in `db` when replicas share it.
+    pub fn shared_in(mut self, db: &Db) -> Quotas {
+        self.shared = db.replicated().then(|| db.clone());
+        self
     }
 
     /// Refuses an address that sent too many unknown keys lately, before its next key
@@ -280,7 +330,34 @@ impl Quotas {
             counts: self.held.clone(),
             owner,
             resource,
+            shared: None,
         })
+    }
+
+    /// Takes one `resource` for `client` as [`Quotas::hold`] does, and with replicas also
+    /// in the database's count, which holds the limit across all of them.
+    pub async fn hold_shared(
+        &self,
+        client: &Client,
+        resource: Resource,
+    ) -> Result<Hold, HoldError> {
+        let mut hold = self.hold(client, resource).map_err(HoldError::Over)?;
+        let (Some(db), Some(limits)) = (&self.shared, self.limits(client)) else {
+            return Ok(hold);
+        };
+        let limit = resource.limit(limits);
+        match db.hold(&hold.owner, resource.quota(), limit).await {
+            Ok(Some(id)) => {
+                hold.shared = Some((db.clone(), id));
+                Ok(hold)
+            }
+            Ok(None) => Err(HoldError::Over(OverQuota::full(
+                resource.quota(),
+                limit,
+                client,
+            ))),
+            Err(e) => Err(HoldError::Unavailable(e)),
+        }
     }
 
     /// How many of `resource` `client` holds.

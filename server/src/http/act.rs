@@ -237,6 +237,7 @@ async fn act_one(
             .at("obs")
     })?;
     let session: Option<Cow<str>> = typed(f.session, "session", "a string")?;
+    claim_sessions(s, client, session.as_deref().into_iter()).await?;
     let action = match &c.resolved {
         Resolved::Builtin(name) => {
             let obs = parse_obs(raw_obs, "obs")?;
@@ -334,6 +335,13 @@ async fn act_many(
     client: Client,
 ) -> Result<(Vec<u8>, String), ApiError> {
     let (common, items) = read_batch(s, &body)?;
+    let ids = items
+        .sessions
+        .iter()
+        .flatten()
+        .flatten()
+        .map(String::as_str);
+    claim_sessions(s, &client, ids).await?;
     let actions = match common.resolved.clone() {
         Resolved::Builtin(name) => {
             builtin_actions(s, name, items, obs_len_small(&body), client).await?
@@ -348,6 +356,49 @@ async fn act_many(
     })
     .expect("a reply serializes");
     Ok((body, common.agent.into_owned()))
+}
+
+/// With replicas, claims in the database the sessions of `ids` this replica does not hold
+/// yet: a session another live replica holds is a 409, never a fresh agent in its place
+/// (the load balancer should route by the `X-Pommer-Session` header; docs/deploy.md).
+async fn claim_sessions<'a>(
+    s: &AppState,
+    client: &Client,
+    ids: impl Iterator<Item = &'a str>,
+) -> Result<(), ApiError> {
+    if !s.db.replicated() {
+        return Ok(());
+    }
+    for id in ids {
+        if s.agents.holds_session(client, id) {
+            continue;
+        }
+        let claimed =
+            s.db.claim_session(&crate::hosted::session_key(client, id))
+                .await;
+        match claimed {
+            Ok(None) => {}
+            Ok(Some(holder)) => {
+                return Err(ApiError::new(
+                    StatusCode::CONFLICT,
+                    format!(
+                        "session '{id}' is held by replica '{holder}', not this one ('{}'): \
+                         send a session's requests to one replica (route by the \
+                         X-Pommer-Session header)",
+                        s.db.replica()
+                    ),
+                )
+                .at("session"))
+            }
+            Err(e) => {
+                return Err(ApiError::new(
+                    StatusCode::SERVICE_UNAVAILABLE,
+                    format!("cannot claim session '{id}' across replicas: {e:#}"),
+                ))
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Reads an `/act/batch` body: its agent and how it plays, and its observations.

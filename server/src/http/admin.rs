@@ -4,7 +4,9 @@
 //! it in as `ppo:<name>` without dropping a request: requests already answering finish on
 //! the previous version, later ones get the new one. A refused model leaves the previous
 //! version serving. Matches and agent-protocol routes already playing keep the version
-//! they started with until their game ends.
+//! they started with until their game ends. With replicas (PostgreSQL), the model is also
+//! stored in the database, and every other replica checks it and swaps it in within
+//! seconds (see [`crate::policy_sync`]); 503 if it could not be stored.
 //!
 //! Answers: 200 `{"agent", "version", "previous"}`; 401 without the right token, before
 //! any of the body is read; 403 when the server has no admin token (or an empty one); 400
@@ -13,6 +15,7 @@
 //! `{"error": WHY, "field": NAME}` (see [`crate::http::api`]).
 
 use crate::access::same_secret;
+use crate::db::StoredPolicy;
 use crate::hosted::SwapError;
 use crate::http::api::{discard_body, error_response, json_bytes, read_body, ApiError};
 use crate::metrics::label;
@@ -57,6 +60,7 @@ async fn swap(s: &Arc<AppState>, name: &str, request: Request) -> Result<Vec<u8>
     )
     .await?;
     let (state, name) = (s.clone(), name.to_string());
+    let kept = s.db.replicated().then(|| (name.clone(), bytes.to_vec()));
     // Loading and checking a model takes tens of milliseconds: off the async workers.
     let swapped = tokio::task::spawn_blocking(move || {
         state
@@ -70,6 +74,20 @@ async fn swap(s: &Arc<AppState>, name: &str, request: Request) -> Result<Vec<u8>
         SwapError::BadModel(_) => ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, e.to_string()),
         SwapError::Io(_) => ApiError::internal(e.to_string()),
     })?;
+    if let Some((name, onnx)) = kept {
+        // For the other replicas, which check it again before their swap.
+        let stored = StoredPolicy {
+            name,
+            version: swapped.version.clone(),
+            onnx,
+        };
+        s.db.put_policy(stored).await.map_err(|e| {
+            ApiError::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                format!("swapped in on this replica, but not stored for the others (upload it again): {e:#}"),
+            )
+        })?;
+    }
     s.metrics
         .inc("policy_swaps_total", label("agent", &swapped.agent));
     Ok(serde_json::to_vec(&swapped).expect("a swap serializes"))

@@ -16,9 +16,10 @@
 //! Errors are `{"error": WHY, "field": NAME}` (see [`crate::http::api`]).
 
 use crate::access::Client;
+use crate::db::{self, Entrant};
 use crate::hosted::POLICY_PREFIX;
 use crate::http::api::{answer, name_body, read_json, ApiError};
-use crate::ladder::{self, store, RegisterError};
+use crate::ladder::{self, RegisterError};
 use crate::{viewer, AppState};
 use axum::extract::{Path, Query, Request, State};
 use axum::http::{HeaderMap, StatusCode};
@@ -46,9 +47,9 @@ fn internal(e: anyhow::Error) -> ApiError {
 }
 
 /// The entrant as JSON with whether it can play now.
-fn with_presence(state: &AppState, hosted: &HashSet<String>, e: store::Entrant) -> Value {
+fn with_presence(state: &AppState, hosted: &HashSet<String>, e: Entrant) -> Value {
     let mut v = serde_json::to_value(&e).expect("plain fields");
-    if e.kind == store::REMOTE {
+    if e.kind == db::REMOTE {
         let waiting = state.lobby.ladder_waiting(&e.name);
         v["connected"] = json!(waiting >= 2);
         v["active"] = json!(waiting >= 2);
@@ -72,17 +73,13 @@ async fn leaderboard(State(state): State<Arc<AppState>>, headers: HeaderMap) -> 
     if viewer::wants_html(&headers) {
         return viewer::index().await.into_response();
     }
-    let read = state
-        .db
-        .with(|c| {
-            Ok((
-                store::entrants(c)?,
-                store::recent(c, 20)?,
-                store::match_count(c)?,
-            ))
-        })
-        .await;
-    let r = read.map_err(internal).map(|(entrants, recent, matches)| {
+    let read = state.db.leaderboard(20).await;
+    let r = read.map_err(internal).map(|board| {
+        let db::Leaderboard {
+            entrants,
+            recent,
+            matches,
+        } = board;
         let hosted = hosted_now(&state);
         let entrants: Vec<Value> = entrants
             .into_iter()
@@ -123,20 +120,15 @@ async fn entrant(
                 }
             },
         };
-        let n = name.clone();
-        let read = state
-            .db
-            .with(move |c| Ok((store::get(c, &n)?, store::history(c, &n, limit)?)))
-            .await
-            .map_err(internal)?;
+        let read = state.db.entrant(&name, limit).await.map_err(internal)?;
         match read {
-            (Some(e), history) => {
+            Some((e, history)) => {
                 let hosted = hosted_now(&state);
                 let mut v = with_presence(&state, &hosted, e);
                 v["history"] = json!(history);
                 Ok(Json(v).into_response())
             }
-            (None, _) => Err(ApiError::new(
+            None => Err(ApiError::new(
                 StatusCode::NOT_FOUND,
                 format!("no ladder entrant '{name}'"),
             )

@@ -21,7 +21,7 @@
 //! input (an unknown agent also lists the `known` ones), 404 for unknown ids, 503 when
 //! `max_matches` run.
 
-use crate::access::quota::Resource;
+use crate::access::quota::{HoldError, Resource};
 use crate::access::Client;
 use crate::arena::{CreateError, Created, NewMatch, Seat};
 use crate::http::api::{answer, read_json, ApiError};
@@ -199,7 +199,13 @@ async fn create(
         } else {
             Resource::RunningMatches
         };
-        m.quota = Some(state.quotas.hold(&m.owner, resource)?);
+        let place = state.quotas.hold_shared(&m.owner, resource).await;
+        m.quota = Some(place.map_err(|e| match e {
+            HoldError::Over(over) => ApiError::from(over),
+            e @ HoldError::Unavailable(_) => {
+                ApiError::new(StatusCode::SERVICE_UNAVAILABLE, e.to_string())
+            }
+        })?);
         // In a task of its own: a client that goes away mid-request cannot leave the
         // match half made (its row written, never seated).
         let arena = state.arena.clone();

@@ -3,9 +3,13 @@
 //! `--ladder-concurrency` Team matches running between entrants of close rating.
 //!
 //! - [`rating`]: Weng-Lin team ratings (the `skillratings` crate).
-//! - [`store`]: the entrants' and results' rows; a match's rating changes are written in
-//!   the transaction that records its result ([`crate::db::Db::finish_match_with`]), so a
-//!   crash never leaves one without the other.
+//! - [`check`]: the consistency check of ratings against results.
+//!
+//! The entrants' and results' rows are the database's ([`crate::db`]); a match's rating
+//! changes are written in the transaction that records its result
+//! ([`crate::db::Db::finish_match`]), so a crash never leaves one without the other.
+//! Entrants in a match are booked in the database ([`crate::db::Db::book`]): no entrant
+//! plays two matches at once, on any replica.
 //!
 //! An entrant plays both seats of its team: side 0 is seats 0 and 2, side 1 seats 1 and 3;
 //! a pair of entrants swaps sides from one match to the next. A remote entrant's two
@@ -16,31 +20,60 @@
 //!
 //! The [`Scheduler`] starts ordinary arena matches (`source` `ladder`) and keeps their
 //! entrants; the arena's listener (see [`crate::app`]) brings their ends back:
-//! [`Ladder::store_result`] inside the transaction that stores a result,
+//! [`Ladder::rated`] for the transaction that stores a result,
 //! [`Ladder::match_ended`] once a match is over and its result stored. A result the
 //! database refused is retried by the arena; its match keeps its entrants (and counts
 //! against `--ladder-concurrency`) until it is written, and the scheduler pauses meanwhile.
 
+pub mod check;
 pub mod rating;
-pub mod store;
 
 use crate::access::quota::OverQuota;
 use crate::access::{keys, Client};
 use crate::arena::{self, Arena, MatchSpec, Seat, DEFAULT_ENV};
-use crate::db::{self, Db, Finished};
+use crate::db::{self, Added, Db, Entrant, Finished, NewHosted, Rated, Standing, HOSTED, REMOTE};
 use crate::error_throttled;
 use crate::faults::{lock, Backoff, LogThrottle, LOG_INTERVAL, RETRY_FIRST, RETRY_MAX};
 use crate::hosted::{AgentHost, POLICY_PREFIX};
 use crate::ws::lobby::Lobby;
 use rand::seq::IndexedRandom;
 use rand::Rng;
-use rating::SideResult;
+use rating::{Rating, SideResult};
 use rules::Config;
 use std::collections::{HashMap, HashSet};
 use std::sync::{Arc, Mutex, RwLock};
 use std::time::Duration;
-use store::Entrant;
 use tokio::sync::Notify;
+
+/// A new entrant's standing.
+pub fn initial() -> Standing {
+    let r = Rating::default();
+    Standing {
+        rating: r.mu,
+        uncertainty: r.sigma,
+    }
+}
+
+/// The standings after a ladder match from those before and side 0's score (each entrant
+/// is a team of one: its two seats are one policy, rated once).
+fn rate(before: [Standing; 2], score0: f64) -> [Standing; 2] {
+    let of = |s: Standing| Rating {
+        mu: s.rating,
+        sigma: s.uncertainty,
+    };
+    let result = if score0 == 1.0 {
+        SideResult::Side0
+    } else if score0 == 0.0 {
+        SideResult::Side1
+    } else {
+        SideResult::Tie
+    };
+    let (a, b) = rating::update(&[of(before[0])], &[of(before[1])], result);
+    [a[0], b[0]].map(|r| Standing {
+        rating: r.mu,
+        uncertainty: r.sigma,
+    })
+}
 
 /// The chance that a match pairs its first entrant with a random opponent rather than the
 /// closest in rating.
@@ -133,7 +166,7 @@ fn side_result(winners: &[u8]) -> SideResult {
 impl Ladder {
     /// The ladder of `settings`, with the remote entrants' tokens read from `db`.
     pub async fn load(settings: Settings, db: &Db) -> anyhow::Result<Ladder> {
-        let tokens = db.with(|c| store::token_hashes(c)).await?;
+        let tokens = db.token_hashes().await?;
         Ok(Ladder::new(settings, tokens))
     }
 
@@ -174,21 +207,17 @@ impl Ladder {
         self.wake.notify_one();
     }
 
-    /// Inside the transaction that stores match `match_id`'s result: if it is a ladder
-    /// match, its entrants' rating changes, counts and result rows. A kept result is
-    /// stored again on each try; the ratings are read and written inside the transaction,
-    /// so they change once, when one commits.
-    pub fn store_result(
-        &self,
-        tx: &rusqlite::Transaction<'_>,
-        match_id: &str,
-        finished: &Finished,
-    ) -> rusqlite::Result<()> {
-        let Some(sides) = lock(&self.matches).get(match_id).cloned() else {
-            return Ok(());
-        };
-        let result = side_result(&finished.winners);
-        store::record(tx, match_id, &sides, result, finished.finished_at_ms)
+    /// What the transaction that stores match `match_id`'s result writes for the ladder,
+    /// if it is a ladder match: its entrants' rating changes. A kept result is stored
+    /// again on each try; the ratings are read and written inside the transaction, so
+    /// they change once, when one commits.
+    pub fn rated(&self, match_id: &str, finished: &Finished) -> Option<Rated> {
+        let sides = lock(&self.matches).get(match_id).cloned()?;
+        Some(Rated {
+            sides,
+            score0: side_result(&finished.winners).score(0),
+            rate,
+        })
     }
 
     /// Match `match_id` ended (finished or aborted): if it was a ladder match, the
@@ -224,27 +253,18 @@ impl Ladder {
         }
         let token = keys::hex(&rand::random::<[u8; 24]>());
         let hash = keys::hash(&token);
-        let (n, h, o) = (name.to_string(), hash.clone(), owner.owner());
         let limit = limit.unwrap_or(usize::MAX);
         let added = db
-            .with(move |c| {
-                let tx = c.transaction()?;
-                if store::owned_by(&tx, &o)? >= limit {
-                    return Ok(None);
-                }
-                let added = store::add_remote(&tx, &n, &h, &o, db::now_ms())?;
-                tx.commit()?;
-                Ok(Some(added))
-            })
+            .add_remote(name, &hash, &owner.owner(), limit, initial())
             .await
             .map_err(RegisterError::Db)?;
         match added {
-            None => {
+            Added::OverLimit => {
                 let over = OverQuota::full("ladder_entrants", limit, owner);
                 return Err(RegisterError::OverQuota(over));
             }
-            Some(false) => return Err(RegisterError::Taken(name.to_string())),
-            Some(true) => {}
+            Added::Taken => return Err(RegisterError::Taken(name.to_string())),
+            Added::Added => {}
         }
         self.tokens
             .write()
@@ -362,29 +382,25 @@ impl Scheduler {
             .filter(|a| ladder.enters(&a.name))
             .map(|a| (hosted_entrant(&a.name, &a.version), a.name))
             .collect();
-        let new: Vec<(String, String, String)> = {
+        let new: Vec<NewHosted> = {
             let known = lock(&ladder.known);
             hosted
                 .iter()
                 .filter(|(name, _)| !known.contains(*name))
                 .filter_map(|(name, agent)| {
                     let version = self.agents.version(agent)?;
-                    (hosted_entrant(agent, &version) == *name)
-                        .then(|| (name.clone(), agent.clone(), version))
+                    (hosted_entrant(agent, &version) == *name).then(|| NewHosted {
+                        name: name.clone(),
+                        agent: agent.clone(),
+                        version,
+                    })
                 })
                 .collect()
         };
         if !new.is_empty() {
-            let rows = new.clone();
-            self.db
-                .with(move |c| {
-                    for (name, agent, version) in &rows {
-                        store::ensure_hosted(c, name, agent, version, db::now_ms())?;
-                    }
-                    Ok(())
-                })
-                .await?;
-            lock(&ladder.known).extend(new.into_iter().map(|(n, _, _)| n));
+            let names: Vec<String> = new.iter().map(|h| h.name.clone()).collect();
+            self.db.ensure_hosted(new, initial()).await?;
+            lock(&ladder.known).extend(names);
         }
         Ok(hosted)
     }
@@ -396,11 +412,13 @@ impl Scheduler {
             return Ok(false);
         }
         let hosted = self.hosted_entrants().await?;
-        let entrants = self.db.with(|c| store::entrants(c)).await?;
+        let entrants = self.db.entrants().await?;
+        let booked: HashSet<String> = self.db.booked().await?.into_iter().collect();
         let avail: Vec<&Entrant> = entrants
             .iter()
+            .filter(|e| !booked.contains(&e.name))
             .filter(|e| match e.kind.as_str() {
-                store::HOSTED => hosted.contains_key(&e.name),
+                HOSTED => hosted.contains_key(&e.name),
                 _ => self.lobby.ladder_ready(&e.name),
             })
             .collect();
@@ -411,23 +429,31 @@ impl Scheduler {
         let Some(slot) = self.arena.try_reserve() else {
             return Ok(false);
         };
+        let id = arena::new_match_id();
+        // Another replica may have booked either meanwhile: then look again.
+        if !self.db.book(&id, &[a.name.clone(), b.name.clone()]).await? {
+            return Ok(true);
+        }
         let sides = ladder.sides(&a.name, &b.name);
         let by_name = |n: &str| if n == a.name { a } else { b };
         let side_entrants = [by_name(&sides[0]), by_name(&sides[1])];
         let remote_names: Vec<&str> = side_entrants
             .iter()
-            .filter(|e| e.kind == store::REMOTE)
+            .filter(|e| e.kind == REMOTE)
             .map(|e| e.name.as_str())
             .collect();
         let mut taken = match self.lobby.take_ladder(&remote_names) {
             Some(t) => t.into_iter(),
-            // A connection left meanwhile: try again.
-            None => return Ok(true),
+            // A connection left meanwhile: free the booking and try again.
+            None => {
+                self.db.set_status(&id, "expired").await?;
+                return Ok(true);
+            }
         };
         let mut seats = Vec::with_capacity(4);
         let mut remotes: Vec<Option<arena::Remote>> = (0..4).map(|_| None).collect();
         for (side, e) in side_entrants.iter().enumerate() {
-            if e.kind == store::REMOTE {
+            if e.kind == REMOTE {
                 let [first, second] = taken.next().expect("one pair per remote entrant");
                 remotes[side] = Some(first);
                 remotes[side + 2] = Some(second);
@@ -437,12 +463,12 @@ impl Scheduler {
             let e = side_entrants[seat % 2];
             seats.push(match (&e.kind[..], &e.agent) {
                 // The entrant's name pins a policy's version (`ppo:NAME@VERSION`).
-                (store::HOSTED, Some(_)) => Seat::Hosted(e.name.clone()),
+                (HOSTED, Some(_)) => Seat::Hosted(e.name.clone()),
                 _ => Seat::Remote,
             });
         }
         let spec = MatchSpec {
-            id: arena::new_match_id(),
+            id,
             config: Config::by_name(DEFAULT_ENV).expect("a known env"),
             seed: rand::random(),
             deadline: ladder.settings.deadline,
@@ -466,7 +492,7 @@ mod tests {
     fn entrant(name: &str, rating: f64, games: u32) -> Entrant {
         Entrant {
             name: name.into(),
-            kind: store::HOSTED.into(),
+            kind: HOSTED.into(),
             agent: Some(name.into()),
             version: Some("1".into()),
             rating,

@@ -175,22 +175,7 @@ async fn results_refused_by_the_database_are_kept_retried_and_written_once() {
     }
     // Every finished ladder match has its two result rows, written once (the primary key
     // holds them to one each), and the ratings and counts agree with them.
-    let uncounted = state
-        .db
-        .with(|c| {
-            c.query_row(
-                "SELECT COUNT(*) FROM matches m WHERE m.source = 'ladder'
-                    AND m.status = 'finished'
-                    AND (SELECT COUNT(*) FROM ladder_results r WHERE r.match_id = m.id) != 2",
-                [],
-                |r| r.get::<_, i64>(0),
-            )
-        })
-        .await
-        .unwrap();
-    assert_eq!(uncounted, 0, "ladder matches whose ratings were lost");
-    server::ladder::store::check_file(&s.dir.path().join("data/pommer.db"))
-        .unwrap_or_else(|e| panic!("ratings inconsistent: {e}"));
+    s.check_ladder().await;
     // The ladder goes on by itself, and new matches are taken again.
     until(30, "the ladder resumed", async || {
         (started() >= paused_at + 3).then_some(())

@@ -128,8 +128,15 @@ async fn keys_made_offline_on_the_database_work_on_the_server() {
     std::fs::create_dir_all(&data).unwrap();
     // What `server keys create` does, on the database the server then opens.
     let key = {
-        let c = server::db::open_beside_server(&data.join("pommer.db")).unwrap();
-        server::access::keys::create(&c, "offline", server::access::keys::Origin::Cli).unwrap()
+        let at = server::db::Location::Sqlite(data.join("pommer.db"));
+        let db = server::db::Db::open_beside_server(&at).await.unwrap();
+        let keys = server::access::keys::Keys::new(db);
+        let key = keys
+            .create("offline", server::access::keys::Origin::Cli)
+            .await
+            .unwrap();
+        keys.close().await.unwrap();
+        key
     };
     let s = TestServer::start_with(|c| {
         c.data_dir = data.clone();
