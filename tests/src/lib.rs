@@ -1,6 +1,7 @@
 //! Helpers for the integration tests in `tests/tests/`: a real server on a free loopback
 //! port with its own data directory.
 
+pub mod nginx;
 pub mod onnx;
 pub mod ws_client;
 
