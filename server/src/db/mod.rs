@@ -613,11 +613,14 @@ impl Db {
         }
     }
 
-    /// Drops this replica's session claims but those of `live` (the sessions it holds).
+    /// Drops this replica's session claims but those of `live` (the sessions it holds) and
+    /// those made in the last [`HEARTBEAT_MS`]: a session being opened now was claimed
+    /// before it is alive, maybe after `live` was read.
     pub async fn keep_sessions(&self, live: Vec<String>) -> anyhow::Result<()> {
+        let before_ms = now_ms() - HEARTBEAT_MS as i64;
         match &self.backend {
             Backend::Sqlite(_) => Ok(()),
-            Backend::Postgres(b) => b.keep_sessions(&self.replica, live).await,
+            Backend::Postgres(b) => b.keep_sessions(&self.replica, live, before_ms).await,
         }
     }
 

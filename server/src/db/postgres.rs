@@ -1256,13 +1256,19 @@ impl Postgres {
         .map_err(|e: anyhow::Error| failed("claiming a session", e))
     }
 
-    /// Drops the session claims of `replica` but those in `live`.
-    pub async fn keep_sessions(&self, replica: &str, live: Vec<String>) -> anyhow::Result<()> {
+    /// Drops the session claims of `replica` made before `before_ms` but those in `live`.
+    pub async fn keep_sessions(
+        &self,
+        replica: &str,
+        live: Vec<String>,
+        before_ms: i64,
+    ) -> anyhow::Result<()> {
         let c = self.conn().await?;
         execute(
             &c,
-            "DELETE FROM act_sessions WHERE replica = $1 AND NOT (key = ANY($2))",
-            &[&replica, &live],
+            "DELETE FROM act_sessions
+             WHERE replica = $1 AND NOT (key = ANY($2)) AND claimed_at_ms < $3",
+            &[&replica, &live, &before_ms],
         )
         .await
         .map(drop)

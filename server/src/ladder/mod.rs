@@ -75,6 +75,9 @@ fn rate(before: [Standing; 2], score0: f64) -> [Standing; 2] {
     })
 }
 
+/// How often [`Ladder::learn_token`] may read the tokens again.
+pub const TOKENS_READ_EVERY: Duration = Duration::from_secs(1);
+
 /// The chance that a match pairs its first entrant with a random opponent rather than the
 /// closest in rating.
 pub const EXPLORE: f64 = 0.2;
@@ -104,6 +107,8 @@ pub struct Ladder {
     pairs: Mutex<HashMap<(String, String), u64>>,
     /// Hosted entrants known to be in the database.
     known: Mutex<HashSet<String>>,
+    /// When the tokens were last read again for a token this replica did not know.
+    tokens_read: Mutex<Option<std::time::Instant>>,
     wake: Notify,
 }
 
@@ -178,6 +183,7 @@ impl Ladder {
             matches: Mutex::default(),
             pairs: Mutex::default(),
             known: Mutex::default(),
+            tokens_read: Mutex::default(),
             wake: Notify::new(),
         }
     }
@@ -200,6 +206,29 @@ impl Ladder {
             .unwrap_or_else(|e| e.into_inner())
             .get(&h)
             .cloned()
+    }
+
+    /// With replicas, reads the remote entrants' tokens from `db` again when this replica
+    /// does not know `token`: an entrant registered on another replica since this one
+    /// loaded them plays on whichever replica its connections reach. At most once per
+    /// [`TOKENS_READ_EVERY`], so that made-up tokens cost the database no more.
+    pub async fn learn_token(&self, db: &Db, token: &str) -> anyhow::Result<()> {
+        if !db.replicated() || self.entrant_of_token(token).is_some() {
+            return Ok(());
+        }
+        {
+            let mut read = lock(&self.tokens_read);
+            if read.is_some_and(|at| at.elapsed() < TOKENS_READ_EVERY) {
+                return Ok(());
+            }
+            *read = Some(std::time::Instant::now());
+        }
+        let tokens = db.token_hashes().await?;
+        self.tokens
+            .write()
+            .unwrap_or_else(|e| e.into_inner())
+            .extend(tokens);
+        Ok(())
     }
 
     /// Tells the scheduler to look for a match now (an entrant got ready, a match ended).

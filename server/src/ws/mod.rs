@@ -324,7 +324,15 @@ async fn handle(state: &Arc<AppState>, conn: &mut Conn, bytes: &[u8]) -> Option<
         )),
         Request::Ping => text(protocol::ok_reply()),
         Request::Match => join_reply(state, conn, None),
-        Request::Room(room) => join_reply(state, conn, Some(&room)),
+        Request::Room(room) => {
+            if let RoomKind::Ladder(token) = RoomKind::of(&room) {
+                static FAILED: LogThrottle = LogThrottle::new(LOG_INTERVAL);
+                if let Err(e) = state.ladder.learn_token(&state.db, &token).await {
+                    error_throttled!(FAILED, "reading the ladder's tokens: {e:#}");
+                }
+            }
+            join_reply(state, conn, Some(&room))
+        }
         Request::Act {
             action,
             turn_id,
