@@ -373,16 +373,11 @@ async fn the_ladder_runs_on_both_replicas_with_every_rating_chain_unbroken_and_n
     let a = replica(&at, ladder).await;
     let b = replica(&at, ladder).await;
     let t = Instant::now();
+    let mut on_a = false;
     let board = until(60, "the ladder's matches", async || {
-        let (status, l) = get(
-            if t.elapsed().as_millis() % 2 == 0 {
-                &a
-            } else {
-                &b
-            },
-            "/ladder",
-        )
-        .await;
+        // Asks each replica in turn.
+        on_a = !on_a;
+        let (status, l) = get(if on_a { &a } else { &b }, "/ladder").await;
         assert_eq!(status, 200, "{l}");
         (l["matches"].as_u64().unwrap() >= MATCHES).then_some(l)
     })

@@ -87,9 +87,12 @@ pub const MIGRATIONS: &[&str] = &[
     ALTER TABLE ladder_entrants ADD COLUMN booked_by TEXT;",
 ];
 
-/// Brings `conn` to the newest schema; returns the version it had.
+/// Brings `conn` to the newest schema; returns the version it had. The version is read
+/// inside a write transaction, so that two processes opening a new file at once (a server
+/// and `server check-ladder`, say) cannot both run the same migration.
 pub fn migrate(conn: &mut Connection) -> anyhow::Result<usize> {
-    let version: i64 = conn.pragma_query_value(None, "user_version", |r| r.get(0))?;
+    let tx = conn.transaction_with_behavior(TransactionBehavior::Immediate)?;
+    let version: i64 = tx.pragma_query_value(None, "user_version", |r| r.get(0))?;
     let version = usize::try_from(version).unwrap_or(usize::MAX);
     if version > MIGRATIONS.len() {
         anyhow::bail!(
@@ -97,12 +100,11 @@ pub fn migrate(conn: &mut Connection) -> anyhow::Result<usize> {
             MIGRATIONS.len()
         );
     }
-    for (i, sql) in MIGRATIONS.iter().enumerate().skip(version) {
-        let tx = conn.transaction()?;
+    for sql in &MIGRATIONS[version..] {
         tx.execute_batch(sql)?;
-        tx.pragma_update(None, "user_version", (i + 1) as i64)?;
-        tx.commit()?;
     }
+    tx.pragma_update(None, "user_version", MIGRATIONS.len() as i64)?;
+    tx.commit()?;
     Ok(version)
 }
 

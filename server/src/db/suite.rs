@@ -115,6 +115,31 @@ async fn play(db: &Db, id: &str, a: &str, b: &str, score0: f64, at: i64) {
 }
 
 both! {
+    async fn processes_opening_a_new_database_at_once_make_its_schema_once(pg: bool) {
+        // A server and `server check-ladder` (or a second replica) starting together: each
+        // reads the schema version and migrates; a version read outside the migration's
+        // write lock made the slower one fail with "table matches already exists".
+        const AT_ONCE: usize = 8;
+        for round in 0..20 {
+            let (_dir, at) = fresh(pg).await;
+            let start = std::sync::Arc::new(tokio::sync::Barrier::new(AT_ONCE));
+            let opens: Vec<_> = (0..AT_ONCE)
+                .map(|i| {
+                    let (at, start) = (at.clone(), start.clone());
+                    tokio::spawn(async move {
+                        start.wait().await;
+                        Db::open(&at, &format!("r{i}")).await
+                    })
+                })
+                .collect();
+            for open in opens {
+                let db = open.await.unwrap().unwrap_or_else(|e| panic!("round {round}: {e:#}"));
+                assert!(db.list_matches(10, 0).await.unwrap().is_empty());
+                db.close().await.unwrap();
+            }
+        }
+    }
+
     async fn matches_and_replays_survive_a_reopen_and_what_ran_is_aborted(pg: bool) {
         let (_dir, at) = fresh(pg).await;
         {
