@@ -420,10 +420,17 @@ async fn the_ladder_runs_on_both_replicas_with_every_rating_chain_unbroken_and_n
         seen += mine.len();
     }
     assert!(seen as u64 >= 2 * MATCHES, "{seen} entrant-matches");
-    // The leaderboard is the same on both.
+    // An entrant's history is the same on both: the other replica, asked later, shows
+    // what the first showed, with at most the matches recorded since in front (newest
+    // first; the ladder goes on playing meanwhile).
     let (_, board_a) = get(&a, "/ladder/entrants/static?limit=1000").await;
     let (_, board_b) = get(&b, "/ladder/entrants/static?limit=1000").await;
-    assert_eq!(board_a["history"], board_b["history"]);
+    let (seen_a, seen_b) = (
+        board_a["history"].as_array().unwrap(),
+        board_b["history"].as_array().unwrap(),
+    );
+    assert!(!seen_a.is_empty() && seen_b.len() >= seen_a.len());
+    assert_eq!(&seen_b[seen_b.len() - seen_a.len()..], &seen_a[..]);
 }
 
 fn mlp(seed: u64) -> Mlp {

@@ -2,10 +2,10 @@
 //! learning team with 95% Wilson intervals (the engine's [`Rate`]), game length, the
 //! intermediate rewards by kind, and the jitter measure of ablation A3 per 50-step bin.
 
-use crate::config::RewardConfig;
 use crate::curriculum::canonical_opponent;
 use crate::rollout::{self, GameSpec, PlayOptions, Players, PolicyNet};
 use agents::battle::Rate;
+use features::reward::RewardConfig;
 use policy::Pick;
 use serde::Serialize;
 use std::sync::Arc;

@@ -9,7 +9,8 @@
 //! - [`store`]: compact storage of feature rows.
 //! - [`onnx`]: writing (and reading back) the ONNX policy files.
 //! - [`imitation`]: SimpleAgent games and supervised training.
-//! - [`reward`]: the tracking module (Eq. 1, Table 1).
+//! - the tracking module (Eq. 1, Table 1) is `features::reward`, shared with the Python
+//!   package's vectorised env.
 //! - [`curriculum`]: the paper's presets, scaling, custom curricula, the cycle schedule.
 //! - [`ppo`]: GAE, the clipped loss, the learner.
 //! - [`rollout`]: playing a cycle's games on worker threads.
@@ -29,7 +30,6 @@ pub mod model;
 pub mod onnx;
 pub mod plot;
 pub mod ppo;
-pub mod reward;
 pub mod rollout;
 pub mod run;
 pub mod store;

@@ -1,9 +1,10 @@
 //! `trainer`: train, resume, evaluate and plot policies (see docs/trainer.md).
 
 use clap::{Parser, Subcommand};
+use features::reward::RewardMode;
 use std::path::PathBuf;
 use std::sync::Arc;
-use trainer::config::{Config, RewardMode};
+use trainer::config::Config;
 use trainer::run::{Publish, RunOptions};
 
 #[derive(Parser)]

@@ -9,13 +9,13 @@
 //! from the run's seed and the game's index in the run, so what a game plays does not
 //! depend on threads or on a resume.
 
-use crate::config::{RewardConfig, RewardMode};
 use crate::model::{DenseMlp, Scratch, SparseRow, NUM_ACTIONS};
 use crate::onnx::Meta;
 use crate::ppo::Batch;
-use crate::reward::{Breakdown, Tracker};
 use agents::battle::game_seed;
 use agents::{registry, Agent};
+use features::reward::{Breakdown, Tracker};
+use features::reward::{RewardConfig, RewardMode};
 use policy::{Choice, Pick, Policy, Seat};
 use rules::{Action, Config, Game, GameResult, Observation, Outcome, State};
 use serde::Serialize;

@@ -43,6 +43,11 @@ impl<R: AgentRng> SmartSimpleAgent<R> {
         }
     }
 
+    /// The random stream of the SimpleAgent inside (to re-seed it).
+    pub fn rng_mut(&mut self) -> &mut R {
+        self.simple.rng_mut()
+    }
+
     /// Whether this is the NoBomb variant.
     pub fn forbids_bombs(&self) -> bool {
         self.no_bomb

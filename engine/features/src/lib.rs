@@ -13,6 +13,7 @@ use rules::action::Action;
 use rules::config::{GameType, DEFAULT_BOMB_LIFE, MAX_BOARD_SIZE, MAX_CELLS};
 use rules::item::Item;
 pub mod memory;
+pub mod reward;
 
 pub use memory::Memory;
 use rules::observation::Observation;

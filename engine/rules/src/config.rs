@@ -158,17 +158,33 @@ impl Config {
         }
     }
 
-    /// The config of a reference env id (`PommeTeamCompetition-v0`, `PommeFFACompetition-v0`,
-    /// `OneVsOne-v0`, their `Fast` variants) or of a short name (`team`, `ffa`, `1v1`).
+    /// The config of a reference env id (one of [`ENV_IDS`]) or of a short name (`team`,
+    /// `ffa`, `1v1`). The `Fast` variants differ from theirs only in the reference's
+    /// rendering speed; `PommeTeam-v0` is the Team game fully observable.
     pub fn by_name(name: &str) -> Result<Config, UnknownEnv> {
-        match name {
-            "team" | "PommeTeamCompetition-v0" | "PommeTeamCompetitionFast-v0" => {
-                Ok(Config::team())
+        let config = match name {
+            "team" | "PommeTeamCompetition-v0" | "PommeTeamCompetitionFast-v0" => Config::team(),
+            "PommeTeam-v0" | "PommeTeamFast-v0" => Config {
+                rules: Rules {
+                    partially_observable: false,
+                    view_size: 0,
+                    max_blast_strength: 10,
+                    ..Config::team().rules
+                },
+                ..Config::team()
+            },
+            "ffa" | "PommeFFACompetition-v0" | "PommeFFACompetitionFast-v0" | "PommeFFAFast-v0" => {
+                Config::ffa()
             }
-            "ffa" | "PommeFFACompetition-v0" | "PommeFFACompetitionFast-v0" => Ok(Config::ffa()),
-            "1v1" | "one_vs_one" | "OneVsOne-v0" => Ok(Config::one_vs_one()),
-            _ => Err(UnknownEnv(name.to_string())),
-        }
+            "1v1" | "one_vs_one" | "OneVsOne-v0" => Config::one_vs_one(),
+            _ => return Err(UnknownEnv(name.to_string())),
+        };
+        let env_id = if ENV_IDS.contains(&name) {
+            name.to_string()
+        } else {
+            config.env_id
+        };
+        Ok(Config { env_id, ..config })
     }
 
     /// Seats in this game.
@@ -209,6 +225,19 @@ impl Config {
     }
 }
 
+/// The reference's env ids that [`Config::by_name`] plays (its v0 games; the radio and
+/// collapsing-board versions are not here).
+pub const ENV_IDS: [&str; 8] = [
+    "PommeTeamCompetition-v0",
+    "PommeTeamCompetitionFast-v0",
+    "PommeTeam-v0",
+    "PommeTeamFast-v0",
+    "PommeFFACompetition-v0",
+    "PommeFFACompetitionFast-v0",
+    "PommeFFAFast-v0",
+    "OneVsOne-v0",
+];
+
 /// An env name that no config matches.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct UnknownEnv(pub String);
@@ -217,8 +246,9 @@ impl fmt::Display for UnknownEnv {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "unknown env '{}': known are team, ffa, 1v1 (PommeTeamCompetition-v0, PommeFFACompetition-v0, OneVsOne-v0)",
-            self.0
+            "unknown env '{}': known are team, ffa, 1v1, {}",
+            self.0,
+            ENV_IDS.join(", ")
         )
     }
 }

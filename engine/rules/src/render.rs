@@ -143,3 +143,53 @@ impl State {
         self.board.set(p, Item::Flames);
     }
 }
+
+/// The colour of a cell's background and, for what stands on a cell (a bomb, a power-up,
+/// an agent), of the smaller square drawn over it.
+fn colours(item: Item) -> ([u8; 3], Option<[u8; 3]>) {
+    const PASSAGE: [u8; 3] = [236, 236, 224];
+    match item {
+        Item::Passage => (PASSAGE, None),
+        Item::Rigid => ([84, 84, 92], None),
+        Item::Wood => ([164, 116, 64], None),
+        Item::Bomb => (PASSAGE, Some([24, 24, 24])),
+        Item::Flames => ([250, 140, 20], None),
+        Item::Fog => ([176, 176, 184], None),
+        Item::ExtraBomb => (PASSAGE, Some([70, 130, 230])),
+        Item::IncrRange => (PASSAGE, Some([220, 70, 160])),
+        Item::Kick => (PASSAGE, Some([110, 190, 70])),
+        Item::AgentDummy => (PASSAGE, Some([128, 128, 128])),
+        Item::Agent0 => (PASSAGE, Some([214, 48, 48])),
+        Item::Agent1 => (PASSAGE, Some([40, 90, 214])),
+        Item::Agent2 => (PASSAGE, Some([236, 150, 20])),
+        Item::Agent3 => (PASSAGE, Some([30, 160, 90])),
+    }
+}
+
+/// The board of `state` as RGB pixels, `cell` pixels a side per cell: row-major, three
+/// bytes a pixel, `(size·cell)²` pixels. What stands on a cell is a square of half its side.
+pub fn rgb(state: &State, cell: usize) -> Vec<u8> {
+    let size = state.board.size() as usize;
+    let side = size * cell;
+    let mut px = vec![0u8; side * side * 3];
+    let (inner_from, inner_to) = (cell / 4, cell - cell / 4);
+    for r in 0..size {
+        for c in 0..size {
+            let item = state.board.get(crate::Position::new(r as u8, c as u8));
+            let (back, front) = colours(item);
+            for y in 0..cell {
+                for x in 0..cell {
+                    let inner =
+                        (inner_from..inner_to).contains(&y) && (inner_from..inner_to).contains(&x);
+                    let colour = match front {
+                        Some(f) if inner => f,
+                        _ => back,
+                    };
+                    let at = ((r * cell + y) * side + c * cell + x) * 3;
+                    px[at..at + 3].copy_from_slice(&colour);
+                }
+            }
+        }
+    }
+    px
+}

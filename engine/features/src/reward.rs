@@ -13,10 +13,59 @@
 //! its cell), or loses it out of view (then it earns nothing, as the paper's module gives
 //! no credit it cannot prove).
 
-use crate::config::{RewardConfig, RewardMode};
 use arrayvec::ArrayVec;
 use rules::item::Item;
 use rules::{Action, Observation, Position, MAX_CELLS};
+use serde::{Deserialize, Serialize};
+
+/// What the learning seats are rewarded with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RewardMode {
+    /// The paper's Eq. 1: `R = 0.5 E + 0.5 K + T` from the tracking module.
+    Shaped,
+    /// The environment's reward alone (ablation A1).
+    Env,
+}
+
+/// The weights of the paper's Eq. 1 and Table 1.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RewardConfig {
+    pub mode: RewardMode,
+    /// Weight of the environment reward `E` (+1 win, -1 loss or tie) in Eq. 1.
+    pub env_weight: f32,
+    /// Weight of the kill reward `K` in Eq. 1.
+    pub kill_weight: f32,
+    /// `T`: visiting a cell not visited before in this game.
+    pub new_cell: f32,
+    /// `T`: picking up any power-up.
+    pub powerup: f32,
+    /// `T`: per wood cell blasted by the agent's own bomb.
+    pub wood: f32,
+    /// `K`: an opponent died in view, in the flames of the agent's own (not kicked) bomb.
+    pub opponent_death: f32,
+    /// `K`: the teammate died.
+    pub teammate_death: f32,
+    /// `K`: the agent itself died.
+    pub own_death: f32,
+}
+
+impl Default for RewardConfig {
+    fn default() -> Self {
+        RewardConfig {
+            mode: RewardMode::Shaped,
+            env_weight: 0.5,
+            kill_weight: 0.5,
+            new_cell: 0.01,
+            powerup: 0.01,
+            wood: 0.01,
+            opponent_death: 0.5,
+            teammate_death: -0.5,
+            own_death: -1.0,
+        }
+    }
+}
 
 /// What a tracked seat earned in a game, by kind (for metrics; unweighted counts).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

@@ -1,0 +1,108 @@
+//! [`NativeAgent`]: an engine agent for Python. In a game it acts on the observation
+//! Rust already holds ([`crate::game::Game::act`]), so no dict is built; called on its
+//! own it reads a reference observation dict (as JSON). SimpleAgent and SmartSimple draw
+//! from a Python-compatible random stream that `seed(s)` sets as `random.seed(s)` would,
+//! so they make the reference's decisions exactly.
+
+use crate::spec;
+use agents::pyrandom::PyRandom;
+use agents::simple::SimpleAgent;
+use agents::smart::SmartSimpleAgent;
+use agents::Agent;
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use rules::{Action, Observation};
+use std::sync::Mutex;
+
+/// The agent inside: the reference's SimpleAgent and its smart variants with a
+/// re-seedable Python-compatible stream, or any other engine agent.
+enum Inner {
+    Simple(SimpleAgent<PyRandom>),
+    Smart(SmartSimpleAgent<PyRandom>),
+    Other(Box<dyn Agent>),
+}
+
+/// An engine agent: `NativeAgent("simple", seed)`, or an ONNX policy file's path.
+#[pyclass(module = "pommer._engine")]
+pub struct NativeAgent {
+    /// In a mutex only because Python objects must be shareable between threads (the
+    /// engine's agents are `Send`, not `Sync`); every use holds `&mut self`, which takes
+    /// it without locking.
+    inner: Mutex<Inner>,
+    spec: String,
+}
+
+impl NativeAgent {
+    fn inner(&mut self) -> &mut Inner {
+        self.inner.get_mut().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// The agent's action on `obs`.
+    pub fn act_on(&mut self, obs: &Observation) -> Action {
+        match self.inner() {
+            Inner::Simple(a) => a.act(obs),
+            Inner::Smart(a) => a.act(obs),
+            Inner::Other(a) => a.act(obs),
+        }
+    }
+}
+
+#[pymethods]
+impl NativeAgent {
+    /// The agent `spec` names (see `pommer._engine.agent_names()`, or a `….onnx` path,
+    /// `….onnx+sample` to sample), its randomness seeded by `seed`.
+    #[new]
+    #[pyo3(signature = (spec, seed = 0))]
+    fn new(spec: &str, seed: u64) -> PyResult<NativeAgent> {
+        let inner = match spec {
+            "simple" => Inner::Simple(SimpleAgent::new(PyRandom::seeded(seed))),
+            "smart_simple" => Inner::Smart(SmartSimpleAgent::new(PyRandom::seeded(seed))),
+            "smart_simple_nobomb" => {
+                Inner::Smart(SmartSimpleAgent::no_bomb(PyRandom::seeded(seed)))
+            }
+            other => Inner::Other(spec::agent(other, seed)?),
+        };
+        Ok(NativeAgent {
+            inner: Mutex::new(inner),
+            spec: spec.to_string(),
+        })
+    }
+
+    /// Re-seeds the agent's random stream as Python's `random.seed(seed)` seeds it
+    /// (SimpleAgent and SmartSimple; other agents refuse).
+    fn seed(&mut self, seed: u64) -> PyResult<()> {
+        let spec = self.spec.clone();
+        match self.inner() {
+            Inner::Simple(a) => a.rng_mut().seed(seed),
+            Inner::Smart(a) => a.rng_mut().seed(seed),
+            Inner::Other(_) => {
+                return Err(PyValueError::new_err(format!(
+                    "agent '{spec}' has no Python-compatible random stream to seed"
+                )))
+            }
+        }
+        Ok(())
+    }
+
+    /// The action on one observation, given as the reference's JSON of its dict.
+    fn act_json(&mut self, json: &str) -> PyResult<u8> {
+        let obs = Observation::from_json(json)
+            .map_err(|e| PyValueError::new_err(format!("the observation: {e}")))?;
+        Ok(self.act_on(&obs).id())
+    }
+
+    /// Forgets the game played so far (before a new one).
+    fn reset(&mut self) {
+        match self.inner() {
+            Inner::Simple(a) => a.reset(),
+            Inner::Smart(a) => a.reset(),
+            Inner::Other(a) => a.reset(),
+        }
+    }
+
+    /// What made this agent.
+    #[getter]
+    fn spec(&self) -> &str {
+        &self.spec
+    }
+}
