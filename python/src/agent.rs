@@ -60,7 +60,7 @@ impl NativeAgent {
             "smart_simple_nobomb" => {
                 Inner::Smart(SmartSimpleAgent::no_bomb(PyRandom::seeded(seed)))
             }
-            other => Inner::Other(spec::agent(other, seed)?),
+            other => Inner::Other(spec::agent(other, seed, &mut spec::Policies::new())?),
         };
         Ok(NativeAgent {
             inner: Mutex::new(inner),

@@ -5,6 +5,7 @@ use agents::Agent;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use rules::Config;
+use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -18,12 +19,23 @@ pub fn layout(name: &str) -> PyResult<features::Layout> {
     features::Layout::from_name(name).map_err(PyValueError::new_err)
 }
 
+/// Policies loaded by path, so that many agents of one file share it.
+pub type Policies = HashMap<String, Arc<policy::Policy>>;
+
 /// An engine agent from its spec: a name of the agent registry (`simple`, `smart_simple`,
 /// ...) or the path of an ONNX policy file (`….onnx`, played greedily; `….onnx+sample`
-/// samples from its softmax), its randomness seeded by `seed`.
-pub fn agent(spec: &str, seed: u64) -> PyResult<Box<dyn Agent>> {
+/// samples from its softmax), its randomness seeded by `seed`. A policy file is loaded
+/// once into `policies`.
+pub fn agent(spec: &str, seed: u64, policies: &mut Policies) -> PyResult<Box<dyn Agent>> {
     if let Some((path, pick)) = policy_spec(spec) {
-        let policy = load_policy(path)?;
+        let policy = match policies.get(path) {
+            Some(p) => p.clone(),
+            None => {
+                let p = load_policy(path)?;
+                policies.insert(path.to_string(), p.clone());
+                p
+            }
+        };
         return Ok(Box::new(policy::PolicyAgent::new(policy, pick, seed)));
     }
     agents::registry::create(spec, seed).map_err(|e| {

@@ -55,6 +55,23 @@ struct Shared {
     game: rules::Game,
     learners: Vec<usize>,
     layout: Layout,
+    /// Per seat, the spec of its engine agent (None for a learner).
+    seats: Vec<Option<String>>,
+    policies: spec::Policies,
+}
+
+impl Shared {
+    /// The engine agents of game `i` of an env seeded by `seed`.
+    fn players(&mut self, seed: u64, i: usize) -> PyResult<[Option<Box<dyn Agent>>; MAX_AGENTS]> {
+        let mut players: [Option<Box<dyn Agent>>; MAX_AGENTS] = Default::default();
+        for (s, spec) in self.seats.iter().enumerate() {
+            if let Some(spec) = spec {
+                let agent_seed = derive(seed, (1 << 32) + (i * MAX_AGENTS + s) as u64);
+                players[s] = Some(spec::agent(spec, agent_seed, &mut self.policies)?);
+            }
+        }
+        Ok(players)
+    }
 }
 
 impl Slot {
@@ -276,25 +293,27 @@ impl VecEnv {
             .build()
             .map_err(|e| PyValueError::new_err(format!("threads: {e}")))?;
         let size = game.config().board_size;
+        let rules = game.config().rules;
+        let mut shared = Shared {
+            game,
+            learners,
+            layout,
+            seats,
+            policies: spec::Policies::new(),
+        };
+        let learners = shared.learners.clone();
         let mut slots = Vec::with_capacity(num_envs);
         for i in 0..num_envs {
-            let mut players: [Option<Box<dyn Agent>>; MAX_AGENTS] = Default::default();
-            for (s, spec) in seats.iter().enumerate() {
-                if let Some(spec) = spec {
-                    let agent_seed = derive(seed, (1 << 32) + (i * MAX_AGENTS + s) as u64);
-                    players[s] = Some(spec::agent(spec, agent_seed)?);
-                }
-            }
             slots.push(Slot {
-                state: State::blank(game.config().rules, size),
+                state: State::blank(rules, size),
                 obs: std::array::from_fn(|_| Observation::empty(size)),
-                players,
+                players: shared.players(seed, i)?,
                 memories: vec![Memory::new(); learners.len()],
                 trackers: vec![Tracker::new(&cfg); learners.len()],
                 rng: GameRng::seed_from_u64(derive(seed, i as u64)),
             });
         }
-        let (l, len) = (learners.len(), layout.row_len());
+        let (l, len) = (learners.len(), shared.layout.row_len());
         let env = VecEnv {
             features: PyArray3::zeros(py, [num_envs, l, len], false).unbind(),
             final_features: PyArray3::zeros(py, [num_envs, l, len], false).unbind(),
@@ -303,11 +322,7 @@ impl VecEnv {
             truncations: PyArray2::zeros(py, [num_envs, l], false).unbind(),
             active: PyArray2::zeros(py, [num_envs, l], false).unbind(),
             result: PyArray1::zeros(py, [num_envs], false).unbind(),
-            shared: Shared {
-                game,
-                learners,
-                layout,
-            },
+            shared,
             slots: Mutex::new(slots),
             pool,
             seed,
@@ -326,6 +341,10 @@ impl VecEnv {
     ) -> PyResult<Bound<'py, PyArray3<f32>>> {
         if let Some(seed) = seed {
             self.seed = seed;
+        }
+        // The agents anew too, so that a reset from a seed replays the same games.
+        for (i, slot) in lock(&mut self.slots).iter_mut().enumerate() {
+            slot.players = self.shared.players(self.seed, i)?;
         }
         let out = self.out(py);
         let (l, len) = (self.shared.learners.len(), self.shared.layout.row_len());
@@ -450,8 +469,11 @@ impl VecEnv {
         };
         let mut out = Vec::with_capacity(raw.len());
         for (i, chunk) in raw.chunks(l).enumerate() {
-            let a = actions_of(chunk, l)
-                .map_err(|err| PyValueError::new_err(format!("game {i}: {err}")))?;
+            let a = actions_of(chunk, l).map_err(|err| {
+                Python::attach(|py| {
+                    PyValueError::new_err(format!("game {i}: {}", err.value(py)))
+                })
+            })?;
             out.extend_from_slice(&a[..l]);
         }
         Ok(out)
@@ -465,8 +487,10 @@ fn lock(slots: &mut Mutex<Vec<Slot>>) -> &mut Vec<Slot> {
 
 fn check_shape(shape: &[usize], e: usize, l: usize) -> PyResult<()> {
     if shape != [e, l] {
+        let given: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
         return Err(PyValueError::new_err(format!(
-            "actions: shape {shape:?}, this env needs ({e}, {l})"
+            "actions: shape ({}), this env needs ({e}, {l})",
+            given.join(", ")
         )));
     }
     Ok(())

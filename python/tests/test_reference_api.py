@@ -173,3 +173,10 @@ def test_the_shipped_policy_plays_from_python():
     alone = agents.PolicyAgent(str(path))
     alone.init_agent(0, constants.GameType.Team)
     assert alone.act(obs[0], env.action_space) == first[0]
+
+
+def test_installs_beside_the_match_client():
+    # .ci/run installs clients/python (pommer_client) into the same environment.
+    import pommer_client
+
+    assert pommer_client.__name__ == "pommer_client" and pommer.make is not None

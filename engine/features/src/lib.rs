@@ -8,6 +8,9 @@
 //! is not rotated, so actions keep their meaning.
 //!
 //! [`featurize`] writes into a caller's buffer and allocates nothing.
+//!
+//! [`reward`] is the paper's tracking module: the shaped reward of a learning seat, also
+//! computed from what that seat observes.
 
 use rules::action::Action;
 use rules::config::{GameType, DEFAULT_BOMB_LIFE, MAX_BOARD_SIZE, MAX_CELLS};
