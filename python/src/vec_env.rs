@@ -111,8 +111,8 @@ impl Slot {
                 joint[seat] = actions[k];
             }
         }
-        for seat in 0..n {
-            if let Some(p) = &mut self.players[seat] {
+        for (seat, player) in self.players[..n].iter_mut().enumerate() {
+            if let Some(p) = player {
                 if self.state.agents[seat].alive {
                     joint[seat] = p.act(&self.obs[seat]);
                 }
@@ -470,9 +470,7 @@ impl VecEnv {
         let mut out = Vec::with_capacity(raw.len());
         for (i, chunk) in raw.chunks(l).enumerate() {
             let a = actions_of(chunk, l).map_err(|err| {
-                Python::attach(|py| {
-                    PyValueError::new_err(format!("game {i}: {}", err.value(py)))
-                })
+                Python::attach(|py| PyValueError::new_err(format!("game {i}: {}", err.value(py))))
             })?;
             out.extend_from_slice(&a[..l]);
         }
