@@ -354,20 +354,24 @@ fn ladder_spans(matches: &Value) -> HashMap<String, Vec<(i64, i64, String)>> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_ladder_runs_on_both_replicas_with_every_rating_chain_unbroken_and_no_entrant_twice() {
-    const AGENTS: [&str; 5] = [
+    // Seven hosted entrants (the engine's five and the two shipped policies), so that
+    // three matches can run at once: concurrency 2 on each replica makes both play and
+    // compete for every entrant a match frees.
+    const AGENTS: [&str; 7] = [
         "static",
         "random",
         "simple",
         "smart_simple",
         "smart_simple_nobomb",
+        "ppo:agent0",
+        "ppo:ppo18",
     ];
     const MATCHES: u64 = 60;
     let at = database().await;
-    // Five entrants make two matches at once in all: one per replica. (With two each,
-    // the replica that starts first keeps both: it books again the moment one of its
-    // matches ends, while the other looks every 500 ms and finds one entrant free.)
+    let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../policies");
     let ladder = |c: &mut ServerConfig| {
-        c.ladder_concurrency = 1;
+        c.policies = shipped.clone();
+        c.ladder_concurrency = 2;
         c.ladder_agents = AGENTS.map(String::from).to_vec();
     };
     let a = replica(&at, ladder).await;
@@ -407,7 +411,8 @@ async fn the_ladder_runs_on_both_replicas_with_every_rating_chain_unbroken_and_n
     let spans = ladder_spans(&listed);
     let mut seen = 0;
     for (entrant, mut mine) in spans {
-        assert!(AGENTS.contains(&entrant.as_str()), "{entrant}");
+        let agent = entrant.split('@').next().unwrap();
+        assert!(AGENTS.contains(&agent), "{entrant}");
         mine.sort();
         for w in mine.windows(2) {
             assert!(
