@@ -97,9 +97,7 @@ class Pomme:
 
     def step(self, actions):
         """One step: ``(observations, rewards, done, info)``, as the reference."""
-        rewards, done = self._game.step(actions)
-        obs = self._game.observations()
-        info = self._game.info()
+        obs, rewards, done, info = self._game.step_observe(actions)
         if done and self._agents is not None:
             for agent in self._agents:
                 agent.episode_end(rewards[agent.agent_id])

@@ -159,6 +159,18 @@ impl Game {
         Ok((self.outcome.rewards().to_vec(), self.outcome.done))
     }
 
+    /// [`Game::step`] and what the reference's `env.step` returns, in one call:
+    /// `(observations, rewards, done, info)`.
+    #[allow(clippy::type_complexity)]
+    fn step_observe<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: Vec<i64>,
+    ) -> PyResult<(Bound<'py, PyList>, Vec<i8>, bool, Bound<'py, PyDict>)> {
+        let (rewards, done) = self.step(actions)?;
+        Ok((self.observations(py)?, rewards, done, self.info(py)?))
+    }
+
     /// The info dict of the last step (`{"result": Result.X, "winners"?: [...]}`).
     fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         dicts::info(py, &self.outcome.info)
