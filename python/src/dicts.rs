@@ -45,20 +45,41 @@ pub fn alive_list<'py>(py: Python<'py>, obs: &Observation) -> PyResult<Bound<'py
     PyList::new(py, obs.alive.iter().map(|a| a.id()))
 }
 
-/// An `n`×`n` array of `T` holding `cells` (row-major).
-fn grid<'py, T: numpy::Element + Copy>(
-    py: Python<'py>,
-    n: usize,
-    cells: impl Iterator<Item = T>,
-) -> PyResult<Bound<'py, PyArray2<T>>> {
+/// An `n`×`n` uint8 array holding `cells` (row-major).
+fn board<'py>(py: Python<'py>, n: usize, cells: &[u8]) -> PyResult<Bound<'py, PyArray2<u8>>> {
     // SAFETY: the array is new, so nothing else sees it, and every element is written
     // below before it is handed to Python.
-    let array = unsafe { PyArray2::<T>::new(py, [n, n], false) };
-    let out = unsafe { array.as_slice_mut()? };
-    for (o, v) in out.iter_mut().zip(cells) {
-        *o = v;
-    }
+    let array = unsafe { PyArray2::<u8>::new(py, [n, n], false) };
+    unsafe { array.as_slice_mut()? }.copy_from_slice(&cells[..n * n]);
     Ok(array)
+}
+
+/// The observation's four per-cell maps as float64 arrays (the reference's `np.zeros`),
+/// the cells of the bombs and flames in view written by [`Observation::scatter_maps`].
+fn maps<'py>(py: Python<'py>, obs: &Observation) -> PyResult<[Bound<'py, PyArray2<f64>>; 4]> {
+    let n = obs.board.size() as usize;
+    let [strength, life, moving, flames] =
+        std::array::from_fn(|_| PyArray2::<f64>::zeros(py, [n, n], false));
+    {
+        // SAFETY: the arrays are new and distinct; nothing else sees them yet.
+        let (s, l, m) = unsafe {
+            (
+                strength.as_slice_mut()?,
+                life.as_slice_mut()?,
+                moving.as_slice_mut()?,
+            )
+        };
+        let f = unsafe { flames.as_slice_mut()? };
+        obs.scatter_maps(
+            |i, strength, bomb_life, direction| {
+                s[i] = strength.into();
+                l[i] = bomb_life.into();
+                m[i] = direction.into();
+            },
+            |i, flame_life| f[i] = flame_life.into(),
+        );
+    }
+    Ok([strength, life, moving, flames])
 }
 
 /// The reference's observation dict of `obs`, with `alive` the step's shared list.
@@ -69,26 +90,14 @@ pub fn observation<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let e = enums(py)?;
     let n = obs.board.size() as usize;
-    let cells = n * n;
-    let dense = obs.to_dense();
-    // The reference holds the bomb and flame maps as float64 (np.zeros), the board as uint8.
-    let floats = |a: &[u8]| grid(py, n, a[..cells].iter().map(|&v| v as f64));
+    let [strength, life, moving, flames] = maps(py, obs)?;
     let d = PyDict::new(py);
     d.set_item(intern!(py, "alive"), alive)?;
-    d.set_item(
-        intern!(py, "board"),
-        grid(py, n, obs.board.cells().iter().copied())?,
-    )?;
-    d.set_item(
-        intern!(py, "bomb_blast_strength"),
-        floats(&dense.bomb_blast_strength)?,
-    )?;
-    d.set_item(intern!(py, "bomb_life"), floats(&dense.bomb_life)?)?;
-    d.set_item(
-        intern!(py, "bomb_moving_direction"),
-        floats(&dense.bomb_moving_direction)?,
-    )?;
-    d.set_item(intern!(py, "flame_life"), floats(&dense.flame_life)?)?;
+    d.set_item(intern!(py, "board"), board(py, n, obs.board.cells())?)?;
+    d.set_item(intern!(py, "bomb_blast_strength"), strength)?;
+    d.set_item(intern!(py, "bomb_life"), life)?;
+    d.set_item(intern!(py, "bomb_moving_direction"), moving)?;
+    d.set_item(intern!(py, "flame_life"), flames)?;
     d.set_item(intern!(py, "game_type"), obs.game_type.id())?;
     d.set_item(intern!(py, "game_env"), obs.game_env.as_ref())?;
     d.set_item(

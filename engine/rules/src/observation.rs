@@ -86,24 +86,45 @@ impl Observation {
 
     /// The reference's per-cell arrays for this observation.
     pub fn to_dense(&self) -> DenseObservation {
-        let size = self.board.size();
         let mut d = DenseObservation {
-            size,
+            size: self.board.size(),
             bomb_blast_strength: [0; MAX_CELLS],
             bomb_life: [0; MAX_CELLS],
             bomb_moving_direction: [0; MAX_CELLS],
             flame_life: [0; MAX_CELLS],
         };
+        self.scatter_maps(
+            |i, strength, life, moving| {
+                d.bomb_blast_strength[i] = strength;
+                d.bomb_life[i] = life;
+                d.bomb_moving_direction[i] = moving;
+            },
+            |i, life| d.flame_life[i] = life,
+        );
+        d
+    }
+
+    /// The non-zero cells of the reference's per-cell maps, in the order it fills them
+    /// (a later entry on a cell wins): `bomb(cell, blast_strength, life, moving
+    /// direction id)` per bomb in view, then `flame(cell, flame_life)` per flame. For
+    /// writers of the maps in other forms (the Python package's float64 arrays).
+    pub fn scatter_maps(
+        &self,
+        mut bomb: impl FnMut(usize, u8, u8, u8),
+        mut flame: impl FnMut(usize, u8),
+    ) {
         for b in &self.bombs {
-            let i = self.board.index(b.position);
-            d.bomb_blast_strength[i] = b.blast_strength;
-            d.bomb_life[i] = b.life;
-            d.bomb_moving_direction[i] = b.moving.map_or(0, Action::id);
+            let moving = b.moving.map_or(0, Action::id);
+            bomb(
+                self.board.index(b.position),
+                b.blast_strength,
+                b.life,
+                moving,
+            );
         }
         for f in &self.flames {
-            d.flame_life[self.board.index(f.position)] = f.life;
+            flame(self.board.index(f.position), f.life);
         }
-        d
     }
 }
 
