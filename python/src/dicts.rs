@@ -113,6 +113,10 @@ pub fn observation<'py>(
         PyList::new(py, obs.enemies.iter().map(|&i| item(py, e, i.id())))?,
     )?;
     d.set_item(intern!(py, "step_count"), obs.step_count)?;
+    if let Some(message) = obs.message {
+        // The radio game's last key: the teammate's words, a tuple as the reference's.
+        d.set_item(intern!(py, "message"), PyTuple::new(py, message)?)?;
+    }
     Ok(d)
 }
 

@@ -147,11 +147,29 @@ impl Game {
         self.observe();
     }
 
-    /// Plays one step with one action id per seat; returns `(rewards, done)` (the info
-    /// dict is [`Game::info`]).
-    fn step(&mut self, actions: Vec<i64>) -> PyResult<(Vec<i8>, bool)> {
+    /// Plays one step with one action per seat — an action id, or in the radio game
+    /// `[action, word, word]` as the reference's radio env takes it — and returns
+    /// `(rewards, done)` (the info dict is [`Game::info`]).
+    fn step(&mut self, actions: Vec<Bound<'_, PyAny>>) -> PyResult<(Vec<i8>, bool)> {
         let n = self.game.num_agents();
-        let actions = actions_of(&actions, n)?;
+        let mut ids = Vec::with_capacity(n);
+        let mut messages = [None; MAX_AGENTS];
+        for (seat, a) in actions.iter().enumerate() {
+            match a.extract::<i64>() {
+                Ok(id) => ids.push(id),
+                Err(_) => {
+                    let (id, message) = radio_action(a, seat, self.game.config())?;
+                    ids.push(id);
+                    if let Some(m) = messages.get_mut(seat) {
+                        *m = Some(message);
+                    }
+                }
+            }
+        }
+        let actions = actions_of(&ids, n)?;
+        if self.game.config().rules.game_type.has_radio() {
+            self.state.send(&messages);
+        }
         self.outcome = self.state.step(&actions);
         self.intended.clear();
         self.intended.extend_from_slice(&actions[..n]);
@@ -165,7 +183,7 @@ impl Game {
     fn step_observe<'py>(
         &mut self,
         py: Python<'py>,
-        actions: Vec<i64>,
+        actions: Vec<Bound<'py, PyAny>>,
     ) -> PyResult<(Bound<'py, PyList>, Vec<i8>, bool, Bound<'py, PyDict>)> {
         let (rewards, done) = self.step(actions)?;
         Ok((self.observations(py)?, rewards, done, self.info(py)?))
@@ -354,6 +372,46 @@ impl Game {
     #[getter]
     fn view_size(&self) -> u8 {
         self.game.config().rules.view_size
+    }
+}
+
+/// A radio game's action of `seat`: `[action, word, word]` (a list or tuple; the
+/// reference keeps the words after the action, cut to two).
+fn radio_action(
+    a: &Bound<'_, PyAny>,
+    seat: usize,
+    config: &rules::Config,
+) -> PyResult<(i64, rules::state::Message)> {
+    let not = || {
+        PyValueError::new_err(format!(
+            "actions[{seat}]: {} is not an action id{}",
+            a.repr().map_or("?".into(), |r| r.to_string()),
+            if config.rules.game_type.has_radio() {
+                " or [action, word, word]"
+            } else {
+                ""
+            }
+        ))
+    };
+    if !config.rules.game_type.has_radio() {
+        return Err(not());
+    }
+    let parts: Vec<i64> = a.extract().map_err(|_| not())?;
+    match parts[..] {
+        [id, w1, w2, ..] => {
+            let word = |w: i64, i: usize| {
+                u8::try_from(w).map_err(|_| {
+                    PyValueError::new_err(format!(
+                        "actions[{seat}][{i}]: word {w} is outside 0..=255"
+                    ))
+                })
+            };
+            Ok((id, [word(w1, 1)?, word(w2, 2)?]))
+        }
+        _ => Err(PyValueError::new_err(format!(
+            "actions[{seat}]: a radio action is [action, word, word], {} values given",
+            parts.len()
+        ))),
     }
 }
 

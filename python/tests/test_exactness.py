@@ -14,7 +14,14 @@ from conftest import plain, recorded_games
 
 FILES = ["team_simple", "team_mixed", "team_static", "team_ammo_blast", "team_kickers",
          "team_random_powered", "ffa_simple", "ffa_kickers", "ffa_random_powered",
-         "one_vs_one"]
+         "one_vs_one", "radio_simple", "radio_mixed", "radio_random"]
+
+
+def sent(step, seat):
+    """What seat ``seat`` sent at ``step``: its action id, or in radio games with words
+    ``[action, w1, w2]``, as the recorder stepped the reference."""
+    words = (step.get("messages") or [None] * 4)[seat]
+    return step["actions"][seat] if words is None else [step["actions"][seat], *words]
 
 
 def as_json_info(state):
@@ -38,7 +45,7 @@ def replay(game):
     checked_obs = 0
     for i, step in enumerate(game["steps"]):
         at = f"{game['id']} step {i + 1}"
-        obs, rewards, done, info = env.step(step["actions"])
+        obs, rewards, done, info = env.step([sent(step, s) for s in range(seats)])
         assert decoded(env.get_json_info()) == step["state"], at
         assert rewards == step["rewards"], at
         assert done == step["done"], at
@@ -61,7 +68,8 @@ def test_recorded_games_replay_exactly_through_the_reference_api(name):
         assert observed > 0
 
 
-@pytest.mark.parametrize("name", ["team_simple", "ffa_simple", "team_mixed", "one_vs_one"])
+@pytest.mark.parametrize("name", ["team_simple", "ffa_simple", "team_mixed", "one_vs_one",
+                                  "radio_mixed"])
 def test_simple_agent_makes_every_recorded_decision(name):
     decisions = 0
     for game in recorded_games(name):
@@ -81,5 +89,5 @@ def test_simple_agent_makes_every_recorded_decision(name):
                     assert p.act(obs[s], env.action_space) == step["actions"][s], \
                         f"{game['id']} step {i + 1} seat {s}"
                     decisions += 1
-            obs, _, _, _ = env.step(step["actions"])
+            obs, _, _, _ = env.step([sent(step, s) for s in range(len(game["agents"]))])
     assert decisions > 100

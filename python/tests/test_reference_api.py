@@ -180,3 +180,21 @@ def test_installs_beside_the_match_client():
     import pommer_client
 
     assert pommer_client.__name__ == "pommer_client" and pommer.make is not None
+
+
+def test_the_radio_game_takes_words_with_actions_and_shows_the_teammates():
+    env = pommer.make("PommeRadioCompetition-v2", [agents.StaticAgent() for _ in range(4)])
+    obs = env.reset()
+    assert list(obs[0])[-1] == "message" and obs[0]["message"] == (0, 0)
+    assert obs[0]["game_env"] == "pommerman.envs.v2:Pomme"
+    obs, _, _, _ = env.step([[0, 3, 6], 0, (0, 1, 2), [0, 7, 7]])
+    # Each agent sees what its teammate (seat + 2) sent; a bare id is silence.
+    assert [o["message"] for o in obs] == [(1, 2), (7, 7), (3, 6), (0, 0)]
+    state = json.loads(env.get_json_info()["radio_from_agent"])
+    assert state == {"Agent0": [3, 6], "Agent1": [0, 0], "Agent2": [1, 2], "Agent3": [7, 7]}
+    with pytest.raises(ValueError, match=r"actions\[1\]: a radio action is \[action, word, word\]"):
+        env.step([0, [0, 1], 0, 0])
+    ffa = pommer.make("PommeFFACompetition-v0", [agents.StaticAgent() for _ in range(4)])
+    ffa.reset()
+    with pytest.raises(ValueError, match=r"actions\[0\]: \[0, 1, 2\] is not an action id$"):
+        ffa.step([[0, 1, 2], 0, 0, 0])

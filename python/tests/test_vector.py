@@ -106,7 +106,7 @@ def test_bad_arguments_are_refused_with_a_clear_error():
     with pytest.raises(ValueError, match="reward: 'dense'"):
         pommer.VecEnv(4, "team", reward="dense")
     with pytest.raises(ValueError, match="unknown env"):
-        pommer.VecEnv(4, "radio")
+        pommer.VecEnv(4, "PommeRadio-v9")
     with pytest.raises(ValueError, match="opponents: 3 given for 2 enemy seats"):
         pommer.VecEnv(4, "team", opponents=["static"] * 3)
 

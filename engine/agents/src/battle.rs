@@ -3,7 +3,7 @@
 
 use crate::{registry, Agent};
 use rules::action::Action;
-use rules::config::{GameType, MAX_AGENTS};
+use rules::config::MAX_AGENTS;
 use rules::observation::Observation;
 use rules::outcome::{GameResult, Outcome};
 use rules::replay::Replay;
@@ -218,7 +218,7 @@ pub fn run(
 
 fn summarize(spec: &BattleSpec, n: usize, records: &[GameRecord], seconds: f64) -> Summary {
     let games = records.len();
-    let team = spec.game.config().rules.game_type == GameType::Team;
+    let team = spec.game.config().rules.game_type.is_team();
     let sides: Vec<String> = if team {
         vec!["team 0 (seats 0, 2)".into(), "team 1 (seats 1, 3)".into()]
     } else {

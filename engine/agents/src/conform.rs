@@ -94,6 +94,7 @@ pub fn replay_simple_agents(trace: &Trace) -> Result<AgentTally, String> {
                 ));
             }
         }
+        state.send(&trace.messages(i)?);
         state.step(&trace.actions(i)?);
     }
     Ok(tally)

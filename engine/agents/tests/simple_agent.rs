@@ -19,15 +19,15 @@ use rules::conform::{first_difference, read_traces, Trace};
 use rules::{Action, Config, Game, State, MAX_AGENTS};
 
 /// SimpleAgent decisions in the games recorded with observations (the README's count).
-const DECISIONS_WITH_RECORDED_OBS: usize = 34_250;
+const DECISIONS_WITH_RECORDED_OBS: usize = 65_110;
 /// SimpleAgent decisions in all recorded games (counted from the fixtures: alive SimpleAgent
 /// seats over all steps).
-const DECISIONS_IN_ALL: usize = 124_319;
+const DECISIONS_IN_ALL: usize = 155_179;
 
 #[test]
 fn reproduces_every_recorded_simple_agent_action() {
     let files = common::conformance_files();
-    assert_eq!(files.len(), 10, "fixture files");
+    assert_eq!(files.len(), 13, "fixture files");
     let total = std::thread::scope(|scope| {
         let handles: Vec<_> = files
             .iter()
@@ -69,9 +69,10 @@ fn reproduces_every_recorded_simple_agent_action() {
     assert_eq!(total.decisions, DECISIONS_IN_ALL);
 }
 
-/// Recorded games with at least one SimpleAgent seat: all games of the eight fixture files
-/// whose agents include `simple` (30 + 20 + 30 + 40 + 40 + 40 + 60 + 20).
-const GAMES_WITH_SIMPLE_SEATS: usize = 280;
+/// Recorded games with at least one SimpleAgent seat: all games of the ten fixture files
+/// whose agents include `simple` (30 + 20 + 30 + 40 + 40 + 40 + 60 + 20, and the radio
+/// files radio_simple and radio_mixed, 20 each).
+const GAMES_WITH_SIMPLE_SEATS: usize = 320;
 
 /// Plays a recorded game again with the engine and our SimpleAgents choosing for the
 /// simple seats (on the engine's observations, `PyRandom` re-seeded with the recorded seed
@@ -103,6 +104,7 @@ fn play_recorded_game(trace: &Trace) -> Option<Result<(), String>> {
                 actions[seat] = agent.act(&state.observation(seat));
             }
         }
+        state.send(&trace.messages(i).expect("recorded messages"));
         let outcome = state.step(&actions);
         if outcome.done != step.done {
             let ends = if outcome.done { "ends" } else { "goes on" };

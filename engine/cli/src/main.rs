@@ -65,7 +65,7 @@ enum Command {
     },
     /// Play one game and print the board after every step.
     Play {
-        /// team, ffa or 1v1 (or a reference env id).
+        /// team, ffa, 1v1 or radio (or a reference env id).
         #[arg(long, default_value = "team")]
         env: String,
         /// Seed of the board and of the agents' moves.

@@ -350,7 +350,8 @@ impl Layout {
         };
         s[6 + match obs.game_type {
             GameType::Ffa => 0,
-            GameType::Team => 1,
+            // The radio game is the Team game (its messages are not features).
+            GameType::Team | GameType::TeamRadio => 1,
             GameType::OneVsOne => 2,
         }] = 1.0;
         if self.egocentric() {

@@ -12,6 +12,8 @@ pub const MAX_CELLS: usize = MAX_BOARD_SIZE * MAX_BOARD_SIZE;
 pub const MAX_AGENTS: usize = 4;
 /// The env module path every v0 game reports as `game_env`.
 pub const GAME_ENV_V0: &str = "pommerman.envs.v0:Pomme";
+/// The radio game's module path (its observations' `game_env`).
+pub const GAME_ENV_V2: &str = "pommerman.envs.v2:Pomme";
 /// Steps a bomb waits before it explodes (`DEFAULT_BOMB_LIFE`).
 pub const DEFAULT_BOMB_LIFE: u8 = 9;
 /// Blast strength of a new agent (`DEFAULT_BLAST_STRENGTH`).
@@ -19,7 +21,7 @@ pub const DEFAULT_BLAST_STRENGTH: u8 = 2;
 /// The most ammo an agent can hold (`Bomber.incr_ammo`).
 pub const MAX_AMMO: u8 = 10;
 
-/// The reference's `GameType` (TeamRadio is not played here).
+/// The reference's `GameType`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[repr(u8)]
 pub enum GameType {
@@ -27,6 +29,9 @@ pub enum GameType {
     Ffa = 1,
     /// Two teams of two: seats 0 and 2 against 1 and 3.
     Team = 2,
+    /// The Team game with a radio: each action may carry a message of [`RADIO_NUM_WORDS`]
+    /// words that the teammate sees in its next observation.
+    TeamRadio = 3,
     /// Two agents on the small board.
     OneVsOne = 4,
 }
@@ -37,6 +42,7 @@ impl GameType {
         match id {
             1 => Some(GameType::Ffa),
             2 => Some(GameType::Team),
+            3 => Some(GameType::TeamRadio),
             4 => Some(GameType::OneVsOne),
             _ => None,
         }
@@ -51,8 +57,18 @@ impl GameType {
     pub fn num_agents(self) -> usize {
         match self {
             GameType::OneVsOne => 2,
-            GameType::Ffa | GameType::Team => 4,
+            GameType::Ffa | GameType::Team | GameType::TeamRadio => 4,
         }
+    }
+
+    /// Whether seats play in two teams (Team and TeamRadio: the same rules).
+    pub fn is_team(self) -> bool {
+        matches!(self, GameType::Team | GameType::TeamRadio)
+    }
+
+    /// Whether actions carry radio messages.
+    pub fn has_radio(self) -> bool {
+        self == GameType::TeamRadio
     }
 }
 
@@ -139,6 +155,20 @@ impl Config {
         }
     }
 
+    /// `PommeRadioCompetition-v2`: the Team game with a radio (each action may carry two
+    /// words from a vocabulary of 8 for the teammate).
+    pub fn radio() -> Config {
+        let team = Config::team();
+        Config {
+            env_id: "PommeRadioCompetition-v2".into(),
+            rules: Rules {
+                game_type: GameType::TeamRadio,
+                ..team.rules
+            },
+            ..team
+        }
+    }
+
     /// `OneVsOne-v0`: two agents on 8x8, fully observable.
     pub fn one_vs_one() -> Config {
         Config {
@@ -177,6 +207,7 @@ impl Config {
                 Config::ffa()
             }
             "1v1" | "one_vs_one" | "OneVsOne-v0" => Config::one_vs_one(),
+            "radio" | "PommeRadioCompetition-v2" | "PommeRadio-v2" => Config::radio(),
             _ => return Err(UnknownEnv(name.to_string())),
         };
         let env_id = if ENV_IDS.contains(&name) {
@@ -225,9 +256,9 @@ impl Config {
     }
 }
 
-/// The reference's env ids that [`Config::by_name`] plays (its v0 games; the radio and
-/// collapsing-board versions are not here).
-pub const ENV_IDS: [&str; 8] = [
+/// The reference's env ids that [`Config::by_name`] plays (its v0 games and the radio
+/// game; the collapsing-board v1 games are not here).
+pub const ENV_IDS: [&str; 10] = [
     "PommeTeamCompetition-v0",
     "PommeTeamCompetitionFast-v0",
     "PommeTeam-v0",
@@ -236,7 +267,14 @@ pub const ENV_IDS: [&str; 8] = [
     "PommeFFACompetitionFast-v0",
     "PommeFFAFast-v0",
     "OneVsOne-v0",
+    "PommeRadioCompetition-v2",
+    "PommeRadio-v2",
 ];
+
+/// Words in a radio message (the reference's `RADIO_NUM_WORDS`).
+pub const RADIO_NUM_WORDS: usize = 2;
+/// Words a radio message draws from (the reference's `RADIO_VOCAB_SIZE`).
+pub const RADIO_VOCAB_SIZE: u8 = 8;
 
 /// An env name that no config matches.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -246,7 +284,7 @@ impl fmt::Display for UnknownEnv {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "unknown env '{}': known are team, ffa, 1v1, {}",
+            "unknown env '{}': known are team, ffa, 1v1, radio, {}",
             self.0,
             ENV_IDS.join(", ")
         )

@@ -4,7 +4,7 @@
 use crate::action::Action;
 use crate::config::{GameType, Rules, MAX_AGENTS};
 use crate::json::JsonError;
-use crate::state::State;
+use crate::state::{Message, State};
 use serde::Deserialize;
 use serde_json::Value;
 use std::fmt;
@@ -33,6 +33,9 @@ pub struct Trace {
 #[derive(Debug, Clone, Deserialize)]
 pub struct TraceStep {
     pub actions: Vec<u8>,
+    /// In radio games, what each seat sent with its action (`[w1, w2]`) or `null`.
+    #[serde(default)]
+    pub messages: Option<Vec<Option<Vec<u8>>>>,
     /// The `random.seed` each SimpleAgent seat was given before it acted.
     pub rng_seeds: Vec<Option<u64>>,
     pub state: Value,
@@ -70,6 +73,29 @@ impl Trace {
                     i + 1
                 )
             })?;
+        }
+        Ok(out)
+    }
+
+    /// The messages of step `i` (all silent where the recording has none).
+    pub fn messages(&self, i: usize) -> Result<[Option<Message>; MAX_AGENTS], String> {
+        let mut out = [None; MAX_AGENTS];
+        let Some(sent) = &self.steps[i].messages else {
+            return Ok(out);
+        };
+        for (seat, m) in sent.iter().enumerate().take(MAX_AGENTS) {
+            out[seat] = match m.as_deref() {
+                None => None,
+                Some(&[a, b]) => Some([a, b]),
+                Some(other) => {
+                    return Err(format!(
+                        "game {} step {}: seat {seat} sent {} words, a radio message has 2",
+                        self.id,
+                        i + 1,
+                        other.len()
+                    ))
+                }
+            };
         }
         Ok(out)
     }
@@ -299,6 +325,10 @@ pub fn replay(trace: &Trace) -> (Tally, Result<(), Box<Mismatch>>) {
         for (i, step) in trace.steps.iter().enumerate() {
             let n = i + 1;
             let actions = trace.actions(i).map_err(|e| fail("actions".into(), e, n))?;
+            let messages = trace
+                .messages(i)
+                .map_err(|e| fail("messages".into(), e, n))?;
+            state.send(&messages);
             let outcome = state.step(&actions);
             let mismatch = |field: String, expected: Value, actual: Value| {
                 Box::new(Mismatch {

@@ -3,10 +3,10 @@
 
 use crate::action::Action;
 use crate::board::{Board, BOARD_BYTES};
-use crate::config::{GameType, GAME_ENV_V0, MAX_AGENTS, MAX_BOARD_SIZE, MAX_CELLS};
+use crate::config::{GameType, GAME_ENV_V0, GAME_ENV_V2, MAX_AGENTS, MAX_BOARD_SIZE, MAX_CELLS};
 use crate::item::Item;
 use crate::position::Position;
-use crate::state::{State, MAX_BOMBS, MAX_FLAMES};
+use crate::state::{Message, State, MAX_BOMBS, MAX_FLAMES};
 use arrayvec::ArrayVec;
 use std::borrow::Cow;
 
@@ -51,6 +51,9 @@ pub struct Observation {
     pub can_kick: bool,
     pub teammate: Item,
     pub enemies: ArrayVec<Item, 3>,
+    /// In radio games, what the teammate sent with its last action (the reference's
+    /// `message`); `None` in the other games, whose observations have no such key.
+    pub message: Option<Message>,
 }
 
 impl Observation {
@@ -70,6 +73,7 @@ impl Observation {
             can_kick: false,
             teammate: Item::AgentDummy,
             enemies: ArrayVec::new(),
+            message: None,
         }
     }
 
@@ -152,9 +156,18 @@ impl State {
         let agent = &self.agents[seat];
         let rules = &self.rules;
         obs.game_type = rules.game_type;
-        if obs.game_env != GAME_ENV_V0 {
-            obs.game_env = Cow::Borrowed(GAME_ENV_V0);
+        let env = if rules.game_type.has_radio() {
+            GAME_ENV_V2
+        } else {
+            GAME_ENV_V0
+        };
+        if obs.game_env != env {
+            obs.game_env = Cow::Borrowed(env);
         }
+        obs.message = rules.game_type.has_radio().then(|| {
+            // The teammate is seat (seat + 2) % 4, its item Agent0 + that seat.
+            self.radio[(seat + 2) % MAX_AGENTS]
+        });
         obs.step_count = self.step_count;
         obs.position = agent.position;
         obs.ammo = agent.ammo;

@@ -96,7 +96,7 @@ impl Outcome {
                     each(&|alive| if alive { 0 } else { -1 }, &mut rewards);
                 }
             }
-            GameType::Team => {
+            GameType::Team | GameType::TeamRadio => {
                 // Team 0 is seats 0 and 2 (mask 0b0101), team 1 seats 1 and 3 (0b1010).
                 let team0 = alive_mask != 0 && alive_mask & 0b1010 == 0;
                 let team1 = alive_mask != 0 && alive_mask & 0b0101 == 0;
@@ -113,7 +113,9 @@ impl Outcome {
         let done = timed_out
             || match game_type {
                 GameType::Ffa | GameType::OneVsOne => num_alive <= 1,
-                GameType::Team => num_alive <= 1 || alive_mask == 0b0101 || alive_mask == 0b1010,
+                GameType::Team | GameType::TeamRadio => {
+                    num_alive <= 1 || alive_mask == 0b0101 || alive_mask == 0b1010
+                }
             };
 
         let mut winners = ArrayVec::new();
@@ -122,7 +124,7 @@ impl Outcome {
         } else {
             let tie = match game_type {
                 GameType::Ffa | GameType::OneVsOne => num_alive != 1,
-                GameType::Team => rewards == [-1; 4],
+                GameType::Team | GameType::TeamRadio => rewards == [-1; 4],
             };
             if tie {
                 GameResult::Tie

@@ -68,7 +68,13 @@ pub struct State {
     pub flames: ArrayVec<Flame, MAX_FLAMES>,
     pub items: ArrayVec<HiddenItem, MAX_CELLS>,
     pub step_count: u32,
+    /// In radio games, the message each seat sent with its last action (the reference's
+    /// `radio_from_agent`): `[0, 0]` for silence or a seat dead before that step.
+    pub radio: [Message; MAX_AGENTS],
 }
+
+/// A radio message: [`RADIO_NUM_WORDS`](crate::config::RADIO_NUM_WORDS) words.
+pub type Message = [u8; crate::config::RADIO_NUM_WORDS];
 
 impl State {
     /// An all-passage board with the agents of `rules`' game type standing nowhere in
@@ -90,6 +96,20 @@ impl State {
             flames: ArrayVec::new(),
             items: ArrayVec::new(),
             step_count: 0,
+            radio: [[0; crate::config::RADIO_NUM_WORDS]; MAX_AGENTS],
+        }
+    }
+
+    /// Sets what each seat says with its next action, as the reference's radio env does
+    /// before a step: a living seat's message, or silence (`[0, 0]`) for one that sends
+    /// none or is dead. Call it before [`State::step`] in radio games.
+    pub fn send(&mut self, messages: &[Option<Message>; MAX_AGENTS]) {
+        let n = self.num_agents as usize;
+        for ((said, sent), agent) in self.radio[..n].iter_mut().zip(messages).zip(&self.agents) {
+            *said = match sent {
+                Some(m) if agent.alive => *m,
+                _ => [0; crate::config::RADIO_NUM_WORDS],
+            };
         }
     }
 
@@ -145,7 +165,7 @@ impl State {
 /// The teammate of `seat` in a game of `game_type` (`Bomber.set_agent_id`).
 pub fn teammate(game_type: GameType, seat: usize) -> Item {
     match game_type {
-        GameType::Team => Item::agent((seat + 2) % 4),
+        GameType::Team | GameType::TeamRadio => Item::agent((seat + 2) % 4),
         GameType::Ffa | GameType::OneVsOne => Item::AgentDummy,
     }
 }
@@ -157,7 +177,7 @@ pub fn enemies(game_type: GameType, seat: usize) -> ArrayVec<Item, 3> {
     const TEAM: [[Item; 3]; 4] = [[A1, A3, D], [A0, A2, D], [A1, A3, D], [A0, A2, D]];
     match game_type {
         GameType::Ffa => ArrayVec::from(FFA[seat]),
-        GameType::Team => ArrayVec::from(TEAM[seat]),
+        GameType::Team | GameType::TeamRadio => ArrayVec::from(TEAM[seat]),
         GameType::OneVsOne => {
             let mut out = ArrayVec::new();
             out.push(if seat == 0 { A1 } else { A0 });

@@ -169,8 +169,8 @@ fn bad_observations_get_errors_naming_the_field() {
         "bomb_life[0]: has 1 cells, the board has 11"
     );
     assert_eq!(
-        err(&|v| v["game_type"] = 3.into()),
-        "game_type: unknown game type 3 (1 FFA, 2 Team, 4 OneVsOne)"
+        err(&|v| v["game_type"] = 5.into()),
+        "game_type: unknown game type 5 (1 FFA, 2 Team, 3 TeamRadio, 4 OneVsOne)"
     );
     assert_eq!(
         err(&|v| v["bomb_life"][2][2] = 2.5.into()),

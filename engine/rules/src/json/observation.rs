@@ -6,9 +6,12 @@ use super::capture::{self, Capture, Grid, List, Scalar, Seed};
 use super::{bad, pos, to_py_string, JsonError};
 use crate::action::Action;
 use crate::board::Board;
-use crate::config::{GameType, GAME_ENV_V0, MAX_AGENTS, MAX_BOARD_SIZE, MAX_CELLS};
+use crate::config::{
+    GameType, GAME_ENV_V0, MAX_AGENTS, MAX_BOARD_SIZE, MAX_CELLS, RADIO_NUM_WORDS,
+};
 use crate::item::Item;
 use crate::observation::{ObsBomb, ObsFlame, Observation};
+use crate::state::Message;
 use serde::de::{IgnoredAny, MapAccess};
 use serde::ser::{SerializeMap, SerializeSeq};
 use serde::{Serialize, Serializer};
@@ -77,7 +80,7 @@ impl Serialize for ObsJson<'_> {
             ItemNames::Ids => Value::from(i.id()),
             ItemNames::Names => Value::from(i.name()),
         };
-        let mut m = s.serialize_map(Some(15))?;
+        let mut m = s.serialize_map(Some(15 + o.message.is_some() as usize))?;
         m.serialize_entry("alive", &o.alive.iter().map(|i| i.id()).collect::<Vec<_>>())?;
         m.serialize_entry(
             "board",
@@ -126,6 +129,9 @@ impl Serialize for ObsJson<'_> {
             &o.enemies.iter().map(|&e| item(e)).collect::<Vec<_>>(),
         )?;
         m.serialize_entry("step_count", &o.step_count)?;
+        if let Some(message) = &o.message {
+            m.serialize_entry("message", message)?;
+        }
         m.end()
     }
 }
@@ -189,6 +195,7 @@ struct Wire<'a> {
     ammo: Option<Scalar<'a>>,
     enemies: Option<List<'a, 3>>,
     step_count: Option<Scalar<'a>>,
+    message: Option<List<'a, RADIO_NUM_WORDS>>,
 }
 
 impl<'de> Capture<'de> for Fields<'de> {
@@ -223,6 +230,7 @@ impl<'de> Capture<'de> for Fields<'de> {
                 "ammo" => w.ammo = Some(map.next_value_seed(Seed::new())?),
                 "enemies" => w.enemies = Some(map.next_value_seed(Seed::new())?),
                 "step_count" => w.step_count = Some(map.next_value_seed(Seed::new())?),
+                "message" => w.message = Some(map.next_value_seed(Seed::new())?),
                 // Keys the observation does not use.
                 _ => {
                     map.next_value::<IgnoredAny>()?;
@@ -253,6 +261,7 @@ impl Fields<'_> {
         w.read_scalars(&mut obs)?;
         w.read_agents(&mut obs)?;
         w.read_bombs_and_flames(&mut obs)?;
+        obs.message = w.message()?;
         Ok(obs)
     }
 }
@@ -282,7 +291,9 @@ impl Wire<'_> {
             .ok_or_else(|| {
                 bad(
                     "game_type",
-                    format!("unknown game type {game_type_id} (1 FFA, 2 Team, 4 OneVsOne)"),
+                    format!(
+                        "unknown game type {game_type_id} (1 FFA, 2 Team, 3 TeamRadio, 4 OneVsOne)"
+                    ),
                 )
             })?;
         obs.game_env = match &self.game_env {
@@ -338,6 +349,25 @@ impl Wire<'_> {
             obs.alive.push(item);
         }
         Ok(())
+    }
+
+    /// The radio message, in radio games' observations.
+    fn message(&self) -> Result<Option<Message>, JsonError> {
+        let Some(list) = &self.message else {
+            return Ok(None);
+        };
+        let (len, words) = list.items("message")?;
+        if len != RADIO_NUM_WORDS {
+            return Err(bad(
+                "message",
+                format!("{len} words, a radio message has {RADIO_NUM_WORDS}"),
+            ));
+        }
+        let mut out = [0; RADIO_NUM_WORDS];
+        for (i, (o, w)) in out.iter_mut().zip(words).enumerate() {
+            *o = capture::int_in(w, &format!("message[{i}]"), 0, 255)? as u8;
+        }
+        Ok(Some(out))
     }
 
     /// The bombs and flames in view, from the per-cell arrays.

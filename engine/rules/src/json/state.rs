@@ -5,7 +5,7 @@
 use super::capture::{self, Grid, List, Num, Scalar};
 use super::{bad, pos, to_py_string, JsonError};
 use crate::action::Action;
-use crate::config::{Rules, MAX_AGENTS, MAX_BOARD_SIZE};
+use crate::config::{Rules, MAX_AGENTS, MAX_BOARD_SIZE, RADIO_NUM_WORDS, RADIO_VOCAB_SIZE};
 use crate::item::Item;
 use crate::position::Position;
 use crate::state::{Agent, Bomb, Flame, HiddenItem, State, MAX_BOMBS, MAX_FLAMES};
@@ -58,7 +58,7 @@ impl State {
             .iter()
             .map(|h| serde_json::json!([pos(h.position), h.item.id()]))
             .collect();
-        serde_json::json!({
+        let mut state = serde_json::json!({
             "board_size": self.board.size(),
             "step_count": self.step_count,
             "board": self.board.to_rows(),
@@ -66,7 +66,33 @@ impl State {
             "bombs": bombs,
             "flames": flames,
             "items": items,
-        })
+        });
+        if let Value::Object(m) = &mut state {
+            m.extend(self.radio_json());
+        }
+        state
+    }
+
+    /// In radio games, the radio's keys as the reference's v2 env adds them after its
+    /// others: `radio_vocab_size`, `radio_num_words`, `radio_from_agent` (what each agent
+    /// sent, by agent name); nothing in the other games.
+    fn radio_json(&self) -> Vec<(String, Value)> {
+        if !self.rules.game_type.has_radio() {
+            return Vec::new();
+        }
+        let from: Map<String, Value> = (0..self.num_agents as usize)
+            .map(|s| {
+                (
+                    Item::agent(s).name().to_string(),
+                    Value::from(self.radio[s].to_vec()),
+                )
+            })
+            .collect();
+        vec![
+            ("radio_vocab_size".into(), Value::from(RADIO_VOCAB_SIZE)),
+            ("radio_num_words".into(), Value::from(RADIO_NUM_WORDS)),
+            ("radio_from_agent".into(), Value::Object(from)),
+        ]
     }
 
     /// The decoded form as text, formatted as Python's `json.dumps` formats it.
@@ -81,15 +107,19 @@ impl State {
         let Value::Object(decoded) = self.to_json_value() else {
             unreachable!("an object")
         };
+        let as_string = |(k, v): (String, Value)| (k, Value::String(to_py_string(&v)));
+        // The reference's order: its v0 keys, `intended_actions`, then the radio's.
         let mut m: Map<String, Value> = decoded
             .into_iter()
-            .map(|(k, v)| (k, Value::String(to_py_string(&v))))
+            .filter(|(k, _)| STATE_KEYS.contains(&k.as_str()))
+            .map(as_string)
             .collect();
         let actions: Vec<u8> = intended_actions.iter().map(|a| a.id()).collect();
         m.insert(
             "intended_actions".into(),
             Value::String(to_py_string(&actions)),
         );
+        m.extend(self.radio_json().into_iter().map(as_string));
         m
     }
 
@@ -120,6 +150,9 @@ impl State {
         read_bombs(&mut state, top.list("bombs")?)?;
         read_flames(&mut state, top.list("flames")?)?;
         read_items(&mut state, top.list("items")?)?;
+        if rules.game_type.has_radio() {
+            read_radio(&mut state, top.get("radio_from_agent")?)?;
+        }
         check_board_agrees(&state)?;
         Ok(state)
     }
@@ -230,6 +263,40 @@ impl<'a> Fields<'a> {
 }
 
 /// The `agents` list: one entry per seat of the game, by `agent_id`.
+/// `radio_from_agent`: each agent's last message by agent name (`"Agent0": [w1, w2]`).
+fn read_radio(state: &mut State, from: &Value) -> Result<(), JsonError> {
+    let Value::Object(m) = from else {
+        return Err(bad(
+            "radio_from_agent",
+            format!("expected an object, found {}", kind(from)),
+        ));
+    };
+    for seat in 0..state.num_agents as usize {
+        let name = Item::agent(seat).name();
+        let path = format!("radio_from_agent.{name}");
+        let words = m
+            .get(name)
+            .and_then(Value::as_array)
+            .ok_or_else(|| bad(&path, "missing, or not a list of words"))?;
+        if words.len() != RADIO_NUM_WORDS {
+            return Err(bad(
+                &path,
+                format!(
+                    "{} words, a radio message has {RADIO_NUM_WORDS}",
+                    words.len()
+                ),
+            ));
+        }
+        for (w, v) in state.radio[seat].iter_mut().zip(words) {
+            *w = v
+                .as_u64()
+                .and_then(|v| u8::try_from(v).ok())
+                .ok_or_else(|| bad(&path, format!("{v} is not a word 0..=255")))?;
+        }
+    }
+    Ok(())
+}
+
 fn read_agents(state: &mut State, agents: &[Value]) -> Result<(), JsonError> {
     let (n, size) = (state.rules.game_type.num_agents(), state.board.size());
     if agents.len() != n {
