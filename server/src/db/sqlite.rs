@@ -334,6 +334,29 @@ fn match_count(c: &Connection) -> rusqlite::Result<u64> {
     )
 }
 
+/// How long [`Sqlite::open`] tries again while another process holds the new file's lock.
+const OPEN_BUSY_FOR: std::time::Duration = std::time::Duration::from_secs(5);
+
+/// A connection to the file at `path`, in WAL mode, its schema brought up to date.
+fn open_connection(path: &Path) -> anyhow::Result<Connection> {
+    let mut conn = Connection::open(path)?;
+    conn.busy_timeout(std::time::Duration::from_secs(5))?;
+    conn.pragma_update(None, "journal_mode", "WAL")?;
+    conn.pragma_update(None, "foreign_keys", "ON")?;
+    conn.pragma_update(None, "synchronous", "NORMAL")?;
+    migrate(&mut conn)?;
+    Ok(conn)
+}
+
+/// Whether `e` is SQLite's "busy" or "locked".
+fn is_busy(e: &anyhow::Error) -> bool {
+    matches!(
+        e.downcast_ref::<rusqlite::Error>()
+            .and_then(rusqlite::Error::sqlite_error_code),
+        Some(rusqlite::ErrorCode::DatabaseBusy | rusqlite::ErrorCode::DatabaseLocked)
+    )
+}
+
 /// The SQLite database: one connection, used from blocking threads (`None` once closed).
 #[derive(Clone)]
 pub struct Sqlite {
@@ -346,13 +369,18 @@ impl Sqlite {
     pub async fn open(path: &Path) -> anyhow::Result<Sqlite> {
         let path = path.to_path_buf();
         let conn = tokio::task::spawn_blocking(move || -> anyhow::Result<Connection> {
-            let mut conn = Connection::open(&path)?;
-            conn.busy_timeout(std::time::Duration::from_secs(5))?;
-            conn.pragma_update(None, "journal_mode", "WAL")?;
-            conn.pragma_update(None, "foreign_keys", "ON")?;
-            conn.pragma_update(None, "synchronous", "NORMAL")?;
-            migrate(&mut conn)?;
-            Ok(conn)
+            // Switching a new file to WAL takes an exclusive lock, and SQLite answers
+            // "database is locked" at once, without its busy handler, while another
+            // process opening the same new file holds it: try again for a while.
+            let deadline = std::time::Instant::now() + OPEN_BUSY_FOR;
+            loop {
+                match open_connection(&path) {
+                    Err(e) if is_busy(&e) && std::time::Instant::now() < deadline => {
+                        std::thread::sleep(std::time::Duration::from_millis(20));
+                    }
+                    other => return other,
+                }
+            }
         })
         .await??;
         Ok(Sqlite {
