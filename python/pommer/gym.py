@@ -8,10 +8,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from .vector import VecEnv
-
-#: Feature values lie in [-1, 1] (offsets are signed; docs/model.md).
-FEATURE_LOW, FEATURE_HIGH = -1.0, 1.0
+from .vector import FEATURE_HIGH, FEATURE_LOW, VecEnv
 
 
 class SingleAgentEnv(gymnasium.Env):

@@ -14,10 +14,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from . import _engine, constants
-from .vector import MODES
-
-#: Feature values lie in [-1, 1] (offsets are signed; docs/model.md).
-FEATURE_LOW, FEATURE_HIGH = -1.0, 1.0
+from .vector import FEATURE_HIGH, FEATURE_LOW, MODES
 
 
 class ReferenceObservation(spaces.Space):

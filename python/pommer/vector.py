@@ -22,6 +22,10 @@ import numpy as np
 
 from . import _engine
 
+#: Bounds of every feature value (offsets are signed; docs/model.md): the Box that the
+#: Gymnasium and PettingZoo envs declare for feature rows.
+FEATURE_LOW, FEATURE_HIGH = -1.0, 1.0
+
 #: Short names of the game modes and the env id each plays.
 MODES = {
     "team": "PommeTeamCompetition-v0",
