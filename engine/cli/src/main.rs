@@ -104,6 +104,22 @@ enum Command {
         #[arg(long)]
         replays: Option<PathBuf>,
     },
+    /// Print the reference's initial state for a seed, as the reference prints it.
+    ///
+    /// The state that `random.seed(N)` followed by `env.reset()` gives in the reference
+    /// (CPython 3.8 to 3.10), written as `json.dumps(env.get_json_info())` writes it, byte
+    /// for byte, on one line. The same line from the reference (its venv; it prints a line
+    /// about rendering first, hence the tail):
+    ///
+    ///     python -c "import json, random, pommerman; from pommerman import agents; env = pommerman.make('PommeTeamCompetition-v0', [agents.RandomAgent() for _ in range(4)]); random.seed(7); env.reset(); print(json.dumps(env.get_json_info()))" | tail -n 1
+    New {
+        /// team, ffa, 1v1 or radio (or a reference env id).
+        #[arg(long, default_value = "team")]
+        env: String,
+        /// The seed given to Python's `random.seed` (0 to 2**64 - 1).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
     /// Measure steps per second of random-action games on one core.
     Bench {
         #[arg(long, default_value = "team")]
@@ -148,6 +164,7 @@ fn run(cli: Cli) -> Result<()> {
             quiet,
         } => play(&env, seed, agents, quiet),
         Command::Bench { env, steps, seed } => bench(&env, steps, seed),
+        Command::New { env, seed } => new_game(&env, seed),
         Command::Battle {
             env,
             agents,
@@ -280,6 +297,15 @@ fn conform_agents(files: &[PathBuf]) -> Result<()> {
 fn game(env: &str) -> Result<Game> {
     let config: Config = env.parse()?;
     Game::new(config).map_err(anyhow::Error::msg)
+}
+
+/// `pommer new`: the reference's initial state for `seed` as `get_json_info()` JSON.
+fn new_game(env: &str, seed: u64) -> Result<()> {
+    let state = game(env)?
+        .reference_initial_state(seed)
+        .map_err(anyhow::Error::msg)?;
+    say!("{}", state.to_json_info_string(&[]));
+    Ok(())
 }
 
 fn play(env: &str, seed: u64, mover: Mover, quiet: bool) -> Result<()> {

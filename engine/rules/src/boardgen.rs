@@ -3,6 +3,13 @@
 //! but they have its shape: symmetric about the main diagonal, the same wall counts, agents
 //! in their corners with cleared passages and wooden corridors between them, items only
 //! under wood, and passages reachable.
+//!
+//! This is the fast generator, for training and play ([`BoardTemplate`], behind
+//! [`crate::Game::new_initial_state`]). The reference's own board for a seed, the one
+//! `random.seed(N); env.reset()` gives, comes from [`reference`]
+//! ([`crate::Game::reference_initial_state`]).
+
+pub mod reference;
 
 use crate::board::Board;
 use crate::config::{Config, MAX_CELLS};

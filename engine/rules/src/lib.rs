@@ -11,7 +11,9 @@
 //! Where each rule lives:
 //! - [`forward`]: one step — flames, movement, bomb laying, collisions, kicks, explosions.
 //! - [`outcome`]: rewards, done and info per game type.
-//! - [`boardgen`]: new boards and hidden items.
+//! - [`boardgen`]: new boards and hidden items; [`boardgen::reference`] the reference's own
+//!   board for a seed, drawn through [`pyrandom`] (CPython's `random`) and [`pyset`]
+//!   (CPython's set order).
 //! - [`observation`]: what each agent sees (fog, visible bombs and flames).
 //! - [`json`]: the reference's state and observation JSON.
 //! - [`conform`]: replaying games recorded from the reference.
@@ -32,6 +34,8 @@ pub mod json;
 pub mod observation;
 pub mod outcome;
 pub mod position;
+pub mod pyrandom;
+pub mod pyset;
 pub mod render;
 pub mod replay;
 pub mod state;
@@ -76,9 +80,20 @@ impl Game {
         self.config.num_agents()
     }
 
-    /// A new game from `seed` (the same seed gives the same board, items and start).
+    /// A new game from `seed` (the same seed gives the same board, items and start), made
+    /// by our fast generator: not the reference's board for this seed (that is
+    /// [`Game::reference_initial_state`]).
     pub fn new_initial_state(&self, seed: u64) -> State {
         self.new_initial_state_with(&mut GameRng::seed_from_u64(seed))
+    }
+
+    /// The reference's own new game for `seed`: the board, items and agents that
+    /// `random.seed(seed); env.reset()` gives in the reference (see
+    /// [`boardgen::reference`]), or why the reference could not make one for this config.
+    /// Slower than [`Game::new_initial_state`]; for many games, keep a
+    /// [`boardgen::reference::ReferenceGenerator`].
+    pub fn reference_initial_state(&self, seed: u64) -> Result<State, String> {
+        boardgen::reference::initial_state(&self.config, seed)
     }
 
     /// A new game drawn from `rng`.
