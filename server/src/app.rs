@@ -9,6 +9,7 @@ use crate::{access, arena, hosted, http, ladder, listen, metrics, retention, vie
 use arena::{Arena, MatchSpec};
 use axum::Router;
 use ladder::Ladder;
+use utoipa_axum::router::OpenApiRouter;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
@@ -90,12 +91,19 @@ impl Running {
     }
 }
 
-/// The main router: every HTTP route and the WebSocket endpoint at `/`.
-pub fn router(state: Arc<AppState>) -> Router {
-    let routes = Router::new()
+/// Every route of the main port: the HTTP routes, the WebSocket endpoint at `/` and the
+/// viewer, each registered with its annotation, so that this is also the document
+/// [`http::openapi::document`] serves.
+pub fn routes() -> OpenApiRouter<Arc<AppState>> {
+    OpenApiRouter::new()
         .merge(http::routes())
         .merge(ws::routes())
-        .merge(viewer::routes());
+        .merge(viewer::routes())
+}
+
+/// The main router: [`routes`] behind the layers of every port.
+pub fn router(state: Arc<AppState>) -> Router {
+    let (routes, _document) = routes().split_for_parts();
     http::serve(routes, state)
 }
 
@@ -235,7 +243,7 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<Running> {
         state.agents.check(agent).map_err(anyhow::Error::msg)?;
         let listener = tokio::net::TcpListener::bind((config.bind.ip(), *port)).await?;
         agent_addrs.push((agent.clone(), listener.local_addr()?));
-        let routes = http::agent_protocol::root_routes(agent.clone());
+        let (routes, _document) = http::agent_protocol::root_routes(agent.clone()).split_for_parts();
         tasks.push(listen.serve(listener, http::serve(routes, state.clone())));
     }
     tasks.push(tokio::spawn(access::quota::forget_quiet_clients(

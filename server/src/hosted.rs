@@ -32,7 +32,7 @@ pub const MAX_SESSIONS: usize = 50_000;
 pub const MAX_SESSION_ID: usize = 256;
 
 /// One hosted agent as `GET /agents` lists it.
-#[derive(Debug, Clone, Serialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Serialize, PartialEq, Eq, utoipa::ToSchema)]
 pub struct AgentInfo {
     pub name: String,
     /// `builtin` or `onnx`.
@@ -122,7 +122,7 @@ pub enum SwapError {
 }
 
 /// What a swap did.
-#[derive(Debug, Clone, Serialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Serialize, PartialEq, Eq, utoipa::ToSchema)]
 pub struct Swapped {
     pub agent: String,
     pub version: String,

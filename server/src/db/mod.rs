@@ -74,7 +74,7 @@ impl std::fmt::Display for Location {
 }
 
 /// One match as the database holds it and `GET /matches` shows it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct MatchRecord {
     pub id: String,
     /// The env id, e.g. `PommeTeamCompetition-v0`.
@@ -184,7 +184,7 @@ pub const HOSTED: &str = "hosted";
 pub const REMOTE: &str = "remote";
 
 /// One ladder entrant as `GET /ladder` lists it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct Entrant {
     pub name: String,
     /// `hosted` or `remote`.
@@ -235,7 +235,7 @@ pub enum Added {
 }
 
 /// One ladder match of one entrant.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct Played {
     pub match_id: String,
     /// 0: seats 0 and 2; 1: seats 1 and 3.
@@ -254,7 +254,7 @@ pub struct Played {
 }
 
 /// One recent ladder match, for the leaderboard.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct RecentMatch {
     pub match_id: String,
     /// The entrants of side 0 and side 1.
@@ -319,7 +319,7 @@ pub struct LadderSnapshot {
 }
 
 /// An API key as listings show it (never the key itself, nor its hash).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, utoipa::ToSchema)]
 pub struct KeyInfo {
     pub name: String,
     pub origin: String,

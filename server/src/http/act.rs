@@ -36,23 +36,24 @@ use axum::body::Bytes;
 use axum::extract::{Request, State};
 use axum::http::StatusCode;
 use axum::response::Response;
-use axum::routing::post;
-use axum::{Extension, Router};
+use axum::Extension;
 use policy::{NoAction, Pick};
 use rules::Observation;
 use serde::Deserialize;
 use std::borrow::Cow;
 use std::sync::Arc;
 use std::time::Instant;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
 /// Most observations in one `/act/batch` request.
 pub const MAX_BATCH_OBS: usize = 4096;
 
 /// The routes of this module.
-pub fn routes() -> Router<Arc<AppState>> {
-    Router::new()
-        .route("/act", post(act))
-        .route("/act/batch", post(act_batch))
+pub fn routes() -> OpenApiRouter<Arc<AppState>> {
+    OpenApiRouter::new()
+        .routes(routes!(act))
+        .routes(routes!(act_batch))
 }
 
 impl From<SessionError> for ApiError {
@@ -196,6 +197,23 @@ struct ActReply<'a> {
     version: &'a str,
 }
 
+#[utoipa::path(
+    post,
+    path = "/act",
+    tag = "act",
+    operation_id = "act",
+    request_body = crate::http::openapi::ActRequest,
+    responses(
+        (status = 200, description = "The agent's action", body = crate::http::openapi::ActAnswer),
+        (status = 400, description = "A bad field, named in `field` and the message (`obs.board[3]: ...`)", body = crate::http::api::ApiError),
+        (status = 404, description = "No such agent (the message lists the hosted ones)", body = crate::http::api::ApiError),
+        (status = 409, description = "The session plays another agent", body = crate::http::api::ApiError),
+        (status = 413, description = "The body is over `--max-frame-bytes`", body = crate::http::api::ApiError),
+        (status = 415, description = "Not `Content-Type: application/json`", body = crate::http::api::ApiError),
+        (status = 429, description = "Over a quota (`rate`, `act_sessions`)", body = crate::http::api::ApiError),
+        (status = 503, description = "Too many sessions", body = crate::http::api::ApiError),
+    ),
+)]
 async fn act(
     State(s): State<Arc<AppState>>,
     Extension(client): Extension<Client>,
@@ -287,6 +305,23 @@ struct BatchReply<'a> {
     version: &'a str,
 }
 
+#[utoipa::path(
+    post,
+    path = "/act/batch",
+    tag = "act",
+    operation_id = "act_batch",
+    request_body = crate::http::openapi::ActBatchRequest,
+    responses(
+        (status = 200, description = "One action per observation", body = crate::http::openapi::ActBatchAnswer),
+        (status = 400, description = "A bad field, named in `field` and the message (`obs.board[3]: ...`)", body = crate::http::api::ApiError),
+        (status = 404, description = "No such agent (the message lists the hosted ones)", body = crate::http::api::ApiError),
+        (status = 409, description = "The session plays another agent", body = crate::http::api::ApiError),
+        (status = 413, description = "The body is over `--max-frame-bytes`", body = crate::http::api::ApiError),
+        (status = 415, description = "Not `Content-Type: application/json`", body = crate::http::api::ApiError),
+        (status = 429, description = "Over a quota (`rate`, `act_sessions`)", body = crate::http::api::ApiError),
+        (status = 503, description = "Too many sessions", body = crate::http::api::ApiError),
+    ),
+)]
 async fn act_batch(
     State(s): State<Arc<AppState>>,
     Extension(client): Extension<Client>,

@@ -23,17 +23,36 @@ use crate::AppState;
 use axum::extract::{Path, Request, State};
 use axum::http::{header, HeaderMap, StatusCode};
 use axum::response::Response;
-use axum::routing::put;
-use axum::Router;
 use std::sync::Arc;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
 /// The routes of this module.
-pub fn routes() -> Router<Arc<AppState>> {
-    Router::new().route("/admin/policies/{name}", put(put_policy))
+pub fn routes() -> OpenApiRouter<Arc<AppState>> {
+    OpenApiRouter::new().routes(routes!(put_policy))
 }
 
 const ROUTE: &str = "/admin/policies/{name}";
 
+#[utoipa::path(
+    put,
+    path = "/admin/policies/{name}",
+    tag = "admin",
+    operation_id = "put_policy",
+    description = "Checks an ONNX policy on sample observations, saves it as `NAME.onnx` and swaps it in as `ppo:NAME` without failing a request.",
+    params(("name" = String, Path, description = "The policy's name: it is hosted as `ppo:NAME`")),
+    request_body(content = Vec<u8>, content_type = "application/octet-stream", description = "The ONNX file"),
+    security(("admin_token" = [])),
+    responses(
+        (status = 200, description = "Swapped in", body = crate::hosted::Swapped),
+        (status = 400, description = "A bad name", body = crate::http::api::ApiError),
+        (status = 401, description = "Without the admin token", body = crate::http::api::ApiError),
+        (status = 403, description = "The admin routes are off (no --admin-token)", body = crate::http::api::ApiError),
+        (status = 413, description = "Over --max-policy-bytes", body = crate::http::api::ApiError),
+        (status = 422, description = "The model does not load or play; the previous version keeps serving", body = crate::http::api::ApiError),
+        (status = 503, description = "Replicas: it could not be stored", body = crate::http::api::ApiError),
+    ),
+)]
 async fn put_policy(
     State(s): State<Arc<AppState>>,
     Path(name): Path<String>,

@@ -31,22 +31,23 @@ use axum::body::Bytes;
 use axum::extract::{Path, Request, State};
 use axum::http::StatusCode;
 use axum::response::Response;
-use axum::routing::{get, post};
-use axum::{Extension, Router};
+use axum::Extension;
 use policy::Seat;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
 /// Flask's `jsonify(success=True)`.
 pub const SUCCESS: &[u8] = b"{\"success\":true}\n";
 
 /// The routes under `/agents/<name>/` of the main port.
-pub fn routes() -> Router<Arc<AppState>> {
-    Router::new().nest("/agents/{name}", protocol(Arc::new(Slots::new(None))))
+pub fn routes() -> OpenApiRouter<Arc<AppState>> {
+    OpenApiRouter::new().nest("/agents/{name}", protocol(Arc::new(Slots::new(None))))
 }
 
 /// The agent protocol for one agent at the root path of an extra port.
-pub fn root_routes(agent: String) -> Router<Arc<AppState>> {
+pub fn root_routes(agent: String) -> OpenApiRouter<Arc<AppState>> {
     protocol(Arc::new(Slots::new(Some(agent))))
 }
 
@@ -137,45 +138,174 @@ impl Op {
     }
 }
 
-/// The five routes over `slots`.
-fn protocol(slots: Arc<Slots>) -> Router<Arc<AppState>> {
-    let handler = |op: Op| {
-        let slots = slots.clone();
-        move |State(s): State<Arc<AppState>>,
-              Extension(client): Extension<Client>,
-              name: Option<Path<String>>,
-              body: Request| async move {
-            let route = slots.route(op);
-            s.metrics.inc("http_requests_total", label("route", &route));
-            let response = async {
-                let agent = slots.agent(&s, name.map(|p| p.0))?;
-                let slot = match op {
-                    // A ping makes no agent.
-                    Op::Ping => return Ok(flask(SUCCESS.to_vec())),
-                    _ => slots.get(&s, &client, agent)?,
-                };
-                match op {
-                    Op::Ping => Ok(flask(SUCCESS.to_vec())),
-                    Op::InitAgent => init_agent(&s, &slot, body).await,
-                    Op::Action => action(&s, &slot, body).await,
-                    Op::EpisodeEnd => episode_end(&s, &slot, body).await,
-                    Op::Shutdown => {
-                        let done = shutdown(&s, &slot, body).await;
-                        slots.forget(&client, &slot.name);
-                        done
-                    }
-                }
+/// The five routes over `slots` (handed to each handler as an extension, so that each
+/// route is a function its annotation documents).
+fn protocol(slots: Arc<Slots>) -> OpenApiRouter<Arc<AppState>> {
+    OpenApiRouter::new()
+        .routes(routes!(ping_route))
+        .routes(routes!(init_agent_route))
+        .routes(routes!(action_route))
+        .routes(routes!(episode_end_route))
+        .routes(routes!(shutdown_route))
+        .layer(Extension(slots))
+}
+
+#[utoipa::path(
+    get,
+    path = "/ping",
+    tag = "agent-protocol",
+    operation_id = "agent_ping",
+    description = "Whether the agent is up; makes no agent. Also at `/ping` on each `--agent-port`.",
+    params(("name" = String, Path, description = "A hosted agent (`GET /agents`)")),
+    responses(
+        (status = 200, description = "As the reference's Flask answers it (compact JSON, one trailing newline)", body = crate::http::openapi::Success),
+        (status = 400, description = "A malformed request, naming the field", body = crate::http::api::ApiError),
+        (status = 404, description = "No such agent", body = crate::http::api::ApiError),
+        (status = 429, description = "Over the act_sessions quota", body = crate::http::api::ApiError),
+    ),
+)]
+async fn ping_route(
+    State(s): State<Arc<AppState>>,
+    Extension(slots): Extension<Arc<Slots>>,
+    Extension(client): Extension<Client>,
+    name: Option<Path<String>>,
+    body: Request,
+) -> Response {
+    serve(Op::Ping, s, slots, client, name, body).await
+}
+
+#[utoipa::path(
+    post,
+    path = "/init_agent",
+    tag = "agent-protocol",
+    operation_id = "agent_init",
+    description = "Creates the client's agent of this route, seeded with the id. Also at `/init_agent` on each `--agent-port`.",
+    params(("name" = String, Path, description = "A hosted agent (`GET /agents`)")),
+    request_body(content = crate::http::openapi::InitAgentRequest, content_type = "application/json", description = "Any content type is read as JSON (the reference's clients are not ours to change)"),
+    responses(
+        (status = 200, description = "As the reference's Flask answers it (compact JSON, one trailing newline)", body = crate::http::openapi::Success),
+        (status = 400, description = "A malformed request, naming the field", body = crate::http::api::ApiError),
+        (status = 404, description = "No such agent", body = crate::http::api::ApiError),
+        (status = 429, description = "Over the act_sessions quota", body = crate::http::api::ApiError),
+    ),
+)]
+async fn init_agent_route(
+    State(s): State<Arc<AppState>>,
+    Extension(slots): Extension<Arc<Slots>>,
+    Extension(client): Extension<Client>,
+    name: Option<Path<String>>,
+    body: Request,
+) -> Response {
+    serve(Op::InitAgent, s, slots, client, name, body).await
+}
+
+#[utoipa::path(
+    post,
+    path = "/action",
+    tag = "agent-protocol",
+    operation_id = "agent_action",
+    description = "The agent's action for an observation (created with seed 0 if `init_agent` was not called). Also at `/action` on each `--agent-port`.",
+    params(("name" = String, Path, description = "A hosted agent (`GET /agents`)")),
+    request_body(content = crate::http::openapi::ActionRequest, content_type = "application/json", description = "Any content type is read as JSON (the reference's clients are not ours to change)"),
+    responses(
+        (status = 200, description = "As the reference's Flask answers it (compact JSON, one trailing newline)", body = crate::http::openapi::ActionReply),
+        (status = 400, description = "A malformed request, naming the field", body = crate::http::api::ApiError),
+        (status = 404, description = "No such agent", body = crate::http::api::ApiError),
+        (status = 429, description = "Over the act_sessions quota", body = crate::http::api::ApiError),
+    ),
+)]
+async fn action_route(
+    State(s): State<Arc<AppState>>,
+    Extension(slots): Extension<Arc<Slots>>,
+    Extension(client): Extension<Client>,
+    name: Option<Path<String>>,
+    body: Request,
+) -> Response {
+    serve(Op::Action, s, slots, client, name, body).await
+}
+
+#[utoipa::path(
+    post,
+    path = "/episode_end",
+    tag = "agent-protocol",
+    operation_id = "agent_episode_end",
+    description = "Resets the agent for the next game. Also at `/episode_end` on each `--agent-port`.",
+    params(("name" = String, Path, description = "A hosted agent (`GET /agents`)")),
+    request_body(content = crate::http::openapi::EpisodeEndRequest, content_type = "application/json", description = "Any content type is read as JSON (the reference's clients are not ours to change)"),
+    responses(
+        (status = 200, description = "As the reference's Flask answers it (compact JSON, one trailing newline)", body = crate::http::openapi::Success),
+        (status = 400, description = "A malformed request, naming the field", body = crate::http::api::ApiError),
+        (status = 404, description = "No such agent", body = crate::http::api::ApiError),
+        (status = 429, description = "Over the act_sessions quota", body = crate::http::api::ApiError),
+    ),
+)]
+async fn episode_end_route(
+    State(s): State<Arc<AppState>>,
+    Extension(slots): Extension<Arc<Slots>>,
+    Extension(client): Extension<Client>,
+    name: Option<Path<String>>,
+    body: Request,
+) -> Response {
+    serve(Op::EpisodeEnd, s, slots, client, name, body).await
+}
+
+#[utoipa::path(
+    post,
+    path = "/shutdown",
+    tag = "agent-protocol",
+    operation_id = "agent_shutdown",
+    description = "Drops the agent, giving back its place in the client's quota. Also at `/shutdown` on each `--agent-port`.",
+    params(("name" = String, Path, description = "A hosted agent (`GET /agents`)")),
+    request_body(content = Object, content_type = "application/json", description = "Any content type is read as JSON (the reference's clients are not ours to change)"),
+    responses(
+        (status = 200, description = "As the reference's Flask answers it (compact JSON, one trailing newline)", body = crate::http::openapi::Success),
+        (status = 400, description = "A malformed request, naming the field", body = crate::http::api::ApiError),
+        (status = 404, description = "No such agent", body = crate::http::api::ApiError),
+        (status = 429, description = "Over the act_sessions quota", body = crate::http::api::ApiError),
+    ),
+)]
+async fn shutdown_route(
+    State(s): State<Arc<AppState>>,
+    Extension(slots): Extension<Arc<Slots>>,
+    Extension(client): Extension<Client>,
+    name: Option<Path<String>>,
+    body: Request,
+) -> Response {
+    serve(Op::Shutdown, s, slots, client, name, body).await
+}
+
+/// Answers one protocol request: `op` for `client`'s agent of the route.
+async fn serve(
+    op: Op,
+    s: Arc<AppState>,
+    slots: Arc<Slots>,
+    client: Client,
+    name: Option<Path<String>>,
+    body: Request,
+) -> Response {
+    let route = slots.route(op);
+    s.metrics.inc("http_requests_total", label("route", &route));
+    let response = async {
+        let agent = slots.agent(&s, name.map(|p| p.0))?;
+        let slot = match op {
+            // A ping makes no agent.
+            Op::Ping => return Ok(flask(SUCCESS.to_vec())),
+            _ => slots.get(&s, &client, agent)?,
+        };
+        match op {
+            Op::Ping => Ok(flask(SUCCESS.to_vec())),
+            Op::InitAgent => init_agent(&s, &slot, body).await,
+            Op::Action => action(&s, &slot, body).await,
+            Op::EpisodeEnd => episode_end(&s, &slot, body).await,
+            Op::Shutdown => {
+                let done = shutdown(&s, &slot, body).await;
+                slots.forget(&client, &slot.name);
+                done
             }
-            .await;
-            response.unwrap_or_else(|e| error_response(&s.metrics, &route, e))
         }
-    };
-    Router::new()
-        .route("/ping", get(handler(Op::Ping)))
-        .route("/init_agent", post(handler(Op::InitAgent)))
-        .route("/action", post(handler(Op::Action)))
-        .route("/episode_end", post(handler(Op::EpisodeEnd)))
-        .route("/shutdown", post(handler(Op::Shutdown)))
+    }
+    .await;
+    response.unwrap_or_else(|e| error_response(&s.metrics, &route, e))
 }
 
 /// One route's agent: what a reference agent container holds.

@@ -33,7 +33,7 @@ use serde::Serialize;
 use std::time::Duration;
 
 /// An error answer: its status, and the message and field of `{"error", "field"}`.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, utoipa::ToSchema)]
 pub struct ApiError {
     #[serde(skip)]
     pub status: StatusCode,

@@ -20,20 +20,21 @@ use crate::AppState;
 use axum::extract::{Path, Request, State};
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
-use axum::routing::{delete, post};
-use axum::{Extension, Json, Router};
+use axum::{Extension, Json};
 use serde_json::json;
 use std::sync::Arc;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
 /// Largest body of a key request (`{"name": ...}`).
 const MAX_BODY: usize = 4096;
 
 /// The routes of this module.
-pub fn routes() -> Router<Arc<AppState>> {
-    Router::new()
-        .route("/admin/keys", post(admin_create).get(admin_list))
-        .route("/admin/keys/{name}", delete(admin_revoke))
-        .route("/keys", post(register))
+pub fn routes() -> OpenApiRouter<Arc<AppState>> {
+    OpenApiRouter::new()
+        .routes(routes!(admin_create, admin_list))
+        .routes(routes!(admin_revoke))
+        .routes(routes!(register))
 }
 
 impl From<KeyError> for ApiError {
@@ -66,6 +67,21 @@ fn made(name: String, key: String) -> Response {
         .into_response()
 }
 
+#[utoipa::path(
+    post,
+    path = "/admin/keys",
+    tag = "keys",
+    operation_id = "admin_create_key",
+    request_body = crate::http::openapi::NameRequest,
+    security(("admin_token" = [])),
+    responses(
+        (status = 201, description = "The key, shown this once", body = crate::http::openapi::MadeKey),
+        (status = 400, description = "A bad name", body = crate::http::api::ApiError),
+        (status = 401, description = "Without the admin token", body = crate::http::api::ApiError),
+        (status = 403, description = "The admin routes are off", body = crate::http::api::ApiError),
+        (status = 409, description = "The name is taken", body = crate::http::api::ApiError),
+    ),
+)]
 async fn admin_create(State(s): State<Arc<AppState>>, request: Request) -> Response {
     let r = async {
         if let Err(e) = admin(&s, request.headers()) {
@@ -80,6 +96,18 @@ async fn admin_create(State(s): State<Arc<AppState>>, request: Request) -> Respo
     answer(&s.metrics, "/admin/keys", r.await)
 }
 
+#[utoipa::path(
+    get,
+    path = "/admin/keys",
+    tag = "keys",
+    operation_id = "admin_list_keys",
+    security(("admin_token" = [])),
+    responses(
+        (status = 200, description = "Every key (never the key itself)", body = crate::http::openapi::KeyList),
+        (status = 401, description = "Without the admin token", body = crate::http::api::ApiError),
+        (status = 403, description = "The admin routes are off", body = crate::http::api::ApiError),
+    ),
+)]
 async fn admin_list(State(s): State<Arc<AppState>>, headers: HeaderMap) -> Response {
     let r = async {
         admin(&s, &headers)?;
@@ -93,6 +121,20 @@ async fn admin_list(State(s): State<Arc<AppState>>, headers: HeaderMap) -> Respo
     answer(&s.metrics, "/admin/keys", r.await)
 }
 
+#[utoipa::path(
+    delete,
+    path = "/admin/keys/{name}",
+    tag = "keys",
+    operation_id = "admin_revoke_key",
+    params(("name" = String, Path, description = "The key's name")),
+    security(("admin_token" = [])),
+    responses(
+        (status = 200, description = "Revoked: requests with it get 401 from now on", body = crate::http::openapi::Revoked),
+        (status = 401, description = "Without the admin token", body = crate::http::api::ApiError),
+        (status = 403, description = "The admin routes are off", body = crate::http::api::ApiError),
+        (status = 404, description = "No such key", body = crate::http::api::ApiError),
+    ),
+)]
 async fn admin_revoke(
     State(s): State<Arc<AppState>>,
     Path(name): Path<String>,
@@ -107,6 +149,21 @@ async fn admin_revoke(
     answer(&s.metrics, "/admin/keys/{name}", r.await)
 }
 
+#[utoipa::path(
+    post,
+    path = "/keys",
+    tag = "keys",
+    operation_id = "register_key",
+    description = "Self-registration (the server started with --open-registration), a few an hour per address.",
+    request_body = crate::http::openapi::NameRequest,
+    responses(
+        (status = 201, description = "The key, shown this once", body = crate::http::openapi::MadeKey),
+        (status = 400, description = "A bad name", body = crate::http::api::ApiError),
+        (status = 403, description = "Registration is off", body = crate::http::api::ApiError),
+        (status = 409, description = "The name is taken", body = crate::http::api::ApiError),
+        (status = 429, description = "Over the registrations quota", body = crate::http::api::ApiError),
+    ),
+)]
 async fn register(
     State(s): State<Arc<AppState>>,
     Extension(client): Extension<Client>,

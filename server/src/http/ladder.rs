@@ -24,21 +24,22 @@ use crate::{viewer, AppState};
 use axum::extract::{Path, Query, Request, State};
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
-use axum::routing::get;
-use axum::{Extension, Json, Router};
+use axum::{Extension, Json};
 use serde_json::{json, Value};
 use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
 /// Most history rows one request lists.
 pub const MAX_HISTORY: usize = 1000;
 
 /// The routes of this module.
-pub fn routes() -> Router<Arc<AppState>> {
-    Router::new()
-        .route("/ladder", get(leaderboard))
-        .route("/ladder/entrants", axum::routing::post(register))
-        .route("/ladder/entrants/{name}", get(entrant))
+pub fn routes() -> OpenApiRouter<Arc<AppState>> {
+    OpenApiRouter::new()
+        .routes(routes!(leaderboard))
+        .routes(routes!(register))
+        .routes(routes!(entrant))
 }
 
 /// A database error.
@@ -69,6 +70,15 @@ fn hosted_now(state: &AppState) -> HashSet<String> {
         .collect()
 }
 
+#[utoipa::path(
+    get,
+    path = "/ladder",
+    tag = "ladder",
+    operation_id = "leaderboard",
+    responses(
+        (status = 200, description = "The leaderboard, best conservative score first (a browser asking for HTML gets the viewer's page)", body = crate::http::openapi::Leaderboard),
+    ),
+)]
 async fn leaderboard(State(state): State<Arc<AppState>>, headers: HeaderMap) -> Response {
     if viewer::wants_html(&headers) {
         return viewer::index().await.into_response();
@@ -98,6 +108,21 @@ async fn leaderboard(State(state): State<Arc<AppState>>, headers: HeaderMap) -> 
     answer(&state.metrics, "/ladder", r)
 }
 
+#[utoipa::path(
+    get,
+    path = "/ladder/entrants/{name}",
+    tag = "ladder",
+    operation_id = "get_entrant",
+    params(
+        ("name" = String, Path, description = "The entrant's name"),
+        ("limit" = Option<usize>, Query, description = "History rows, at most 1000; 100 by default"),
+    ),
+    responses(
+        (status = 200, description = "The entrant with its history, most recent first", body = crate::http::openapi::EntrantDetail),
+        (status = 400, description = "A bad limit", body = crate::http::api::ApiError),
+        (status = 404, description = "No such entrant", body = crate::http::api::ApiError),
+    ),
+)]
 async fn entrant(
     State(state): State<Arc<AppState>>,
     Path(name): Path<String>,
@@ -138,6 +163,20 @@ async fn entrant(
     answer(&state.metrics, "/ladder/entrants/{name}", r.await)
 }
 
+#[utoipa::path(
+    post,
+    path = "/ladder/entrants",
+    tag = "ladder",
+    operation_id = "register_entrant",
+    request_body = crate::http::openapi::NameRequest,
+    responses(
+        (status = 201, description = "Registered: its token, shown this once, and the WebSocket room its two connections join", body = crate::ladder::Registered),
+        (status = 400, description = "A bad name", body = crate::http::api::ApiError),
+        (status = 409, description = "The name is taken", body = crate::http::api::ApiError),
+        (status = 415, description = "Not `Content-Type: application/json`", body = crate::http::api::ApiError),
+        (status = 429, description = "Over the ladder_entrants quota", body = crate::http::api::ApiError),
+    ),
+)]
 async fn register(
     State(state): State<Arc<AppState>>,
     Extension(client): Extension<Client>,

@@ -30,13 +30,14 @@ use crate::AppState;
 use axum::extract::{Path, Query, Request, State};
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
-use axum::routing::get;
-use axum::{Extension, Json, Router};
+use axum::{Extension, Json};
 use rules::Config;
 use serde_json::{json, Value};
 use std::collections::HashMap;
 use std::sync::Arc;
 use std::time::Duration;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
 /// Longest least time per step a match may ask for.
 pub const MAX_STEP_MS: u64 = 5_000;
@@ -46,12 +47,12 @@ pub const MAX_DEADLINE_MS: u64 = 60_000;
 pub const MAX_LIST: usize = 1000;
 
 /// The routes of this module.
-pub fn routes() -> Router<Arc<AppState>> {
-    Router::new()
-        .route("/matches", get(list).post(create))
-        .route("/matches/{id}", get(one))
-        .route("/replays/{id}", get(replay))
-        .route("/replays/{id}/states", get(replay_states))
+pub fn routes() -> OpenApiRouter<Arc<AppState>> {
+    OpenApiRouter::new()
+        .routes(routes!(list, create))
+        .routes(routes!(one))
+        .routes(routes!(replay))
+        .routes(routes!(replay_states))
 }
 
 fn bad(field: &str, message: impl Into<String>) -> ApiError {
@@ -181,6 +182,20 @@ fn parse_seats(
     Ok(out)
 }
 
+#[utoipa::path(
+    post,
+    path = "/matches",
+    tag = "matches",
+    operation_id = "create_match",
+    request_body = crate::http::openapi::NewMatchRequest,
+    responses(
+        (status = 201, description = "The match: `running`, or `waiting` with `join` for its remote seats", body = crate::http::openapi::CreatedMatch),
+        (status = 400, description = "A bad field (an unknown agent lists the `known` ones)", body = crate::http::api::ApiError),
+        (status = 415, description = "Not `Content-Type: application/json`", body = crate::http::api::ApiError),
+        (status = 429, description = "Over a quota of waiting or running matches", body = crate::http::api::ApiError),
+        (status = 503, description = "`--max-matches` run", body = crate::http::api::ApiError),
+    ),
+)]
 async fn create(
     State(state): State<Arc<AppState>>,
     Extension(client): Extension<Client>,
@@ -243,6 +258,20 @@ fn created_answer(created: Created) -> Value {
     v
 }
 
+#[utoipa::path(
+    get,
+    path = "/matches",
+    tag = "matches",
+    operation_id = "list_matches",
+    params(
+        ("limit" = Option<usize>, Query, description = "At most 1000; 50 by default"),
+        ("offset" = Option<usize>, Query, description = "0 by default"),
+    ),
+    responses(
+        (status = 200, description = "Recorded matches, most recent first", body = crate::http::openapi::MatchList),
+        (status = 400, description = "A bad limit or offset", body = crate::http::api::ApiError),
+    ),
+)]
 async fn list(
     State(state): State<Arc<AppState>>,
     Query(q): Query<HashMap<String, String>>,
@@ -276,6 +305,17 @@ async fn list(
     answer(&state.metrics, "/matches", r.await)
 }
 
+#[utoipa::path(
+    get,
+    path = "/matches/{id}",
+    tag = "matches",
+    operation_id = "get_match",
+    params(("id" = String, Path, description = "The match id")),
+    responses(
+        (status = 200, description = "The match (a running one with its `step`)", body = crate::db::MatchRecord),
+        (status = 404, description = "No such match", body = crate::http::api::ApiError),
+    ),
+)]
 async fn one(State(state): State<Arc<AppState>>, Path(id): Path<String>) -> Response {
     let r = match state.db.get_match(&id).await {
         Ok(Some(m)) => Ok(Json(state.arena.with_live_step(m)).into_response()),
@@ -299,6 +339,17 @@ async fn stored_replay(state: &AppState, id: &str) -> Result<String, ApiError> {
     }
 }
 
+#[utoipa::path(
+    get,
+    path = "/replays/{id}",
+    tag = "matches",
+    operation_id = "get_replay",
+    params(("id" = String, Path, description = "The match id")),
+    responses(
+        (status = 200, description = "The replay of a finished match", body = crate::http::openapi::Replay),
+        (status = 404, description = "No such match, or it has no replay", body = crate::http::api::ApiError),
+    ),
+)]
 async fn replay(State(state): State<Arc<AppState>>, Path(id): Path<String>) -> Response {
     let r = stored_replay(&state, &id)
         .await
@@ -306,6 +357,17 @@ async fn replay(State(state): State<Arc<AppState>>, Path(id): Path<String>) -> R
     answer(&state.metrics, "/replays/{id}", r)
 }
 
+#[utoipa::path(
+    get,
+    path = "/replays/{id}/states",
+    tag = "matches",
+    operation_id = "get_replay_states",
+    params(("id" = String, Path, description = "The match id")),
+    responses(
+        (status = 200, description = "The replay played again, every state as the viewer draws it", body = crate::http::openapi::ReplayStates),
+        (status = 404, description = "No such match, or it has no replay", body = crate::http::api::ApiError),
+    ),
+)]
 async fn replay_states(State(state): State<Arc<AppState>>, Path(id): Path<String>) -> Response {
     let r = async {
         let text = stored_replay(&state, &id).await?;

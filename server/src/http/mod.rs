@@ -13,6 +13,7 @@ pub mod keys;
 pub mod ladder;
 pub mod matches;
 pub mod meta;
+pub mod openapi;
 
 use crate::AppState;
 use api::{error_response, ApiError};
@@ -22,10 +23,11 @@ use axum::response::Response;
 use axum::Router;
 use guard::UNROUTED;
 use std::sync::Arc;
+use utoipa_axum::router::OpenApiRouter;
 
-/// Every HTTP route of the main port.
-pub fn routes() -> Router<Arc<AppState>> {
-    Router::new()
+/// Every HTTP route of the main port, each documented ([`openapi`]).
+pub fn routes() -> OpenApiRouter<Arc<AppState>> {
+    OpenApiRouter::new()
         .merge(meta::routes())
         .merge(act::routes())
         .merge(agent_protocol::routes())
@@ -33,6 +35,7 @@ pub fn routes() -> Router<Arc<AppState>> {
         .merge(admin::routes())
         .merge(keys::routes())
         .merge(ladder::routes())
+        .merge(openapi::routes())
 }
 
 /// The service of a port serving `routes`: unknown paths and wrong methods answered in the

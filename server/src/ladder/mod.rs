@@ -126,7 +126,7 @@ pub enum RegisterError {
 }
 
 /// A registered remote entrant, with its token (shown once; only its hash is kept).
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, serde::Serialize, utoipa::ToSchema)]
 pub struct Registered {
     pub name: String,
     pub token: String,

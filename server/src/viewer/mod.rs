@@ -23,11 +23,12 @@ use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::{Path, State};
 use axum::http::{header, HeaderMap};
 use axum::response::{Html, IntoResponse, Redirect, Response};
-use axum::routing::get;
-use axum::{Extension, Router};
+use axum::Extension;
 use serde_json::json;
 use std::sync::Arc;
 use std::time::Duration;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
 /// The page (every viewer path serves it; its script draws the page the path names).
 pub const INDEX_HTML: &str = include_str!("static/index.html");
@@ -35,15 +36,50 @@ const APP_JS: &str = include_str!("static/app.js");
 const STYLE_CSS: &str = include_str!("static/style.css");
 
 /// The routes of the viewer and the spectator socket.
-pub fn routes() -> Router<Arc<AppState>> {
-    Router::new()
-        .route("/viewer", get(|| async { Redirect::permanent("/viewer/") }))
-        .route("/viewer/", get(index))
-        .route("/viewer/{*page}", get(index))
-        .route("/viewer/static/app.js", get(app_js))
-        .route("/viewer/static/style.css", get(style_css))
-        .route("/spectate/{id}", get(spectate))
+pub fn routes() -> OpenApiRouter<Arc<AppState>> {
+    OpenApiRouter::new()
+        .routes(routes!(to_viewer))
+        .routes(routes!(viewer_home))
+        .routes(routes!(viewer_page))
+        .routes(routes!(app_js))
+        .routes(routes!(style_css))
+        .routes(routes!(spectate))
 }
+
+#[utoipa::path(
+    get,
+    path = "/viewer",
+    tag = "viewer",
+    operation_id = "viewer_redirect",
+    responses((status = 308, description = "To `/viewer/`")),
+)]
+async fn to_viewer() -> Redirect {
+    Redirect::permanent("/viewer/")
+}
+
+#[utoipa::path(
+    get,
+    path = "/viewer/",
+    tag = "viewer",
+    operation_id = "viewer_home",
+    responses((status = 200, description = "The viewer (the ladder's leaderboard first)", content_type = "text/html", body = String)),
+)]
+async fn viewer_home() -> Html<&'static str> {
+    index().await
+}
+
+#[utoipa::path(
+    get,
+    path = "/viewer/{*page}",
+    tag = "viewer",
+    operation_id = "viewer_page",
+    params(("page" = String, Path, description = "The rest of the path (it may hold slashes)")),
+    responses((status = 200, description = "The viewer; its script draws the page the path names (`matches/ID`, `ladder/NAME`, `agents`, `play`, ...)", content_type = "text/html", body = String)),
+)]
+async fn viewer_page() -> Html<&'static str> {
+    index().await
+}
+
 
 /// Whether a request asks for a page rather than JSON (a browser navigating).
 pub fn wants_html(headers: &HeaderMap) -> bool {
@@ -58,6 +94,13 @@ pub async fn index() -> Html<&'static str> {
     Html(INDEX_HTML)
 }
 
+#[utoipa::path(
+    get,
+    path = "/viewer/static/app.js",
+    tag = "viewer",
+    operation_id = "viewer_script",
+    responses((status = 200, description = "The viewer's script", content_type = "text/javascript", body = String)),
+)]
 async fn app_js() -> Response {
     (
         [(header::CONTENT_TYPE, "text/javascript; charset=utf-8")],
@@ -66,6 +109,13 @@ async fn app_js() -> Response {
         .into_response()
 }
 
+#[utoipa::path(
+    get,
+    path = "/viewer/static/style.css",
+    tag = "viewer",
+    operation_id = "viewer_style",
+    responses((status = 200, description = "The viewer's style sheet", content_type = "text/css", body = String)),
+)]
 async fn style_css() -> Response {
     (
         [(header::CONTENT_TYPE, "text/css; charset=utf-8")],
@@ -74,6 +124,18 @@ async fn style_css() -> Response {
         .into_response()
 }
 
+#[utoipa::path(
+    get,
+    path = "/spectate/{id}",
+    tag = "websocket",
+    operation_id = "ws_spectate",
+    description = "A read-only WebSocket that follows a match: `SpectatorMessage` of /schemas/ws.json.",
+    params(("id" = String, Path, description = "The match id")),
+    responses(
+        (status = 101, description = "Switching protocols: the WebSocket"),
+        (status = 400, description = "Not a WebSocket upgrade", body = crate::http::api::ApiError),
+    ),
+)]
 async fn spectate(
     State(state): State<Arc<AppState>>,
     Extension(client): Extension<Client>,

@@ -13,6 +13,7 @@
 
 pub mod lobby;
 pub mod protocol;
+pub mod schema;
 
 use crate::access::quota::{OverQuota, Resource};
 use crate::access::Client;
@@ -24,8 +25,7 @@ use crate::AppState;
 use axum::extract::ws::{close_code, CloseFrame, Message, WebSocket, WebSocketUpgrade};
 use axum::extract::State;
 use axum::response::Response;
-use axum::routing::get;
-use axum::{Extension, Router};
+use axum::Extension;
 use lobby::{Joined, RoomKind};
 use protocol::Request;
 use rules::Action;
@@ -34,12 +34,26 @@ use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio::time::Instant;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
 /// The WebSocket endpoint at `/`.
-pub fn routes() -> Router<Arc<AppState>> {
-    Router::new().route("/", get(upgrade))
+pub fn routes() -> OpenApiRouter<Arc<AppState>> {
+    OpenApiRouter::new().routes(routes!(upgrade))
 }
 
+#[utoipa::path(
+    get,
+    path = "/",
+    tag = "websocket",
+    operation_id = "ws_match",
+    description = "The reference's WebSocket match protocol (IonPlayer), docs/protocol.md; messages: `ClientMessage` and `ServerMessage` of /schemas/ws.json. An API key may come as `Authorization: Bearer KEY` or `?key=KEY`.",
+    params(("key" = Option<String>, Query, description = "An API key, for clients that cannot set headers")),
+    responses(
+        (status = 101, description = "Switching protocols: the WebSocket"),
+        (status = 400, description = "Not a WebSocket upgrade", body = crate::http::api::ApiError),
+    ),
+)]
 async fn upgrade(
     State(state): State<Arc<AppState>>,
     Extension(client): Extension<Client>,
