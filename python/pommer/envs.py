@@ -31,7 +31,7 @@ class Pomme:
         self._init_game_state = None
         self._mode = "human"
         self.training_agent = None
-        self.action_space = spaces.Discrete(6)
+        self.action_space = spaces.action_space(self._game_type)
 
     # -- setting up, as the reference ----------------------------------------------------
 
@@ -93,6 +93,14 @@ class Pomme:
             self.set_json_info()
         else:
             self._game.reset()
+        return self.get_observations()
+
+    def reset_reference(self, seed):
+        """A new game that is the reference's own for ``seed``: what ``random.seed(seed)``
+        followed by ``env.reset()`` gives in the reference (CPython 3.8 to 3.10), board,
+        items and agents; its observations. (``reset`` draws from our fast generator.)
+        Python seeds an int by its absolute value; up to 2**64 - 1 here."""
+        self._game.reset_reference(abs(int(seed)))
         return self.get_observations()
 
     def step(self, actions):

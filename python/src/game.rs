@@ -147,6 +147,20 @@ impl Game {
         self.observe();
     }
 
+    /// A new game that is the reference's own for `seed`: the board, items and agents that
+    /// `random.seed(seed); env.reset()` gives in the reference (`rules::boardgen::reference`,
+    /// exact for CPython 3.8 to 3.10). The fast generator's sequence is left as it was.
+    fn reset_reference(&mut self, seed: u64) -> PyResult<()> {
+        self.state = self
+            .game
+            .reference_initial_state(seed)
+            .map_err(PyValueError::new_err)?;
+        self.outcome = Outcome::of(&self.state);
+        self.intended.clear();
+        self.observe();
+        Ok(())
+    }
+
     /// Plays one step with one action per seat — an action id, or in the radio game
     /// `[action, word, word]` as the reference's radio env takes it — and returns
     /// `(rewards, done)` (the info dict is [`Game::info`]).

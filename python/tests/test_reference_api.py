@@ -198,3 +198,36 @@ def test_the_radio_game_takes_words_with_actions_and_shows_the_teammates():
     ffa.reset()
     with pytest.raises(ValueError, match=r"actions\[0\]: \[0, 1, 2\] is not an action id$"):
         ffa.step([[0, 1, 2], 0, 0, 0])
+
+
+class _Talker(agents.BaseAgent):
+    """A Python agent of the radio game: acts and talks by sampling its action space."""
+
+    def act(self, obs, action_space):
+        return action_space.sample()
+
+
+def test_radio_agents_get_the_reference_action_space_and_their_samples_play():
+    env = pommer.make("PommeRadioCompetition-v2", [_Talker(), agents.SimpleAgent(),
+                                                   _Talker(), agents.SimpleAgent()])
+    space = env.action_space
+    assert [s.n for s in space.spaces] == [6, 8, 8]
+    assert space.contains((5, 7, 0)) and not space.contains((5, 8, 0))
+    assert pommer.make("PommeTeamCompetition-v0", [agents.StaticAgent() for _ in range(4)]) \
+        .action_space.n == 6
+    space.seed(1)
+    obs = env.reset()
+    spoke = 0
+    for _ in range(30):
+        if not env._game.alive(0):
+            break
+        actions = env.act(obs)
+        assert len(actions[0]) == 3 and isinstance(actions[1], int)
+        obs, _, done, _ = env.step(actions)
+        sent = tuple(actions[0][1:])
+        # Seat 2 hears seat 0's words of this step; seats 1 and 3 hear SimpleAgent's silence.
+        assert obs[2]["message"] == sent and obs[1]["message"] == (0, 0)
+        spoke += sent != (0, 0)
+        if done:
+            break
+    assert spoke > 0

@@ -8,7 +8,7 @@ use crate::access::Client;
 use crate::batcher::{Batcher, Hosted};
 use agents::{registry, Agent};
 use policy::{Pick, Policy, PolicyAgent, Seat};
-use rules::{Action, Observation};
+use rules::{Move, Observation};
 use serde::Serialize;
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -303,13 +303,13 @@ impl AgentHost {
         agent: &'static str,
         seed: impl FnOnce() -> u64,
         obs: &Observation,
-    ) -> Result<Action, SessionError> {
+    ) -> Result<Move, SessionError> {
         let entry = self.sessions.get_or_open(owner, session, agent, || {
             Held::Agent(registry::create(agent, seed()).expect("a registry name creates an agent"))
         })?;
         let mut held = entry.lock();
         match &mut *held {
-            Held::Agent(a) => Ok(a.act(obs)),
+            Held::Agent(a) => Ok(a.play(obs)),
             Held::Seat(_) => Err(entry.wrong_agent(session, agent)),
         }
     }
@@ -563,14 +563,15 @@ mod tests {
                 "random",
                 "simple",
                 "smart_simple",
-                "smart_simple_nobomb"
+                "smart_simple_nobomb",
+                "talker"
             ]
         );
         assert!(h.create("smart_simple", 3).is_ok());
         let err = h.check("ppo:nope").unwrap_err();
         assert_eq!(
             err,
-            "unknown agent 'ppo:nope': known agents are static, random, simple, smart_simple, smart_simple_nobomb"
+            "unknown agent 'ppo:nope': known agents are static, random, simple, smart_simple, smart_simple_nobomb, talker"
         );
         assert_eq!(h.version("simple").as_deref(), Some(BUILTIN_VERSION));
         assert_eq!(h.version("nope"), None);
@@ -685,7 +686,7 @@ mod tests {
         };
         for _ in 0..3 {
             let got = h.act_in_session(owner, "s", "simple", || 7, &obs).unwrap();
-            assert_eq!(got, fresh.act(&obs));
+            assert_eq!(got, fresh.play(&obs));
         }
         assert_eq!(h.session_count(), 1);
     }

@@ -149,6 +149,27 @@ test('a replay steps forward and back, and plays', async () => {
   await p.close();
 });
 
+test('a radio match shows what each seat said beside the board', async () => {
+  const m = await json('/matches', {
+    method: 'POST', headers: { 'content-type': 'application/json' },
+    body: JSON.stringify({ env: 'radio', seats: ['talker', 'simple', 'talker', 'simple'], seed: 5 }),
+  });
+  await until('the radio match to end', async () => (await json(`/matches/${m.id}`)).status === 'finished');
+  const p = await page();
+  await p.goto(`${base}/viewer/match/${m.id}`);
+  await p.waitForSelector('#slider');
+  // Step 0: nobody has said anything yet.
+  assert.equal(await p.textContent('.radio[data-seat="0"]'), '· silent');
+  await p.click('#fwd');
+  const { states } = await json(`/replays/${m.id}/states`);
+  const words = states[1].radio;
+  // The talkers' words of step 1, as the replay's states hold them; SimpleAgent is silent.
+  assert.equal(await p.textContent('.radio[data-seat="0"]'), `· says ${words[0][0]} ${words[0][1]}`);
+  assert.equal(await p.textContent('.radio[data-seat="1"]'), '· silent');
+  await p.screenshot({ path: join(ARTIFACTS, 'radio.png'), fullPage: true });
+  await p.close();
+});
+
 test('the keyboard player moves', async () => {
   const p = await page();
   await p.goto(`${base}/viewer/play?agent=static&pace=400`);

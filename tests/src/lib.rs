@@ -163,6 +163,31 @@ pub fn fixtures() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures")
 }
 
+/// Observations the reference recorded in `fixtures/conformance/FILE` as (game, seat,
+/// observation JSON), in game order, only of seats alive; at most `limit`.
+pub fn recorded(file: &str, limit: usize) -> Vec<(String, usize, serde_json::Value)> {
+    let path = fixtures().join("conformance").join(file);
+    let traces = rules::conform::read_traces(&path).expect("traces");
+    let mut out = Vec::new();
+    for t in traces {
+        let all = std::iter::once(t.initial_obs.clone())
+            .chain(t.steps.iter().map(|s| s.obs.clone()))
+            .flatten();
+        for obs in all {
+            for (seat, o) in obs.into_iter().enumerate() {
+                let me = serde_json::json!(10 + seat);
+                if o["alive"].as_array().is_some_and(|a| a.contains(&me)) {
+                    out.push((t.id.clone(), seat, o));
+                    if out.len() == limit {
+                        return out;
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
 /// The observation JSON strings of `fixtures/reference_json.jsonl`, exactly as the
 /// reference's `HttpAgent` sends them.
 pub fn reference_observation_strings() -> Vec<String> {

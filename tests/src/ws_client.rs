@@ -90,6 +90,9 @@ pub fn seat_of(obs: &Value) -> usize {
 pub enum Move {
     /// Answers with this action and the frame's turn id.
     Act(u8),
+    /// Answers `[action, word, word]` (a radio action, as the reference's IonPlayer sends
+    /// what an agent that talks returns) with the frame's turn id.
+    Talk(u8, [u8; 2]),
     /// Answers with this action and another turn id.
     ActWithTurn(u8, String),
     /// Does not answer.
@@ -250,8 +253,9 @@ impl Client {
                     end.obs_frames += 1;
                     end.turn_ids.push(turn_id.clone());
                     let (act, turn) = match mv {
-                        Move::Act(a) => (a, turn_id),
-                        Move::ActWithTurn(a, t) => (a, t),
+                        Move::Act(a) => (json!(a), turn_id),
+                        Move::Talk(a, [w1, w2]) => (json!([a, w1, w2]), turn_id),
+                        Move::ActWithTurn(a, t) => (json!(a), t),
                         Move::Silent => continue,
                         Move::Disconnect => {
                             let _ = self.ws.close(None).await;

@@ -5,36 +5,11 @@
 use agents::registry;
 use features::{Layout, NUM_FEATURES};
 use integration::onnx::{argmax, margin, Mlp};
-use integration::{fixtures, reference_observation_strings, TestServer};
-use rules::conform::read_traces;
+use integration::{recorded, reference_observation_strings, TestServer};
 use rules::Observation;
 use serde_json::{json, Value};
 use std::sync::Arc;
 use std::time::Duration;
-
-/// Recorded observations of `file` as (game, seat, observation JSON), in game order, only
-/// of seats alive; at most `limit`.
-fn recorded(file: &str, limit: usize) -> Vec<(String, usize, Value)> {
-    let traces = read_traces(&fixtures().join("conformance").join(file)).expect("traces");
-    let mut out = Vec::new();
-    for t in traces {
-        let all = std::iter::once(t.initial_obs.clone())
-            .chain(t.steps.iter().map(|s| s.obs.clone()))
-            .flatten();
-        for obs in all {
-            for (seat, o) in obs.into_iter().enumerate() {
-                let me = json!(10 + seat);
-                if o["alive"].as_array().is_some_and(|a| a.contains(&me)) {
-                    out.push((t.id.clone(), seat, o));
-                    if out.len() == limit {
-                        return out;
-                    }
-                }
-            }
-        }
-    }
-    out
-}
 
 async fn post(client: &reqwest::Client, url: &str, body: &Value) -> (u16, Value) {
     let r = client.post(url).json(body).send().await.expect("request");
@@ -250,7 +225,7 @@ async fn malformed_requests_get_a_clear_4xx_and_the_server_keeps_serving() {
         (
             json!({"agent": "simpel", "obs": o}).to_string(),
             404,
-            "known agents are static, random, simple, smart_simple, smart_simple_nobomb, ppo:tiny",
+            "known agents are static, random, simple, smart_simple, smart_simple_nobomb, talker, ppo:tiny",
         ),
         (json!({"agent": "simple"}).to_string(), 400, "obs: missing"),
         (

@@ -71,6 +71,17 @@ class ActClient:
         (an engine agent's, or a memory-layout policy's) across calls of one game; it is
         also sent as the `X-Pommer-Session` header, so that a load balancer in front of
         several servers can send a session's requests to the one server that holds it."""
+        return self._act(agent, obs, session, sample)["action"]
+
+    def act_radio(self, agent, obs, session=None, sample=False):
+        """`act` for a radio game's observation: `(action, message)`, the message the two
+        words an agent that talks sends with its action (e.g. hosted `talker`), None for
+        silence."""
+        reply = self._act(agent, obs, session, sample)
+        message = reply.get("message")
+        return reply["action"], None if message is None else tuple(message)
+
+    def _act(self, agent, obs, session, sample):
         body = {"agent": agent, "obs": obs}
         headers = {}
         if session is not None:
@@ -78,7 +89,7 @@ class ActClient:
             headers["X-Pommer-Session"] = str(session)
         if sample:
             body["sample"] = True
-        return self._post("/act", body, headers)["action"]
+        return self._post("/act", body, headers)
 
     def act_batch(self, agent, observations):
         """Actions of hosted `agent` for many observations at once."""

@@ -19,6 +19,10 @@ CHECK, MATCH, ROOM, MATCH_START, MATCH_ACT, MATCH_END, REPLAY = 0, 2, 3, 4, 5, 6
 STATUS_OK, STATUS_FAIL, STATUS_FULL, STATUS_REG = 10, 11, 12, 13
 
 ACTION_SPACE = 6  # Stop, Up, Down, Left, Right, Bomb
+# A radio game's action space as the reference's JSON encoder writes its
+# Tuple(Discrete(6), Discrete(8), Discrete(8)): an action and two words for the teammate.
+RADIO_ACTION_SPACE = [6, 8, 8]
+RADIO_GAME_TYPE = 3  # the reference's GameType.TeamRadio
 
 
 class ProtocolError(Exception):
@@ -100,15 +104,27 @@ def _play_one(ws, agent, room):
             continue  # our agent is dead; the match goes on
         obs = frame["o"]
         obs["position"] = tuple(obs["position"])
-        action = int(agent.act(obs, ACTION_SPACE))
+        radio = obs.get("game_type") == RADIO_GAME_TYPE
+        action = _action(agent.act(obs, RADIO_ACTION_SPACE if radio else ACTION_SPACE), radio)
         steps += 1
         _send(ws, intent=MATCH_ACT, player_id=player_id, act=action, match_id=match_id, turn_id=frame["i"])
+
+
+def _action(answer, radio):
+    """What an agent's `act` returned, as the protocol carries it: an action id, or in radio
+    games `[action, word, word]` when the agent talks (as the reference's IonPlayer sends
+    it)."""
+    if radio and isinstance(answer, (list, tuple)):
+        return [int(x) for x in answer]
+    return int(answer)
 
 
 def play(address, agent, matches=1, room=None, ssl_context=None, key=None):
     """Plays `matches` matches on the server at `address` ("host:port") with `agent`, any
     object with `act(obs, action_space)`; `obs` is the observation dict with teammate and
-    enemies as item names ("Agent1"). `room`: None for the public room, else a room name,
+    enemies as item names ("Agent1"). In radio games (matches made with env "radio") the
+    action space is `RADIO_ACTION_SPACE` and `act` may return `(action, word, word)`;
+    `obs["message"]` holds the teammate's words of the step before. `room`: None for the public room, else a room name,
     e.g. "vs:smart_simple" (hosted agents fill the other seats), or a seat of a match made
     with POST /matches ("match:ID:TOKEN", its answer's `join`). `ssl_context`, `key`: see the
     module's doc. Returns a MatchResult per match."""

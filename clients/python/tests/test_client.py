@@ -3,7 +3,7 @@ import json
 import pytest
 
 from pommer_client import ActClient, ActError, play
-from pommer_client.match import get_replay, server_status
+from pommer_client.match import RADIO_ACTION_SPACE, get_replay, server_status
 
 
 class Still:
@@ -139,3 +139,48 @@ def test_the_session_is_also_sent_as_a_header_for_load_balancers():
         assert seen == ["game-7", None]
     finally:
         stand_in.shutdown()
+
+
+class Talker:
+    """Walks and sends its teammate a new pair of words every step; notes what it hears."""
+
+    def __init__(self):
+        self.sent, self.heard = [], []
+
+    def act(self, obs, action_space):
+        assert action_space == RADIO_ACTION_SPACE
+        self.heard.append(tuple(obs["message"]))
+        words = (len(self.sent) % 8, (len(self.sent) * 5 + 1) % 8)
+        self.sent.append(words)
+        return (1 + len(self.sent) % 4,) + words
+
+
+def test_a_radio_match_carries_the_agents_words_and_the_hosted_talkers(server):
+    # Seat 0 (this client) and seat 2 (hosted talker) are a team.
+    body = json.dumps({"env": "radio", "seats": ["remote", "simple", "talker", "simple"],
+                       "seed": 4, "deadline_ms": 5000}).encode()
+    import urllib.request
+
+    req = urllib.request.Request("http://%s/matches" % server, data=body,
+                                 headers={"Content-Type": "application/json"})
+    made = json.loads(urllib.request.urlopen(req).read())
+    agent = Talker()
+    (result,) = play(server, agent, room=made["join"][0]["room"])
+    replay = get_replay(server, result.match_id)
+    assert replay["mode"] == "PommeRadioCompetition-v2"
+    # The replay holds this client's words for every step it answered, and the talker's.
+    assert [tuple(m[0]) for m in replay["messages"][:len(agent.sent)]] == agent.sent
+    assert agent.heard[0] == (0, 0)
+    # What seat 0 heard each step is what the talker sent with its action the step before.
+    for step, heard in enumerate(agent.heard[1:]):
+        said = replay["messages"][step][2]
+        assert heard == (tuple(said) if said else (0, 0))
+    assert any(h != (0, 0) for h in agent.heard)
+
+
+def test_act_radio_answers_a_talkers_words_on_radio_observations(server, recorded_game):
+    obs = recorded_game("radio_mixed")["initial_obs"][0]
+    client = ActClient("http://" + server)
+    action, message = client.act_radio("talker", obs)
+    assert 0 <= action < 6 and len(message) == 2 and all(0 <= w < 8 for w in message)
+    assert client.act_radio("simple", obs)[1] is None

@@ -54,11 +54,18 @@ pub fn play_game(
     }
     loop {
         let mut actions = [Action::Stop; MAX_AGENTS];
+        let mut messages = [None; MAX_AGENTS];
         for seat in 0..n {
             if state.agents[seat].alive {
                 state.observe_into(seat, &mut obs[seat]);
-                actions[seat] = agents[seat].act(&obs[seat]);
+                let play = agents[seat].play(&obs[seat]);
+                actions[seat] = play.action;
+                messages[seat] = play.message;
             }
+        }
+        let radio = game.config().rules.game_type.has_radio();
+        if radio {
+            state.send(&messages);
         }
         let was_alive: Vec<bool> = state.agents().iter().map(|a| a.alive).collect();
         let outcome = state.step(&actions);
@@ -68,7 +75,7 @@ pub fn play_game(
             }
         }
         if let Some(r) = replay.as_deref_mut() {
-            r.push(&actions[..n]);
+            r.push(&actions[..n], radio.then_some(&messages[..n]));
         }
         if outcome.done {
             if let Some(r) = replay.as_deref_mut() {

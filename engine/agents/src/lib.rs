@@ -10,12 +10,32 @@ pub mod safety;
 pub mod simple;
 pub mod smart;
 
-use rules::{Action, Observation};
+use rules::state::Message;
+use rules::{Action, Move, Observation};
 
 /// Something that picks an action from an observation, once per step of a game.
 pub trait Agent: Send {
     /// The action for this step. Called only while the agent is alive.
     fn act(&mut self, obs: &Observation) -> Action;
+
+    /// In radio games, the words sent with the action [`Agent::act`] just chose (read once
+    /// after each `act`); `None`, the default, is silence — what the reference's agents,
+    /// which answer a bare action id, send.
+    fn message(&mut self) -> Option<Message> {
+        None
+    }
+
+    /// [`Agent::act`] with, in radio games, the words [`Agent::message`] sends with it:
+    /// what a match seat, the HTTP agent protocol and `/act` play.
+    fn play(&mut self, obs: &Observation) -> Move {
+        let action = self.act(obs);
+        let message = if obs.game_type.has_radio() {
+            self.message()
+        } else {
+            None
+        };
+        Move { action, message }
+    }
 
     /// Forgets everything about the previous game (called before a new one).
     fn reset(&mut self) {}

@@ -1,6 +1,6 @@
 //! Agents by name: the one place that the CLI, the server and the trainer create agents.
 
-use super::basic::{RandomAgent, StaticAgent};
+use super::basic::{RandomAgent, StaticAgent, TalkerAgent};
 use super::simple::SimpleAgent;
 use super::smart::SmartSimpleAgent;
 use super::{Agent, FastRng};
@@ -8,7 +8,7 @@ use rand::SeedableRng;
 use std::fmt;
 
 /// The names [`create`] knows, with what each is.
-pub const AGENTS: [(&str, &str); 5] = [
+pub const AGENTS: [(&str, &str); 6] = [
     ("static", "always Stop"),
     ("random", "uniform over the six actions"),
     ("simple", "the reference SimpleAgent, exactly"),
@@ -19,6 +19,10 @@ pub const AGENTS: [(&str, &str); 5] = [
     (
         "smart_simple_nobomb",
         "SmartSimple that never lays bombs (SS-NB)",
+    ),
+    (
+        "talker",
+        "random, sending two random words with each action in radio games",
     ),
 ];
 
@@ -49,6 +53,7 @@ pub fn create(name: &str, seed: u64) -> Result<Box<dyn Agent>, UnknownAgent> {
         "simple" => Box::new(SimpleAgent::new(rng())),
         "smart_simple" => Box::new(SmartSimpleAgent::new(rng())),
         "smart_simple_nobomb" => Box::new(SmartSimpleAgent::no_bomb(rng())),
+        "talker" => Box::new(TalkerAgent::new(rng())),
         _ => return Err(UnknownAgent(name.to_string())),
     })
 }
@@ -65,7 +70,7 @@ mod tests {
         let err = create("simpel", 1).err().unwrap().to_string();
         assert_eq!(
             err,
-            "unknown agent 'simpel': known agents are static, random, simple, smart_simple, smart_simple_nobomb"
+            "unknown agent 'simpel': known agents are static, random, simple, smart_simple, smart_simple_nobomb, talker"
         );
     }
 }

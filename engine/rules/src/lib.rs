@@ -17,6 +17,7 @@
 //! - [`observation`]: what each agent sees (fog, visible bombs and flames).
 //! - [`json`]: the reference's state and observation JSON.
 //! - [`conform`]: replaying games recorded from the reference.
+//! - [`radio`]: a seat's action and words as the network protocols carry them.
 //! - [`replay`]: a played game in the reference's replay JSON, re-simulated from its start.
 //! - [`render`]: text pictures of boards.
 //!
@@ -36,6 +37,7 @@ pub mod outcome;
 pub mod position;
 pub mod pyrandom;
 pub mod pyset;
+pub mod radio;
 pub mod render;
 pub mod replay;
 pub mod state;
@@ -47,6 +49,7 @@ pub use item::Item;
 pub use observation::{DenseObservation, ObsBomb, ObsFlame, Observation};
 pub use outcome::{GameResult, Info, Outcome};
 pub use position::Position;
+pub use radio::Move;
 pub use state::{Agent, Bomb, Flame, HiddenItem, State};
 
 use rand::SeedableRng;

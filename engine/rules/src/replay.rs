@@ -1,12 +1,13 @@
 //! A finished game as JSON: the reference network server's replay fields (`board`,
 //! `actions`, `mode`, `reward`) plus what re-simulates it exactly — the initial state in
-//! `get_json_info()` form, hidden items included — and who played.
+//! `get_json_info()` form, hidden items included, and in radio games the words sent — and
+//! who played.
 
 use crate::action::Action;
 use crate::config::{Config, MAX_AGENTS};
 use crate::json::JsonError;
 use crate::outcome::Outcome;
-use crate::state::State;
+use crate::state::{Message, State};
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
@@ -29,6 +30,10 @@ pub struct Replay {
     pub result: String,
     pub winners: Vec<u8>,
     pub steps: u32,
+    /// In radio games, each step's words per seat (`null`: silence), which the teammates
+    /// saw; absent in other games.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub messages: Vec<Vec<Option<Message>>>,
 }
 
 impl Replay {
@@ -44,12 +49,16 @@ impl Replay {
             result: "Incomplete".into(),
             winners: Vec::new(),
             steps: 0,
+            messages: Vec::new(),
         }
     }
 
-    /// Records one step's actions.
-    pub fn push(&mut self, actions: &[Action]) {
+    /// Records one step's actions and, in radio games, the words sent with them.
+    pub fn push(&mut self, actions: &[Action], messages: Option<&[Option<Message>]>) {
         self.actions.push(actions.iter().map(|a| a.id()).collect());
+        if let Some(m) = messages {
+            self.messages.push(m.to_vec());
+        }
         self.steps += 1;
     }
 
@@ -60,15 +69,37 @@ impl Replay {
         self.winners = outcome.info.winners.to_vec();
     }
 
-    /// Plays the recorded actions from the initial state again: the final state and the
-    /// last step's outcome (`None` for a game without steps).
+    /// Plays the recorded actions (and words) from the initial state again: the final
+    /// state and the last step's outcome (`None` for a game without steps).
     pub fn resimulate(&self) -> Result<(State, Option<Outcome>), JsonError> {
+        self.play_back(|_| {})
+    }
+
+    /// [`Replay::resimulate`], showing `visit` every state on the way, the initial one
+    /// first.
+    pub fn play_back(
+        &self,
+        mut visit: impl FnMut(&State),
+    ) -> Result<(State, Option<Outcome>), JsonError> {
         let config = Config::by_name(&self.mode).map_err(|e| JsonError::Field {
             field: "mode".into(),
             problem: e.to_string(),
         })?;
+        let radio = config.rules.game_type.has_radio();
+        if !self.messages.is_empty() && (!radio || self.messages.len() != self.actions.len()) {
+            return Err(JsonError::Field {
+                field: "messages".into(),
+                problem: format!(
+                    "{} steps of words for {} steps of actions in a {} game",
+                    self.messages.len(),
+                    self.actions.len(),
+                    self.mode
+                ),
+            });
+        }
         let mut state =
             State::from_json_value(Value::Object(self.initial_state.clone()), config.rules)?;
+        visit(&state);
         let mut last = None;
         for (i, step) in self.actions.iter().enumerate() {
             let mut actions = [Action::Stop; MAX_AGENTS];
@@ -78,7 +109,17 @@ impl Replay {
                     problem: format!("{a} is not an action id (0..=5)"),
                 })?;
             }
+            if radio {
+                let mut said = [None; MAX_AGENTS];
+                if let Some(m) = self.messages.get(i) {
+                    for (seat, words) in m.iter().enumerate().take(MAX_AGENTS) {
+                        said[seat] = *words;
+                    }
+                }
+                state.send(&said);
+            }
             last = Some(state.step(&actions));
+            visit(&state);
         }
         Ok((state, last))
     }

@@ -38,7 +38,8 @@ use axum::http::StatusCode;
 use axum::response::Response;
 use axum::Extension;
 use policy::{NoAction, Pick};
-use rules::Observation;
+use rules::state::Message;
+use rules::{Move, Observation};
 use serde::Deserialize;
 use std::borrow::Cow;
 use std::sync::Arc;
@@ -193,6 +194,9 @@ fn finish(
 #[derive(serde::Serialize)]
 struct ActReply<'a> {
     action: u8,
+    /// In radio games, the words an agent that talks sends with its action.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    message: Option<Message>,
     agent: &'a str,
     version: &'a str,
 }
@@ -256,16 +260,16 @@ async fn act_one(
     })?;
     let session: Option<Cow<str>> = typed(f.session, "session", "a string")?;
     claim_sessions(s, client, session.as_deref().into_iter()).await?;
-    let action = match &c.resolved {
+    let play = match &c.resolved {
         Resolved::Builtin(name) => {
             let obs = parse_obs(raw_obs, "obs")?;
             let seed = || c.seed.unwrap_or_else(rand::random);
             match &session {
-                Some(id) => s.agents.act_in_session(owner, id, name, seed, &obs)?.id(),
+                Some(id) => s.agents.act_in_session(owner, id, name, seed, &obs)?,
                 None => {
                     let mut a = agents::registry::create(name, seed())
                         .expect("a resolved name creates an agent");
-                    a.act(&obs).id()
+                    a.play(&obs)
                 }
             }
         }
@@ -282,15 +286,17 @@ async fn act_one(
             let mut row = vec![0.0; h.policy.layout().row_len()].into_boxed_slice();
             seat.with(|seat| seat.featurize(&obs, &mut row));
             let logits = h.logits(ticket, row).await.map_err(ApiError::internal)?;
-            seat.with(|seat| seat.choose(&obs, logits))
+            let action = seat
+                .with(|seat| seat.choose(&obs, logits))
                 .map_err(no_action)?
-                .action
-                .id()
+                .action;
+            Move::silent(action)
         }
     };
     let version = c.resolved.version();
     let body = serde_json::to_vec(&ActReply {
-        action,
+        action: play.action.id(),
+        message: play.message,
         agent: &c.agent,
         version,
     })
@@ -301,6 +307,10 @@ async fn act_one(
 #[derive(serde::Serialize)]
 struct BatchReply<'a> {
     actions: Vec<u8>,
+    /// In radio games, when an agent that talks answered: the words sent with each action
+    /// (`null`: silence).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    messages: Option<Vec<Option<Message>>>,
     agent: &'a str,
     version: &'a str,
 }
@@ -377,15 +387,17 @@ async fn act_many(
         .flatten()
         .map(String::as_str);
     claim_sessions(s, &client, ids).await?;
-    let actions = match common.resolved.clone() {
+    let plays = match common.resolved.clone() {
         Resolved::Builtin(name) => {
             builtin_actions(s, name, items, obs_len_small(&body), client).await?
         }
         Resolved::Policy(h, _) => policy_actions(s, &h, &common, &items, &client).await?,
     };
     let version = common.resolved.version();
+    let talked = plays.iter().any(|p| p.message.is_some());
     let body = serde_json::to_vec(&BatchReply {
-        actions,
+        actions: plays.iter().map(|p| p.action.id()).collect(),
+        messages: talked.then(|| plays.iter().map(|p| p.message).collect()),
         agent: &common.agent,
         version,
     })
@@ -510,9 +522,9 @@ async fn builtin_actions(
     items: Items,
     small: bool,
     client: Client,
-) -> Result<Vec<u8>, ApiError> {
+) -> Result<Vec<Move>, ApiError> {
     let state = s.clone();
-    let run = move || -> Result<Vec<u8>, ApiError> {
+    let run = move || -> Result<Vec<Move>, ApiError> {
         let owner = SessionOwner {
             client: &client,
             quotas: &state.quotas,
@@ -520,13 +532,12 @@ async fn builtin_actions(
         let mut out = Vec::with_capacity(items.obs.len());
         for (i, o) in items.obs.iter().enumerate() {
             let seed = items.seed(i);
-            let a = match items.session(i) {
+            out.push(match items.session(i) {
                 Some(id) => state.agents.act_in_session(owner, id, name, || seed, o)?,
                 None => agents::registry::create(name, seed)
                     .expect("a resolved name creates an agent")
-                    .act(o),
-            };
-            out.push(a.id());
+                    .play(o),
+            });
         }
         Ok(out)
     };
@@ -547,7 +558,7 @@ async fn policy_actions(
     common: &Common<'_>,
     items: &Items,
     client: &Client,
-) -> Result<Vec<u8>, ApiError> {
+) -> Result<Vec<Move>, ApiError> {
     let owner = SessionOwner {
         client,
         quotas: &s.quotas,
@@ -580,7 +591,7 @@ async fn policy_actions(
         .zip(&mut seats)
         .map(|((l, o), seat)| {
             seat.with(|seat| seat.choose(o, l))
-                .map(|c| c.action.id())
+                .map(|c| Move::silent(c.action))
                 .map_err(no_action)
         })
         .collect()

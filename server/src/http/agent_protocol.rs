@@ -6,6 +6,8 @@
 //! - `POST /init_agent` `{"id": "0", "game_type": "2"}` (JSON strings, as `HttpAgent` sends
 //!   them) → `{"success":true}`; creates the route's agent (seeded with the id)
 //! - `POST /action` `{"obs": "<observation JSON>", "action_space": "6"}` → `{"action":N}`
+//!   (in radio games, action space `"[6, 8, 8]"`, an agent that talks answers
+//!   `{"action":[N,W1,W2]}`)
 //! - `POST /episode_end` `{"reward": "1"}` → `{"success":true}`; resets the agent
 //! - `POST /shutdown` `{}` → `{"success":true}`; drops the agent
 //!
@@ -33,6 +35,7 @@ use axum::http::StatusCode;
 use axum::response::Response;
 use axum::Extension;
 use policy::Seat;
+use rules::Move;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use utoipa_axum::router::OpenApiRouter;
@@ -470,7 +473,7 @@ async fn init_agent(s: &AppState, slot: &Slot, body: Request) -> Result<Response
 }
 
 async fn action(s: &AppState, slot: &Slot, body: Request) -> Result<Response, ApiError> {
-    let r: Result<u8, ApiError> = async {
+    let r: Result<Move, ApiError> = async {
         let bytes = fields_of(s, body).await?;
         let f = parse_fields(&bytes)?;
         let raw = f.obs.ok_or_else(|| {
@@ -484,7 +487,7 @@ async fn action(s: &AppState, slot: &Slot, body: Request) -> Result<Response, Ap
                 st.agent = Some(new_agent(s, &slot.name, 0)?);
             }
             match st.agent.as_mut().expect("created above") {
-                SlotAgent::Builtin(a) => return Ok(a.act(&obs).id()),
+                SlotAgent::Builtin(a) => return Ok(a.play(&obs)),
                 SlotAgent::Policy(h, seat) => {
                     let mut row = vec![0.0; seat.layout().row_len()].into_boxed_slice();
                     seat.featurize(&obs, &mut row);
@@ -501,11 +504,12 @@ async fn action(s: &AppState, slot: &Slot, body: Request) -> Result<Response, Ap
             ));
         };
         seat.choose(&obs, logits)
-            .map(|c| c.action.id())
+            .map(|c| Move::silent(c.action))
             .map_err(|e| ApiError::internal(e.to_string()))
     }
     .await;
-    r.map(|a| flask(format!("{{\"action\":{a}}}\n").into_bytes()))
+    // `jsonify(action=…)`: the bare id, or `[action, word, word]` from an agent that talks.
+    r.map(|m| flask(format!("{{\"action\":{}}}\n", m.to_json()).into_bytes()))
 }
 
 async fn episode_end(s: &AppState, slot: &Slot, body: Request) -> Result<Response, ApiError> {

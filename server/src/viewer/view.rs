@@ -5,10 +5,11 @@
 //! "row","col","ammo","blast","kick"}],"bombs":[{"row","col","life","blast","bomber"}],
 //! "flames":[{"row","col","life"}]}`: the whole board, unfogged (item ids as the
 //! reference numbers them: 0 passage, 1 rigid, 2 wood, 3 bomb, 4 flames, 6-8 power-ups,
-//! 10-13 agents).
+//! 10-13 agents); radio games add `"radio":[[w1,w2] per seat]`, the words each seat sent
+//! with its last action (`[0,0]`: silence).
 
 use rules::replay::Replay;
-use rules::{Action, State, MAX_AGENTS};
+use rules::State;
 use serde_json::{json, Value};
 
 /// The view of `gs` as a JSON value.
@@ -47,14 +48,18 @@ pub fn value(gs: &State) -> Value {
         .iter()
         .map(|f| json!({"row": f.position.row, "col": f.position.col, "life": f.life}))
         .collect();
-    json!({
+    let mut v = json!({
         "step": gs.step_count,
         "size": gs.board.size(),
         "board": gs.board.cells(),
         "agents": agents,
         "bombs": bombs,
         "flames": flames,
-    })
+    });
+    if gs.rules.game_type.has_radio() {
+        v["radio"] = json!(gs.radio[..gs.agents().len()]);
+    }
+    v
 }
 
 /// The view of `gs` as JSON text.
@@ -65,26 +70,17 @@ pub fn state(gs: &State) -> String {
 /// The view of every state of a replay, the initial one first; the error names the bad
 /// field of the replay.
 pub fn replay_states(replay: &Replay) -> Result<Vec<Value>, String> {
-    let config = rules::Config::by_name(&replay.mode).map_err(|e| format!("mode: {e}"))?;
-    let mut gs = State::from_json_value(Value::Object(replay.initial_state.clone()), config.rules)
-        .map_err(|e| format!("initial_state: {e}"))?;
     let mut out = Vec::with_capacity(replay.actions.len() + 1);
-    out.push(value(&gs));
-    for (i, step) in replay.actions.iter().enumerate() {
-        let mut actions = [Action::Stop; MAX_AGENTS];
-        for (seat, &a) in step.iter().enumerate().take(MAX_AGENTS) {
-            actions[seat] =
-                Action::from_id(a).ok_or_else(|| format!("actions[{i}][{seat}]: {a}"))?;
-        }
-        gs.step(&actions);
-        out.push(value(&gs));
-    }
+    replay
+        .play_back(|gs| out.push(value(gs)))
+        .map_err(|e| e.to_string())?;
     Ok(out)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rules::Action;
 
     #[test]
     fn views_show_the_board_agents_and_bombs_and_replays_play_again() {
@@ -94,7 +90,7 @@ mod tests {
         let acts = [Action::Bomb, Action::Stop, Action::Stop, Action::Stop];
         for _ in 0..3 {
             gs.step(&acts);
-            replay.push(&acts[..4]);
+            replay.push(&acts[..4], None);
         }
         let v = value(&gs);
         assert_eq!(v["step"], 3);

@@ -28,7 +28,7 @@ use axum::response::Response;
 use axum::Extension;
 use lobby::{Joined, RoomKind};
 use protocol::Request;
-use rules::Action;
+use rules::Move;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -348,14 +348,14 @@ async fn handle(state: &Arc<AppState>, conn: &mut Conn, bytes: &[u8]) -> Option<
             join_reply(state, conn, Some(&room))
         }
         Request::Act {
-            action,
+            play,
             turn_id,
             match_id,
             player_id,
         } => {
             // As the reference, actions are never answered.
             let (to_match, to_player) = (match_id.as_deref(), player_id.as_deref());
-            forward_action(state, conn, action, turn_id, to_match, to_player);
+            forward_action(state, conn, play, turn_id, to_match, to_player);
             None
         }
         Request::Replay(id) => Some(replay_reply(state, &id).await),
@@ -390,7 +390,7 @@ fn join_reply(state: &AppState, conn: &mut Conn, room: Option<&str>) -> Option<M
 fn forward_action(
     state: &AppState,
     conn: &Conn,
-    action: Action,
+    play: Move,
     turn_id: String,
     to_match: Option<&str>,
     to_player: Option<&str>,
@@ -407,7 +407,7 @@ fn forward_action(
             let _ = replies.send(Reply::Act {
                 seat: *seat,
                 turn_id,
-                action,
+                play,
             });
             return;
         }

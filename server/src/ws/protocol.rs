@@ -6,7 +6,7 @@
 use flate2::write::GzEncoder;
 use flate2::{Compress, Compression, Crc, FlushCompress, Status};
 use rules::json::ItemNames;
-use rules::{Action, Observation};
+use rules::{Move, Observation};
 use serde_json::Value;
 use std::io::Write;
 
@@ -38,9 +38,11 @@ pub enum Request {
     Match,
     /// `{"intent": 3, "room": NAME}`: join (or create) a named room.
     Room(String),
-    /// `{"intent": 5, "act": A, "turn_id": T, "match_id": M, "player_id": P}`.
+    /// `{"intent": 5, "act": A, "turn_id": T, "match_id": M, "player_id": P}`; `A` is an
+    /// action id, or `[action, word, word]` in radio games (what the reference's IonPlayer
+    /// sends for an agent that talks).
     Act {
-        action: Action,
+        play: Move,
         turn_id: String,
         match_id: Option<String>,
         player_id: Option<String>,
@@ -94,10 +96,9 @@ pub fn parse_request(bytes: &[u8]) -> Result<Request, String> {
             let act = m
                 .get("act")
                 .ok_or_else(|| "intent 5 needs 'act'".to_string())?;
-            let action =
-                action_of(act).ok_or_else(|| format!("'act' is not an action id 0..=5: {act}"))?;
+            let play = Move::from_json(act).map_err(|e| format!("'act': {e}"))?;
             Ok(Request::Act {
-                action,
+                play,
                 turn_id: string("turn_id")?,
                 match_id: optional("match_id")?,
                 player_id: optional("player_id")?,
@@ -110,21 +111,6 @@ pub fn parse_request(bytes: &[u8]) -> Result<Request, String> {
         })),
         other => Err(format!("unknown intent {other}")),
     }
-}
-
-/// An action id as a client may write it: an integer 0..=5 (or a whole float).
-fn action_of(v: &Value) -> Option<Action> {
-    let id = match v.as_u64() {
-        Some(i) => i,
-        None => {
-            let f = v.as_f64()?;
-            if f.fract() != 0.0 || !(0.0..=5.0).contains(&f) {
-                return None;
-            }
-            f as u64
-        }
-    };
-    Action::from_id(u8::try_from(id).ok()?)
 }
 
 /// A JSON string literal (for ids and names, which are ASCII).
@@ -334,12 +320,28 @@ mod tests {
         assert_eq!(
             parse_request(br#"{"intent":5,"player_id":"p","act":5,"match_id":"m","turn_id":"t"}"#),
             Ok(Request::Act {
-                action: Action::Bomb,
+                play: Move::silent(rules::Action::Bomb),
                 turn_id: "t".into(),
                 match_id: Some("m".into()),
                 player_id: Some("p".into())
             })
         );
+        // IonPlayer sends what its agent returns: a list for an agent that talks.
+        assert_eq!(
+            parse_request(br#"{"intent":5,"act":[1,3,7],"turn_id":"t"}"#),
+            Ok(Request::Act {
+                play: Move {
+                    action: rules::Action::Up,
+                    message: Some([3, 7])
+                },
+                turn_id: "t".into(),
+                match_id: None,
+                player_id: None
+            })
+        );
+        assert!(parse_request(br#"{"intent":5,"act":[1,3,8],"turn_id":"t"}"#)
+            .unwrap_err()
+            .contains("'act': 8 is not a word 0..=7"));
         assert!(parse_request(b"nope").unwrap_err().contains("not JSON"));
         assert!(parse_request(b"[1]").unwrap_err().contains("object"));
         assert!(parse_request(br#"{"intent":"0"}"#)

@@ -97,10 +97,18 @@ function drawBoard(canvas, v) {
   canvas.dataset.step = String(v.step);
 }
 
+// The seats beside the board; in radio games each with the words it sent last
+// (`v.radio`, [w1, w2] per seat; 0 0 is silence), which its teammate sees next.
 function agentsList(v, seats) {
+  const said = (seat) => {
+    const m = v.radio && v.radio[seat];
+    if (!m) return '';
+    const text = m[0] === 0 && m[1] === 0 ? 'silent' : `says ${m[0]} ${m[1]}`;
+    return ` <span class="radio" data-seat="${seat}">· ${text}</span>`;
+  };
   return '<ul>' + (v.agents || []).map((a) => `<li class="team${a.seat % 2}">seat ${a.seat}` +
     (seats && seats[a.seat] ? ` (${esc(seats[a.seat])})` : '') +
-    `: ${a.alive ? `ammo ${a.ammo}, blast ${a.blast}${a.kick ? ', kick' : ''}` : 'dead'}</li>`).join('') + '</ul>';
+    `: ${a.alive ? `ammo ${a.ammo}, blast ${a.blast}${a.kick ? ', kick' : ''}` : 'dead'}${said(a.seat)}</li>`).join('') + '</ul>';
 }
 
 // ---------------------------------------------------------------- pages
