@@ -9,11 +9,11 @@ use crate::{access, arena, hosted, http, ladder, listen, metrics, retention, vie
 use arena::{Arena, MatchSpec};
 use axum::Router;
 use ladder::Ladder;
-use utoipa_axum::router::OpenApiRouter;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::task::JoinHandle;
+use utoipa_axum::router::OpenApiRouter;
 
 /// What the handlers share.
 pub struct AppState {
@@ -243,7 +243,8 @@ pub async fn start(config: ServerConfig) -> anyhow::Result<Running> {
         state.agents.check(agent).map_err(anyhow::Error::msg)?;
         let listener = tokio::net::TcpListener::bind((config.bind.ip(), *port)).await?;
         agent_addrs.push((agent.clone(), listener.local_addr()?));
-        let (routes, _document) = http::agent_protocol::root_routes(agent.clone()).split_for_parts();
+        let (routes, _document) =
+            http::agent_protocol::root_routes(agent.clone()).split_for_parts();
         tasks.push(listen.serve(listener, http::serve(routes, state.clone())));
     }
     tasks.push(tokio::spawn(access::quota::forget_quiet_clients(

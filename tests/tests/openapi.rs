@@ -62,7 +62,10 @@ fn operation<'a>(doc: &'a Value, method: &str, path: &str) -> &'a Value {
 /// The documented JSON schema of `method path`'s answer `status`.
 fn response_schema<'a>(doc: &'a Value, method: &str, path: &str, status: u16) -> &'a Value {
     let r = &operation(doc, method, path)["responses"][status.to_string()];
-    assert!(r.is_object(), "{method} {path}: status {status} is not documented");
+    assert!(
+        r.is_object(),
+        "{method} {path}: status {status} is not documented"
+    );
     let s = &r["content"]["application/json"]["schema"];
     assert!(s.is_object(), "{method} {path} {status}: no JSON schema");
     s
@@ -83,7 +86,9 @@ async fn send(method: &str, url: &str, body: Option<&Value>, token: bool) -> req
     if token {
         r = r.bearer_auth(TOKEN);
     }
-    r.send().await.unwrap_or_else(|e| panic!("{method} {url}: {e}"))
+    r.send()
+        .await
+        .unwrap_or_else(|e| panic!("{method} {url}: {e}"))
 }
 
 /// Calls documented `method path` (the template, `{param}`s filled in as `at`) with
@@ -102,7 +107,13 @@ async fn call(
         let schema = &op["requestBody"]["content"]["application/json"]["schema"];
         check(doc, schema, b, &format!("{method} {path}'s request body"));
     }
-    let r = send(method, &s.url(at), body.as_ref(), path.starts_with("/admin")).await;
+    let r = send(
+        method,
+        &s.url(at),
+        body.as_ref(),
+        path.starts_with("/admin"),
+    )
+    .await;
     let status = r.status().as_u16();
     let text = r.text().await.unwrap();
     let v: Value = serde_json::from_str(&text)
@@ -141,7 +152,11 @@ async fn every_documented_route_answers_and_no_other_method_does() {
     let text = r.text().await.unwrap();
     assert_eq!(text, server::http::openapi::document_json());
     let doc: Value = serde_json::from_str(&text).unwrap();
-    assert!(doc["openapi"].as_str().unwrap().starts_with("3.1"), "{}", doc["openapi"]);
+    assert!(
+        doc["openapi"].as_str().unwrap().starts_with("3.1"),
+        "{}",
+        doc["openapi"]
+    );
     let paths = doc["paths"].as_object().unwrap();
     let agent_port = s.running.agent_addrs[0].1;
     let mut operations = 0;
@@ -237,7 +252,15 @@ async fn real_bodies_match_their_schemas() {
     ] {
         let method = if body.is_some() { "post" } else { "get" };
         let path = format!("{base}{op}");
-        let (status, _) = call(&s, &doc, method, &path, &format!("/agents/simple{op}"), body).await;
+        let (status, _) = call(
+            &s,
+            &doc,
+            method,
+            &path,
+            &format!("/agents/simple{op}"),
+            body,
+        )
+        .await;
         assert_eq!(status, 200, "{path}");
     }
 
@@ -264,7 +287,15 @@ async fn real_bodies_match_their_schemas() {
     }
     assert!(finished, "match {id} did not finish");
     call(&s, &doc, "get", "/matches", "/matches?limit=5", None).await;
-    let (status, _) = call(&s, &doc, "get", "/replays/{id}", &format!("/replays/{id}"), None).await;
+    let (status, _) = call(
+        &s,
+        &doc,
+        "get",
+        "/replays/{id}",
+        &format!("/replays/{id}"),
+        None,
+    )
+    .await;
     assert_eq!(status, 200);
     let states = format!("/replays/{id}/states");
     let (status, _) = call(&s, &doc, "get", "/replays/{id}/states", &states, None).await;
@@ -274,7 +305,15 @@ async fn real_bodies_match_their_schemas() {
 
     // The ladder.
     let entrant = json!({"name": "openapi-bot"});
-    let (status, r) = call(&s, &doc, "post", "/ladder/entrants", "/ladder/entrants", Some(entrant)).await;
+    let (status, r) = call(
+        &s,
+        &doc,
+        "post",
+        "/ladder/entrants",
+        "/ladder/entrants",
+        Some(entrant),
+    )
+    .await;
     assert_eq!(status, 201, "{r}");
     call(&s, &doc, "get", "/ladder", "/ladder", None).await;
     let path = "/ladder/entrants/{name}";
@@ -290,7 +329,15 @@ async fn real_bodies_match_their_schemas() {
     let path = "/admin/keys/{name}";
     let (status, _) = call(&s, &doc, "delete", path, "/admin/keys/openapi-key", None).await;
     assert_eq!(status, 200);
-    let (status, _) = call(&s, &doc, "post", "/keys", "/keys", Some(json!({"name": "k2"}))).await;
+    let (status, _) = call(
+        &s,
+        &doc,
+        "post",
+        "/keys",
+        "/keys",
+        Some(json!({"name": "k2"})),
+    )
+    .await;
     assert_eq!(status, 403);
     s.running.shutdown();
 }
@@ -365,18 +412,34 @@ async fn websocket_messages_match_their_schemas() {
             _ => {}
         }
     }
-    say(&mut c, json!({"intent": 7, "replay_id": match_id}), &mut sent).await;
+    say(
+        &mut c,
+        json!({"intent": 7, "replay_id": match_id}),
+        &mut sent,
+    )
+    .await;
     received.push(frame_json(&c.recv().await).unwrap());
-    say(&mut c, json!({"intent": 7, "replay_id": "nosuch"}), &mut sent).await;
+    say(
+        &mut c,
+        json!({"intent": 7, "replay_id": "nosuch"}),
+        &mut sent,
+    )
+    .await;
     received.push(frame_json(&c.recv().await).unwrap());
     assert!(steps > 0);
     for v in &sent {
-        let errors: Vec<String> = client_schema.iter_errors(v).map(|e| e.to_string()).collect();
+        let errors: Vec<String> = client_schema
+            .iter_errors(v)
+            .map(|e| e.to_string())
+            .collect();
         assert!(errors.is_empty(), "sent {v}: {errors:?}");
     }
     let mut intents = std::collections::BTreeSet::new();
     for v in &received {
-        let errors: Vec<String> = server_schema.iter_errors(v).map(|e| e.to_string()).collect();
+        let errors: Vec<String> = server_schema
+            .iter_errors(v)
+            .map(|e| e.to_string())
+            .collect();
         assert!(errors.is_empty(), "received {}: {errors:?}", truncate(v));
         intents.insert(v["intent"].as_i64().or(v[0].as_i64()).unwrap_or(-1));
     }
@@ -391,8 +454,15 @@ async fn websocket_messages_match_their_schemas() {
         let url = format!("ws://{}/spectate/{id}", s.running.addr);
         let mut spectator = Client::connect(&url).await;
         let v = frame_json(&spectator.recv().await).unwrap();
-        let errors: Vec<String> = spectator_schema.iter_errors(&v).map(|e| e.to_string()).collect();
-        assert!(errors.is_empty(), "spectator got {}: {errors:?}", truncate(&v));
+        let errors: Vec<String> = spectator_schema
+            .iter_errors(&v)
+            .map(|e| e.to_string())
+            .collect();
+        assert!(
+            errors.is_empty(),
+            "spectator got {}: {errors:?}",
+            truncate(&v)
+        );
         let want = if id == "nosuch" { "error" } else { "end" };
         assert_eq!(v["type"], want);
     }

@@ -123,7 +123,11 @@ pub fn document() -> &'static Document {
 /// The document as `GET /openapi.json` answers it.
 pub fn document_json() -> &'static str {
     static JSON: OnceLock<String> = OnceLock::new();
-    JSON.get_or_init(|| document().to_pretty_json().expect("the document serializes"))
+    JSON.get_or_init(|| {
+        document()
+            .to_pretty_json()
+            .expect("the document serializes")
+    })
 }
 
 #[utoipa::path(

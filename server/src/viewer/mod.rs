@@ -80,7 +80,6 @@ async fn viewer_page() -> Html<&'static str> {
     index().await
 }
 
-
 /// Whether a request asks for a page rather than JSON (a browser navigating).
 pub fn wants_html(headers: &HeaderMap) -> bool {
     headers

@@ -160,7 +160,7 @@ pub enum ServerMessage {
     Registered(Registered),
     MatchStart(MatchStart),
     MatchEnd(MatchEnd),
-    ObservationFrame(ObservationFrame),
+    ObservationFrame(Box<ObservationFrame>),
     DeadFrame(DeadFrame),
     ReplayFound(ReplayFound),
     ReplayMissing(ReplayMissing),
@@ -400,8 +400,14 @@ mod tests {
     #[test]
     fn intents_match_the_protocol() {
         let consts = intent_constants();
-        let client: Vec<i64> = variants("ClientMessage").iter().filter_map(intent_of).collect();
-        let server: Vec<i64> = variants("ServerMessage").iter().filter_map(intent_of).collect();
+        let client: Vec<i64> = variants("ClientMessage")
+            .iter()
+            .filter_map(intent_of)
+            .collect();
+        let server: Vec<i64> = variants("ServerMessage")
+            .iter()
+            .filter_map(intent_of)
+            .collect();
         for (name, n) in &consts {
             assert!(
                 client.contains(n) || server.contains(n),
@@ -439,16 +445,22 @@ mod tests {
             assert!(parse_request(text.as_bytes()).is_ok(), "{e} is not read");
             covered.push(e["intent"].as_i64().unwrap());
         }
-        let schema_intents: Vec<i64> =
-            variants("ClientMessage").iter().filter_map(intent_of).collect();
+        let schema_intents: Vec<i64> = variants("ClientMessage")
+            .iter()
+            .filter_map(intent_of)
+            .collect();
         for n in &schema_intents {
             assert!(covered.contains(n), "no example of client intent {n}");
         }
         // Any intent the server reads (whatever else it needs) has a variant.
         for n in -1..64 {
-            let full = json!({"intent": n, "room": "r", "act": 0, "turn_id": "t", "replay_id": "x"});
+            let full =
+                json!({"intent": n, "room": "r", "act": 0, "turn_id": "t", "replay_id": "x"});
             if parse_request(full.to_string().as_bytes()).is_ok() {
-                assert!(schema_intents.contains(&n), "intent {n} is read but has no schema");
+                assert!(
+                    schema_intents.contains(&n),
+                    "intent {n} is read but has no schema"
+                );
             }
         }
         for bad in [
@@ -458,7 +470,10 @@ mod tests {
             json!({"intent": 9}),
         ] {
             assert!(!client.is_valid(&bad), "{bad} validates");
-            assert!(parse_request(bad.to_string().as_bytes()).is_err(), "{bad} is read");
+            assert!(
+                parse_request(bad.to_string().as_bytes()).is_err(),
+                "{bad} is read"
+            );
         }
     }
 
