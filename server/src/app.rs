@@ -5,7 +5,9 @@
 use crate::config::ServerConfig;
 use crate::db::{Db, Finished, Rated};
 use crate::ws::lobby::{self, Lobby};
-use crate::{access, arena, hosted, http, ladder, listen, metrics, retention, viewer, ws};
+use crate::{
+    access, arena, hosted, http, http_seat, ladder, listen, metrics, retention, viewer, ws,
+};
 use arena::{Arena, MatchSpec};
 use axum::Router;
 use ladder::Ladder;
@@ -29,6 +31,8 @@ pub struct AppState {
     pub keys: Arc<access::keys::Keys>,
     /// Every client's rate and holdings.
     pub quotas: Arc<access::quota::Quotas>,
+    /// Where HTTP seats may go, and who may name them.
+    pub http_seats: Arc<http_seat::HttpSeats>,
 }
 
 /// A started server: where it listens and the tasks serving it.
@@ -166,6 +170,12 @@ async fn subsystems(config: ServerConfig) -> anyhow::Result<AppState> {
         lobby: lobby.clone(),
         ladder: ladder.clone(),
     });
+    let http_seats = Arc::new(http_seat::HttpSeats::new(
+        http_seat::hosts::HostList::parse(&config.http_seat_hosts)
+            .map_err(|e| anyhow::anyhow!("--http-seat-hosts: {e}"))?,
+        Duration::from_secs(config.http_seat_wait_s),
+        metrics.clone(),
+    ));
     let arena = Arc::new(Arena::new(
         config.max_matches,
         arena::Handles {
@@ -174,6 +184,7 @@ async fn subsystems(config: ServerConfig) -> anyhow::Result<AppState> {
             metrics: metrics.clone(),
             listener,
             max_unwritten: config.max_unwritten_results,
+            dialer: http_seats.clone(),
         },
     ));
     let keys = Arc::new(access::keys::Keys::new(db.clone()));
@@ -195,6 +206,7 @@ async fn subsystems(config: ServerConfig) -> anyhow::Result<AppState> {
         metrics,
         keys,
         quotas,
+        http_seats,
     })
 }
 

@@ -38,7 +38,8 @@ use agents::battle::game_seed;
 use agents::Agent;
 use axum::body::Bytes;
 use rules::replay::Replay;
-use rules::{Action, Config, Game, Observation, Outcome, MAX_AGENTS};
+use rules::state::Message;
+use rules::{Action, Config, Game, Move, Observation, Outcome, MAX_AGENTS};
 use serde::Serialize;
 use serde_json::json;
 use std::collections::HashMap;
@@ -58,13 +59,16 @@ pub enum Seat {
     Hosted(String),
     /// A WebSocket player.
     Remote,
+    /// An agent server at this URL that the server calls (the reference's docker-agent
+    /// protocol, see [`crate::http_seat`]), checked by whoever made the match.
+    Http(String),
 }
 
 impl Seat {
-    /// The agent's name, or `remote`.
+    /// The agent's name, `remote`, or an HTTP seat's URL.
     pub fn name(&self) -> &str {
         match self {
-            Seat::Hosted(n) => n,
+            Seat::Hosted(n) | Seat::Http(n) => n,
             Seat::Remote => "remote",
         }
     }
@@ -127,6 +131,13 @@ pub enum Event {
     },
     /// A gzip-compressed observation (or dead) frame.
     Frame(Bytes),
+    /// To an HTTP seat, instead of frames: its living agent's observation as the
+    /// reference's HTTP agents get it ([`Observation::to_json`]), to answer by `deadline`.
+    Observation {
+        turn_id: String,
+        json: String,
+        deadline: Instant,
+    },
     /// The match is over.
     End { reward: i8, seat: usize },
     /// The match this player waited for was dropped before it started: nobody filled its
@@ -140,7 +151,8 @@ pub enum Reply {
     Act {
         seat: usize,
         turn_id: String,
-        action: Action,
+        /// The action, and in radio games the words sent with it.
+        play: Move,
     },
     /// The player disconnected.
     Left { seat: usize },
@@ -184,6 +196,21 @@ pub struct Handles {
     /// Most results kept while the database refuses them before new matches are refused
     /// (`--max-unwritten-results`).
     pub max_unwritten: usize,
+    /// Who seats the HTTP seats.
+    pub dialer: Arc<dyn Dialer>,
+}
+
+/// Seats the players the arena calls itself, at a URL ([`Seat::Http`]): the arena knows
+/// nothing of how (see [`crate::http_seat`]).
+pub trait Dialer: Send + Sync {
+    /// The player of `seat` at `url` in a match of `config`, ready to play (or gone,
+    /// telling so when the match starts) once the future resolves.
+    fn dial(
+        &self,
+        url: &str,
+        seat: usize,
+        config: &Config,
+    ) -> std::pin::Pin<Box<dyn std::future::Future<Output = Remote> + Send + '_>>;
 }
 
 /// One of the server's `max_matches` places; freed when dropped.
@@ -228,6 +255,7 @@ pub struct Arena {
     db: Db,
     metrics: Arc<Metrics>,
     listener: Arc<dyn Listener>,
+    dialer: Arc<dyn Dialer>,
     /// Finished matches whose results the database refused, oldest first.
     unwritten: Unwritten<Kept>,
     /// Held while kept results are written, so that one writer tries them at a time.
@@ -273,6 +301,7 @@ impl Arena {
             db: handles.db,
             metrics: handles.metrics,
             listener: handles.listener,
+            dialer: handles.dialer,
             unwritten: Unwritten::new(handles.max_unwritten),
             writing: tokio::sync::Mutex::new(()),
             draining: AtomicBool::new(false),
@@ -400,7 +429,8 @@ impl Arena {
         self.metrics.gauge_add("matches_running", String::new(), 1);
         let arena = self.clone();
         let spec = Arc::new(spec);
-        if remotes.iter().all(Option::is_none) {
+        let http = spec.seats.iter().any(|s| matches!(s, Seat::Http(_)));
+        if remotes.iter().all(Option::is_none) && !http {
             let handle = tokio::runtime::Handle::current();
             tokio::task::spawn_blocking(move || {
                 handle.block_on(arena.run(spec, remotes, live, slot))
@@ -733,6 +763,9 @@ struct RemoteStats {
     /// Further answers for a step already answered (the last one counts).
     repeated: u32,
     mean_reply_ms: f64,
+    /// The median and 99th percentile of the on-time answers' times.
+    p50_reply_ms: f64,
+    p99_reply_ms: f64,
     /// The step at which the player disconnected.
     left_at_step: Option<u32>,
 }
@@ -741,7 +774,8 @@ struct RemoteSeat {
     events: mpsc::UnboundedSender<Event>,
     connected: bool,
     stats: RemoteStats,
-    reply_ms_sum: f64,
+    /// How long each on-time answer took, from the step's start.
+    reply_ms: Vec<f64>,
 }
 
 impl RemoteSeat {
@@ -780,6 +814,7 @@ async fn play(
     remotes: Vec<Option<Remote>>,
     live: &Live,
 ) -> Result<(Finished, Seats), (String, Seats)> {
+    let remotes = seat_http(arena, spec, remotes).await;
     let started = Instant::now();
     let seats: Seats = remotes
         .into_iter()
@@ -788,7 +823,7 @@ async fn play(
                 events: r.events,
                 connected: true,
                 stats: RemoteStats::default(),
-                reply_ms_sum: 0.0,
+                reply_ms: Vec::new(),
             })
         })
         .collect();
@@ -809,6 +844,39 @@ async fn play(
         return Err((why, table.seats));
     };
     Ok(table.finish(&outcome, started.elapsed()))
+}
+
+/// What the seats play in one step: Stop and silence unless they say otherwise.
+#[derive(Default)]
+struct Plays {
+    actions: [Action; MAX_AGENTS],
+    /// The words sent with each action, for radio games.
+    messages: [Option<Message>; MAX_AGENTS],
+}
+
+/// `remotes` with the match's HTTP seats seated, all at once (each waits for its agent
+/// server's first answer).
+async fn seat_http(
+    arena: &Arena,
+    spec: &MatchSpec,
+    mut remotes: Vec<Option<Remote>>,
+) -> Vec<Option<Remote>> {
+    let dials = spec
+        .seats
+        .iter()
+        .enumerate()
+        .filter_map(|(seat, s)| match s {
+            Seat::Http(url) => {
+                Some(async move { (seat, arena.dialer.dial(url, seat, &spec.config).await) })
+            }
+            _ => None,
+        });
+    for (seat, remote) in futures_util::future::join_all(dials).await {
+        if let Some(slot) = remotes.get_mut(seat) {
+            *slot = Some(remote);
+        }
+    }
+    remotes
 }
 
 /// Where a match's time went, for its timings.
@@ -871,7 +939,7 @@ impl<'a> Table<'a> {
                         Err(e) => return Err((e, seats)),
                     }
                 }
-                Seat::Remote => None,
+                Seat::Remote | Seat::Http(_) => None,
             });
         }
         let state = game.new_initial_state(spec.seed);
@@ -933,21 +1001,26 @@ impl<'a> Table<'a> {
             self.turn = new_turn_id(&self.turn);
             let sent = Instant::now();
             let paced = (!self.spec.pace.is_zero()).then(|| sent + self.spec.pace);
-            let mut actions = [Action::Stop; MAX_AGENTS];
-            let pending = self.send_frames();
+            let mut plays = Plays::default();
+            let pending = self.send_frames(sent);
             if pending != 0 {
                 self.clock.send_ms += ms(sent.elapsed());
             }
-            self.hosted_actions(&mut actions);
+            self.hosted_actions(&mut plays);
             if pending != 0 {
-                self.await_replies(&mut replies, pending, sent, &mut actions)
+                self.await_replies(&mut replies, pending, sent, &mut plays)
                     .await;
             } else if has_remote && self.state.step_count % 16 == 15 {
                 // Nothing awaited this step (every remote seat dead or gone): let others run.
                 tokio::task::yield_now().await;
             }
-            let outcome = self.state.step(&actions);
-            self.replay.push(&actions[..self.n]);
+            let radio = self.spec.config.rules.game_type.has_radio();
+            if radio {
+                self.state.send(&plays.messages);
+            }
+            let outcome = self.state.step(&plays.actions);
+            let messages = radio.then_some(&plays.messages[..self.n]);
+            self.replay.push(&plays.actions[..self.n], messages);
             self.live
                 .step
                 .store(self.state.step_count, Ordering::Relaxed);
@@ -962,22 +1035,34 @@ impl<'a> Table<'a> {
         }
     }
 
-    /// Sends each connected remote seat its frame of this step; the living seats that were
-    /// sent one, whose answers are awaited (bit `seat`).
-    fn send_frames(&mut self) -> u8 {
+    /// Sends each connected remote seat its frame of this step (begun at `sent`; an HTTP
+    /// seat its observation, while its agent lives); the living seats that were sent one,
+    /// whose answers are awaited (bit `seat`).
+    fn send_frames(&mut self, sent: Instant) -> u8 {
         let mut pending = 0u8;
         for (seat, r) in self.seats.iter_mut().enumerate() {
             let Some(r) = r.as_mut().filter(|r| r.connected) else {
                 continue;
             };
             let alive = self.state.agents[seat].alive;
-            let frame = if alive {
+            let http = matches!(self.spec.seats[seat], Seat::Http(_));
+            if http && !alive {
+                continue;
+            }
+            let event = if http {
                 self.state.observe_into(seat, &mut self.obs);
-                Bytes::from(self.gzip.obs_frame(&self.obs, &self.turn))
+                Event::Observation {
+                    turn_id: self.turn.clone(),
+                    json: self.obs.to_json(),
+                    deadline: sent + self.spec.deadline,
+                }
+            } else if alive {
+                self.state.observe_into(seat, &mut self.obs);
+                Event::Frame(Bytes::from(self.gzip.obs_frame(&self.obs, &self.turn)))
             } else {
-                self.dead_frame.clone()
+                Event::Frame(self.dead_frame.clone())
             };
-            if r.events.send(Event::Frame(frame)).is_err() {
+            if r.events.send(event).is_err() {
                 r.leave(self.state.step_count);
             } else if alive {
                 pending |= 1 << seat;
@@ -986,14 +1071,16 @@ impl<'a> Table<'a> {
         pending
     }
 
-    /// The living hosted seats' actions of this step.
-    fn hosted_actions(&mut self, actions: &mut [Action; MAX_AGENTS]) {
+    /// The living hosted seats' actions (and words) of this step.
+    fn hosted_actions(&mut self, plays: &mut Plays) {
         for (seat, agent) in self.hosted.iter_mut().enumerate() {
             if let Some(agent) = agent {
                 if self.state.agents[seat].alive {
                     let t = Instant::now();
                     self.state.observe_into(seat, &mut self.obs);
-                    actions[seat] = agent.act(&self.obs);
+                    let play = agent.play(&self.obs);
+                    plays.actions[seat] = play.action;
+                    plays.messages[seat] = play.message;
                     self.clock.act_ms[seat] += ms(t.elapsed());
                 }
             }
@@ -1007,7 +1094,7 @@ impl<'a> Table<'a> {
         replies: &mut mpsc::UnboundedReceiver<Reply>,
         mut pending: u8,
         sent: Instant,
-        actions: &mut [Action; MAX_AGENTS],
+        plays: &mut Plays,
     ) {
         let deadline = tokio::time::sleep_until((sent + self.spec.deadline).into());
         tokio::pin!(deadline);
@@ -1015,7 +1102,7 @@ impl<'a> Table<'a> {
             tokio::select! {
                 biased;
                 reply = replies.recv() => match reply {
-                    Some(reply) => self.take_reply(reply, &mut pending, sent, actions),
+                    Some(reply) => self.take_reply(reply, &mut pending, sent, plays),
                     None => break,
                 },
                 _ = &mut deadline => break,
@@ -1040,18 +1127,12 @@ impl<'a> Table<'a> {
 
     /// One remote answer: an action of this turn counts (the last one, if repeated); a
     /// stale one is counted and dropped; a player that left plays Stop from now on.
-    fn take_reply(
-        &mut self,
-        reply: Reply,
-        pending: &mut u8,
-        sent: Instant,
-        actions: &mut [Action; MAX_AGENTS],
-    ) {
+    fn take_reply(&mut self, reply: Reply, pending: &mut u8, sent: Instant, plays: &mut Plays) {
         match reply {
             Reply::Act {
                 seat,
                 turn_id,
-                action,
+                play,
             } => {
                 let Some(r) = self.seats.get_mut(seat).and_then(Option::as_mut) else {
                     return;
@@ -1063,11 +1144,12 @@ impl<'a> Table<'a> {
                         .inc("remote_actions_total", label("outcome", "stale"));
                     return;
                 }
-                actions[seat] = action;
+                plays.actions[seat] = play.action;
+                plays.messages[seat] = play.message;
                 if *pending & (1 << seat) != 0 {
                     *pending &= !(1 << seat);
                     r.stats.on_time += 1;
-                    r.reply_ms_sum += ms(sent.elapsed());
+                    r.reply_ms.push(ms(sent.elapsed()));
                 } else {
                     r.stats.repeated += 1;
                 }
@@ -1075,7 +1157,8 @@ impl<'a> Table<'a> {
             Reply::Left { seat } => {
                 if let Some(r) = self.seats.get_mut(seat).and_then(Option::as_mut) {
                     r.leave(self.state.step_count);
-                    actions[seat] = Action::Stop;
+                    plays.actions[seat] = Action::Stop;
+                    plays.messages[seat] = None;
                 }
                 *pending &= !(1u8 << seat.min(7));
             }
@@ -1113,12 +1196,20 @@ impl<'a> Table<'a> {
         let seat_timings: Vec<serde_json::Value> = (0..self.n)
             .map(
                 |seat| match (&self.spec.seats[seat], &mut self.seats[seat]) {
-                    (Seat::Remote, Some(r)) => {
+                    (s @ (Seat::Remote | Seat::Http(_)), Some(r)) => {
                         let answered = r.stats.on_time.max(1) as f64;
-                        r.stats.mean_reply_ms = round3(r.reply_ms_sum / answered);
+                        r.stats.mean_reply_ms = round3(r.reply_ms.iter().sum::<f64>() / answered);
+                        r.reply_ms.sort_by(f64::total_cmp);
+                        r.stats.p50_reply_ms = round3(percentile(&r.reply_ms, 0.5));
+                        r.stats.p99_reply_ms = round3(percentile(&r.reply_ms, 0.99));
                         let mut v = serde_json::to_value(&r.stats).expect("plain fields");
                         v["seat"] = json!(seat);
-                        v["kind"] = json!("remote");
+                        if let Seat::Http(url) = s {
+                            v["kind"] = json!("http");
+                            v["url"] = json!(url);
+                        } else {
+                            v["kind"] = json!("remote");
+                        }
                         v
                     }
                     (s, _) => json!({

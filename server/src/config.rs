@@ -105,6 +105,17 @@ pub struct ServerConfig {
     #[arg(long, env = "POMMER_LADDER_STEP_MS", default_value_t = 0)]
     pub ladder_step_ms: u64,
 
+    /// Hosts that HTTP seats may call, `host` or `host:port`, comma-separated (none by
+    /// default: every HTTP seat is refused). Loopback and private addresses are called
+    /// only when listed as addresses themselves, e.g. `127.0.0.1:10080` (docs/security.md).
+    #[arg(long = "http-seat-hosts", env = "POMMER_HTTP_SEAT_HOSTS", value_delimiter = ',', value_parser = parse_seat_host)]
+    pub http_seat_hosts: Vec<String>,
+
+    /// Longest wait, in seconds, for an HTTP seat's agent server to answer `GET /ping`
+    /// before its match's first step (the reference's DockerAgent waits 32 s).
+    #[arg(long, env = "POMMER_HTTP_SEAT_WAIT_S", default_value_t = 32)]
+    pub http_seat_wait_s: u64,
+
     // Connections (listen.rs).
     /// Milliseconds a client has to send a whole request head, on a new connection and
     /// between the requests of a kept-alive one (and for a TLS handshake); then the
@@ -237,6 +248,12 @@ pub enum KeysCommand {
     List,
     /// Revokes key NAME: requests with it are refused from then on.
     Revoke { name: String },
+    /// Gives key NAME exactly these permissions (none: takes them all away); `http_seats`
+    /// lets it name HTTP seats.
+    Permit {
+        name: String,
+        permissions: Vec<String>,
+    },
 }
 
 /// The quotas of one kind of client (API keys, or anonymous addresses), as
@@ -306,6 +323,11 @@ quota_flags!(AnonymousQuotas, "anonymous", "POMMER_ANONYMOUS", "each IP address 
 
 fn parse_location(s: &str) -> Result<Location, String> {
     s.parse()
+}
+
+fn parse_seat_host(s: &str) -> Result<String, String> {
+    crate::http_seat::hosts::split_host_port(s.trim())?;
+    Ok(s.trim().to_string())
 }
 
 fn parse_agent_port(s: &str) -> Result<(u16, String), String> {

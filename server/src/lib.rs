@@ -17,6 +17,8 @@
 //!   or PostgreSQL (replicas).
 //! - [`policy_sync`]: policies uploaded to one replica served by all.
 //! - [`http`]: the HTTP routes.
+//! - [`http_seat`]: seats played by agent servers at a URL that this server calls (the
+//!   reference's docker-agent protocol), and where they may go.
 //! - [`faults`]: what repeats when something fails: log throttling, back-off, the
 //!   results kept while the database refuses them.
 //! - [`retention`]: expired matches' rows deleted after `--retain-days`.
@@ -32,6 +34,7 @@ pub mod db;
 pub mod faults;
 pub mod hosted;
 pub mod http;
+pub mod http_seat;
 pub mod ladder;
 pub mod listen;
 pub mod metrics;

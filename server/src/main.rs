@@ -106,12 +106,23 @@ async fn keys(config: &ServerConfig, action: &KeysCommand) -> anyhow::Result<()>
                     Some(ms) => format!("revoked at {ms}"),
                     None => "active".to_string(),
                 };
-                println!("{}\t{}\t{}\t{state}", k.name, k.origin, k.created_at_ms);
+                let rights = match k.permissions.join(",") {
+                    none if none.is_empty() => "-".to_string(),
+                    some => some,
+                };
+                println!(
+                    "{}\t{}\t{}\t{rights}\t{state}",
+                    k.name, k.origin, k.created_at_ms
+                );
             }
         }
         KeysCommand::Revoke { name } => {
             keys.revoke(name).await?;
             println!("key '{name}' revoked");
+        }
+        KeysCommand::Permit { name, permissions } => {
+            let set = keys.set_permissions(name, permissions).await?;
+            println!("key '{name}' may: {}", set.join(", "));
         }
     }
     keys.close().await

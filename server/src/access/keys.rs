@@ -26,6 +26,10 @@ pub const CACHE_TTL: Duration = Duration::from_secs(30);
 pub const MAX_NAME: usize = 64;
 /// Most keys the cache remembers (unknown keys are not remembered).
 const MAX_CACHED: usize = 100_000;
+/// What the operator may let a key do besides playing: `http_seats`, name HTTP seats
+/// (matches, ladder entrants and `vs:` opponents at a URL the server calls; see
+/// [`crate::http_seat`]). Read from the table on each use, so a change counts at once.
+pub const PERMISSIONS: &[&str] = &[crate::http_seat::PERMISSION];
 
 /// Where a key came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -57,6 +61,8 @@ pub enum KeyError {
     Taken(String),
     #[error("no active key named '{0}'")]
     Unknown(String),
+    #[error("unknown permission '{0}' (permissions are {list})", list = PERMISSIONS.join(", "))]
+    BadPermission(String),
     #[error("the database: {0:#}")]
     Db(anyhow::Error),
 }
@@ -177,6 +183,30 @@ impl Keys {
         Ok(())
     }
 
+    /// Gives key `name` exactly `permissions` (each one of [`PERMISSIONS`]; none takes
+    /// them all away); answers them, sorted and without repeats.
+    pub async fn set_permissions(
+        &self,
+        name: &str,
+        permissions: &[String],
+    ) -> Result<Vec<String>, KeyError> {
+        let mut set: Vec<String> = Vec::with_capacity(permissions.len());
+        for p in permissions {
+            if !PERMISSIONS.contains(&p.as_str()) {
+                return Err(KeyError::BadPermission(p.chars().take(64).collect()));
+            }
+            if !set.contains(p) {
+                set.push(p.clone());
+            }
+        }
+        set.sort();
+        let found = self.db.set_key_permissions(name, &set).await;
+        if !found.map_err(KeyError::Db)? {
+            return Err(KeyError::Unknown(name.to_string()));
+        }
+        Ok(set)
+    }
+
     /// Every key, by name.
     pub async fn list(&self) -> anyhow::Result<Vec<KeyInfo>> {
         self.db.list_keys().await
@@ -225,6 +255,10 @@ mod tests {
         assert_eq!(keys.fetch(&key).await.unwrap(), None);
         assert!(matches!(
             keys.revoke("alice").await,
+            Err(KeyError::Unknown(_))
+        ));
+        assert!(matches!(
+            keys.set_permissions("alice", &["http_seats".into()]).await,
             Err(KeyError::Unknown(_))
         ));
         let listed = keys.list().await.unwrap();

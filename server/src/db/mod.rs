@@ -182,14 +182,17 @@ impl Rated {
 pub const HOSTED: &str = "hosted";
 /// An entrant that plays over WebSocket with its token.
 pub const REMOTE: &str = "remote";
+/// An entrant played by agent servers this server calls (see [`crate::http_seat`]).
+pub const HTTP: &str = "http";
 
 /// One ladder entrant as `GET /ladder` lists it.
 #[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct Entrant {
     pub name: String,
-    /// `hosted` or `remote`.
+    /// `hosted`, `remote` or `http`.
     pub kind: String,
-    /// The hosted agent it plays (`None` for a remote entrant).
+    /// The hosted agent it plays (`None` for a remote entrant); for an `http` entrant, the
+    /// URLs of its two seats' agent servers, space-separated.
     pub agent: Option<String>,
     pub version: Option<String>,
     pub rating: f64,
@@ -222,6 +225,14 @@ pub struct NewHosted {
     pub name: String,
     pub agent: String,
     pub version: String,
+}
+
+/// What kind of entrant a new row is, with its token's hash or what plays it.
+#[derive(Debug, Clone, Copy)]
+pub struct NewEntrant<'a> {
+    pub kind: &'static str,
+    pub token_hash: Option<&'a str>,
+    pub agent: Option<&'a str>,
 }
 
 /// What [`Db::add_remote`] did.
@@ -325,6 +336,17 @@ pub struct KeyInfo {
     pub origin: String,
     pub created_at_ms: i64,
     pub revoked_at_ms: Option<i64>,
+    /// What it may do besides playing (see [`crate::access::keys::PERMISSIONS`]).
+    pub permissions: Vec<String>,
+}
+
+/// Permissions as stored, comma-separated, as a list.
+fn permission_list(stored: &str) -> Vec<String> {
+    stored
+        .split(',')
+        .filter(|p| !p.is_empty())
+        .map(str::to_string)
+        .collect()
 }
 
 /// A policy as the database keeps it for every replica: its name (`NAME` of `ppo:NAME`),
@@ -573,7 +595,31 @@ impl Db {
         limit: usize,
         initial: Standing,
     ) -> anyhow::Result<Added> {
-        each!(self, b => b.add_remote(name, token_hash, owner, limit, initial, now_ms()).await)
+        let what = NewEntrant {
+            kind: REMOTE,
+            token_hash: Some(token_hash),
+            agent: None,
+        };
+        each!(self, b => b.add_entrant(name, what, owner, limit, initial, now_ms()).await)
+    }
+
+    /// Adds HTTP entrant `name`, played by the agent servers at `urls` (its two seats'
+    /// URLs, space-separated, kept as its `agent`), on the same terms as
+    /// [`Db::add_remote`].
+    pub async fn add_http(
+        &self,
+        name: &str,
+        urls: &str,
+        owner: &str,
+        limit: usize,
+        initial: Standing,
+    ) -> anyhow::Result<Added> {
+        let what = NewEntrant {
+            kind: HTTP,
+            token_hash: None,
+            agent: Some(urls),
+        };
+        each!(self, b => b.add_entrant(name, what, owner, limit, initial, now_ms()).await)
     }
 
     /// The remote entrants' (token hash, name).
@@ -717,6 +763,23 @@ impl Db {
     /// The name of the unrevoked key whose hash is `key_hash`.
     pub async fn key_name(&self, key_hash: &str) -> anyhow::Result<Option<String>> {
         each!(self, b => b.key_name(key_hash).await)
+    }
+
+    /// Gives unrevoked key `name` exactly `permissions`; `false` if there is no such key.
+    pub async fn set_key_permissions(
+        &self,
+        name: &str,
+        permissions: &[String],
+    ) -> anyhow::Result<bool> {
+        let stored = permissions.join(",");
+        each!(self, b => b.set_key_permissions(name, &stored).await)
+    }
+
+    /// The permissions of unrevoked key `name` (none for an unknown or revoked key): read
+    /// from the table each time, so a change counts at once on every replica.
+    pub async fn key_permissions(&self, name: &str) -> anyhow::Result<Vec<String>> {
+        let stored = each!(self, b => b.key_permissions(name).await)?;
+        Ok(permission_list(&stored))
     }
 }
 

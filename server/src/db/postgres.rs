@@ -12,7 +12,8 @@
 
 use super::{
     Added, Entrant, Finished, KeyInfo, LadderSnapshot, Leaderboard, Location, MatchRecord,
-    NewHosted, Played, Rated, RecentMatch, ResultRow, Standing, HOSTED, REMOTE, REPLICA_TIMEOUT_MS,
+    NewEntrant, NewHosted, Played, Rated, RecentMatch, ResultRow, Standing, HOSTED,
+    REPLICA_TIMEOUT_MS,
 };
 use anyhow::{anyhow, Context};
 use deadpool_postgres::{
@@ -131,6 +132,9 @@ pub const MIGRATIONS: &[&str] = &[
         onnx         BYTEA NOT NULL,
         stored_at_ms BIGINT NOT NULL
     );",
+    // 3: what each API key may do besides playing (comma-separated permissions, e.g.
+    // `http_seats`: name HTTP seats, see `crate::http_seat`).
+    "ALTER TABLE api_keys ADD COLUMN permissions TEXT NOT NULL DEFAULT '';",
 ];
 
 /// The channel of `NOTIFY` that tells replicas a policy was stored.
@@ -947,10 +951,10 @@ impl Postgres {
     /// unless the name or the hash is taken or `owner` already has `limit` entrants: the
     /// count is taken under an advisory lock of the owner, so replicas adding for the same
     /// owner at once count one after the other.
-    pub async fn add_remote(
+    pub async fn add_entrant(
         &self,
         name: &str,
-        token_hash: &str,
+        what: NewEntrant<'_>,
         owner: &str,
         limit: usize,
         r: Standing,
@@ -979,12 +983,13 @@ impl Postgres {
             let n = execute(
                 &tx,
                 "INSERT INTO ladder_entrants
-                    (name, kind, token_hash, rating, uncertainty, created_at_ms, owner)
-                 VALUES ($1, $2, $3, $4, $5, $6, $7) ON CONFLICT DO NOTHING",
+                    (name, kind, token_hash, agent, rating, uncertainty, created_at_ms, owner)
+                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8) ON CONFLICT DO NOTHING",
                 &[
                     &name,
-                    &REMOTE,
-                    &token_hash,
+                    &what.kind,
+                    &what.token_hash,
+                    &what.agent,
                     &r.rating,
                     &r.uncertainty,
                     &now_ms,
@@ -996,7 +1001,7 @@ impl Postgres {
             Ok(if n == 1 { Added::Added } else { Added::Taken })
         }
         .await
-        .map_err(|e| failed(format!("adding remote ladder entrant {name}"), e))
+        .map_err(|e| failed(format!("adding {} ladder entrant {name}", what.kind), e))
     }
 
     /// The remote entrants' (token hash, name).
@@ -1177,7 +1182,7 @@ impl Postgres {
         async {
             let rows = query(
                 &c,
-                "SELECT name, origin, created_at_ms, revoked_at_ms FROM api_keys
+                "SELECT name, origin, created_at_ms, revoked_at_ms, permissions FROM api_keys
                  ORDER BY name COLLATE \"C\"",
                 &[],
             )
@@ -1189,12 +1194,42 @@ impl Postgres {
                         origin: r.try_get(1)?,
                         created_at_ms: r.try_get(2)?,
                         revoked_at_ms: r.try_get(3)?,
+                        permissions: super::permission_list(r.try_get(4)?),
                     })
                 })
                 .collect::<anyhow::Result<_>>()
         }
         .await
         .map_err(|e| failed("listing keys", e))
+    }
+
+    /// Sets the permissions of unrevoked key `name`; `false` if there is none.
+    pub async fn set_key_permissions(&self, name: &str, permissions: &str) -> anyhow::Result<bool> {
+        let c = self.conn().await?;
+        let n = execute(
+            &c,
+            "UPDATE api_keys SET permissions = $2 WHERE name = $1 AND revoked_at_ms IS NULL",
+            &[&name, &permissions],
+        )
+        .await
+        .map_err(|e| failed(format!("setting the permissions of key {name}"), e.into()))?;
+        Ok(n == 1)
+    }
+
+    /// The permissions of unrevoked key `name` (empty for none, or no such key).
+    pub async fn key_permissions(&self, name: &str) -> anyhow::Result<String> {
+        let c = self.conn().await?;
+        async {
+            let row = query_opt(
+                &c,
+                "SELECT permissions FROM api_keys WHERE name = $1 AND revoked_at_ms IS NULL",
+                &[&name],
+            )
+            .await?;
+            Ok(row.map(|r| r.try_get(0)).transpose()?.unwrap_or_default())
+        }
+        .await
+        .map_err(|e| failed(format!("reading the permissions of key {name}"), e))
     }
 
     /// The name of the unrevoked key whose hash is `key_hash`.
@@ -1569,7 +1604,16 @@ pub fn test_admin_url() -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::db::{now_ms, Db};
+    use crate::db::{now_ms, Db, REMOTE};
+
+    /// A remote entrant's row with token hash `h`.
+    fn remote(h: &str) -> NewEntrant<'_> {
+        NewEntrant {
+            kind: REMOTE,
+            token_hash: Some(h),
+            agent: None,
+        }
+    }
 
     /// A fresh database in the test cluster.
     async fn fresh() -> String {
@@ -1794,7 +1838,8 @@ mod tests {
         let adds = (0..16).map(|i| {
             let db = dbs[i % 4].clone();
             tokio::spawn(async move {
-                db.add_remote(&format!("e{i}"), &format!("h{i}"), "key:k", 3, INITIAL, 1)
+                let h = format!("h{i}");
+                db.add_entrant(&format!("e{i}"), remote(&h), "key:k", 3, INITIAL, 1)
                     .await
                     .unwrap()
             })
@@ -1807,7 +1852,7 @@ mod tests {
         // A taken token hash is Taken too, not an error.
         assert_eq!(
             dbs[2]
-                .add_remote("other", "h0", "key:j", 3, INITIAL, 1)
+                .add_entrant("other", remote("h0"), "key:j", 3, INITIAL, 1)
                 .await
                 .unwrap(),
             Added::Taken

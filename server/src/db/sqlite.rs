@@ -4,8 +4,8 @@
 //! `PRAGMA user_version`.
 
 use super::{
-    Added, Entrant, Finished, KeyInfo, LadderSnapshot, Leaderboard, MatchRecord, NewHosted, Played,
-    Rated, RecentMatch, ResultRow, Standing, HOSTED, REMOTE,
+    Added, Entrant, Finished, KeyInfo, LadderSnapshot, Leaderboard, MatchRecord, NewEntrant,
+    NewHosted, Played, Rated, RecentMatch, ResultRow, Standing, HOSTED,
 };
 use rusqlite::{params, Connection, OptionalExtension, TransactionBehavior};
 use std::path::Path;
@@ -85,6 +85,9 @@ pub const MIGRATIONS: &[&str] = &[
     "ALTER TABLE matches ADD COLUMN replica TEXT;
     ALTER TABLE ladder_entrants ADD COLUMN booked_match TEXT;
     ALTER TABLE ladder_entrants ADD COLUMN booked_by TEXT;",
+    // 5: what each API key may do besides playing (comma-separated permissions, e.g.
+    // `http_seats`: name HTTP seats, see `crate::http_seat`).
+    "ALTER TABLE api_keys ADD COLUMN permissions TEXT NOT NULL DEFAULT '';",
 ];
 
 /// Brings `conn` to the newest schema; returns the version it had. The version is read
@@ -658,16 +661,18 @@ impl Sqlite {
         .await
     }
 
-    pub async fn add_remote(
+    pub async fn add_entrant(
         &self,
         name: &str,
-        token_hash: &str,
+        what: NewEntrant<'_>,
         owner: &str,
         limit: usize,
         r: Standing,
         now_ms: i64,
     ) -> anyhow::Result<Added> {
-        let (n, h, o) = (name.to_string(), token_hash.to_string(), owner.to_string());
+        let (n, o, kind) = (name.to_string(), owner.to_string(), what.kind);
+        let h = what.token_hash.map(str::to_string);
+        let a = what.agent.map(str::to_string);
         self.with(move |c| {
             let tx = c.transaction_with_behavior(TransactionBehavior::Immediate)?;
             let owned: i64 = tx.query_row(
@@ -680,9 +685,9 @@ impl Sqlite {
             }
             let n = tx.execute(
                 "INSERT OR IGNORE INTO ladder_entrants
-                    (name, kind, token_hash, rating, uncertainty, created_at_ms, owner)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
-                params![n, REMOTE, h, r.rating, r.uncertainty, now_ms, o],
+                    (name, kind, token_hash, agent, rating, uncertainty, created_at_ms, owner)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+                params![n, kind, h, a, r.rating, r.uncertainty, now_ms, o],
             )?;
             tx.commit()?;
             Ok(if n == 1 { Added::Added } else { Added::Taken })
@@ -811,7 +816,8 @@ impl Sqlite {
     pub async fn list_keys(&self) -> anyhow::Result<Vec<KeyInfo>> {
         self.with(|c| {
             let mut q = c.prepare(
-                "SELECT name, origin, created_at_ms, revoked_at_ms FROM api_keys ORDER BY name",
+                "SELECT name, origin, created_at_ms, revoked_at_ms, permissions FROM api_keys
+                 ORDER BY name",
             )?;
             let rows = q.query_map([], |r| {
                 Ok(KeyInfo {
@@ -819,6 +825,7 @@ impl Sqlite {
                     origin: r.get(1)?,
                     created_at_ms: r.get(2)?,
                     revoked_at_ms: r.get(3)?,
+                    permissions: super::permission_list(&r.get::<_, String>(4)?),
                 })
             })?;
             rows.collect()
@@ -835,6 +842,32 @@ impl Sqlite {
                 |r| r.get(0),
             )
             .optional()
+        })
+        .await
+    }
+
+    pub async fn set_key_permissions(&self, name: &str, permissions: &str) -> anyhow::Result<bool> {
+        let (n, p) = (name.to_string(), permissions.to_string());
+        self.with(move |c| {
+            c.execute(
+                "UPDATE api_keys SET permissions = ?2 WHERE name = ?1 AND revoked_at_ms IS NULL",
+                params![n, p],
+            )
+            .map(|n| n == 1)
+        })
+        .await
+    }
+
+    pub async fn key_permissions(&self, name: &str) -> anyhow::Result<String> {
+        let n = name.to_string();
+        self.with(move |c| {
+            c.query_row(
+                "SELECT permissions FROM api_keys WHERE name = ?1 AND revoked_at_ms IS NULL",
+                params![n],
+                |r| r.get(0),
+            )
+            .optional()
+            .map(Option::unwrap_or_default)
         })
         .await
     }

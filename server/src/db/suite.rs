@@ -295,7 +295,18 @@ both! {
         assert!(db.insert_key("alice", "h1", "cli").await.unwrap());
         assert!(!db.insert_key("alice", "h2", "admin").await.unwrap(), "taken");
         assert_eq!(db.key_name("h1").await.unwrap().as_deref(), Some("alice"));
+        assert!(db.key_permissions("alice").await.unwrap().is_empty());
+        let http = vec!["http_seats".to_string()];
+        assert!(db.set_key_permissions("alice", &http).await.unwrap());
+        assert_eq!(db.key_permissions("alice").await.unwrap(), http);
+        assert_eq!(db.list_keys().await.unwrap()[0].permissions, http);
+        assert!(!db.set_key_permissions("bob", &http).await.unwrap(), "no such key");
         assert!(db.revoke_key("alice").await.unwrap());
+        assert!(
+            db.key_permissions("alice").await.unwrap().is_empty(),
+            "a revoked key has no rights"
+        );
+        assert!(!db.set_key_permissions("alice", &http).await.unwrap(), "revoked");
         assert!(!db.revoke_key("alice").await.unwrap(), "already revoked");
         assert_eq!(db.key_name("h1").await.unwrap(), None);
         let keys = db.list_keys().await.unwrap();

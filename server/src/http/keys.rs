@@ -3,9 +3,12 @@
 //! - `POST /admin/keys` `{"name": NAME}` with the admin token: makes a key; 201
 //!   `{"name", "key"}` — the only time the key is shown.
 //! - `GET /admin/keys` with the admin token: `{"keys": [{"name", "origin",
-//!   "created_at_ms", "revoked_at_ms"}]}`.
+//!   "created_at_ms", "revoked_at_ms", "permissions"}]}`.
 //! - `DELETE /admin/keys/<name>` with the admin token: revokes it; requests with it are
 //!   refused (401) from then on.
+//! - `PUT /admin/keys/<name>/permissions` `{"permissions": ["http_seats"]}` with the admin
+//!   token: gives the key exactly these rights (`[]` takes them away); `http_seats` lets
+//!   it name HTTP seats ([`crate::http_seat`]). Counts at once, on every replica.
 //! - `POST /keys` `{"name": NAME}`, with `--open-registration`: anyone makes a key, at most
 //!   `--registrations-per-hour` from one address (429 `"quota": "registrations"` past it);
 //!   403 when registration is off.
@@ -34,6 +37,7 @@ pub fn routes() -> OpenApiRouter<Arc<AppState>> {
     OpenApiRouter::new()
         .routes(routes!(admin_create, admin_list))
         .routes(routes!(admin_revoke))
+        .routes(routes!(admin_permit))
         .routes(routes!(register))
 }
 
@@ -43,6 +47,7 @@ impl From<KeyError> for ApiError {
             KeyError::BadName(_) => ApiError::bad(e.to_string()).at("name"),
             KeyError::Taken(_) => ApiError::new(StatusCode::CONFLICT, e.to_string()).at("name"),
             KeyError::Unknown(_) => ApiError::new(StatusCode::NOT_FOUND, e.to_string()).at("name"),
+            KeyError::BadPermission(_) => ApiError::bad(e.to_string()).at("permissions"),
             KeyError::Db(_) => ApiError::internal(e.to_string()),
         }
     }
@@ -187,4 +192,79 @@ async fn register(
         Ok(made(name, key))
     };
     answer(&s.metrics, "/keys", r.await)
+}
+
+/// `PUT /admin/keys/<name>/permissions`: what a key may do besides playing.
+#[derive(serde::Serialize, utoipa::ToSchema)]
+pub struct Permissions {
+    /// Each one of `http_seats` (name HTTP seats); an empty list takes them all away.
+    pub permissions: Vec<String>,
+}
+
+/// Reads `{"permissions": [NAME, ...]}`.
+fn permissions_body(body: &[u8]) -> Result<Vec<String>, ApiError> {
+    let v: serde_json::Value = serde_json::from_slice(body)
+        .map_err(|e| ApiError::bad(format!("the body is not JSON: {e}")))?;
+    let serde_json::Value::Object(m) = v else {
+        return Err(ApiError::bad("the body must be a JSON object"));
+    };
+    if let Some(key) = m.keys().find(|k| k.as_str() != "permissions") {
+        return Err(ApiError::bad(format!(
+            "unknown field '{key}' (the one field is permissions)"
+        ))
+        .at(key));
+    }
+    let list = match m.get("permissions") {
+        Some(serde_json::Value::Array(a)) => a,
+        Some(other) => {
+            return Err(
+                ApiError::bad(format!("expected a list of names, found {other}")).at("permissions"),
+            )
+        }
+        None => return Err(ApiError::bad("missing: the key's permissions").at("permissions")),
+    };
+    list.iter()
+        .enumerate()
+        .map(|(i, p)| match p {
+            serde_json::Value::String(s) => Ok(s.clone()),
+            other => Err(ApiError::bad(format!("expected a name, found {other}"))
+                .at(format!("permissions[{i}]"))),
+        })
+        .collect()
+}
+
+#[utoipa::path(
+    put,
+    path = "/admin/keys/{name}/permissions",
+    tag = "keys",
+    operation_id = "admin_permit_key",
+    description = "Gives a key exactly these permissions: `http_seats` lets it name HTTP seats (agent servers the server calls).",
+    params(("name" = String, Path, description = "The key's name")),
+    request_body = Permissions,
+    security(("admin_token" = [])),
+    responses(
+        (status = 200, description = "The key's permissions now", body = Permissions),
+        (status = 400, description = "An unknown permission", body = crate::http::api::ApiError),
+        (status = 401, description = "Without the admin token", body = crate::http::api::ApiError),
+        (status = 403, description = "The admin routes are off", body = crate::http::api::ApiError),
+        (status = 404, description = "No such active key", body = crate::http::api::ApiError),
+    ),
+)]
+async fn admin_permit(
+    State(s): State<Arc<AppState>>,
+    Path(name): Path<String>,
+    request: Request,
+) -> Response {
+    let r = async {
+        if let Err(e) = admin(&s, request.headers()) {
+            discard_body(request, MAX_BODY);
+            return Err(e);
+        }
+        let body = read_json(request, MAX_BODY, s.config.body_read_timeout()).await?;
+        let asked = permissions_body(&body)?;
+        let permissions = s.keys.set_permissions(&name, &asked).await?;
+        tracing::info!(key = %name, ?permissions, "API key permissions set");
+        Ok(Json(json!({ "name": name, "permissions": permissions })).into_response())
+    };
+    answer(&s.metrics, "/admin/keys/{name}/permissions", r.await)
 }

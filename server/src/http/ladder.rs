@@ -12,6 +12,10 @@
 //!   `token`, shown this once (the server keeps its hash) and the WebSocket `room`
 //!   (`ladder:<token>`) its two connections join. 409 when the name is taken; 429
 //!   (`"quota": "ladder_entrants"`) when its client has registered its quota of entrants.
+//! - `POST /ladder/entrants` `{"name": NAME, "http": [URL, URL]}`: registers an HTTP
+//!   entrant, its two seats played by the agent servers at these URLs, which the server
+//!   calls ([`crate::http_seat`]; the admin token or a key with `http_seats`, listed
+//!   hosts only: 403 naming the reason); 201 `{"name", "http"}`.
 //!
 //! Errors are `{"error": WHY, "field": NAME}` (see [`crate::http::api`]).
 
@@ -19,6 +23,7 @@ use crate::access::Client;
 use crate::db::{self, Entrant};
 use crate::hosted::POLICY_PREFIX;
 use crate::http::api::{answer, name_body, read_json, ApiError};
+use crate::http_seat::Target;
 use crate::ladder::{self, RegisterError};
 use crate::{viewer, AppState};
 use axum::extract::{Path, Query, Request, State};
@@ -54,6 +59,9 @@ fn with_presence(state: &AppState, hosted: &HashSet<String>, e: Entrant) -> Valu
         let waiting = state.lobby.ladder_waiting(&e.name);
         v["connected"] = json!(waiting >= 2);
         v["active"] = json!(waiting >= 2);
+    } else if e.kind == db::HTTP {
+        // Called when seated: always in play.
+        v["active"] = json!(true);
     } else {
         v["active"] = json!(hosted.contains(&e.name));
     }
@@ -189,28 +197,108 @@ async fn register(
             state.config.body_read_timeout(),
         )
         .await?;
-        let name = entrant_name(&body)?;
         let limit = state.quotas.limits(&client).map(|l| l.ladder_entrants);
+        if let Some((name, urls)) = http_entrant(&body)? {
+            for (i, url) in urls.iter().enumerate() {
+                let checked = state.http_seats.check(&state.db, &client, url).await;
+                checked.map_err(|r| ApiError::from(r).at(format!("http[{i}]")))?;
+            }
+            let registered = state
+                .ladder
+                .register_http(&state.agents, &state.db, &name, &urls, &client, limit)
+                .await;
+            registered.map_err(register_error)?;
+            let made = json!({"name": name, "http": urls});
+            return Ok((StatusCode::CREATED, Json(made)).into_response());
+        }
+        let name = entrant_name(&body)?;
         let registered = state
             .ladder
             .register(&state.agents, &state.db, &name, &client, limit)
             .await;
         match registered {
             Ok(r) => Ok((StatusCode::CREATED, Json(r)).into_response()),
-            Err(e @ RegisterError::BadName(_)) => Err(ApiError::bad(e.to_string()).at("name")),
-            Err(e @ RegisterError::Taken(_)) => {
-                Err(ApiError::new(StatusCode::CONFLICT, e.to_string()).at("name"))
-            }
-            Err(RegisterError::OverQuota(over)) => Err(over.into()),
-            Err(RegisterError::Db(e)) => Err(internal(e)),
+            Err(e) => Err(register_error(e)),
         }
     };
     answer(&state.metrics, "/ladder/entrants", r.await)
 }
 
+fn register_error(e: RegisterError) -> ApiError {
+    match e {
+        e @ RegisterError::BadName(_) => ApiError::bad(e.to_string()).at("name"),
+        e @ RegisterError::Taken(_) => {
+            ApiError::new(StatusCode::CONFLICT, e.to_string()).at("name")
+        }
+        RegisterError::OverQuota(over) => over.into(),
+        RegisterError::Db(e) => internal(e),
+    }
+}
+
+/// Reads a `POST /ladder/entrants` body that registers an HTTP entrant, `{"name": NAME,
+/// "http": [URL, URL]}` (its two seats' agent servers, as the reference ran one container
+/// per seat); `None` for a body without `http`.
+fn http_entrant(body: &[u8]) -> Result<Option<(String, [String; 2])>, ApiError> {
+    let v: Value = serde_json::from_slice(body)
+        .map_err(|e| ApiError::bad(format!("the body is not JSON: {e}")))?;
+    let Some(urls) = v.get("http") else {
+        return Ok(None);
+    };
+    if let Some(key) = v
+        .as_object()
+        .and_then(|m| m.keys().find(|k| !["name", "http"].contains(&k.as_str())))
+    {
+        return Err(ApiError::bad(format!(
+            "unknown field '{key}' (an HTTP entrant's fields are name and http)"
+        ))
+        .at(key));
+    }
+    let name = match v.get("name") {
+        Some(Value::String(s)) => s.clone(),
+        Some(other) => {
+            return Err(ApiError::bad(format!("expected a string, found {other}")).at("name"))
+        }
+        None => return Err(ApiError::bad("missing: the entrant's name").at("name")),
+    };
+    let list: Vec<String> = match urls {
+        Value::Array(a) if a.len() == 2 => a
+            .iter()
+            .enumerate()
+            .map(|(i, u)| match u {
+                Value::String(u) => Target::parse(u)
+                    .map(|t| t.url().to_string())
+                    .map_err(|e| ApiError::bad(e).at(format!("http[{i}]"))),
+                other => Err(
+                    ApiError::bad(format!("expected a URL string, found {other}"))
+                        .at(format!("http[{i}]")),
+                ),
+            })
+            .collect::<Result<_, _>>()?,
+        other => {
+            return Err(ApiError::bad(format!(
+                "expected the two URLs of the entrant's seats' agent servers, found {other}"
+            ))
+            .at("http"))
+        }
+    };
+    let [first, second]: [String; 2] = list.try_into().expect("two checked above");
+    if first == second {
+        return Err(ApiError::bad(format!(
+            "{first} at both seats: an agent server plays one agent (as the reference's \
+             DockerAgentRunner), give each seat its own"
+        ))
+        .at("http[1]"));
+    }
+    Ok(Some((entrant_name_checked(name)?, [first, second])))
+}
+
 /// Reads a `POST /ladder/entrants` body: `{"name": NAME}`.
 fn entrant_name(body: &[u8]) -> Result<String, ApiError> {
-    let name = name_body(body, "the entrant's name")?;
+    entrant_name_checked(name_body(body, "the entrant's name")?)
+}
+
+/// `name`, unless it is a hosted policy's.
+fn entrant_name_checked(name: String) -> Result<String, ApiError> {
     if name.starts_with(POLICY_PREFIX) {
         return Err(ApiError::bad(format!(
             "'{name}': names starting with '{POLICY_PREFIX}' are hosted policies'"

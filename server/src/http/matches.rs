@@ -9,6 +9,10 @@
 //!   (`match:<id>:<token>`) that the seat's WebSocket player joins (intent 3). The tokens
 //!   are in this answer only: give each to the player of its seat. A match counts
 //!   against its maker's quota of waiting or running matches (429 naming the quota).
+//!   A seat may be `{"http": URL}`, an agent server this server calls
+//!   ([`crate::http_seat`]): only with the admin token or a key with the `http_seats`
+//!   permission, to a host of `--http-seat-hosts` (403 naming the reason otherwise); a
+//!   match with one plays a 150 ms deadline unless it asks for another.
 //! - `GET /matches?limit=N&offset=M`: recorded matches, most recent first (`limit` 50 by
 //!   default, at most 1000).
 //! - `GET /matches/<id>`: one match (a running one with its current `step`).
@@ -25,6 +29,7 @@ use crate::access::quota::{HoldError, Resource};
 use crate::access::Client;
 use crate::arena::{CreateError, Created, NewMatch, Seat};
 use crate::http::api::{answer, read_json, ApiError};
+use crate::http_seat::{self, Refusal, Target};
 use crate::viewer::view;
 use crate::AppState;
 use axum::extract::{Path, Query, Request, State};
@@ -93,7 +98,10 @@ fn parse_new_match(state: &AppState, body: &[u8], owner: Client) -> Result<NewMa
             .as_u64()
             .ok_or_else(|| bad("seed", format!("expected an integer 0..2^64, found {v}")))?,
     };
+    let http = seats.iter().any(|s| matches!(s, Seat::Http(_)));
     let deadline_ms = match m.get("deadline_ms") {
+        // As the reference's DockerAgent, unless the match asks for another.
+        None | Some(Value::Null) if http => http_seat::DEFAULT_DEADLINE.as_millis() as u64,
         None | Some(Value::Null) => state.config.deadline_ms,
         Some(v) => match v.as_u64() {
             Some(d) if (1..=MAX_DEADLINE_MS).contains(&d) => d,
@@ -162,6 +170,20 @@ fn parse_seats(
     let mut out = Vec::with_capacity(n);
     for (i, s) in seats.iter().enumerate() {
         let field = format!("seats[{i}]");
+        if let Value::Object(_) = s {
+            let url = http_seat_url(s).map_err(|e| bad(&field, e))?;
+            if out.contains(&Seat::Http(url.clone())) {
+                return Err(bad(
+                    &field,
+                    format!(
+                        "{url} plays another seat already: an agent server plays one agent \
+                         (as the reference's DockerAgentRunner), give each seat its own"
+                    ),
+                ));
+            }
+            out.push(Seat::Http(url));
+            continue;
+        }
         let Value::String(name) = s else {
             return Err(bad(&field, format!("expected an agent name, found {s}")));
         };
@@ -180,6 +202,46 @@ fn parse_seats(
         out.push(Seat::Hosted(name.clone()));
     }
     Ok(out)
+}
+
+/// Reads an HTTP seat, `{"http": URL}`: its URL as answers show it (the form checked;
+/// who may name it and where it goes are checked by [`check_http_seats`]).
+pub fn http_seat_url(v: &Value) -> Result<String, String> {
+    let Value::Object(m) = v else {
+        return Err(format!("expected {{\"http\": URL}}, found {v}"));
+    };
+    if let Some(key) = m.keys().find(|k| k.as_str() != "http") {
+        return Err(format!(
+            "unknown field '{key}' of an HTTP seat (the one field is http)"
+        ));
+    }
+    match m.get("http") {
+        Some(Value::String(url)) => Target::parse(url).map(|t| t.url().to_string()),
+        Some(other) => Err(format!("http: expected a URL string, found {other}")),
+        None => Err("expected {\"http\": URL}".to_string()),
+    }
+}
+
+impl From<Refusal> for ApiError {
+    fn from(r: Refusal) -> ApiError {
+        ApiError::new(r.status, r.why)
+    }
+}
+
+/// Checks the HTTP seats of `seats` for `client`: its right to name them, each host's
+/// listing and the addresses it resolves to (the 4xx names the seat and the reason).
+async fn check_http_seats(
+    state: &AppState,
+    client: &Client,
+    seats: &[Seat],
+) -> Result<(), ApiError> {
+    for (i, s) in seats.iter().enumerate() {
+        if let Seat::Http(url) = s {
+            let checked = state.http_seats.check(&state.db, client, url).await;
+            checked.map_err(|r| ApiError::from(r).at(format!("seats[{i}]")))?;
+        }
+    }
+    Ok(())
 }
 
 #[utoipa::path(
@@ -209,6 +271,7 @@ async fn create(
         )
         .await?;
         let mut m = parse_new_match(&state, &body, client)?;
+        check_http_seats(&state, &m.owner, &m.seats).await?;
         let resource = if m.seats.contains(&Seat::Remote) {
             Resource::WaitingMatches
         } else {

@@ -14,7 +14,9 @@
 //! An entrant plays both seats of its team: side 0 is seats 0 and 2, side 1 seats 1 and 3;
 //! a pair of entrants swaps sides from one match to the next. A remote entrant's two
 //! connections wait in WebSocket room `ladder:<token>` (see [`crate::ws::lobby`]) and join
-//! it again after each match; an entrant that is not connected is skipped. Pairing: the
+//! it again after each match; an entrant that is not connected is skipped. An HTTP
+//! entrant's two seats are played by two agent servers this server calls
+//! ([`crate::http_seat`]), always available (one that does not answer plays Stop). Pairing: the
 //! available entrant with the fewest games, against the available entrant closest to it in
 //! rating, or with probability [`EXPLORE`] against any other.
 //!
@@ -31,7 +33,9 @@ pub mod rating;
 use crate::access::quota::OverQuota;
 use crate::access::{keys, Client};
 use crate::arena::{self, Arena, MatchSpec, Seat, DEFAULT_ENV};
-use crate::db::{self, Added, Db, Entrant, Finished, NewHosted, Rated, Standing, HOSTED, REMOTE};
+use crate::db::{
+    self, Added, Db, Entrant, Finished, NewHosted, Rated, Standing, HOSTED, HTTP, REMOTE,
+};
 use crate::error_throttled;
 use crate::faults::{lock, Backoff, LogThrottle, LOG_INTERVAL, RETRY_FIRST, RETRY_MAX};
 use crate::hosted::{AgentHost, POLICY_PREFIX};
@@ -306,6 +310,41 @@ impl Ladder {
         })
     }
 
+    /// Registers HTTP entrant `name` for `owner` (under the same `limit` as remote
+    /// entrants): its seats are played by the agent servers at `urls` (checked by the
+    /// caller; the first plays seat 0 or 1, the second seat 2 or 3).
+    pub async fn register_http(
+        &self,
+        agents: &AgentHost,
+        db: &Db,
+        name: &str,
+        urls: &[String; 2],
+        owner: &Client,
+        limit: Option<usize>,
+    ) -> Result<(), RegisterError> {
+        check_name(name).map_err(RegisterError::BadName)?;
+        if agents.check(name).is_ok() {
+            return Err(RegisterError::Taken(name.to_string()));
+        }
+        let limit = limit.unwrap_or(usize::MAX);
+        let added = db
+            .add_http(name, &urls.join(" "), &owner.owner(), limit, initial())
+            .await
+            .map_err(RegisterError::Db)?;
+        match added {
+            Added::OverLimit => Err(RegisterError::OverQuota(OverQuota::full(
+                "ladder_entrants",
+                limit,
+                owner,
+            ))),
+            Added::Taken => Err(RegisterError::Taken(name.to_string())),
+            Added::Added => {
+                self.wake();
+                Ok(())
+            }
+        }
+    }
+
     /// The sides of the next match between `a` and `b`: they swap each time.
     fn sides(&self, a: &str, b: &str) -> [String; 2] {
         let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
@@ -448,6 +487,8 @@ impl Scheduler {
             .filter(|e| !booked.contains(&e.name))
             .filter(|e| match e.kind.as_str() {
                 HOSTED => hosted.contains_key(&e.name),
+                // Called when seated; one that does not answer plays Stop.
+                HTTP => true,
                 _ => self.lobby.ladder_ready(&e.name),
             })
             .collect();
@@ -493,14 +534,24 @@ impl Scheduler {
             seats.push(match (&e.kind[..], &e.agent) {
                 // The entrant's name pins a policy's version (`ppo:NAME@VERSION`).
                 (HOSTED, Some(_)) => Seat::Hosted(e.name.clone()),
+                // Its first agent server plays its first seat (0 or 1), the other its second.
+                (HTTP, Some(urls)) => {
+                    let url = urls.split(' ').nth(seat / 2).unwrap_or_default();
+                    Seat::Http(url.to_string())
+                }
                 _ => Seat::Remote,
             });
+        }
+        let mut deadline = ladder.settings.deadline;
+        if seats.iter().any(|s| matches!(s, Seat::Http(_))) {
+            // At least what the reference's DockerAgent waits.
+            deadline = deadline.max(crate::http_seat::DEFAULT_DEADLINE);
         }
         let spec = MatchSpec {
             id,
             config: Config::by_name(DEFAULT_ENV).expect("a known env"),
             seed: rand::random(),
-            deadline: ladder.settings.deadline,
+            deadline,
             seats,
             source: "ladder",
             room: None,

@@ -181,6 +181,8 @@ async fn connection(mut socket: WebSocket, state: Arc<AppState>) {
                         Message::text(text)
                     }
                     Event::Frame(bytes) => Message::Binary(bytes),
+                    // Only HTTP seats are sent observations as such.
+                    Event::Observation { .. } => continue,
                     Event::End { reward, seat } => {
                         state.lobby.unregister(conn.id);
                         conn.role = Role::Idle;
