@@ -38,6 +38,8 @@ const STRIDE: usize = 16;
 /// Cells of the padded board: the largest board with a border row and column all round.
 const PADDED: usize = STRIDE * (MAX_BOARD_SIZE + 2);
 const _: () = assert!(MAX_BOARD_SIZE + 2 <= STRIDE && PADDED <= 256);
+/// The side of the games' boards (the reference's configs), copied without a call.
+const STANDARD_SIZE: usize = 11;
 /// The id the padded board holds off the board (no item has it; nothing walks onto it).
 const BORDER: u8 = 15;
 /// The search keeps a level per cell: distance + 1 for cells reached, or one of two marks.
@@ -348,10 +350,10 @@ impl Search {
         for (r, row) in obs.board.cells().chunks_exact(n).enumerate() {
             let dst = &mut self.ids[cell(r, 0)..cell(r, 0) + n];
             if let (Ok(dst), Ok(row)) = (
-                <&mut [u8; MAX_BOARD_SIZE]>::try_from(&mut *dst),
-                <&[u8; MAX_BOARD_SIZE]>::try_from(row),
+                <&mut [u8; STANDARD_SIZE]>::try_from(&mut *dst),
+                <&[u8; STANDARD_SIZE]>::try_from(row),
             ) {
-                // The common full-size board: a fixed-length copy, without a call.
+                // The common board: a fixed-length copy, without a call.
                 *dst = *row;
             } else {
                 dst.copy_from_slice(row);

@@ -2,7 +2,8 @@
 //! ONNX policies and the trainer (the contract is written up in `docs/model.md`).
 //!
 //! A row is [`NUM_PLANES`] planes of 11×11 cells (plane-major, then row, then column; a
-//! board smaller than 11 sits in the top-left corner and the rest is zero), followed by
+//! board smaller than 11 sits in the top-left corner and the rest is zero; of a larger one,
+//! loaded from a hand-made state, only the top-left 11×11 is seen), followed by
 //! [`NUM_SCALARS`] scalars. Agents are seen from the observer's side: its own cell, its
 //! teammate and its enemies have planes of their own, whatever seats they sit in. The board
 //! is not rotated, so actions keep their meaning.
@@ -13,7 +14,7 @@
 //! computed from what that seat observes.
 
 use rules::action::Action;
-use rules::config::{GameType, DEFAULT_BOMB_LIFE, MAX_BOARD_SIZE, MAX_CELLS};
+use rules::config::{GameType, DEFAULT_BOMB_LIFE};
 use rules::item::Item;
 pub mod memory;
 pub mod reward;
@@ -21,10 +22,12 @@ pub mod reward;
 pub use memory::Memory;
 use rules::observation::Observation;
 
-/// Cells per side of every plane (boards smaller than this are padded with zeros).
-pub const PLANE_SIDE: usize = MAX_BOARD_SIZE;
+/// Cells per side of every plane of the `board` layout (boards smaller than this are padded
+/// with zeros, larger ones cut to their top-left corner): the reference's largest configured
+/// board, fixed by the model contract whatever boards the engine holds.
+pub const PLANE_SIDE: usize = 11;
 /// Cells of one plane.
-pub const PLANE_CELLS: usize = MAX_CELLS;
+pub const PLANE_CELLS: usize = PLANE_SIDE * PLANE_SIDE;
 
 /// The planes, in order. Values are 0 or 1 unless said otherwise.
 pub const PLANES: [&str; 20] = [
@@ -270,7 +273,7 @@ impl Layout {
                 let (r, c) = (row + EGO_RADIUS, col + EGO_RADIUS);
                 (r >= r0 && c >= c0 && r - r0 < side && c - c0 < side).then(|| (r - r0, c - c0))
             } else {
-                Some((row, col))
+                (row < side && col < side).then_some((row, col))
             }
         };
         let mut set = |plane: usize, row: usize, col: usize, v: f32| {

@@ -92,14 +92,14 @@ impl Breakdown {
 #[derive(Clone, Copy, Debug)]
 struct TrackedBomb {
     position: Position,
-    life: u8,
+    life: i16,
     blast_strength: u8,
     moving: Option<Action>,
     kicked: bool,
 }
 
 /// New flames show `flame_life` 3 in an observation (the state's 2, plus one).
-const NEW_FLAME: u8 = 3;
+const NEW_FLAME: i16 = 3;
 const MOVES: [Action; 4] = [Action::Up, Action::Down, Action::Left, Action::Right];
 
 /// The tracking module of one seat in one game. Allocates nothing after creation.

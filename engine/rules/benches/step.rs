@@ -53,6 +53,13 @@ fn bench_env(c: &mut Criterion, name: &str, config: Config) {
             break;
         }
     }
+    group.bench_function("clone a mid-game state", |b| {
+        b.iter(|| black_box(state.clone()))
+    });
+    let mut scratch = state.clone();
+    group.bench_function("clone_from a mid-game state into another", |b| {
+        b.iter(|| black_box(&mut scratch).clone_from(black_box(&state)))
+    });
     let mut obs = Observation::empty(11);
     group.bench_function("observe one seat", |b| {
         b.iter(|| state.observe_into(black_box(0), &mut obs))

@@ -218,7 +218,10 @@ struct Laid {
     wood: u128,
 }
 
-const _: () = assert!(MAX_CELLS <= 128, "boards are flood-filled as 128-bit sets");
+const _: () = assert!(
+    crate::config::MAX_GENERATED_BOARD_SIZE * crate::config::MAX_GENERATED_BOARD_SIZE <= 128,
+    "boards are flood-filled as 128-bit sets"
+);
 
 fn bit(size: u8, p: Position) -> u128 {
     1u128 << (p.row as u32 * size as u32 + p.col as u32)

@@ -4,10 +4,21 @@
 use std::fmt;
 use std::str::FromStr;
 
-/// The largest board side the engine holds (the reference's largest configured board).
-pub const MAX_BOARD_SIZE: usize = 11;
+/// The largest board side the engine holds. The reference's configs use 11 at most, but it
+/// loads and plays a state of any size; we hold up to 14, the most that SimpleAgent's search
+/// grid takes (rows of 16 cells with a border all round, cell indices in a byte). Larger
+/// states are refused when read. The fixed-size arrays of states and observations are sized
+/// by it: raising it from 11 to 14 left step and observation times as they were but doubled
+/// the time of a by-value `State::clone` (a bigger value to move; `clone_from` copies only
+/// what is in use and got faster; README "Speed").
+pub const MAX_BOARD_SIZE: usize = 14;
 /// Cells of the largest board.
 pub const MAX_CELLS: usize = MAX_BOARD_SIZE * MAX_BOARD_SIZE;
+/// The largest board side that [`Config`] generates boards for (the reference's largest
+/// configured board; the generator's flood fill holds a board in 128 bits).
+pub const MAX_GENERATED_BOARD_SIZE: usize = 11;
+/// The reference's `AGENT_VIEW_SIZE`: how far agents see in the partially observable games.
+pub const AGENT_VIEW_SIZE: u8 = 4;
 /// Seats of the largest game.
 pub const MAX_AGENTS: usize = 4;
 /// The env module path every v0 game reports as `game_env`.
@@ -84,8 +95,21 @@ pub struct Rules {
     /// Half-width of the square an agent sees, when partially observable.
     pub view_size: u8,
     /// Cap on blast strength from range power-ups: the reference uses the view size, or 10
-    /// when the env has none (`Pomme.step`).
+    /// when the env has none (`Pomme.step`); [`Rules::blast_cap`] derives it so.
     pub max_blast_strength: u8,
+}
+
+impl Rules {
+    /// The reference's cap on blast strength in an env of view size `view_size` (0 for an
+    /// env without one): `max_blast_strength = self._agent_view_size or 10` in `Pomme.step`,
+    /// whether or not the env is partially observable.
+    pub const fn blast_cap(view_size: u8) -> u8 {
+        if view_size == 0 {
+            10
+        } else {
+            view_size
+        }
+    }
 }
 
 /// An agent's stats at the start of a game.
@@ -129,8 +153,8 @@ impl Config {
                 game_type: GameType::Team,
                 max_steps: 800,
                 partially_observable: true,
-                view_size: 4,
-                max_blast_strength: 4,
+                view_size: AGENT_VIEW_SIZE,
+                max_blast_strength: Rules::blast_cap(AGENT_VIEW_SIZE),
             },
             board_size: 11,
             num_rigid: 36,
@@ -149,7 +173,7 @@ impl Config {
                 max_steps: 800,
                 partially_observable: false,
                 view_size: 0,
-                max_blast_strength: 10,
+                max_blast_strength: Rules::blast_cap(0),
             },
             ..Config::team()
         }
@@ -178,7 +202,7 @@ impl Config {
                 max_steps: 800,
                 partially_observable: false,
                 view_size: 0,
-                max_blast_strength: 10,
+                max_blast_strength: Rules::blast_cap(0),
             },
             board_size: 8,
             num_rigid: 16,
@@ -198,7 +222,7 @@ impl Config {
                 rules: Rules {
                     partially_observable: false,
                     view_size: 0,
-                    max_blast_strength: 10,
+                    max_blast_strength: Rules::blast_cap(0),
                     ..Config::team().rules
                 },
                 ..Config::team()
@@ -226,8 +250,10 @@ impl Config {
     /// Checks that boards of this config can be generated and held.
     pub fn validate(&self) -> Result<(), String> {
         let size = self.board_size as usize;
-        if !(5..=MAX_BOARD_SIZE).contains(&size) {
-            return Err(format!("board_size {size} is outside 5..={MAX_BOARD_SIZE}"));
+        if !(5..=MAX_GENERATED_BOARD_SIZE).contains(&size) {
+            return Err(format!(
+                "board_size {size} is outside 5..={MAX_GENERATED_BOARD_SIZE}, the boards generated"
+            ));
         }
         if !self.num_rigid.is_multiple_of(2) || !self.num_wood.is_multiple_of(2) {
             return Err(

@@ -58,7 +58,7 @@ impl Trace {
             max_steps: self.max_steps,
             partially_observable: self.partially_observable,
             view_size: view,
-            max_blast_strength: if view == 0 { 10 } else { view },
+            max_blast_strength: Rules::blast_cap(view),
         })
     }
 

@@ -11,9 +11,9 @@ use crate::state::{Bomb, Flame, State, MAX_BOMBS};
 use arrayvec::ArrayVec;
 
 /// Life of a new bomb before the tick of the step that lays it (`DEFAULT_BOMB_LIFE + 1`).
-const NEW_BOMB_LIFE: u8 = crate::config::DEFAULT_BOMB_LIFE + 1;
+const NEW_BOMB_LIFE: i16 = crate::config::DEFAULT_BOMB_LIFE as i16 + 1;
 /// Life of a new flame.
-const NEW_FLAME_LIFE: u8 = 2;
+const NEW_FLAME_LIFE: i16 = 2;
 
 /// Plays one step: `actions[seat]` for every seat in play (later seats are ignored, dead
 /// agents' actions too). Returns the rewards, done and info the reference reports.
@@ -95,7 +95,10 @@ fn lay_bombs_and_aim(
 }
 
 /// Moves each agent to its resolved cell, picking up the power-up there (an agent that
-/// stays picks up nothing).
+/// stays picks up nothing). The reference adds in Python ints and then caps (`incr_ammo`:
+/// `min(ammo + 1, 10)`, `pick_up`: `min(blast_strength + 1, max_blast_strength)`); adding
+/// with saturation first gives the same for every stat a state can hold (0..=255, caps at
+/// most 255), 255 included. Ammo above 10 (a loaded state's) drops to 10 on a pickup.
 #[inline]
 fn move_agents(state: &mut State, alive: &[usize], desired_agent: &[Position; MAX_AGENTS]) {
     let max_blast_strength = state.rules.max_blast_strength;
@@ -104,9 +107,12 @@ fn move_agents(state: &mut State, alive: &[usize], desired_agent: &[Position; MA
         if desired_agent[k] != agent.position {
             agent.position = desired_agent[k];
             match state.board.get(agent.position) {
-                Item::ExtraBomb => agent.ammo = (agent.ammo + 1).min(MAX_AMMO),
+                Item::ExtraBomb => agent.ammo = agent.ammo.saturating_add(1).min(MAX_AMMO),
                 Item::IncrRange => {
-                    agent.blast_strength = (agent.blast_strength + 1).min(max_blast_strength)
+                    agent.blast_strength = agent
+                        .blast_strength
+                        .saturating_add(1)
+                        .min(max_blast_strength)
                 }
                 Item::Kick => agent.can_kick = true,
                 _ => {}
@@ -507,8 +513,9 @@ fn burn_flames(state: &mut State) {
             state.board.set(flame.position, revealed);
             any_out = true;
         } else {
+            // Lives below 0 (loaded ones) never reach 0 again: such a flame never goes out.
             state.flames[kept] = Flame {
-                life: flame.life - 1,
+                life: flame.life.saturating_sub(1),
                 ..flame
             };
             kept += 1;
@@ -532,6 +539,7 @@ fn explode(state: &mut State) {
     let mut any_exploded = false;
     let mut pending = false;
     for bomb in state.bombs.iter_mut() {
+        // A bomb loaded with life 0 or less ticks on below 0: only flames set it off.
         bomb.life = bomb.life.saturating_sub(1);
         if bomb.life == 0 {
             pending = true;
@@ -551,8 +559,9 @@ fn explode(state: &mut State) {
                 kept += 1;
                 continue;
             }
+            // `incr_ammo` as for a pickup (see `move_agents`).
             let bomber = &mut state.agents[bomb.bomber as usize];
-            bomber.ammo = (bomber.ammo + 1).min(MAX_AMMO);
+            bomber.ammo = bomber.ammo.saturating_add(1).min(MAX_AMMO);
             any_exploded = true;
             let (r, c) = (bomb.position.row as i16, bomb.position.col as i16);
             let bs = bomb.blast_strength as i16;
@@ -590,7 +599,8 @@ fn explode(state: &mut State) {
         let n = state.board.cells().len();
         for (cell, &owners) in exploded[..n].iter().enumerate().filter(|(_, &e)| e != 0) {
             let position = state.board.position(cell);
-            // Never full: at most one new flame per cell and three generations alive.
+            // Never full: at most one new flame per cell and step, three steps' alive, and
+            // the reader leaves room for them beside a loaded state's flames.
             let _ = state.flames.try_push(Flame {
                 position,
                 life: NEW_FLAME_LIFE,

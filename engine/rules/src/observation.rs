@@ -15,16 +15,18 @@ use std::borrow::Cow;
 pub struct ObsBomb {
     pub position: Position,
     pub blast_strength: u8,
-    pub life: u8,
+    /// The state's life: 1..=9 in play, 0 or below for a loaded bomb that only flames set
+    /// off (see [`Bomb::life`](crate::state::Bomb::life)).
+    pub life: i16,
     pub moving: Option<Action>,
 }
 
 /// A flame as an observation shows it: `life` is the state's life plus one (3, 2, 1), as
-/// the reference writes `flame_life`.
+/// the reference writes `flame_life` (a loaded flame's can be more, or 0 and below).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ObsFlame {
     pub position: Position,
-    pub life: u8,
+    pub life: i16,
 }
 
 /// One agent's observation: the reference's dict, with bombs and flames as lists of what is
@@ -114,8 +116,8 @@ impl Observation {
     /// writers of the maps in other forms (the Python package's float64 arrays).
     pub fn scatter_maps(
         &self,
-        mut bomb: impl FnMut(usize, u8, u8, u8),
-        mut flame: impl FnMut(usize, u8),
+        mut bomb: impl FnMut(usize, u8, i16, u8),
+        mut flame: impl FnMut(usize, i16),
     ) {
         for b in &self.bombs {
             let moving = b.moving.map_or(0, Action::id);
@@ -138,9 +140,9 @@ impl Observation {
 pub struct DenseObservation {
     pub size: u8,
     pub bomb_blast_strength: [u8; MAX_CELLS],
-    pub bomb_life: [u8; MAX_CELLS],
+    pub bomb_life: [i16; MAX_CELLS],
     pub bomb_moving_direction: [u8; MAX_CELLS],
-    pub flame_life: [u8; MAX_CELLS],
+    pub flame_life: [i16; MAX_CELLS],
 }
 
 impl State {
@@ -199,6 +201,7 @@ impl State {
         for f in self.flames.iter().filter(|f| visible(f.position)) {
             obs.flames.push(ObsFlame {
                 position: f.position,
+                // The reader keeps loaded lives below i16::MAX.
                 life: f.life + 1,
             });
         }
@@ -241,13 +244,50 @@ fn fog_into(src: &Board, dst: &mut Board, center: Position, view: u8) {
     let r_span = center.row.saturating_add(view) - r0;
     let c_span = center.col.saturating_add(view) - c0;
     let [rows, cols] = &COORDS[size as usize];
-    let fog = Item::Fog as u8;
+    let window = Window {
+        r0,
+        c0,
+        r_span,
+        c_span,
+    };
     let (src, dst) = (src.raw(), dst.raw_mut());
-    // Branch-free over the whole fixed-size array so that it vectorizes; cells past the
-    // board have row 255 and come out as fog, which nothing reads.
-    for i in 0..BOARD_BYTES {
-        let inside =
-            ((rows[i].wrapping_sub(r0) <= r_span) & (cols[i].wrapping_sub(c0) <= c_span)) as u8;
+    // Over a whole fixed-length prefix of the arrays, branch-free, so that it vectorizes:
+    // the bytes of boards up to 11x11 (the standard ones), or all of them.
+    if (size as usize) * (size as usize) <= STANDARD_BYTES {
+        fog_cells::<STANDARD_BYTES>(src, dst, rows, cols, window);
+    } else {
+        fog_cells::<BOARD_BYTES>(src, dst, rows, cols, window);
+    }
+}
+
+/// Bytes of the boards up to 11x11, rounded up to whole 16-byte vectors.
+const STANDARD_BYTES: usize = 128;
+const _: () = assert!(STANDARD_BYTES <= BOARD_BYTES);
+
+/// The cells an agent sees: rows `r0..=r0 + r_span`, columns `c0..=c0 + c_span`.
+#[derive(Clone, Copy)]
+struct Window {
+    r0: u8,
+    c0: u8,
+    r_span: u8,
+    c_span: u8,
+}
+
+/// [`fog_into`] over the first `N` bytes; cells past the board have row 255 and come out
+/// as fog, which nothing reads.
+#[inline(always)]
+fn fog_cells<const N: usize>(
+    src: &[u8; BOARD_BYTES],
+    dst: &mut [u8; BOARD_BYTES],
+    rows: &[u8; BOARD_BYTES],
+    cols: &[u8; BOARD_BYTES],
+    w: Window,
+) {
+    let fog = Item::Fog as u8;
+    let (src, dst, rows, cols) = (&src[..N], &mut dst[..N], &rows[..N], &cols[..N]);
+    for i in 0..N {
+        let inside = ((rows[i].wrapping_sub(w.r0) <= w.r_span)
+            & (cols[i].wrapping_sub(w.c0) <= w.c_span)) as u8;
         let keep = 0u8.wrapping_sub(inside);
         dst[i] = (src[i] & keep) | (fog & !keep);
     }

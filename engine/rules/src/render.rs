@@ -120,7 +120,7 @@ impl State {
 
     /// Puts a still bomb of `bomber` at `p` with `life` steps left and `blast_strength`; the
     /// board shows it unless an agent stands there.
-    pub fn add_bomb(&mut self, p: crate::Position, bomber: usize, life: u8, blast_strength: u8) {
+    pub fn add_bomb(&mut self, p: crate::Position, bomber: usize, life: i16, blast_strength: u8) {
         self.bombs.push(crate::Bomb {
             position: p,
             bomber: bomber as u8,
@@ -134,7 +134,7 @@ impl State {
     }
 
     /// Lights a flame at `p` with `life` (2 when new).
-    pub fn add_flame(&mut self, p: crate::Position, life: u8) {
+    pub fn add_flame(&mut self, p: crate::Position, life: i16) {
         self.flames.push(crate::Flame {
             position: p,
             life,

@@ -8,10 +8,14 @@ use crate::item::Item;
 use crate::position::Position;
 use arrayvec::ArrayVec;
 
-/// At most one bomb per cell: laying checks the cell, movement reverts collisions.
+/// At most one bomb per cell: laying checks the cell, movement reverts collisions (and the
+/// JSON reader refuses two on one cell).
 pub const MAX_BOMBS: usize = MAX_CELLS;
-/// Flames live three steps and each step's explosion covers a cell at most once.
-pub const MAX_FLAMES: usize = 3 * MAX_CELLS;
+/// New flames live three steps and each step's explosion lights a cell at most once: at most
+/// three cells' worth of them burn at once. The fourth is for flames a state was loaded with,
+/// which may live longer (or never go out); the JSON reader refuses a state whose flames
+/// could ever overflow this (`json::state`).
+pub const MAX_FLAMES: usize = 4 * MAX_CELLS;
 
 /// One seat's bomber (`characters.Bomber`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -29,8 +33,12 @@ pub struct Bomb {
     pub position: Position,
     /// Seat of the agent that laid it; it gets the ammo back when the bomb explodes.
     pub bomber: u8,
-    /// Steps until it explodes; 9 after the step it was laid in.
-    pub life: u8,
+    /// Steps until it explodes; 9 after the step it was laid in. A bomb ticks down each step
+    /// and explodes when its life reaches exactly 0, or when a flame reaches it: one loaded
+    /// with life 0 or less (the reference accepts any) counts down below 0 and only a flame
+    /// sets it off. Ticks stop at `i16::MIN`, 32,768 steps after such a bomb was loaded
+    /// (the reference's Python int goes on).
+    pub life: i16,
     pub blast_strength: u8,
     /// Up, Down, Left or Right while it slides after a kick.
     pub moving: Option<Action>,
@@ -40,7 +48,10 @@ pub struct Bomb {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Flame {
     pub position: Position,
-    pub life: u8,
+    /// A flame goes out in the step that finds its life at exactly 0 and ticks down
+    /// otherwise: one loaded with life `L` ≥ 0 burns `L` more steps, one with a negative
+    /// life never goes out (as in the reference; ticks stop at `i16::MIN`).
+    pub life: i16,
     /// Seats whose bombs' blasts lit this flame (bit per seat), for telling suicides from
     /// kills. Not part of the reference's state: 0 for flames read from JSON.
     pub owners: u8,
@@ -57,7 +68,7 @@ pub struct HiddenItem {
 ///
 /// Lists keep the reference's order (bombs as laid, flames as lit, items as placed), which its
 /// JSON shows and some rules depend on.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Debug, PartialEq, Eq)]
 pub struct State {
     pub rules: Rules,
     pub board: Board,
@@ -71,6 +82,51 @@ pub struct State {
     /// In radio games, the message each seat sent with its last action (the reference's
     /// `radio_from_agent`): `[0, 0]` for silence or a seat dead before that step.
     pub radio: [Message; MAX_AGENTS],
+}
+
+// By hand rather than derived: a derived clone builds each list apart and moves it in,
+// copying its whole capacity (most of a state's bytes, sized for the largest board and
+// loaded flames); this copies only the entries in use.
+impl Clone for State {
+    fn clone(&self) -> State {
+        let mut out = State {
+            rules: self.rules,
+            board: self.board,
+            num_agents: self.num_agents,
+            agents: self.agents,
+            bombs: ArrayVec::new(),
+            flames: ArrayVec::new(),
+            items: ArrayVec::new(),
+            step_count: self.step_count,
+            radio: self.radio,
+        };
+        out.clone_lists_from(self);
+        out
+    }
+
+    fn clone_from(&mut self, source: &State) {
+        self.rules = source.rules;
+        self.board = source.board;
+        self.num_agents = source.num_agents;
+        self.agents = source.agents;
+        self.step_count = source.step_count;
+        self.radio = source.radio;
+        self.clone_lists_from(source);
+    }
+}
+
+impl State {
+    /// Makes the bomb, flame and item lists copies of `source`'s.
+    #[inline]
+    fn clone_lists_from(&mut self, source: &State) {
+        // Never fails: the lists have the same capacities.
+        self.bombs.clear();
+        let _ = self.bombs.try_extend_from_slice(&source.bombs);
+        self.flames.clear();
+        let _ = self.flames.try_extend_from_slice(&source.flames);
+        self.items.clear();
+        let _ = self.items.try_extend_from_slice(&source.items);
+    }
 }
 
 /// A radio message: [`RADIO_NUM_WORDS`](crate::config::RADIO_NUM_WORDS) words.

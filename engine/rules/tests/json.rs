@@ -119,7 +119,16 @@ fn bad_states_get_errors_naming_the_field() {
     let e = load_error(|v| v["board"][2][2] = 17.into());
     assert_eq!(e, "board[2][2]: unknown item id 17 (ids are 0..=13)");
     let e = load_error(|v| v["board_size"] = 12.into());
-    assert_eq!(e, "board_size: 12 is outside 2..=11");
+    assert_eq!(e, "board: has 5 rows, board_size says 12");
+    let e = load_error(|v| v["board_size"] = 15.into());
+    assert_eq!(
+        e,
+        "board_size: 15 is above 14, the largest board the engine holds"
+    );
+    let e = load_error(|v| v["agents"][0]["ammo"] = 256.into());
+    assert_eq!(e, "agents[0].ammo: 256 is outside 0..=255");
+    let e = load_error(|v| v["bombs"][0]["life"] = (-40_000).into());
+    assert_eq!(e, "bombs[0].life: -40000 is outside -32768..=32767");
     let e = load_error(|v| v["items"][0][1] = 4.into());
     assert_eq!(e, "items[0][1]: 4 is not a power-up id (6, 7 or 8)");
     let e = load_error(|v| v["bombs"][0]["moving_direction"] = 9.into());

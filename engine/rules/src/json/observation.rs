@@ -72,10 +72,9 @@ impl Serialize for ObsJson<'_> {
         let d = o.to_dense();
         let size = o.board.size() as usize;
         let cells = o.board.cells();
-        let float = |a: &'_ [u8; MAX_CELLS]| {
-            let a = *a;
-            move |i: usize| a[i] as f64
-        };
+        fn float<T: Copy + Into<f64>>(a: &[T; MAX_CELLS]) -> impl Fn(usize) -> f64 + '_ {
+            move |i: usize| a[i].into()
+        }
         let item = |i: Item| match self.1 {
             ItemNames::Ids => Value::from(i.id()),
             ItemNames::Names => Value::from(i.name()),
@@ -393,14 +392,14 @@ impl Wire<'_> {
                 obs.bombs.push(ObsBomb {
                     position: p,
                     blast_strength: blast[i],
-                    life: life[i],
+                    life: life[i].into(),
                     moving,
                 });
             }
             if flame[i] > 0 {
                 obs.flames.push(ObsFlame {
                     position: p,
-                    life: flame[i],
+                    life: flame[i].into(),
                 });
             }
         }

@@ -5,7 +5,9 @@
 use super::capture::{self, Grid, List, Num, Scalar};
 use super::{bad, pos, to_py_string, JsonError};
 use crate::action::Action;
-use crate::config::{Rules, MAX_AGENTS, MAX_BOARD_SIZE, RADIO_NUM_WORDS, RADIO_VOCAB_SIZE};
+use crate::config::{
+    Rules, DEFAULT_BLAST_STRENGTH, MAX_AGENTS, MAX_BOARD_SIZE, RADIO_NUM_WORDS, RADIO_VOCAB_SIZE,
+};
 use crate::item::Item;
 use crate::position::Position;
 use crate::state::{Agent, Bomb, Flame, HiddenItem, State, MAX_BOMBS, MAX_FLAMES};
@@ -130,6 +132,14 @@ impl State {
 
     /// Reads a state in either the `get_json_info()` form or its decoded form. The state
     /// JSON does not say which game it belongs to; `rules` does.
+    ///
+    /// It loads what the reference's `set_json_info` loads, the way it does (a blast
+    /// strength of 0 becomes the default 2; bombs of any life, flames of any life), except
+    /// what the engine cannot hold, refused with the field and the bound named: boards above
+    /// [`MAX_BOARD_SIZE`], stats outside 0..=255, lives outside `i16`, more flames than the
+    /// flame list can take while they burn. Beyond the reference, it also wants the board
+    /// to show what the lists say (as the reference's boards always do between steps), at
+    /// most one bomb a cell and one item a cell.
     pub fn from_json(text: &str, rules: Rules) -> Result<State, JsonError> {
         State::from_json_value(serde_json::from_str(text)?, rules)
     }
@@ -141,7 +151,15 @@ impl State {
             map: &m,
             path: String::new(),
         };
-        let size = top.int_in("board_size", 2, MAX_BOARD_SIZE as i64)? as u8;
+        let size = top.int_in("board_size", 2, i64::MAX)?;
+        // The reference plays any size; the engine's arrays hold up to MAX_BOARD_SIZE.
+        if size > MAX_BOARD_SIZE as i64 {
+            return Err(bad(
+                "board_size",
+                format!("{size} is above {MAX_BOARD_SIZE}, the largest board the engine holds"),
+            ));
+        }
+        let size = size as u8;
         let mut state = State::blank(rules, size);
         state.step_count = top.int_in("step_count", 0, u32::MAX as i64)? as u32;
         let board = capture::from_value::<Grid>(top.get("board")?);
@@ -323,7 +341,11 @@ fn read_agents(state: &mut State, agents: &[Value]) -> Result<(), JsonError> {
             position: o.position("position", size)?,
             alive: o.flag("is_alive")?,
             ammo: o.byte("ammo")?,
-            blast_strength: o.byte("blast_strength")?,
+            // The reference's `Bomber.reset`: `blast_strength or DEFAULT_BLAST_STRENGTH`.
+            blast_strength: match o.byte("blast_strength")? {
+                0 => DEFAULT_BLAST_STRENGTH,
+                b => b,
+            },
             can_kick: o.flag("can_kick")?,
         };
     }
@@ -355,7 +377,7 @@ fn read_bombs(state: &mut State, bombs: &[Value]) -> Result<(), JsonError> {
         state.bombs.push(Bomb {
             position,
             bomber: o.int_in("bomber_id", 0, n as i64 - 1)? as u8,
-            life: o.int_in("life", 1, 255)? as u8,
+            life: o.int_in("life", i16::MIN.into(), i16::MAX.into())? as i16,
             blast_strength: o.byte("blast_strength")?,
             moving,
         });
@@ -363,7 +385,7 @@ fn read_bombs(state: &mut State, bombs: &[Value]) -> Result<(), JsonError> {
     Ok(())
 }
 
-/// The `flames` list (a cell may burn twice, with different lives).
+/// The `flames` list (a cell may burn several times, with different lives).
 fn read_flames(state: &mut State, flames: &[Value]) -> Result<(), JsonError> {
     if flames.len() > MAX_FLAMES {
         return Err(bad(
@@ -375,8 +397,8 @@ fn read_flames(state: &mut State, flames: &[Value]) -> Result<(), JsonError> {
         let o = Fields::of(f, format!("flames[{i}]"))?;
         let flame = Flame {
             position: o.position("position", state.board.size())?,
-            // A flame lives 2, 1, 0; one step lights a cell once.
-            life: o.int_in("life", 0, 2)? as u8,
+            // Observations show life + 1, which must fit too.
+            life: o.int_in("life", i16::MIN.into(), (i16::MAX - 1).into())? as i16,
             owners: 0,
         };
         if state.flames.contains(&flame) {
@@ -389,6 +411,32 @@ fn read_flames(state: &mut State, flames: &[Value]) -> Result<(), JsonError> {
             ));
         }
         state.flames.push(flame);
+    }
+    flames_fit(state)
+}
+
+/// Whether the flame list can hold the loaded flames beside the ones the game lights:
+/// in step `k`, the loaded flames of life `k` or more (or below 0: they never go out) still
+/// burn, beside up to a board's worth of new flames from each of the last `min(k, 3)` steps
+/// (new flames live three).
+fn flames_fit(state: &State) -> Result<(), JsonError> {
+    let cells = state.board.cells().len();
+    for k in 0..=3 {
+        let loaded = state
+            .flames
+            .iter()
+            .filter(|f| f.life >= k || f.life < 0)
+            .count();
+        let new = k as usize * cells;
+        if loaded + new > MAX_FLAMES {
+            return Err(bad(
+                "flames",
+                format!(
+                    "{loaded} flames with life {k} or more, which beside the {new} that \
+                     {k} steps can light on this board overflow the {MAX_FLAMES} the engine holds"
+                ),
+            ));
+        }
     }
     Ok(())
 }
