@@ -24,6 +24,9 @@ async fn finished(s: &TestServer, id: &str) -> Value {
     panic!("match {id} did not finish");
 }
 
+/// What a seat heard, turn by turn: the turn id and the observation's message.
+type Heard = Vec<(String, [u8; 2])>;
+
 /// The words seat 0 sends at its `i`-th turn.
 fn words(i: usize) -> [u8; 2] {
     [(i % 8) as u8, ((i * 3 + 1) % 8) as u8]
@@ -50,7 +53,7 @@ async fn a_clients_words_reach_its_teammate_and_the_replay_plays_them_again() {
     // Seat 0 talks (a new pair of words every turn) and walks about; seat 2, its
     // teammate, stays silent and notes what it hears.
     let sent: Arc<Mutex<HashMap<String, [u8; 2]>>> = Arc::default();
-    let heard: Arc<Mutex<Vec<(String, [u8; 2])>>> = Arc::default();
+    let heard: Arc<Mutex<Heard>> = Arc::default();
     let mut tasks = Vec::new();
     for seat in [0usize, 2] {
         let mut c = Client::connect(&s.ws_url()).await;
@@ -87,8 +90,8 @@ async fn a_clients_words_reach_its_teammate_and_the_replay_plays_them_again() {
 
     // Each observation of seat 2 carries what seat 0 sent in the step before it (silence
     // before the first step, and once seat 0 no longer answers).
-    let sent = sent.lock().unwrap();
-    let heard = heard.lock().unwrap();
+    let sent = sent.lock().unwrap().clone();
+    let heard = heard.lock().unwrap().clone();
     assert!(heard.len() > 5, "{} turns", heard.len());
     let mut words_heard = 0;
     for (i, (_, got)) in heard.iter().enumerate() {
