@@ -14,7 +14,7 @@
 //! computed from what that seat observes.
 
 use rules::action::Action;
-use rules::config::{GameType, DEFAULT_BOMB_LIFE};
+use rules::config::{GameType, DEFAULT_BOMB_LIFE, RADIO_NUM_WORDS, RADIO_VOCAB_SIZE};
 use rules::item::Item;
 pub mod memory;
 pub mod reward;
@@ -151,15 +151,28 @@ pub enum Layout {
     /// ([`MEMORY_SLOTS`] × [`MEMORY_SCALARS`]), from the observer's [`Memory`]: featurize
     /// with [`Layout::featurize_remembering`], one observation per step.
     EgocentricMemory,
+    /// [`Layout::EgocentricMemory`], then the teammate's last words in radio games
+    /// ([`MESSAGE_VALUES`]: each word one-hot over the vocabulary; all zero for silence
+    /// (`[0, 0]`) and in games without a radio).
+    EgocentricMemoryMessage,
 }
 
-/// The ONNX metadata key naming a policy's [`Layout`] (`board`, `egocentric` or
-/// `egocentric_memory`).
+/// Values of a row's message block: [`RADIO_NUM_WORDS`] words, each one-hot over
+/// [`RADIO_VOCAB_SIZE`] (layout [`Layout::EgocentricMemoryMessage`]).
+pub const MESSAGE_VALUES: usize = RADIO_NUM_WORDS * RADIO_VOCAB_SIZE as usize;
+
+/// The ONNX metadata key naming a policy's [`Layout`] (`board`, `egocentric`,
+/// `egocentric_memory` or `egocentric_memory_message`).
 pub const LAYOUT_KEY: &str = "pommerman.features";
 
 impl Layout {
     /// Every layout, for messages and tests.
-    pub const ALL: [Layout; 3] = [Layout::Board, Layout::Egocentric, Layout::EgocentricMemory];
+    pub const ALL: [Layout; 4] = [
+        Layout::Board,
+        Layout::Egocentric,
+        Layout::EgocentricMemory,
+        Layout::EgocentricMemoryMessage,
+    ];
 
     /// Values per row.
     pub const fn row_len(self) -> usize {
@@ -169,12 +182,21 @@ impl Layout {
             Layout::EgocentricMemory => {
                 Layout::Egocentric.row_len() + MEMORY_SLOTS * MEMORY_SCALARS.len()
             }
+            Layout::EgocentricMemoryMessage => Layout::EgocentricMemory.row_len() + MESSAGE_VALUES,
         }
     }
 
     /// Whether rows of this layout carry a [`Memory`] of earlier observations.
     pub const fn uses_memory(self) -> bool {
-        matches!(self, Layout::EgocentricMemory)
+        matches!(
+            self,
+            Layout::EgocentricMemory | Layout::EgocentricMemoryMessage
+        )
+    }
+
+    /// Whether rows of this layout end with the teammate's words ([`MESSAGE_VALUES`]).
+    pub const fn reads_messages(self) -> bool {
+        matches!(self, Layout::EgocentricMemoryMessage)
     }
 
     const fn egocentric(self) -> bool {
@@ -187,6 +209,7 @@ impl Layout {
             Layout::Board => "board",
             Layout::Egocentric => "egocentric",
             Layout::EgocentricMemory => "egocentric_memory",
+            Layout::EgocentricMemoryMessage => "egocentric_memory_message",
         }
     }
 
@@ -208,7 +231,9 @@ impl Layout {
     pub const fn side(self) -> usize {
         match self {
             Layout::Board => PLANE_SIDE,
-            Layout::Egocentric | Layout::EgocentricMemory => EGO_SIDE,
+            Layout::Egocentric | Layout::EgocentricMemory | Layout::EgocentricMemoryMessage => {
+                EGO_SIDE
+            }
         }
     }
 
@@ -258,6 +283,10 @@ impl Layout {
         if self.uses_memory() {
             let slots = scalars + NUM_SCALARS + EGO_SCALARS.len();
             write_memory(obs, memory, &mut out[slots..]);
+        }
+        if self.reads_messages() {
+            let block = self.row_len() - MESSAGE_VALUES;
+            write_message(obs, &mut out[block..]);
         }
     }
 
@@ -383,6 +412,21 @@ fn write_memory(obs: &Observation, memory: &Memory, slots: &mut [f32]) {
         slot[1] = (seen.position.row as f32 - r0) / STAT_SCALE;
         slot[2] = (seen.position.col as f32 - c0) / STAT_SCALE;
         slot[3] = (age / MEMORY_AGE_SCALE).min(1.0);
+    }
+}
+
+/// The teammate's words as one-hot blocks into `out` ([`MESSAGE_VALUES`], zeroed): nothing
+/// for silence, which the reference cannot tell from a sent `[0, 0]`.
+fn write_message(obs: &Observation, out: &mut [f32]) {
+    let Some(words) = obs.message.filter(|m| *m != [0; RADIO_NUM_WORDS]) else {
+        return;
+    };
+    let vocab = RADIO_VOCAB_SIZE as usize;
+    for (i, &w) in words.iter().enumerate() {
+        // The engine holds any byte a Python caller sent; only the vocabulary is encoded.
+        if (w as usize) < vocab {
+            out[i * vocab + w as usize] = 1.0;
+        }
     }
 }
 
@@ -692,6 +736,43 @@ mod tests {
             [0.0; 12],
             "no enemy in view at the start"
         );
+    }
+
+    #[test]
+    fn the_message_layout_ends_with_the_teammates_words() {
+        let game = Game::new(Config::radio()).unwrap();
+        let mut state = game.new_initial_state(4);
+        state.send(&[Some([3, 7]), Some([1, 1]), None, Some([0, 0])]);
+        state.step(&[Action::Stop; 4]);
+        let layout = Layout::EgocentricMemoryMessage;
+        let n = layout.row_len();
+        assert_eq!(n, Layout::EgocentricMemory.row_len() + 16);
+        let row = |seat: usize| {
+            let mut row = vec![9.0; n];
+            layout.featurize(&state.observation(seat), &mut row);
+            row
+        };
+        // Seat 2 hears seat 0's [3, 7]: word 3 of the first block, word 7 of the second.
+        let heard = row(2);
+        let mut want = [0.0; 16];
+        want[3] = 1.0;
+        want[8 + 7] = 1.0;
+        assert_eq!(heard[n - 16..], want);
+        let mut memory_row = vec![0.0; Layout::EgocentricMemory.row_len()];
+        Layout::EgocentricMemory.featurize(&state.observation(2), &mut memory_row);
+        assert_eq!(
+            heard[..n - 16],
+            memory_row[..],
+            "the rest is egocentric_memory"
+        );
+        // Seat 0 hears seat 2's silence, seat 1 seat 3's [0, 0]: nothing either way.
+        assert_eq!(row(0)[n - 16..], [0.0; 16]);
+        assert_eq!(row(1)[n - 16..], [0.0; 16]);
+        // Seat 3 hears [1, 1].
+        let mut want = [0.0; 16];
+        want[1] = 1.0;
+        want[9] = 1.0;
+        assert_eq!(row(3)[n - 16..], want);
     }
 
     #[test]
