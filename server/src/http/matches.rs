@@ -253,6 +253,7 @@ async fn check_http_seats(
     responses(
         (status = 201, description = "The match: `running`, or `waiting` with `join` for its remote seats", body = crate::http::openapi::CreatedMatch),
         (status = 400, description = "A bad field (an unknown agent lists the `known` ones)", body = crate::http::api::ApiError),
+        (status = 403, description = "An HTTP seat refused: not the admin token nor a key with `http_seats`, or a host not in `--http-seat-hosts` (the message says which)", body = crate::http::api::ApiError),
         (status = 415, description = "Not `Content-Type: application/json`", body = crate::http::api::ApiError),
         (status = 429, description = "Over a quota of waiting or running matches", body = crate::http::api::ApiError),
         (status = 503, description = "`--max-matches` run", body = crate::http::api::ApiError),

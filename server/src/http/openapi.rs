@@ -315,15 +315,33 @@ pub struct EpisodeEndRequest {
 pub struct NewMatchRequest {
     /// `team` (default), `ffa`, `1v1`, `radio` or a reference env id.
     pub env: Option<String>,
-    /// One per seat: a hosted agent's name (`GET /agents`) or `remote` (a WebSocket player).
-    #[schema(value_type = Vec<Value>)]
-    pub seats: Vec<Value>,
+    /// One per seat.
+    pub seats: Vec<SeatSpec>,
     /// Random when absent.
     pub seed: Option<u64>,
     /// The per-move deadline, 1..=60000 (default `--deadline-ms`).
     pub deadline_ms: Option<u64>,
     /// The least time per step, 0..=5000 (default 0), to watch it live.
     pub step_ms: Option<u64>,
+}
+
+/// One seat of a new match.
+#[derive(ToSchema)]
+#[serde(untagged)]
+pub enum SeatSpec {
+    /// A hosted agent's name (`GET /agents`), or `remote` for a WebSocket player (its
+    /// room is in the answer's `join`).
+    Named(String),
+    /// An agent server this server calls (the reference's docker-agent protocol).
+    Http(HttpSeat),
+}
+
+/// `{"http": URL}`: a seat played by the agent server at `URL` (only with the admin token
+/// or a key with the `http_seats` permission, to a host of `--http-seat-hosts`).
+#[derive(ToSchema)]
+pub struct HttpSeat {
+    /// e.g. `http://127.0.0.1:10080`.
+    pub http: String,
 }
 
 /// `POST /matches`' answer: the record, and for a match that waits how each remote seat
@@ -441,6 +459,33 @@ pub struct ViewFlame {
 #[derive(ToSchema)]
 pub struct NameRequest {
     pub name: String,
+}
+
+/// `POST /ladder/entrants`' body.
+#[derive(ToSchema)]
+pub struct EntrantRequest {
+    pub name: String,
+    /// An HTTP entrant: the URLs of the agent servers that play its two seats (the same
+    /// rights as HTTP seats); absent for a remote entrant that plays over WebSocket.
+    pub http: Option<[String; 2]>,
+}
+
+/// `POST /ladder/entrants`' answer.
+#[derive(ToSchema)]
+#[serde(untagged)]
+pub enum EntrantRegistered {
+    /// A remote entrant: its token (shown this once) and its WebSocket room.
+    Remote(crate::ladder::Registered),
+    /// An HTTP entrant.
+    Http(RegisteredHttp),
+}
+
+/// An HTTP entrant registered.
+#[derive(ToSchema)]
+pub struct RegisteredHttp {
+    pub name: String,
+    /// The agent servers of its two seats.
+    pub http: [String; 2],
 }
 
 /// A key made: the only time it is shown.
