@@ -135,6 +135,8 @@ type Heard = Arc<Mutex<Vec<(String, String)>>>;
 #[derive(Clone, Copy)]
 enum Answer {
     Act(u8),
+    /// Up, with the radio words 7 and 2: `[1, 7, 2]`.
+    Talk,
     /// After this long.
     Late(Duration),
     /// A body over the server's limit.
@@ -205,6 +207,7 @@ async fn serve_stub(
             let n = actions.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
             match plan(n) {
                 Answer::Act(a) => format!("{{\"action\": {a}}}"),
+                Answer::Talk => "{\"action\": [1, 7, 2]}".to_string(),
                 Answer::Late(d) => {
                     tokio::time::sleep(d).await;
                     "{\"action\": 1}".to_string()
@@ -510,4 +513,35 @@ async fn http_seats_count_against_the_running_matches_quota() {
         (429, json!("running_matches")),
         "{e}"
     );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn in_radio_games_the_action_space_is_a_tuple_and_a_list_answer_talks() {
+    let (url, heard) = stub(|_| Answer::Talk).await;
+    let s = seat_server(&[], |_| {}).await;
+    let (status, m) = post(
+        &s,
+        "/matches",
+        Some(ADMIN),
+        &json!({"env": "radio", "seats": [{"http": url}, "static", "static", "static"],
+                "seed": 6, "deadline_ms": 500}),
+    )
+    .await;
+    assert_eq!(status, 201, "{m}");
+    let id = m["id"].as_str().unwrap().to_string();
+    let done = finished(&s, &id, 120).await;
+    let heard = heard.lock().unwrap().clone();
+    assert_eq!(heard[1].1, r#"{"id": "0", "game_type": "3"}"#);
+    let acts: Vec<&(String, String)> = heard.iter().filter(|(r, _)| r == "POST /action").collect();
+    assert!(!acts.is_empty());
+    assert!(acts
+        .iter()
+        .all(|(_, b)| b.ends_with("\", \"action_space\": \"[6, 8, 8]\"}")));
+    let on_time = done["timings"]["seats"][0]["on_time"].as_u64().unwrap() as usize;
+    assert_eq!(on_time, acts.len(), "{}", done["timings"]);
+    let replay = s.get_json(&format!("/replays/{id}")).await;
+    for step in 0..acts.len() {
+        assert_eq!(replay["actions"][step][0], json!(1), "step {step}");
+        assert_eq!(replay["messages"][step][0], json!([7, 2]), "step {step}");
+    }
 }
