@@ -12,7 +12,7 @@ use arena::{Arena, MatchSpec};
 use axum::Router;
 use ladder::Ladder;
 use std::net::SocketAddr;
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 use std::time::Duration;
 use tokio::task::JoinHandle;
 use utoipa_axum::router::OpenApiRouter;
@@ -97,7 +97,7 @@ impl Running {
 
 /// Every route of the main port: the HTTP routes, the WebSocket endpoint at `/` and the
 /// viewer, each registered with its annotation, so that this is also the document
-/// [`http::openapi::document`] serves.
+/// [`openapi_json`] writes.
 pub fn routes() -> OpenApiRouter<Arc<AppState>> {
     OpenApiRouter::new()
         .merge(http::routes())
@@ -108,7 +108,19 @@ pub fn routes() -> OpenApiRouter<Arc<AppState>> {
 /// The main router: [`routes`] behind the layers of every port.
 pub fn router(state: Arc<AppState>) -> Router {
     let (routes, _document) = routes().split_for_parts();
+    let routes = routes.layer(axum::Extension(http::openapi::DocumentJson(openapi_json())));
     http::serve(routes, state)
+}
+
+/// The main port's OpenAPI 3.1 document ([`routes`]' annotations, finished by
+/// [`http::openapi::finish`]) as `GET /openapi.json` answers it, made once.
+pub fn openapi_json() -> &'static str {
+    static JSON: OnceLock<String> = OnceLock::new();
+    JSON.get_or_init(|| {
+        http::openapi::finish(routes().into_openapi())
+            .to_pretty_json()
+            .expect("the document serializes")
+    })
 }
 
 /// What the arena's matches tell the rest of the server: the lobby seats the matches that

@@ -150,7 +150,7 @@ async fn every_documented_route_answers_and_no_other_method_does() {
     let r = reqwest::get(s.url("/openapi.json")).await.unwrap();
     assert_eq!(r.status(), 200);
     let text = r.text().await.unwrap();
-    assert_eq!(text, server::http::openapi::document_json());
+    assert_eq!(text, server::app::openapi_json());
     let doc: Value = serde_json::from_str(&text).unwrap();
     assert!(
         doc["openapi"].as_str().unwrap().starts_with("3.1"),
@@ -212,7 +212,7 @@ async fn every_documented_route_answers_and_no_other_method_does() {
 #[tokio::test]
 async fn real_bodies_match_their_schemas() {
     let s = server().await;
-    let doc: Value = serde_json::from_str(server::http::openapi::document_json()).unwrap();
+    let doc: Value = serde_json::from_str(server::app::openapi_json()).unwrap();
     let (_, agents) = call(&s, &doc, "get", "/agents", "/agents", None).await;
     assert!(agents["agents"].as_array().unwrap().len() >= 4);
     call(&s, &doc, "get", "/healthz", "/healthz", None).await;
@@ -473,7 +473,7 @@ async fn websocket_messages_match_their_schemas() {
 #[test]
 fn committed_document_is_current() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/openapi.json");
-    let mut served = server::http::openapi::document_json().to_string();
+    let mut served = server::app::openapi_json().to_string();
     served.push('\n');
     if std::env::var_os("POMMER_WRITE_SCHEMAS").is_some() {
         std::fs::write(path, &served).unwrap();

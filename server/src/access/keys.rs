@@ -26,10 +26,12 @@ pub const CACHE_TTL: Duration = Duration::from_secs(30);
 pub const MAX_NAME: usize = 64;
 /// Most keys the cache remembers (unknown keys are not remembered).
 const MAX_CACHED: usize = 100_000;
-/// What the operator may let a key do besides playing: `http_seats`, name HTTP seats
-/// (matches, ladder entrants and `vs:` opponents at a URL the server calls; see
-/// [`crate::http_seat`]). Read from the table on each use, so a change counts at once.
-pub const PERMISSIONS: &[&str] = &[crate::http_seat::PERMISSION];
+/// The permission to name HTTP seats: matches, ladder entrants and `vs:` opponents at a
+/// URL the server calls (see `crate::http_seat`, which checks it).
+pub const HTTP_SEATS: &str = "http_seats";
+/// What the operator may let a key do besides playing. Read from the table on each use,
+/// so a change counts at once.
+pub const PERMISSIONS: &[&str] = &[HTTP_SEATS];
 
 /// Where a key came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

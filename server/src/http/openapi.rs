@@ -19,8 +19,9 @@ use crate::db::{Entrant, MatchRecord, Played};
 use crate::AppState;
 use axum::http::header;
 use axum::response::{Html, IntoResponse, Response};
+use axum::Extension;
 use serde_json::Value;
-use std::sync::{Arc, OnceLock};
+use std::sync::Arc;
 use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
 use utoipa::openapi::OpenApi as Document;
 use utoipa::{OpenApi, ToSchema};
@@ -114,21 +115,10 @@ pub fn finish(routes: Document) -> Document {
     doc
 }
 
-/// The main port's document ([`crate::app::routes`]), made once.
-pub fn document() -> &'static Document {
-    static DOC: OnceLock<Document> = OnceLock::new();
-    DOC.get_or_init(|| finish(crate::app::routes().into_openapi()))
-}
-
-/// The document as `GET /openapi.json` answers it.
-pub fn document_json() -> &'static str {
-    static JSON: OnceLock<String> = OnceLock::new();
-    JSON.get_or_init(|| {
-        document()
-            .to_pretty_json()
-            .expect("the document serializes")
-    })
-}
+/// The finished document as `GET /openapi.json` answers it, which the router that serves
+/// it hands to the handler (it is made from that router's own routes: `crate::app`).
+#[derive(Clone, Copy)]
+pub struct DocumentJson(pub &'static str);
 
 #[utoipa::path(
     get,
@@ -137,12 +127,8 @@ pub fn document_json() -> &'static str {
     operation_id = "openapi",
     responses((status = 200, description = "This document (OpenAPI 3.1)", content_type = "application/json", body = Object)),
 )]
-async fn openapi_json() -> Response {
-    (
-        [(header::CONTENT_TYPE, "application/json")],
-        document_json(),
-    )
-        .into_response()
+async fn openapi_json(Extension(DocumentJson(json)): Extension<DocumentJson>) -> Response {
+    ([(header::CONTENT_TYPE, "application/json")], json).into_response()
 }
 
 #[utoipa::path(

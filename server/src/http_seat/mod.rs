@@ -51,7 +51,7 @@ use tokio::sync::mpsc;
 use tokio::time::Instant;
 
 /// The key permission that lets an API key's holder name HTTP seats.
-pub const PERMISSION: &str = "http_seats";
+pub use crate::access::keys::HTTP_SEATS as PERMISSION;
 /// The per-move deadline of a match with HTTP seats that asks for none: the reference's
 /// `DockerAgent.act` waits `timeout=0.15` s.
 pub const DEFAULT_DEADLINE: Duration = Duration::from_millis(150);
