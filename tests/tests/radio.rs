@@ -105,8 +105,8 @@ async fn a_clients_words_reach_its_teammate_and_the_replay_plays_them_again() {
     assert!(words_heard > 2, "only {words_heard} messages heard");
 
     // The replay holds every step's words: seat 0's, the talker's, SimpleAgent's silence.
-    let replay: Replay = serde_json::from_value(s.get_json(&format!("/replays/{id}")).await)
-        .expect("a replay");
+    let replay: Replay =
+        serde_json::from_value(s.get_json(&format!("/replays/{id}")).await).expect("a replay");
     assert_eq!(replay.messages.len(), replay.actions.len());
     let talker_spoke = replay.messages.iter().filter(|m| m[1].is_some()).count();
     assert!(talker_spoke > 0);
@@ -203,7 +203,10 @@ async fn the_agent_protocol_and_act_answer_words_for_radio_observations_only() {
     assert_eq!(a.len(), 3);
     assert!(a[0].as_u64().unwrap() < 6 && a[1].as_u64().unwrap() < 8);
     // Flask's jsonify: compact, one newline.
-    assert_eq!(said, format!("{{\"action\":[{},{},{}]}}\n", a[0], a[1], a[2]));
+    assert_eq!(
+        said,
+        format!("{{\"action\":[{},{},{}]}}\n", a[0], a[1], a[2])
+    );
     let bare = action("talker", &team_obs, "6").await;
     assert!(
         serde_json::from_str::<Value>(&bare).unwrap()["action"].is_u64(),
@@ -226,7 +229,10 @@ async fn the_agent_protocol_and_act_answer_words_for_radio_observations_only() {
     };
     let r = act(json!({"agent": "talker", "obs": radio_obs, "seed": 4})).await;
     let m = r["message"].as_array().unwrap_or_else(|| panic!("{r}"));
-    assert!(m.len() == 2 && m.iter().all(|w| w.as_u64().unwrap() < 8), "{r}");
+    assert!(
+        m.len() == 2 && m.iter().all(|w| w.as_u64().unwrap() < 8),
+        "{r}"
+    );
     for body in [
         json!({"agent": "talker", "obs": team_obs}),
         json!({"agent": "simple", "obs": radio_obs}),
@@ -242,7 +248,10 @@ async fn the_agent_protocol_and_act_answer_words_for_radio_observations_only() {
         .unwrap();
     let r: Value = r.json().await.unwrap();
     assert_eq!(r["actions"].as_array().unwrap().len(), 2);
-    assert!(r["messages"][0].is_array() && r["messages"][1].is_null(), "{r}");
+    assert!(
+        r["messages"][0].is_array() && r["messages"][1].is_null(),
+        "{r}"
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

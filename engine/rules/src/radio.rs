@@ -35,8 +35,8 @@ impl Move {
                 let Some(first) = items.first() else {
                     return Err("an empty list is not an action".into());
                 };
-                let action = action_of(first)
-                    .ok_or_else(|| format!("{first} is not an action id 0..=5"))?;
+                let action =
+                    action_of(first).ok_or_else(|| format!("{first} is not an action id 0..=5"))?;
                 match &items[1..] {
                     [] => Ok(Move::silent(action)),
                     [w1, w2] => Ok(Move {
@@ -49,9 +49,9 @@ impl Move {
                     )),
                 }
             }
-            other => action_of(other)
-                .map(Move::silent)
-                .ok_or_else(|| format!("{other} is not an action id 0..=5 or [action, word, word]")),
+            other => action_of(other).map(Move::silent).ok_or_else(|| {
+                format!("{other} is not an action id 0..=5 or [action, word, word]")
+            }),
         }
     }
 

@@ -339,9 +339,11 @@ mod tests {
                 player_id: None
             })
         );
-        assert!(parse_request(br#"{"intent":5,"act":[1,3,8],"turn_id":"t"}"#)
-            .unwrap_err()
-            .contains("'act': 8 is not a word 0..=7"));
+        assert!(
+            parse_request(br#"{"intent":5,"act":[1,3,8],"turn_id":"t"}"#)
+                .unwrap_err()
+                .contains("'act': 8 is not a word 0..=7")
+        );
         assert!(parse_request(b"nope").unwrap_err().contains("not JSON"));
         assert!(parse_request(b"[1]").unwrap_err().contains("object"));
         assert!(parse_request(br#"{"intent":"0"}"#)
