@@ -154,6 +154,10 @@ pub enum Reply {
         /// The action, and in radio games the words sent with it.
         play: Move,
     },
+    /// The player answered this turn with something that is not a move (an HTTP seat's
+    /// failed or malformed answer): it plays Stop this step, without waiting out the
+    /// deadline.
+    Failed { seat: usize, turn_id: String },
     /// The player disconnected.
     Left { seat: usize },
 }
@@ -758,6 +762,9 @@ struct RemoteStats {
     on_time: u32,
     /// Steps that went without an answer in time (late or none).
     missing: u32,
+    /// Answers in time that were not a move (an HTTP seat's failed or malformed answer),
+    /// played as Stop.
+    failed: u32,
     /// Answers with another step's turn id (late ones, mostly).
     stale: u32,
     /// Further answers for a step already answered (the last one counts).
@@ -1152,6 +1159,20 @@ impl<'a> Table<'a> {
                     r.reply_ms.push(ms(sent.elapsed()));
                 } else {
                     r.stats.repeated += 1;
+                }
+            }
+            Reply::Failed { seat, turn_id } => {
+                let Some(r) = self.seats.get_mut(seat).and_then(Option::as_mut) else {
+                    return;
+                };
+                if turn_id == self.turn && *pending & (1 << seat) != 0 {
+                    *pending &= !(1 << seat);
+                    r.stats.failed += 1;
+                    plays.actions[seat] = Action::Stop;
+                    plays.messages[seat] = None;
+                    self.arena
+                        .metrics
+                        .inc("remote_actions_total", label("outcome", "failed"));
                 }
             }
             Reply::Left { seat } => {

@@ -142,6 +142,8 @@ enum Answer {
     /// A body over the server's limit.
     Huge,
     Malformed,
+    /// `500 Internal Server Error`.
+    Error,
 }
 
 /// An agent server of the docker-agent protocol on a free port that records each request
@@ -202,6 +204,7 @@ async fn serve_stub(
             .to_ascii_lowercase()
             .contains("content-type: application/json");
         log.lock().unwrap().push((route.clone(), body.clone()));
+        let mut status = "200 OK";
         let answer = if route == "POST /action" {
             assert!(json_type, "{head}");
             let n = actions.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
@@ -214,12 +217,16 @@ async fn serve_stub(
                 }
                 Answer::Huge => format!("{{\"action\": 1, \"pad\": \"{}\"}}", "x".repeat(100_000)),
                 Answer::Malformed => "<html>500 Internal Server Error</html>".to_string(),
+                Answer::Error => {
+                    status = "500 Internal Server Error";
+                    "{\"error\": \"the agent crashed\"}".to_string()
+                }
             }
         } else {
             "{\"success\":true}\n".to_string()
         };
         let reply = format!(
-            "HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{answer}",
+            "HTTP/1.1 {status}\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{answer}",
             answer.len()
         );
         if conn.write_all(reply.as_bytes()).await.is_err() {
@@ -228,12 +235,17 @@ async fn serve_stub(
     }
 }
 
-/// Late for the first 3 actions, then 3 too big, 3 malformed, then Up (1) always.
+/// The per-move deadline of the match [`mostly_up`] plays.
+const STUB_DEADLINE_MS: u64 = 2000;
+
+/// Late for the first 3 actions, then 3 too big, 3 malformed, 3 failed (500), then Up (1)
+/// always.
 fn mostly_up(n: usize) -> Answer {
     match n {
-        0..=2 => Answer::Late(Duration::from_millis(800)),
+        0..=2 => Answer::Late(Duration::from_millis(STUB_DEADLINE_MS + 300)),
         3..=5 => Answer::Huge,
         6..=8 => Answer::Malformed,
+        9..=11 => Answer::Error,
         _ => Answer::Act(1),
     }
 }
@@ -247,7 +259,7 @@ async fn requests_are_the_reference_dockeragents_and_late_big_or_bad_answers_pla
         "/matches",
         Some(ADMIN),
         &json!({"seats": ["static", {"http": url}, "static", "static"], "seed": 3,
-                "deadline_ms": 500}),
+                "deadline_ms": STUB_DEADLINE_MS}),
     )
     .await;
     assert_eq!(status, 201, "{m}");
@@ -255,8 +267,21 @@ async fn requests_are_the_reference_dockeragents_and_late_big_or_bad_answers_pla
     let done = finished(&s, &id, 120).await;
     let seat = &done["timings"]["seats"][1];
     assert_eq!(seat["kind"], "http");
-    assert_eq!(seat["missing"], 9, "3 late, 3 too big, 3 malformed: {seat}");
+    assert_eq!(seat["missing"], 3, "3 late: {seat}");
+    assert_eq!(
+        seat["failed"], 9,
+        "3 too big, 3 malformed, 3 failed: {seat}"
+    );
     let steps = done["steps"].as_u64().unwrap();
+    // A failed answer plays Stop at once: the match waited out the deadline only for the
+    // three late ones (the nine failed would add 18 s).
+    let waits = &done["timings"]["remote_wait_ms"];
+    let waited_ms = waits["mean"].as_f64().unwrap() * waits["steps"].as_f64().unwrap();
+    let late_ms = 3.0 * STUB_DEADLINE_MS as f64;
+    assert!(
+        waited_ms < late_ms + 6000.0,
+        "waited {waited_ms} ms in all, {late_ms} of them for the late answers: {waits}"
+    );
     // Each request as the reference sends it, in its order.
     let heard = heard.lock().unwrap().clone();
     let routes: Vec<&str> = heard.iter().map(|(r, _)| r.as_str()).collect();
@@ -279,7 +304,7 @@ async fn requests_are_the_reference_dockeragents_and_late_big_or_bad_answers_pla
     // One request per step the seat was alive (a dead seat is not asked).
     let replay = s.get_json(&format!("/replays/{id}")).await;
     let asked = acts.len() as u64;
-    assert!(asked <= steps && asked > 9, "{asked} of {steps}");
+    assert!(asked <= steps && asked > 12, "{asked} of {steps}");
     for (i, (_, body)) in acts.iter().enumerate() {
         let b: Value = serde_json::from_str(body).unwrap();
         assert_eq!(b["action_space"], "6");
@@ -291,9 +316,13 @@ async fn requests_are_the_reference_dockeragents_and_late_big_or_bad_answers_pla
             &body[..120.min(body.len())]
         );
         assert!(body.ends_with("\", \"action_space\": \"6\"}"), "{body}");
-        // What the seat played: Stop for the nine answers that failed, Up for the rest.
+        // What the seat played: Stop for the twelve answers that failed, Up for the rest.
         let played = &replay["actions"][i][1];
-        assert_eq!(*played, if i < 9 { json!(0) } else { json!(1) }, "step {i}");
+        assert_eq!(
+            *played,
+            if i < 12 { json!(0) } else { json!(1) },
+            "step {i}"
+        );
     }
 }
 

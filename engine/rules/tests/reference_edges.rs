@@ -7,7 +7,7 @@
 
 use flate2::read::GzDecoder;
 use rules::conform::{first_difference, read_traces, replay, Tally, Trace};
-use rules::{Config, Rules, State, MAX_BOARD_SIZE};
+use rules::{Config, Observation, Rules, State, MAX_BOARD_SIZE};
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
@@ -151,4 +151,34 @@ fn the_blast_cap_is_the_view_size_or_10_as_in_the_reference() {
         assert_eq!(rules.max_blast_strength, cap, "{env}");
         assert_eq!(rules.max_blast_strength, Rules::blast_cap(rules.view_size));
     }
+}
+
+#[test]
+fn observations_with_loaded_lives_read_back_as_the_reference_wrote_them() {
+    // Bombs of life 0 and below and flames of life below 0 show as such in the recorded
+    // observations; a client may send them back (the agent protocol, `/act`).
+    let (mut bombs_at_or_below_0, mut flames_below_0, mut read) = (0, 0, 0);
+    for file in edge_files() {
+        for trace in read_traces(&file).expect("trace file reads") {
+            let recorded = trace.steps.iter().flat_map(|s| s.obs.iter().flatten());
+            for (i, obs) in trace
+                .initial_obs
+                .iter()
+                .flatten()
+                .chain(recorded)
+                .enumerate()
+            {
+                let o = Observation::from_json_value(obs)
+                    .unwrap_or_else(|e| panic!("{} observation {i}: {e}", trace.id));
+                if let Some(d) = first_difference(obs, &o.to_json_value(), "obs") {
+                    panic!("{} observation {i}: {d:?}", trace.id);
+                }
+                bombs_at_or_below_0 += o.bombs.iter().filter(|b| b.life <= 0).count();
+                flames_below_0 += o.flames.iter().filter(|f| f.life < 0).count();
+                read += 1;
+            }
+        }
+    }
+    assert!(read > 1000, "{read} observations");
+    assert!(bombs_at_or_below_0 > 0 && flames_below_0 > 0);
 }

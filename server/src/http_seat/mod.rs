@@ -13,7 +13,8 @@
 //!   "action_space": "6"}` (`"[6, 8, 8]"` in radio games), answered `{"action": N}` or, in
 //!   radio games, `{"action": [N, WORD, WORD]}`; the answer must come within the match's
 //!   per-move deadline (150 ms unless the match asks for another: the reference's
-//!   `timeout=0.15`), else the seat plays Stop, as does a failed or malformed answer.
+//!   `timeout=0.15`), else the seat plays Stop, as does a failed or malformed answer
+//!   (at once: the step goes on without waiting out the deadline).
 //!   Dead seats are not asked (the reference plays Stop for them without a request).
 //! - after the last step, `POST /episode_end` `{"reward": "R"}`, then `POST /shutdown`
 //!   `{}` (the reference's `env.close()`), 0.5 s each.
@@ -518,6 +519,11 @@ async fn serve(
                     Err(Failure::Stop(outcome, why)) => {
                         metrics.inc("http_seat_calls_total", label("outcome", outcome));
                         tracing::debug!(seat, "HTTP seat plays Stop this step: {why}");
+                        // A late answer's deadline has passed already; a failed one
+                        // is told at once so the step need not wait the deadline out.
+                        if outcome != "late" {
+                            let _ = r.send(Reply::Failed { seat, turn_id });
+                        }
                     }
                     Err(Failure::Gone(why)) => {
                         metrics.inc("http_seat_calls_total", label("outcome", "gone"));

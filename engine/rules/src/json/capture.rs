@@ -67,13 +67,13 @@ pub(super) enum List<'a, const N: usize> {
 }
 
 /// One row of a grid: its length, its first [`MAX_BOARD_SIZE`] cells that are whole numbers
-/// 0..=255, and the first cell that is not (kept as its [`Num`]: every grid check rejects
+/// in `i16`'s range (bomb and flame lives may be negative), and the first cell that is not (kept as its [`Num`]: every grid check rejects
 /// it, so no later cell of the row is ever read). Anything else: its kind.
 #[derive(Clone, Copy, Debug)]
 pub(super) enum Row {
     Cells {
         len: usize,
-        cells: [u8; MAX_BOARD_SIZE],
+        cells: [i16; MAX_BOARD_SIZE],
         bad: Option<(usize, Num)>,
     },
     Not(&'static str),
@@ -237,11 +237,15 @@ impl<'de> Capture<'de> for Row {
     }
 }
 
-/// `num` as a byte when it is a whole number 0..=255.
-fn small(num: Num) -> Option<u8> {
+/// `num` when it is a whole number in `i16`'s range.
+fn small(num: Num) -> Option<i16> {
     match num {
-        Num::Int(i) => u8::try_from(i).ok(),
-        Num::Float(f) if f.fract() == 0.0 && (0.0..=255.0).contains(&f) => Some(f as u8),
+        Num::Int(i) => i16::try_from(i).ok(),
+        Num::Float(f)
+            if f.fract() == 0.0 && (f64::from(i16::MIN)..=f64::from(i16::MAX)).contains(&f) =>
+        {
+            Some(f as i16)
+        }
         _ => None,
     }
 }
@@ -366,7 +370,7 @@ impl Grid {
 
     /// Visits each cell of a grid of `size` rows of `size` whole numbers, row-major, with
     /// its row, column, number and path; `whose` names where the size comes from in errors.
-    /// `visit` must reject numbers outside 0..=255 (a [`Row`] keeps no cell after one).
+    /// `visit` must reject numbers outside `i16`'s range (a [`Row`] keeps no cell after one).
     pub(super) fn each_cell(
         &self,
         path: &str,

@@ -369,19 +369,28 @@ impl Wire<'_> {
         Ok(Some(out))
     }
 
-    /// The bombs and flames in view, from the per-cell arrays.
+    /// The bombs and flames in view, from the per-cell arrays. A bomb's blast strength is
+    /// at least 1, so a cell holds one where its strength or its life is not 0 (a loaded
+    /// bomb's life may be 0 or below); a flame where its life is not 0, or where the board
+    /// shows flames (a loaded flame of life -1 shows 0).
     fn read_bombs_and_flames(&self, obs: &mut Observation) -> Result<(), JsonError> {
         let size = obs.board.size();
-        let blast = grid(&self.bomb_blast_strength, "bomb_blast_strength", size)?;
-        let life = grid(&self.bomb_life, "bomb_life", size)?;
-        let moving = grid(&self.bomb_moving_direction, "bomb_moving_direction", size)?;
-        let flame = grid(&self.flame_life, "flame_life", size)?;
+        let (byte, life) = ((0, 255), (i16::MIN.into(), i16::MAX.into()));
+        let blast = grid(&self.bomb_blast_strength, "bomb_blast_strength", size, byte)?;
+        let bomb_life = grid(&self.bomb_life, "bomb_life", size, life)?;
+        let moving = grid(
+            &self.bomb_moving_direction,
+            "bomb_moving_direction",
+            size,
+            byte,
+        )?;
+        let flame = grid(&self.flame_life, "flame_life", size, life)?;
         for i in 0..size as usize * size as usize {
             let p = obs.board.position(i);
-            if blast[i] > 0 || life[i] > 0 {
+            if blast[i] > 0 || bomb_life[i] != 0 {
                 let moving = match moving[i] {
                     0 => None,
-                    dir @ 1..=4 => Action::from_id(dir),
+                    dir @ 1..=4 => Action::from_id(dir as u8),
                     dir => {
                         return Err(bad(
                             format!("bomb_moving_direction[{}][{}]", p.row, p.col),
@@ -391,15 +400,15 @@ impl Wire<'_> {
                 };
                 obs.bombs.push(ObsBomb {
                     position: p,
-                    blast_strength: blast[i],
-                    life: life[i].into(),
+                    blast_strength: blast[i] as u8,
+                    life: bomb_life[i],
                     moving,
                 });
             }
-            if flame[i] > 0 {
+            if flame[i] != 0 || obs.board.get(p) == Item::Flames {
                 obs.flames.push(ObsFlame {
                     position: p,
-                    life: flame[i].into(),
+                    life: flame[i],
                 });
             }
         }
@@ -407,11 +416,16 @@ impl Wire<'_> {
     }
 }
 
-/// The per-cell array `key`: `size`×`size` whole numbers 0..=255, row-major.
-fn grid(field: &Option<Grid>, key: &str, size: u8) -> Result<[u8; MAX_CELLS], JsonError> {
-    let mut out = [0u8; MAX_CELLS];
+/// The per-cell array `key`: `size`×`size` whole numbers in `lo..=hi`, row-major.
+fn grid(
+    field: &Option<Grid>,
+    key: &str,
+    size: u8,
+    (lo, hi): (i64, i64),
+) -> Result<[i16; MAX_CELLS], JsonError> {
+    let mut out = [0i16; MAX_CELLS];
     required(field, key)?.each_cell(key, size, "the board has", |r, c, v, path| {
-        out[r * size as usize + c] = capture::in_range(v, path, 0, 255)? as u8;
+        out[r * size as usize + c] = capture::in_range(v, path, lo, hi)? as i16;
         Ok(())
     })?;
     Ok(out)
