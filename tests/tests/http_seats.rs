@@ -6,6 +6,7 @@
 //! every refusal (hosts not listed, loopback behind a listed name, keys without the right,
 //! anonymous callers) is a 4xx naming its reason.
 
+use integration::ws_client::{self, Client};
 use integration::{on_both_backends, TestServer};
 use serde_json::{json, Value};
 use std::sync::{Arc, Mutex};
@@ -573,4 +574,64 @@ async fn in_radio_games_the_action_space_is_a_tuple_and_a_list_answer_talks() {
         assert_eq!(replay["actions"][step][0], json!(1), "step {step}");
         assert_eq!(replay["messages"][step][0], json!([7, 2]), "step {step}");
     }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_vs_room_seats_agent_servers_by_url_for_whoever_may_name_them() {
+    let s = seat_server(&["simple", "simple"], |_| {}).await;
+    let (a, b) = (agent_url(&s, 0), agent_url(&s, 1));
+    let room = format!("vs:{a},static,{b}");
+    // Anonymous callers may not name agent servers; the refusal says who may.
+    let mut anon = Client::connect(&s.ws_url()).await;
+    let reply = anon.join(Some(&room)).await;
+    assert_eq!(reply["intent"], 11, "{reply}");
+    assert!(
+        reply["error"].as_str().unwrap().contains("admin token"),
+        "{reply}"
+    );
+    // One agent server for several seats, or a host not listed, is refused by name.
+    let mut c = Client::connect(&format!("{}?key={ADMIN}", s.ws_url())).await;
+    for (bad, says) in [
+        (format!("vs:{a}"), "plays one agent"),
+        (format!("vs:{a},static,{a}"), "plays another seat already"),
+        (
+            "vs:http://10.1.2.3:1,static,static".to_string(),
+            "not listed",
+        ),
+        (format!("vs:{a},static"), "three seats"),
+    ] {
+        let reply = c.join(Some(&bad)).await;
+        assert_eq!(reply["intent"], 11, "{bad}: {reply}");
+        assert!(
+            reply["error"].as_str().unwrap().contains(says),
+            "{bad}: {reply}"
+        );
+    }
+    // The admin's client plays the two agent servers and a hosted agent to the end.
+    let reply = c.join(Some(&room)).await;
+    assert_eq!(reply["intent"], 13, "{reply}");
+    let id = c.wait_start().await;
+    let end = c.play(ws_client::stop).await;
+    assert!(end.reward.is_some(), "{end:?}");
+    let m = finished(&s, &id, 120).await;
+    assert_eq!(m["seats"], json!(["remote", a, "static", b]), "{m}");
+    assert_eq!(m["source"], "vs");
+    assert_eq!(m["deadline_ms"], 150, "the reference DockerAgent's timeout");
+    for (seat, url) in [(1, &a), (3, &b)] {
+        let t = &m["timings"]["seats"][seat];
+        assert_eq!(
+            (&t["kind"], &t["url"]),
+            (&json!("http"), &json!(url)),
+            "{t}"
+        );
+        assert!(t["on_time"].as_u64().unwrap() > 0, "{t}");
+    }
+    assert_eq!(
+        s.running
+            .state
+            .metrics
+            .counter("http_seat_connections_total", ""),
+        2,
+        "one kept-alive connection per agent server"
+    );
 }

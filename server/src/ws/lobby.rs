@@ -7,7 +7,10 @@
 //!
 //! `vs:` and `team:` rooms take options after `?`: `vs:simple?deadline_ms=2000` gives the
 //! match that per-move deadline (a human playing from the browser needs more than a
-//! program).
+//! program). A `vs:` room may name its three opponents one by one, each a hosted agent or
+//! an agent server at a URL ([`crate::http_seat`]: `vs:http://h:1,http://h:2,simple`;
+//! one server per seat, as the reference's docker agents), see [`vs_opponents`]; the
+//! connection's handler checks who may name URLs and where they go before joining.
 //!
 //! As in the reference server, a player registers by joining (and gets a `player_id`),
 //! the public room and each named room start a match as soon as four players wait, in the
@@ -94,7 +97,8 @@ struct Inner {
 pub enum RoomKind {
     /// Four players (the reference's rooms).
     Plain,
-    /// `vs:<agent>`: this player in seat 0, `<agent>` in seats 1, 2, 3; starts at once.
+    /// `vs:<agent>` or `vs:<a>,<b>,<c>`: this player in seat 0, the opponents (see
+    /// [`vs_opponents`]) in seats 1, 2, 3; starts at once.
     Vs(String),
     /// `team:<agent>:<tag>`: the first two players in seats 0 and 2, `<agent>` in 1 and 3.
     Team(String),
@@ -135,6 +139,50 @@ pub fn room_deadline(name: &str) -> Result<Option<Duration>, String> {
         }
     }
     Ok(deadline)
+}
+
+/// The opponents in seats 1, 2 and 3 of room `vs:<spec>`: one agent name for all three, or
+/// three seats joined by `,`, each a hosted agent's name or an agent server's `http://`
+/// URL (not checked here for who may name it, see [`crate::http_seat::HttpSeats::check`]).
+/// An agent server plays one agent, so a URL may fill only one seat.
+pub fn vs_opponents(spec: &str) -> Result<[Seat; 3], String> {
+    let seat = |part: &str| {
+        // Anything with a scheme is meant as a URL: Target says what is wrong with it.
+        if part.contains("://") {
+            crate::http_seat::Target::parse(part).map(|t| Seat::Http(t.url().to_string()))
+        } else {
+            Ok(Seat::Hosted(part.to_string()))
+        }
+    };
+    let parts: Vec<&str> = spec.split(',').collect();
+    let seats = match parts[..] {
+        [one] => match seat(one)? {
+            Seat::Http(url) => {
+                return Err(format!(
+                    "vs:{url}: an agent server plays one agent (as the reference's \
+                     DockerAgentRunner); name one for each seat, vs:URL1,URL2,URL3"
+                ))
+            }
+            s => [s.clone(), s.clone(), s],
+        },
+        [a, b, c] => [seat(a)?, seat(b)?, seat(c)?],
+        _ => {
+            return Err(format!(
+                "vs:{spec}: name one agent or three seats joined by ',' (found {})",
+                parts.len()
+            ))
+        }
+    };
+    for (i, s) in seats.iter().enumerate() {
+        if matches!(s, Seat::Http(_)) && seats[..i].contains(s) {
+            return Err(format!(
+                "vs:{spec}: {} plays another seat already: an agent server plays one agent, \
+                 give each seat its own",
+                s.name()
+            ));
+        }
+    }
+    Ok(seats)
 }
 
 impl RoomKind {
@@ -314,16 +362,26 @@ impl Lobby {
     }
 
     /// The per-move deadline of a match in `room`: a `vs:` or `team:` room's option, once
-    /// its agent is known to be hosted; the lobby's otherwise.
+    /// its agents are known to be hosted; with an agent server among its opponents, the
+    /// reference `DockerAgent`'s unless the room asks for another; the lobby's otherwise.
     fn room_deadline(&self, agents: &AgentHost, room: Option<&str>) -> Result<Duration, String> {
         let Some(name) = room else {
             return Ok(self.limits.deadline);
         };
-        let (RoomKind::Vs(agent) | RoomKind::Team(agent)) = RoomKind::of(name) else {
-            return Ok(self.limits.deadline);
-        };
-        agents.check(&agent)?;
-        Ok(room_deadline(name)?.unwrap_or(self.limits.deadline))
+        let mut default = self.limits.deadline;
+        match RoomKind::of(name) {
+            RoomKind::Vs(spec) => {
+                for seat in vs_opponents(&spec)? {
+                    match seat {
+                        Seat::Hosted(agent) => agents.check(&agent)?,
+                        _ => default = crate::http_seat::DEFAULT_DEADLINE,
+                    }
+                }
+            }
+            RoomKind::Team(agent) => agents.check(&agent)?,
+            _ => return Ok(self.limits.deadline),
+        }
+        Ok(room_deadline(name)?.unwrap_or(default))
     }
 
     /// A new waiter for connection `conn`, unless it is registered already or the server
@@ -382,23 +440,20 @@ impl Lobby {
         self.start_group(arena, g, self.remote_group(players, "room", Some(name)))
     }
 
-    /// `vs:<agent>`: this player against `agent` in the other three seats, at once.
+    /// `vs:<spec>`: this player against the opponents `spec` names (see
+    /// [`vs_opponents`]) in the other three seats, at once.
     fn join_vs(
         &self,
         arena: &Arc<Arena>,
         g: &mut Inner,
         waiter: Waiter,
-        agent: String,
+        spec: String,
         name: &str,
         deadline: Duration,
     ) -> Result<(), Joined> {
+        let [a, b, c] = vs_opponents(&spec).map_err(Joined::Fail)?;
         g.registered.insert(waiter.conn, Place::Playing);
-        let seats = vec![
-            Seat::Remote,
-            Seat::Hosted(agent.clone()),
-            Seat::Hosted(agent.clone()),
-            Seat::Hosted(agent),
-        ];
+        let seats = vec![Seat::Remote, a, b, c];
         let group = Group {
             seats,
             players: vec![Some(waiter), None, None, None],
@@ -678,6 +733,36 @@ fn remove_waiter(g: &mut Inner, conn: u64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn vs_rooms_name_one_agent_or_three_seats_each_url_once() {
+        let hosted = |n: &str| Seat::Hosted(n.into());
+        assert_eq!(
+            vs_opponents("simple"),
+            Ok([hosted("simple"), hosted("simple"), hosted("simple")])
+        );
+        assert_eq!(
+            vs_opponents("HTTP://A:1/x/,static,http://a:2"),
+            Ok([
+                Seat::Http("http://a:1/x".into()),
+                hosted("static"),
+                Seat::Http("http://a:2".into())
+            ])
+        );
+        for (bad, says) in [
+            ("http://a:1", "plays one agent"),
+            (
+                "http://a:1,static,http://A:1/",
+                "plays another seat already",
+            ),
+            ("a,b", "found 2"),
+            ("a,b,c,d", "found 4"),
+            ("https://a:1,b,c", "https is not supported"),
+        ] {
+            let e = vs_opponents(bad).unwrap_err();
+            assert!(e.contains(says), "{bad}: {e}");
+        }
+    }
 
     #[test]
     fn room_names_name_their_kind() {

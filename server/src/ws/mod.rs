@@ -17,7 +17,7 @@ pub mod schema;
 
 use crate::access::quota::{OverQuota, Resource};
 use crate::access::Client;
-use crate::arena::{Event, Reply};
+use crate::arena::{Event, Reply, Seat};
 use crate::error_throttled;
 use crate::faults::{LogThrottle, LOG_INTERVAL};
 use crate::metrics::label;
@@ -68,7 +68,7 @@ async fn upgrade(
         .max_frame_size(max)
         .on_upgrade(move |socket| async move {
             match place {
-                Ok(_place) => connection(socket, state).await,
+                Ok(_place) => connection(socket, state, client).await,
                 Err(over) => refuse(socket, &state, over).await,
             }
         })
@@ -127,15 +127,18 @@ enum Role {
 
 struct Conn {
     id: u64,
+    /// Who connected (for the rooms that name agent servers, which not everyone may).
+    client: Client,
     role: Role,
     player_id: Option<String>,
     events: mpsc::UnboundedSender<Event>,
 }
 
-async fn connection(mut socket: WebSocket, state: Arc<AppState>) {
+async fn connection(mut socket: WebSocket, state: Arc<AppState>, client: Client) {
     let (events, mut inbox) = mpsc::unbounded_channel::<Event>();
     let mut conn = Conn {
         id: NEXT_CONN.fetch_add(1, Ordering::Relaxed),
+        client,
         role: Role::Idle,
         player_id: None,
         events,
@@ -341,11 +344,19 @@ async fn handle(state: &Arc<AppState>, conn: &mut Conn, bytes: &[u8]) -> Option<
         Request::Ping => text(protocol::ok_reply()),
         Request::Match => join_reply(state, conn, None),
         Request::Room(room) => {
-            if let RoomKind::Ladder(token) = RoomKind::of(&room) {
-                static FAILED: LogThrottle = LogThrottle::new(LOG_INTERVAL);
-                if let Err(e) = state.ladder.learn_token(&state.db, &token).await {
-                    error_throttled!(FAILED, "reading the ladder's tokens: {e:#}");
+            match RoomKind::of(&room) {
+                RoomKind::Ladder(token) => {
+                    static FAILED: LogThrottle = LogThrottle::new(LOG_INTERVAL);
+                    if let Err(e) = state.ladder.learn_token(&state.db, &token).await {
+                        error_throttled!(FAILED, "reading the ladder's tokens: {e:#}");
+                    }
                 }
+                RoomKind::Vs(spec) => {
+                    if let Err(why) = check_agent_servers(state, &conn.client, &spec).await {
+                        return text(protocol::fail_reply(&why));
+                    }
+                }
+                _ => {}
             }
             join_reply(state, conn, Some(&room))
         }
@@ -362,6 +373,25 @@ async fn handle(state: &Arc<AppState>, conn: &mut Conn, bytes: &[u8]) -> Option<
         }
         Request::Replay(id) => Some(replay_reply(state, &id).await),
     }
+}
+
+/// Whether `client` may seat the agent servers a `vs:` room's `spec` names, and each may
+/// be called (as for `POST /matches`: [`crate::http_seat::HttpSeats::check`]). A spec that
+/// does not read is left to the join to refuse.
+async fn check_agent_servers(state: &AppState, client: &Client, spec: &str) -> Result<(), String> {
+    let Ok(seats) = lobby::vs_opponents(spec) else {
+        return Ok(());
+    };
+    for seat in seats {
+        if let Seat::Http(url) = seat {
+            state
+                .http_seats
+                .check(&state.db, client, &url)
+                .await
+                .map_err(|r| r.why)?;
+        }
+    }
+    Ok(())
 }
 
 /// The answer to a join: registered (the connection now waits), full or refused.

@@ -51,8 +51,8 @@ pub enum Request {
     Replay(String),
 }
 
-/// Longest room name accepted.
-pub const MAX_ROOM_LEN: usize = 128;
+/// Longest room name accepted (room `vs:` may name three agent servers' URLs).
+pub const MAX_ROOM_LEN: usize = 512;
 
 /// Reads one client message (text or the bytes of a binary frame). The error says what is
 /// wrong, for a `fail` answer.

@@ -90,12 +90,12 @@ pub struct JoinPublic {
     pub intent: Intent<2>,
 }
 
-/// `room` (3): join or create a named room (`vs:AGENT`, `team:AGENT:TAG`,
+/// `room` (3): join or create a named room (`vs:AGENT`, `vs:A,B,C`, `team:AGENT:TAG`,
 /// `match:ID:TOKEN`, `ladder:TOKEN`, or any other name).
 #[derive(JsonSchema)]
 pub struct JoinRoom {
     pub intent: Intent<3>,
-    #[schemars(length(min = 1, max = 128))]
+    #[schemars(length(min = 1, max = super::protocol::MAX_ROOM_LEN))]
     pub room: String,
 }
 
