@@ -124,6 +124,14 @@ class RandomAgent(EngineAgent):
         super().__init__("random", seed, character)
 
 
+class TalkerAgent(EngineAgent):
+    """Uniform over the six actions; in radio games it sends two uniform random words with
+    each, so ``act`` answers ``[action, word, word]`` there (a partner that talks)."""
+
+    def __init__(self, seed=0, character=characters.Bomber):
+        super().__init__("talker", seed, character)
+
+
 class PolicyAgent(EngineAgent):
     """An ONNX policy file (``policies/agent0.onnx``, or one the trainer wrote), played
     greedily, or sampled from its softmax with ``sample=True``."""

@@ -11,7 +11,7 @@ use agents::smart::SmartSimpleAgent;
 use agents::Agent;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use rules::{Action, Observation};
+use rules::{Move, Observation};
 use std::sync::Mutex;
 
 /// The agent inside: the reference's SimpleAgent and its smart variants with a
@@ -37,12 +37,13 @@ impl NativeAgent {
         self.inner.get_mut().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// The agent's action on `obs`.
-    pub fn act_on(&mut self, obs: &Observation) -> Action {
+    /// The agent's action on `obs` and, in radio games, the words it sends with it (the
+    /// `talker` talks; SimpleAgent and its variants are silent).
+    pub fn play_on(&mut self, obs: &Observation) -> Move {
         match self.inner() {
-            Inner::Simple(a) => a.act(obs),
-            Inner::Smart(a) => a.act(obs),
-            Inner::Other(a) => a.act(obs),
+            Inner::Simple(a) => a.play(obs),
+            Inner::Smart(a) => a.play(obs),
+            Inner::Other(a) => a.play(obs),
         }
     }
 }
@@ -84,11 +85,12 @@ impl NativeAgent {
         Ok(())
     }
 
-    /// The action on one observation, given as the reference's JSON of its dict.
-    fn act_json(&mut self, json: &str) -> PyResult<u8> {
+    /// The action on one observation, given as the reference's JSON of its dict: an
+    /// action id, or in radio games `[action, word, word]` when the agent talks.
+    fn act_json<'py>(&mut self, py: Python<'py>, json: &str) -> PyResult<Bound<'py, PyAny>> {
         let obs = Observation::from_json(json)
             .map_err(|e| PyValueError::new_err(format!("the observation: {e}")))?;
-        Ok(self.act_on(&obs).id())
+        crate::game::move_object(py, self.play_on(&obs))
     }
 
     /// Forgets the game played so far (before a new one).

@@ -9,8 +9,9 @@ use numpy::{PyArray3, PyArrayMethods};
 use pyo3::exceptions::{PyIndexError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
+use pyo3::IntoPyObjectExt;
 use rand::SeedableRng;
-use rules::{Action, GameRng, Observation, Outcome, State, MAX_AGENTS};
+use rules::{Action, GameRng, Move, Observation, Outcome, State, MAX_AGENTS};
 
 /// One game of an env id: its state, each seat's observation after the last step, the
 /// actions of that step, and the generator new boards are drawn from.
@@ -142,6 +143,9 @@ impl Game {
     /// A new game: the next board of the generator.
     fn reset(&mut self) {
         self.game.reset(&mut self.state, &mut self.rng);
+        // The board generator leaves `State::radio` as the last game ended it: silence, so
+        // that the new game's first observations carry no words of the previous one.
+        self.state.send(&[None; MAX_AGENTS]);
         self.outcome = Outcome::of(&self.state);
         self.intended.clear();
         self.observe();
@@ -225,14 +229,25 @@ impl Game {
         dicts::observation(py, obs, &dicts::alive_list(py, obs)?)
     }
 
-    /// The action `agent` (an engine agent) takes on `seat`'s observation, inside Rust.
-    fn act(&self, seat: usize, agent: &mut NativeAgent) -> PyResult<u8> {
-        Ok(agent.act_on(&self.obs[self.seat(seat)?]).id())
+    /// The action `agent` (an engine agent) takes on `seat`'s observation, inside Rust:
+    /// an action id, or in radio games `[action, word, word]` when the agent talks.
+    fn act<'py>(
+        &self,
+        py: Python<'py>,
+        seat: usize,
+        agent: &mut NativeAgent,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        move_object(py, agent.play_on(&self.obs[self.seat(seat)?]))
     }
 
     /// The actions of `agents` (one engine agent per seat, in seat order) on their
-    /// seats' observations in one call; dead seats send Stop.
-    fn act_all(&self, mut agents: Vec<PyRefMut<'_, NativeAgent>>) -> PyResult<Vec<u8>> {
+    /// seats' observations in one call, each as [`Game::act`] gives it; dead seats send
+    /// Stop.
+    fn act_all<'py>(
+        &self,
+        py: Python<'py>,
+        mut agents: Vec<PyRefMut<'_, NativeAgent>>,
+    ) -> PyResult<Vec<Bound<'py, PyAny>>> {
         if agents.len() != self.game.num_agents() {
             return Err(PyValueError::new_err(format!(
                 "agents: {} given, this game has {} agents",
@@ -240,17 +255,18 @@ impl Game {
                 self.game.num_agents()
             )));
         }
-        Ok(agents
+        agents
             .iter_mut()
             .enumerate()
             .map(|(seat, a)| {
-                if self.state.agents[seat].alive {
-                    a.act_on(&self.obs[seat]).id()
+                let play = if self.state.agents[seat].alive {
+                    a.play_on(&self.obs[seat])
                 } else {
-                    Action::Stop.id()
-                }
+                    Move::silent(Action::Stop)
+                };
+                move_object(py, play)
             })
-            .collect())
+            .collect()
     }
 
     /// The reference's `get_json_info()`: each key's value a JSON string.
@@ -386,6 +402,15 @@ impl Game {
     #[getter]
     fn view_size(&self) -> u8 {
         self.game.config().rules.view_size
+    }
+}
+
+/// A move as the reference's agents answer: the action id when silent, else `[action,
+/// word, word]` (what [`Game::step`] takes back).
+pub fn move_object(py: Python<'_>, play: Move) -> PyResult<Bound<'_, PyAny>> {
+    match play.message {
+        None => play.action.id().into_bound_py_any(py),
+        Some([w1, w2]) => Ok(PyList::new(py, [play.action.id(), w1, w2])?.into_any()),
     }
 }
 

@@ -231,3 +231,28 @@ def test_radio_agents_get_the_reference_action_space_and_their_samples_play():
         if done:
             break
     assert spoke > 0
+
+
+def test_a_talking_engine_agent_sends_its_words_in_the_radio_game():
+    env = pommer.make("PommeRadioCompetition-v2", [agents.TalkerAgent(seed=1),
+                                                   agents.SimpleAgent(),
+                                                   agents.StaticAgent(), agents.SimpleAgent()])
+    obs = env.reset()
+    heard = set()
+    for _ in range(5):
+        actions = env.act(obs)      # all engine agents: one call into Rust
+        assert len(actions[0]) == 3 and all(isinstance(a, int) for a in actions[1:])
+        obs, _, done, _ = env.step(actions)
+        assert obs[2]["message"] == tuple(actions[0][1:]) and obs[3]["message"] == (0, 0)
+        heard.add(obs[2]["message"])
+    assert len(heard) > 1
+    # A seat of the caller's: the others still act one by one, with their words.
+    env.set_training_agent(1)
+    actions = env.act(obs)
+    assert len(actions) == 3 and len(actions[0]) == 3
+    # On its own it reads the dict and answers as the reference's talking agents do.
+    talker = agents.TalkerAgent(seed=2)
+    play = talker.act(obs[0], env.action_space)
+    assert env.action_space.contains(tuple(play))
+    ffa = pommer.make("PommeFFACompetition-v0", [agents.TalkerAgent() for _ in range(4)])
+    assert all(isinstance(a, int) for a in ffa.act(ffa.reset()))
