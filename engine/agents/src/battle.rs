@@ -105,6 +105,8 @@ pub struct BattleSpec {
     pub threads: usize,
     /// Keep each game's replay.
     pub replays: bool,
+    /// The agents' settings (`search`'s budget).
+    pub options: registry::Options,
 }
 
 /// A proportion with its 95% Wilson score interval.
@@ -192,7 +194,8 @@ pub fn run(
                     .iter()
                     .enumerate()
                     .map(|(seat, name)| {
-                        registry::create(name, game_seed(seed, seat + 1)).expect("checked above")
+                        registry::create_with(name, game_seed(seed, seat + 1), spec.options)
+                            .expect("checked above")
                     })
                     .collect();
                 let mut replay = spec.replays.then(|| {

@@ -7,6 +7,7 @@ pub mod conform;
 pub mod pyrandom;
 pub mod registry;
 pub mod safety;
+pub mod search;
 pub mod simple;
 pub mod smart;
 

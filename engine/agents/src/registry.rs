@@ -1,6 +1,7 @@
 //! Agents by name: the one place that the CLI, the server and the trainer create agents.
 
 use super::basic::{RandomAgent, StaticAgent, TalkerAgent};
+use super::search::{SearchAgent, DEFAULT_SEARCH_MS};
 use super::simple::SimpleAgent;
 use super::smart::SmartSimpleAgent;
 use super::{Agent, FastRng};
@@ -8,7 +9,7 @@ use rand::SeedableRng;
 use std::fmt;
 
 /// The names [`create`] knows, with what each is.
-pub const AGENTS: [(&str, &str); 6] = [
+pub const AGENTS: [(&str, &str); 7] = [
     ("static", "always Stop"),
     ("random", "uniform over the six actions"),
     ("simple", "the reference SimpleAgent, exactly"),
@@ -24,7 +25,26 @@ pub const AGENTS: [(&str, &str); 6] = [
         "talker",
         "random, sending two random words with each action in radio games",
     ),
+    (
+        "search",
+        "plans with the engine: rollouts of SimpleAgents from its own observation, per move within --search-ms",
+    ),
 ];
+
+/// Settings of the agents that have any (from the command line of whoever hosts them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Options {
+    /// `search`'s budget per move, in milliseconds (`--search-ms`).
+    pub search_ms: u32,
+}
+
+impl Default for Options {
+    fn default() -> Options {
+        Options {
+            search_ms: DEFAULT_SEARCH_MS,
+        }
+    }
+}
 
 /// A name that [`create`] does not know.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -44,8 +64,18 @@ impl fmt::Display for UnknownAgent {
 
 impl std::error::Error for UnknownAgent {}
 
-/// A new agent of kind `name`, its randomness seeded by `seed`.
+/// A new agent of kind `name`, its randomness seeded by `seed`, with the default
+/// [`Options`].
 pub fn create(name: &str, seed: u64) -> Result<Box<dyn Agent>, UnknownAgent> {
+    create_with(name, seed, Options::default())
+}
+
+/// A new agent of kind `name`, its randomness seeded by `seed`, set up by `options`.
+pub fn create_with(
+    name: &str,
+    seed: u64,
+    options: Options,
+) -> Result<Box<dyn Agent>, UnknownAgent> {
     let rng = || FastRng::seed_from_u64(seed);
     Ok(match name {
         "static" => Box::new(StaticAgent),
@@ -54,6 +84,7 @@ pub fn create(name: &str, seed: u64) -> Result<Box<dyn Agent>, UnknownAgent> {
         "smart_simple" => Box::new(SmartSimpleAgent::new(rng())),
         "smart_simple_nobomb" => Box::new(SmartSimpleAgent::no_bomb(rng())),
         "talker" => Box::new(TalkerAgent::new(rng())),
+        "search" => Box::new(SearchAgent::new(options.search_ms, seed)),
         _ => return Err(UnknownAgent(name.to_string())),
     })
 }
@@ -70,7 +101,7 @@ mod tests {
         let err = create("simpel", 1).err().unwrap().to_string();
         assert_eq!(
             err,
-            "unknown agent 'simpel': known agents are static, random, simple, smart_simple, smart_simple_nobomb, talker"
+            "unknown agent 'simpel': known agents are static, random, simple, smart_simple, smart_simple_nobomb, talker, search"
         );
     }
 }

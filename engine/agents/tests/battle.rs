@@ -13,6 +13,7 @@ use std::path::PathBuf;
 
 fn spec(config: Config, agents: &str, games: usize, threads: usize) -> BattleSpec {
     BattleSpec {
+        options: Default::default(),
         game: Game::new(config).unwrap(),
         agents: agents.split(',').map(String::from).collect(),
         games,

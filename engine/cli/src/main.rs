@@ -79,31 +79,7 @@ enum Command {
         quiet: bool,
     },
     /// Play many games between named agents and print wins, ties, lengths and suicides.
-    Battle {
-        #[arg(long, default_value = "team")]
-        env: String,
-        /// Agent name per seat, comma-separated (static, random, simple, smart_simple,
-        /// smart_simple_nobomb).
-        #[arg(
-            long,
-            value_delimiter = ',',
-            default_value = "simple,simple,simple,simple"
-        )]
-        agents: Vec<String>,
-        #[arg(long, default_value_t = 100)]
-        games: usize,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Worker threads (games are spread over them; results do not depend on it).
-        #[arg(long, default_value_t = 1)]
-        threads: usize,
-        /// Print the summary as JSON instead of a table.
-        #[arg(long)]
-        json: bool,
-        /// Write each game's replay as `DIR/game-<index>.json`.
-        #[arg(long)]
-        replays: Option<PathBuf>,
-    },
+    Battle(BattleArgs),
     /// Print the reference's initial state for a seed, as the reference prints it.
     ///
     /// The state that `random.seed(N)` followed by `env.reset()` gives in the reference
@@ -130,6 +106,37 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+}
+
+/// What `pommer battle` plays.
+#[derive(clap::Args)]
+struct BattleArgs {
+    #[arg(long, default_value = "team")]
+    env: String,
+    /// Agent name per seat, comma-separated (static, random, simple, smart_simple,
+    /// smart_simple_nobomb, talker, search).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "simple,simple,simple,simple"
+    )]
+    agents: Vec<String>,
+    #[arg(long, default_value_t = 100)]
+    games: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Worker threads (games are spread over them; results do not depend on it).
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// Print the summary as JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// Write each game's replay as `DIR/game-<index>.json`.
+    #[arg(long)]
+    replays: Option<PathBuf>,
+    /// The `search` agent's budget per move, in milliseconds (at most 90).
+    #[arg(long, default_value_t = agents::search::DEFAULT_SEARCH_MS)]
+    search_ms: u32,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -165,15 +172,7 @@ fn run(cli: Cli) -> Result<()> {
         } => play(&env, seed, agents, quiet),
         Command::Bench { env, steps, seed } => bench(&env, steps, seed),
         Command::New { env, seed } => new_game(&env, seed),
-        Command::Battle {
-            env,
-            agents,
-            games,
-            seed,
-            threads,
-            json,
-            replays,
-        } => battle(&env, agents, games, seed, threads, json, replays),
+        Command::Battle(args) => battle(args),
     }
 }
 
@@ -215,15 +214,18 @@ fn conform(files: &[PathBuf]) -> Result<()> {
     Ok(())
 }
 
-fn battle(
-    env: &str,
-    agents: Vec<String>,
-    games: usize,
-    seed: u64,
-    threads: usize,
-    json: bool,
-    replays: Option<PathBuf>,
-) -> Result<()> {
+fn battle(args: BattleArgs) -> Result<()> {
+    let BattleArgs {
+        env,
+        agents,
+        games,
+        seed,
+        threads,
+        json,
+        replays,
+        search_ms,
+    } = args;
+    let env = env.as_str();
     let game = game(env)?;
     if agents.len() != game.num_agents() {
         bail!(
@@ -243,6 +245,7 @@ fn battle(
         seed,
         threads,
         replays: replays.is_some(),
+        options: agents::registry::Options { search_ms },
     };
     let bar = indicatif::ProgressBar::new(games as u64).with_style(
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} games  {per_sec}  eta {eta}")

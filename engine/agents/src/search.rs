@@ -1,0 +1,331 @@
+//! `search`: an agent that plans with the engine's own forward model, as the 2018
+//! competition's winners planned with theirs.
+//!
+//! Each move it rebuilds the world from its observation ([`SearchAgent::world`]): cells in
+//! fog are what it last saw there, and wood where it never saw them (pessimistic: unknown
+//! ground neither opens a way out nor hides a way in); the other agents it sees are given
+//! one bomb and the strongest blast it saw each lay. Then, for each action that is not
+//! definitely suicidal ([`crate::safety`]), it plays rollouts of [`DEPTH`] steps in that
+//! world: its first action fixed, every agent (itself afterwards included) played by
+//! SimpleAgent with its own random stream, and scores how each rollout went
+//! ([`score`]: deaths and kills, discounted by when they happen; at the end, powers
+//! gained, wood burnt and nearness to the nearest enemy, so that against a passive
+//! opponent it presses on rather than waits out a tie). Rollouts go to the actions by UCB1
+//! until the move's budget of simulated steps is spent; it plays the best mean.
+//!
+//! The budget is counted in simulated steps ([`STEPS_PER_MS`] per millisecond of
+//! `--search-ms`), so a move is a function of the observation and the agent's seed alone;
+//! a wall-clock guard (twice the budget, never past [`MAX_SEARCH_MS`]) cuts a move short
+//! on a machine too slow for its budget and counts it in [`SearchStats::cut_short`] — the
+//! one way two runs can differ.
+
+use crate::safety;
+use crate::simple::SimpleAgent;
+use crate::{Agent, FastRng};
+use rand::{Rng, SeedableRng};
+use rules::action::{Action, ALL_ACTIONS};
+use rules::config::MAX_AGENTS;
+use rules::forward;
+use rules::item::Item;
+use rules::observation::Observation;
+use rules::state::State;
+use rules::Board;
+use std::time::{Duration, Instant};
+
+/// The per-move budget when none is given (`--search-ms`).
+pub const DEFAULT_SEARCH_MS: u32 = 50;
+/// The largest per-move budget: the server's per-move deadline is 100 ms.
+pub const MAX_SEARCH_MS: u32 = 90;
+/// Simulated steps (four agents' decisions and one engine step each) per millisecond of
+/// budget: about half of what one core of this project's 2-core machine does, so that the
+/// budget holds on a loaded or slower machine.
+pub const STEPS_PER_MS: u32 = 300;
+/// Steps each rollout looks ahead: a bomb's life (9) and its flames (2), and a step more.
+pub const DEPTH: u32 = 12;
+/// Per-step discount of what happens in a rollout.
+const GAMMA: f64 = 0.95;
+/// UCB1's exploration constant, for scores of about -1..1.
+const EXPLORE: f64 = 0.4;
+
+/// How a search went, over the agent's life.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct SearchStats {
+    pub moves: u64,
+    pub rollouts: u64,
+    pub steps: u64,
+    /// Moves the wall-clock guard stopped before their budget was spent.
+    pub cut_short: u64,
+}
+
+/// The `search` agent (see the module's doc).
+pub struct SearchAgent {
+    /// Simulated steps per move.
+    budget: u64,
+    /// When a move is cut short, whatever is left of its budget.
+    guard: Duration,
+    /// What the agent last saw on each cell (`Fog` where it never saw).
+    memory: Board,
+    /// The strongest blast each seat was seen to lay.
+    blast: [u8; MAX_AGENTS],
+    /// The bombs in view last step, to tell new ones (and whose they are).
+    seen_bombs: Vec<rules::Position>,
+    root: State,
+    sim: State,
+    obs: Observation,
+    models: Vec<SimpleAgent<FastRng>>,
+    stats: SearchStats,
+}
+
+impl SearchAgent {
+    /// A search agent with a budget of `ms` milliseconds per move (at most
+    /// [`MAX_SEARCH_MS`]), its randomness seeded by `seed`.
+    pub fn new(ms: u32, seed: u64) -> SearchAgent {
+        let ms = ms.clamp(1, MAX_SEARCH_MS);
+        let mut rng = FastRng::seed_from_u64(seed);
+        let models = (0..MAX_AGENTS)
+            .map(|_| SimpleAgent::from_seed(rng.random()))
+            .collect();
+        SearchAgent {
+            budget: u64::from(ms) * u64::from(STEPS_PER_MS),
+            guard: Duration::from_millis(u64::from((2 * ms).min(MAX_SEARCH_MS))),
+            memory: unseen(11),
+            blast: [2; MAX_AGENTS],
+            seen_bombs: Vec::new(),
+            root: State::blank(rules::Config::team().rules, 11),
+            sim: State::blank(rules::Config::team().rules, 11),
+            obs: Observation::empty(11),
+            models,
+            stats: SearchStats::default(),
+        }
+    }
+
+    /// How its searches went so far.
+    pub fn stats(&self) -> SearchStats {
+        self.stats
+    }
+
+    /// Remembers what is in view, and the blast of the bombs other agents just laid.
+    fn remember(&mut self, obs: &Observation) {
+        if self.memory.size() != obs.board.size() {
+            self.memory = unseen(obs.board.size());
+        }
+        for (m, &c) in self.memory.cells_mut().iter_mut().zip(obs.board.cells()) {
+            if c != Item::Fog as u8 {
+                *m = c;
+            }
+        }
+        for b in &obs.bombs {
+            if self.seen_bombs.contains(&b.position) {
+                continue;
+            }
+            if let Some(seat) = obs.board.get(b.position).agent_seat() {
+                let best = &mut self.blast[seat.min(MAX_AGENTS - 1)];
+                *best = (*best).max(b.blast_strength);
+            }
+        }
+        self.seen_bombs.clear();
+        self.seen_bombs.extend(obs.bombs.iter().map(|b| b.position));
+    }
+
+    /// The world as the agent believes it (see the module's doc), into `self.root`.
+    fn world(&mut self, obs: &Observation) {
+        self.root = safety::state_of(obs);
+        let seat = obs.seat();
+        // Fog: what was last seen there (an agent seen there has moved on since), wood
+        // where nothing ever was.
+        for i in 0..obs.board.cells().len() {
+            if obs.board.cells()[i] != Item::Fog as u8 {
+                continue;
+            }
+            let last = Item::from_id(self.memory.cells()[i]).unwrap_or(Item::Wood);
+            self.root.board.cells_mut()[i] = match last {
+                Item::Fog => Item::Wood,
+                a if a.agent_seat().is_some() => Item::Passage,
+                Item::Bomb | Item::Flames => Item::Passage,
+                other => other,
+            } as u8;
+        }
+        for (s, a) in self.root.agents.iter_mut().enumerate() {
+            if s != seat && a.alive {
+                a.ammo = 1;
+                a.blast_strength = self.blast[s];
+            }
+        }
+        self.root.rules.max_blast_strength = obs.blast_strength.max(10);
+    }
+
+    /// One rollout from `self.root` with the observer (`seat`) playing `first` first: its
+    /// score and the steps it took.
+    fn rollout(&mut self, seat: usize, first: Action) -> (f64, u32) {
+        self.sim.clone_from(&self.root);
+        for m in &mut self.models {
+            m.reset();
+        }
+        let team = self.sim.teammate(seat);
+        let start = Snapshot::of(&self.sim, seat);
+        let mut score = 0.0;
+        let mut weight = 1.0;
+        let mut steps = 0;
+        for t in 0..DEPTH {
+            let mut actions = [Action::Stop; MAX_AGENTS];
+            for (s, action) in actions
+                .iter_mut()
+                .enumerate()
+                .take(self.sim.num_agents as usize)
+            {
+                if !self.sim.agents[s].alive {
+                    continue;
+                }
+                *action = if s == seat && t == 0 {
+                    first
+                } else {
+                    self.sim.observe_into(s, &mut self.obs);
+                    self.models[s].act(&self.obs)
+                };
+            }
+            let before = self.sim.agents;
+            // The game's end is not looked at: agents out of view are not in the world,
+            // so it would end when the last enemy in view dies, not when the game does.
+            forward::step(&mut self.sim, &actions);
+            steps += 1;
+            for (s, (was, now)) in before.iter().zip(&self.sim.agents).enumerate() {
+                if was.alive && !now.alive {
+                    score += weight
+                        * if s == seat {
+                            -1.0
+                        } else if Item::agent(s) == team {
+                            -0.5
+                        } else {
+                            0.7
+                        };
+                }
+            }
+            if !self.sim.agents[seat].alive {
+                break;
+            }
+            weight *= GAMMA;
+        }
+        if self.sim.agents[seat].alive {
+            score += weight * start.progress(&self.sim, seat);
+        }
+        (score, steps)
+    }
+}
+
+/// What the observer has at a rollout's start, to score what it gained by the end.
+struct Snapshot {
+    wood: u32,
+    ammo: u8,
+    blast: u8,
+    kick: bool,
+}
+
+impl Snapshot {
+    fn of(s: &State, seat: usize) -> Snapshot {
+        let a = &s.agents[seat];
+        Snapshot {
+            wood: wood(&s.board),
+            ammo: a.ammo,
+            blast: a.blast_strength,
+            kick: a.can_kick,
+        }
+    }
+
+    /// The small rewards of a rollout that ends with the observer alive: powers gained,
+    /// wood burnt, and nearness to the nearest living enemy (the pressure that turns
+    /// ties against passive opponents into wins).
+    fn progress(&self, s: &State, seat: usize) -> f64 {
+        let a = &s.agents[seat];
+        let powers = f64::from(a.ammo.saturating_sub(self.ammo))
+            + f64::from(a.blast_strength.saturating_sub(self.blast))
+            + if a.can_kick && !self.kick { 1.0 } else { 0.0 };
+        let burnt = f64::from(self.wood.saturating_sub(wood(&s.board)));
+        let enemies = s.enemies(seat);
+        let nearest = s
+            .alive_seats()
+            .filter(|&e| enemies.contains(&Item::agent(e)))
+            .map(|e| s.agents[e].position.manhattan(a.position))
+            .min();
+        let size = f64::from(s.board.size());
+        let near = nearest.map_or(0.0, |d| 1.0 - f64::from(d) / (2.0 * size));
+        0.05 * powers + 0.01 * burnt + 0.05 * near
+    }
+}
+
+/// A board of `size` never seen.
+fn unseen(size: u8) -> Board {
+    let mut b = Board::new(size);
+    b.cells_mut().fill(Item::Fog as u8);
+    b
+}
+
+fn wood(b: &Board) -> u32 {
+    b.cells().iter().filter(|&&c| c == Item::Wood as u8).count() as u32
+}
+
+impl Agent for SearchAgent {
+    fn act(&mut self, obs: &Observation) -> Action {
+        let started = Instant::now();
+        self.remember(obs);
+        self.world(obs);
+        let seat = obs.seat();
+        let blocked = safety::suicidal_actions(obs);
+        let mut candidates: Vec<Action> = ALL_ACTIONS
+            .into_iter()
+            .filter(|a| !blocked[a.id() as usize])
+            .collect();
+        if candidates.is_empty() {
+            candidates = ALL_ACTIONS.to_vec();
+        }
+        self.stats.moves += 1;
+        if candidates.len() == 1 {
+            return candidates[0];
+        }
+        let mut total = vec![0.0f64; candidates.len()];
+        let mut tries = vec![0u32; candidates.len()];
+        let mut spent = 0u64;
+        let mut n = 0u32;
+        while spent < self.budget {
+            if started.elapsed() > self.guard {
+                self.stats.cut_short += 1;
+                break;
+            }
+            let i = if (n as usize) < candidates.len() {
+                n as usize
+            } else {
+                let log_n = f64::from(n).ln();
+                (0..candidates.len())
+                    .max_by(|&a, &b| {
+                        let ucb = |i: usize| {
+                            total[i] / f64::from(tries[i])
+                                + EXPLORE * (log_n / f64::from(tries[i])).sqrt()
+                        };
+                        ucb(a).total_cmp(&ucb(b))
+                    })
+                    .unwrap_or(0)
+            };
+            let (score, steps) = self.rollout(seat, candidates[i]);
+            total[i] += score;
+            tries[i] += 1;
+            n += 1;
+            spent += u64::from(steps);
+        }
+        self.stats.rollouts += u64::from(n);
+        self.stats.steps += spent;
+        // The best mean; of equals, the first in action order.
+        let mut best = 0;
+        for i in 1..candidates.len() {
+            let mean = |i: usize| total[i] / f64::from(tries[i].max(1));
+            if tries[i] > 0 && mean(i) > mean(best) {
+                best = i;
+            }
+        }
+        candidates[best]
+    }
+
+    fn reset(&mut self) {
+        self.memory.cells_mut().fill(Item::Fog as u8);
+        self.blast = [2; MAX_AGENTS];
+        self.seen_bombs.clear();
+    }
+}
