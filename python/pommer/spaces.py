@@ -3,6 +3,7 @@
 action and two words, as the reference's v2 env — where Gymnasium is installed, else
 small stand-ins with the same ``n``/``spaces``, ``sample()`` and ``contains()``."""
 
+import operator
 import random
 
 try:
@@ -61,3 +62,33 @@ def action_space(game_type):
         words = [Discrete(RADIO_VOCAB_SIZE) for _ in range(RADIO_NUM_WORDS)]
         return Tuple([Discrete(6)] + words)
     return Discrete(6)
+
+
+def radio_action(action, name="action"):
+    """A radio game's action as ``[action, word, word]`` of ints, checked: an action id
+    alone (silence, as the reference takes it) or an ``(action, word, word)`` tuple, list
+    or array (a sample of the radio ``Tuple`` space), with an action id 0..=5 and words
+    0..=7. A bad one raises ``ValueError`` naming ``name`` and what is wrong."""
+    from .constants import RADIO_NUM_WORDS, RADIO_VOCAB_SIZE
+
+    def whole(value, where):
+        try:
+            return operator.index(value)
+        except TypeError:
+            raise ValueError(f"{where}: {value!r} is not an integer") from None
+
+    try:
+        parts = list(action)
+    except TypeError:
+        parts = [whole(action, name)] + [0] * RADIO_NUM_WORDS
+    if len(parts) != 1 + RADIO_NUM_WORDS:
+        raise ValueError(f"{name}: a radio action is (action, word, word), "
+                         f"{len(parts)} values given")
+    parts = [whole(v, f"{name}[{i}]") for i, v in enumerate(parts)]
+    if not 0 <= parts[0] < 6:
+        raise ValueError(f"{name}[0]: {parts[0]} is not an action id "
+                         "(0 Stop, 1 Up, 2 Down, 3 Left, 4 Right, 5 Bomb)")
+    for i, w in enumerate(parts[1:], 1):
+        if not 0 <= w < RADIO_VOCAB_SIZE:
+            raise ValueError(f"{name}[{i}]: word {w} is outside 0..={RADIO_VOCAB_SIZE - 1}")
+    return parts

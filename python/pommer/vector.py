@@ -15,12 +15,20 @@ are engine agents that act inside Rust. Each step writes into numpy arrays the e
   is played (a dead learner's rows run on until its game ends, when it is paid its final
   reward: add it to the learner's last live step, as the trainer credits it);
 - ``result``        uint8 (num_envs,): the ended game's ``Result`` from the first
-  learner's side (0 win, 1 loss, 2 tie), 3 where no game ended.
+  learner's side (0 win, 1 loss, 2 tie), 3 where no game ended;
+- ``messages``      uint8 (num_envs, learners, 2): in radio games, the words each learner
+  heard in ``features``' rows (its teammate's last two; 0, 0 for silence).
+
+In the radio game (``mode="radio"``) a learner's action may carry two words: ``step``
+takes ``(num_envs, learners, 3)`` arrays of ``[action, word, word]`` (words 0..=7), and
+``(num_envs, learners)`` of action ids is silence. Its rows default to the
+``egocentric_memory_message`` layout, which ends with the teammate's words; engine agents
+that talk (``talker``) send theirs too.
 """
 
 import numpy as np
 
-from . import _engine
+from . import _engine, constants, spaces
 
 #: Bounds of every feature value (offsets are signed; docs/model.md): the Box that the
 #: Gymnasium and PettingZoo envs declare for feature rows.
@@ -31,7 +39,19 @@ MODES = {
     "team": "PommeTeamCompetition-v0",
     "ffa": "PommeFFACompetition-v0",
     "1v1": "OneVsOne-v0",
+    "radio": "PommeRadioCompetition-v2",
 }
+
+
+def is_radio(env_id):
+    """Whether the game of ``env_id`` has a radio (actions carry words)."""
+    return _engine.Game(env_id).game_type == constants.GameType.TeamRadio.value
+
+
+def default_features(env_id):
+    """The feature layout rows of ``env_id`` default to: ``egocentric_memory_message``
+    (which ends with the teammate's words) in radio games, else ``egocentric``."""
+    return "egocentric_memory_message" if is_radio(env_id) else "egocentric"
 
 
 def seats_of(env_id, learners, opponents, teammate):
@@ -39,7 +59,9 @@ def seats_of(env_id, learners, opponents, teammate):
     ``opponents`` is one spec for every enemy seat, or a list of one per enemy seat in
     seat order; ``teammate`` is the spec of a learner's teammate that does not learn."""
     game = _engine.Game(env_id)
-    n, team = game.num_agents, game.game_type == 2
+    n = game.num_agents
+    team = constants.GameType(game.game_type) in (constants.GameType.Team,
+                                                  constants.GameType.TeamRadio)
     if learners is None:
         learners = [0, 2] if team and teammate is None else [0]
     learners = [int(s) for s in learners]
@@ -65,13 +87,16 @@ def seats_of(env_id, learners, opponents, teammate):
 
 
 class VecEnv:
-    """``num_envs`` games of ``mode`` (``team``, ``ffa``, ``1v1`` or an env id)."""
+    """``num_envs`` games of ``mode`` (``team``, ``ffa``, ``1v1``, ``radio`` or an env
+    id); ``features=None`` is the mode's default layout (``default_features``)."""
 
     def __init__(self, num_envs, mode="team", opponents="smart_simple",
-                 features="egocentric", seed=0, learners=None, teammate=None,
+                 features=None, seed=0, learners=None, teammate=None,
                  reward="env", threads=None):
         env_id = MODES.get(mode, mode)
         self.seats = seats_of(env_id, learners, opponents, teammate)
+        if features is None:
+            features = default_features(env_id)
         self._env = _engine.VecEnv(num_envs, env_id, self.seats, features, seed,
                                    reward, threads)
         self.env_id = env_id
@@ -80,20 +105,37 @@ class VecEnv:
         self.row_len = self._env.row_len
         self.observation_shape = (self.row_len,)
         self.num_actions = _engine.NUM_ACTIONS
+        self.features = features
+        self.game_type = constants.GameType(_engine.Game(env_id).game_type)
+        #: Whether actions carry words (the radio game).
+        self.radio = self.game_type is constants.GameType.TeamRadio
+        #: One learner's action space: ``Discrete(6)``, or in the radio game the
+        #: reference's ``Tuple(Discrete(6), Discrete(8), Discrete(8))``.
+        self.action_space = spaces.action_space(self.game_type)
 
     def reset(self, seed=None):
         """Starts every game anew; the features array."""
         return self._env.reset(seed)
 
     def step(self, actions):
-        """Plays ``actions`` (ints, shape (num_envs, learners)); returns
-        ``(features, rewards, terminations, truncations)``."""
+        """Plays ``actions`` (ints, shape (num_envs, learners); in the radio game also
+        (num_envs, learners, 3), each ``[action, word, word]``); returns
+        ``(features, rewards, terminations, truncations)``. With one learner, (num_envs,)
+        (and (num_envs, 3) in the radio game) will do."""
         a = np.asarray(actions)
         if a.dtype != np.int64 and a.dtype != np.int32:
             a = a.astype(np.int64)
-        if a.ndim == 1 and len(self.learners) == 1:
-            a = a.reshape(-1, 1)
+        if len(self.learners) == 1:
+            if a.ndim == 1:
+                a = a.reshape(-1, 1)
+            elif self.radio and a.ndim == 2 and a.shape[1] == 3:
+                a = a.reshape(-1, 1, 3)
         return self._env.step(np.ascontiguousarray(a))
+
+    def observation(self, game, seat):
+        """The reference's observation dict of ``seat`` in game ``game`` now (any seat's:
+        what a hosted teammate sees, its ``message`` included), for inspection."""
+        return self._env.observation(game, seat)
 
     @property
     def final_features(self):
@@ -106,6 +148,10 @@ class VecEnv:
     @property
     def result(self):
         return self._env.result
+
+    @property
+    def messages(self):
+        return self._env.messages
 
     @property
     def threads(self):

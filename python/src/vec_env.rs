@@ -3,19 +3,24 @@
 //! per step) and engine agents in the other seats, which act inside Rust. Every step
 //! writes into numpy arrays the env owns, allocated once: the learners' feature rows, their
 //! rewards (the environment's, or the paper's shaped reward from `features::reward`),
-//! terminations, truncations and which rows were alive. A game that ends is reset at
-//! once; its last rows are kept in `final_features`.
+//! terminations, truncations, which rows were alive and, in radio games, the words each
+//! learner heard. A game that ends is reset at once; its last rows are kept in
+//! `final_features`.
 
+use crate::dicts;
 use crate::game::actions_of;
 use crate::spec;
 use agents::Agent;
 use features::reward::{RewardConfig, RewardMode, Tracker};
 use features::{Layout, Memory};
 use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods, PyUntypedArrayMethods};
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyIndexError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 use rand::SeedableRng;
-use rules::{Action, GameResult, GameRng, Observation, State, MAX_AGENTS};
+use rules::config::{RADIO_NUM_WORDS, RADIO_VOCAB_SIZE};
+use rules::state::Message;
+use rules::{Action, GameResult, GameRng, Move, Observation, State, MAX_AGENTS};
 use std::sync::Mutex;
 
 /// A seed for part `index` of something seeded by `seed` (splitmix64's finaliser), so
@@ -47,6 +52,7 @@ struct Rows<'a> {
     terminations: &'a mut [bool],
     truncations: &'a mut [bool],
     active: &'a mut [bool],
+    messages: &'a mut [u8],
     result: &'a mut u8,
 }
 
@@ -78,6 +84,9 @@ impl Slot {
     /// Starts a new game: the next board, fresh memories, trackers and agents.
     fn new_game(&mut self, shared: &Shared) {
         shared.game.reset(&mut self.state, &mut self.rng);
+        // The board generator leaves `State::radio` as the last game ended it: silence, so
+        // that no learner hears the previous game's words in its first observation.
+        self.state.send(&[None; MAX_AGENTS]);
         self.state
             .observe_all(&mut self.obs[..shared.game.num_agents()]);
         for p in self.players.iter_mut().flatten() {
@@ -101,22 +110,37 @@ impl Slot {
         }
     }
 
-    /// One step with the learners' `actions`; rewards and flags into `rows`, and a new
+    /// The words each learner hears in its current observation (its teammate's last
+    /// ones; `[0, 0]` for silence and in games without a radio) into `out`, two a learner.
+    fn heard(&self, shared: &Shared, out: &mut [u8]) {
+        for (words, &seat) in out.chunks_exact_mut(RADIO_NUM_WORDS).zip(&shared.learners) {
+            words.copy_from_slice(&self.obs[seat].message.unwrap_or_default());
+        }
+    }
+
+    /// One step with the learners' `moves`; rewards and flags into `rows`, and a new
     /// game (its first rows in `rows.features`) when this one ended.
-    fn step(&mut self, shared: &Shared, actions: &[Action], rows: Rows<'_>) {
+    fn step(&mut self, shared: &Shared, moves: &[Move], rows: Rows<'_>) {
         let n = shared.game.num_agents();
         let mut joint = [Action::Stop; MAX_AGENTS];
+        let mut messages: [Option<Message>; MAX_AGENTS] = [None; MAX_AGENTS];
         for (k, &seat) in shared.learners.iter().enumerate() {
             if self.state.agents[seat].alive {
-                joint[seat] = actions[k];
+                joint[seat] = moves[k].action;
+                messages[seat] = moves[k].message;
             }
         }
         for (seat, player) in self.players[..n].iter_mut().enumerate() {
             if let Some(p) = player {
                 if self.state.agents[seat].alive {
-                    joint[seat] = p.act(&self.obs[seat]);
+                    let play = p.play(&self.obs[seat]);
+                    joint[seat] = play.action;
+                    messages[seat] = play.message;
                 }
             }
+        }
+        if shared.game.config().rules.game_type.has_radio() {
+            self.state.send(&messages);
         }
         let outcome = self.state.step(&joint);
         self.state.observe_all(&mut self.obs[..n]);
@@ -133,6 +157,7 @@ impl Slot {
             rows.truncations.fill(false);
             self.featurize(shared, rows.features);
             self.mark_alive(shared, rows.active);
+            self.heard(shared, rows.messages);
             return;
         }
         let won = outcome.info.result == GameResult::Win;
@@ -149,6 +174,7 @@ impl Slot {
         self.new_game(shared);
         self.featurize(shared, rows.features);
         self.mark_alive(shared, rows.active);
+        self.heard(shared, rows.messages);
     }
 
     /// Which learners are alive now, so act at the next step.
@@ -169,6 +195,7 @@ struct Out {
     terminations: *mut bool,
     truncations: *mut bool,
     active: *mut bool,
+    messages: *mut u8,
     result: *mut u8,
 }
 
@@ -193,6 +220,10 @@ impl Out {
             terminations: part(self.terminations.add(cell), learners),
             truncations: part(self.truncations.add(cell), learners),
             active: part(self.active.add(cell), learners),
+            messages: part(
+                self.messages.add(cell * RADIO_NUM_WORDS),
+                learners * RADIO_NUM_WORDS,
+            ),
             result: &mut *self.result.add(i),
         }
     }
@@ -215,6 +246,7 @@ pub struct VecEnv {
     terminations: Py<PyArray2<bool>>,
     truncations: Py<PyArray2<bool>>,
     active: Py<PyArray2<bool>>,
+    messages: Py<PyArray3<u8>>,
     result: Py<PyArray1<u8>>,
     seed: u64,
 }
@@ -228,6 +260,7 @@ impl VecEnv {
             terminations: self.terminations.bind(py).data(),
             truncations: self.truncations.bind(py).data(),
             active: self.active.bind(py).data(),
+            messages: self.messages.bind(py).data(),
             result: self.result.bind(py).data(),
         }
     }
@@ -321,6 +354,7 @@ impl VecEnv {
             terminations: PyArray2::zeros(py, [num_envs, l], false).unbind(),
             truncations: PyArray2::zeros(py, [num_envs, l], false).unbind(),
             active: PyArray2::zeros(py, [num_envs, l], false).unbind(),
+            messages: PyArray3::zeros(py, [num_envs, l, RADIO_NUM_WORDS], false).unbind(),
             result: PyArray1::zeros(py, [num_envs], false).unbind(),
             shared,
             slots: Mutex::new(slots),
@@ -361,13 +395,16 @@ impl VecEnv {
                     rows.active.fill(true);
                     *rows.result = GameResult::Incomplete as u8;
                     slot.featurize(shared, rows.features);
+                    slot.heard(shared, rows.messages);
                 });
             })
         });
         Ok(self.features.bind(py).clone())
     }
 
-    /// Steps every game with `actions`, an int array of shape (num_envs, learners):
+    /// Steps every game with `actions`, an int array of shape (num_envs, learners) of
+    /// action ids, or in radio games also (num_envs, learners, 3) of `[action, word,
+    /// word]` (the learner's words go to its teammate; the first shape is silence):
     /// returns `(features, rewards, terminations, truncations)`, the env's own arrays
     /// (overwritten by the next step). A game that ended is started anew at once: its
     /// rows in `features` are the new game's, its last ones are in `final_features`.
@@ -419,11 +456,40 @@ impl VecEnv {
         self.active.bind(py).clone()
     }
 
+    /// The words each learner heard in the current rows: uint8 of shape (num_envs,
+    /// learners, 2), its teammate's last two words (`[0, 0]` for silence, and always in
+    /// games without a radio).
+    #[getter]
+    fn messages<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<u8>> {
+        self.messages.bind(py).clone()
+    }
+
     /// Per game, the reference's `Result` id of the game that ended at the last step from
     /// the first learner's side (0 win, 1 loss, 2 tie), or 3 where none ended.
     #[getter]
     fn result<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u8>> {
         self.result.bind(py).clone()
+    }
+
+    /// The reference's observation dict of `seat` in game `game` now (a learner's or an
+    /// engine agent's: what a hosted teammate sees, its `message` included), for
+    /// inspection; built on each call.
+    fn observation<'py>(
+        &mut self,
+        py: Python<'py>,
+        game: usize,
+        seat: usize,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let n = self.shared.game.num_agents();
+        let slots = lock(&mut self.slots);
+        let games = slots.len();
+        let slot = slots.get(game).ok_or_else(|| {
+            PyIndexError::new_err(format!("game {game}: this env has {games} games"))
+        })?;
+        let obs = slot.obs[..n].get(seat).ok_or_else(|| {
+            PyIndexError::new_err(format!("seat {seat}: this game has {n} agents"))
+        })?;
+        dicts::observation(py, obs, &dicts::alive_list(py, obs)?)
     }
 
     /// The learning seats.
@@ -452,30 +518,74 @@ impl VecEnv {
 }
 
 impl VecEnv {
-    /// `actions` as the engine's, checked: an integer array of shape (num_envs, learners)
-    /// of action ids 0-5.
-    fn read_actions(&mut self, actions: &Bound<'_, PyAny>) -> PyResult<Vec<Action>> {
+    /// `actions` as the engine's moves, checked: an integer array of shape (num_envs,
+    /// learners) of action ids 0-5 (silence), or in radio games (num_envs, learners, 3)
+    /// of `[action, word, word]` with words 0-7.
+    fn read_actions(&mut self, actions: &Bound<'_, PyAny>) -> PyResult<Vec<Move>> {
         let (e, l) = (lock(&mut self.slots).len(), self.shared.learners.len());
-        let raw: Vec<i64> = if let Ok(a) = actions.cast::<PyArray2<i64>>() {
-            check_shape(a.shape(), e, l)?;
-            a.readonly().as_array().iter().copied().collect()
+        let radio = self.shared.game.config().rules.game_type.has_radio();
+        let needed = if radio {
+            format!("({e}, {l}) (action ids) or ({e}, {l}, 3) ([action, word, word])")
+        } else {
+            format!("({e}, {l})")
+        };
+        let (raw, width): (Vec<i64>, usize) = if let Ok(a) = actions.cast::<PyArray2<i64>>() {
+            check_shape(a.shape(), &[e, l], &needed)?;
+            (a.readonly().as_array().iter().copied().collect(), 1)
         } else if let Ok(a) = actions.cast::<PyArray2<i32>>() {
-            check_shape(a.shape(), e, l)?;
-            a.readonly().as_array().iter().map(|&v| v as i64).collect()
+            check_shape(a.shape(), &[e, l], &needed)?;
+            (
+                a.readonly().as_array().iter().map(|&v| v as i64).collect(),
+                1,
+            )
+        } else if let Ok(a) = actions.cast::<PyArray3<i64>>() {
+            check_words_shape(a.shape(), e, l, radio, &needed)?;
+            (a.readonly().as_array().iter().copied().collect(), 3)
+        } else if let Ok(a) = actions.cast::<PyArray3<i32>>() {
+            check_words_shape(a.shape(), e, l, radio, &needed)?;
+            (
+                a.readonly().as_array().iter().map(|&v| v as i64).collect(),
+                3,
+            )
         } else {
             return Err(PyValueError::new_err(format!(
-                "actions: an int64 or int32 numpy array of shape ({e}, {l}) is needed"
+                "actions: an int64 or int32 numpy array of shape {needed} is needed"
             )));
         };
-        let mut out = Vec::with_capacity(raw.len());
-        for (i, chunk) in raw.chunks(l).enumerate() {
-            let a = actions_of(chunk, l).map_err(|err| {
+        let mut out = Vec::with_capacity(e * l);
+        for (i, game) in raw.chunks(l * width).enumerate() {
+            let mut ids = [0; MAX_AGENTS];
+            for (id, &raw) in ids.iter_mut().zip(game.iter().step_by(width)) {
+                *id = raw;
+            }
+            let a = actions_of(&ids[..l], l).map_err(|err| {
                 Python::attach(|py| PyValueError::new_err(format!("game {i}: {}", err.value(py))))
             })?;
-            out.extend_from_slice(&a[..l]);
+            for (k, &action) in a[..l].iter().enumerate() {
+                let message = if width == 1 {
+                    None
+                } else {
+                    let word = |j: usize| word_of(game[k * width + j], i, k, j);
+                    Some([word(1)?, word(2)?])
+                };
+                out.push(Move { action, message });
+            }
         }
         Ok(out)
     }
+}
+
+/// Word `j` of learner `k`'s action in game `i`, checked to be in the vocabulary.
+fn word_of(w: i64, i: usize, k: usize, j: usize) -> PyResult<u8> {
+    u8::try_from(w)
+        .ok()
+        .filter(|&w| w < RADIO_VOCAB_SIZE)
+        .ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "game {i}: actions[{k}][{j}]: word {w} is outside 0..={}",
+                RADIO_VOCAB_SIZE - 1
+            ))
+        })
 }
 
 /// The slots, without locking (`&mut` proves no one else holds them).
@@ -483,13 +593,32 @@ fn lock(slots: &mut Mutex<Vec<Slot>>) -> &mut Vec<Slot> {
     slots.get_mut().unwrap_or_else(|e| e.into_inner())
 }
 
-fn check_shape(shape: &[usize], e: usize, l: usize) -> PyResult<()> {
-    if shape != [e, l] {
+/// Refuses an actions array whose shape is not `want`, saying what is `needed`.
+fn check_shape(shape: &[usize], want: &[usize], needed: &str) -> PyResult<()> {
+    if shape != want {
         let given: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
         return Err(PyValueError::new_err(format!(
-            "actions: shape ({}), this env needs ({e}, {l})",
+            "actions: shape ({}), this env needs {needed}",
             given.join(", ")
         )));
     }
     Ok(())
+}
+
+/// [`check_shape`] for an array with words, which only radio games take.
+fn check_words_shape(
+    shape: &[usize],
+    e: usize,
+    l: usize,
+    radio: bool,
+    needed: &str,
+) -> PyResult<()> {
+    if !radio {
+        let given: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
+        return Err(PyValueError::new_err(format!(
+            "actions: shape ({}): words are sent only in radio games, this env needs {needed}",
+            given.join(", ")
+        )));
+    }
+    check_shape(shape, &[e, l, 1 + RADIO_NUM_WORDS], needed)
 }

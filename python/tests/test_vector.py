@@ -117,3 +117,95 @@ def test_the_example_steps_a_vec_env():
     sys.argv = [str(example), "--steps", "2000"]
     stats = runpy.run_path(str(example), run_name="__main__")["STATS"]
     assert stats["steps"] == 2000 and stats["games_ended"] > 0
+
+
+# -- the radio game -------------------------------------------------------------------------
+
+def radio_space():
+    """The reference's radio action space."""
+    from gymnasium.spaces import Discrete, Tuple
+    return Tuple((Discrete(6), Discrete(8), Discrete(8)))
+
+
+def one_hot(words):
+    """The message block of an egocentric_memory_message row for ``words``."""
+    block = np.zeros(16, np.float32)
+    if tuple(words) != (0, 0):
+        block[words[0]] = block[8 + words[1]] = 1.0
+    return block
+
+
+def test_radio_words_of_a_learner_reach_its_teammates_next_rows():
+    env = pommer.VecEnv(3, "radio", opponents="static", seed=1)
+    assert env.env_id == "PommeRadioCompetition-v2" and env.learners == [0, 2]
+    assert env.features == "egocentric_memory_message" and env.row_len == 1659
+    assert env.action_space == radio_space()
+    f = env.reset()
+    assert f.shape == (3, 2, 1659) and (env.messages == 0).all() and (f[:, :, -16:] == 0).all()
+    actions = np.zeros((3, 2, 3), dtype=np.int64)
+    actions[:, 0, 1:] = [[1, 2], [7, 0], [0, 5]]   # seat 0's words, per game
+    actions[:, 1, 1:] = [[3, 6], [4, 4], [0, 0]]   # seat 2's
+    f, *_ = env.step(actions)
+    # Seat 2 (learner 1) hears seat 0's words, seat 0 hears seat 2's.
+    assert env.messages[:, 1].tolist() == [[1, 2], [7, 0], [0, 5]]
+    assert env.messages[:, 0].tolist() == [[3, 6], [4, 4], [0, 0]]
+    for i in range(3):
+        for k in range(2):
+            assert np.array_equal(f[i, k, -16:], one_hot(env.messages[i, k]))
+    assert env.observation(0, 2)["message"] == (1, 2)
+    assert env.observation(1, 0)["message"] == (4, 4)
+    # A new game starts silent, whatever the last one's words were.
+    f = env.reset()
+    assert (env.messages == 0).all() and (f[:, :, -16:] == 0).all()
+    f, *_ = env.step(actions)
+    assert env.messages[:, 1].tolist() == [[1, 2], [7, 0], [0, 5]]
+    # Action ids alone are silence; int32 as well as int64; one learner's (num_envs, 3).
+    f, *_ = env.step(np.zeros((3, 2), dtype=np.int32))
+    assert (env.messages == 0).all() and (f[:, :, -16:] == 0).all()
+    solo = pommer.VecEnv(2, "radio", opponents="static", learners=[1], teammate="static")
+    solo.reset()
+    solo.step(np.array([[0, 6, 1], [0, 2, 3]]))
+    assert [solo.observation(i, 3)["message"] for i in range(2)] == [(6, 1), (2, 3)]
+
+
+def test_radio_words_of_a_talking_engine_teammate_reach_the_learner():
+    def heard(teammate, seed):
+        env = pommer.VecEnv(4, "radio", opponents="simple", learners=[0], teammate=teammate,
+                            seed=seed)
+        f = env.reset()
+        out = []
+        for _ in range(40):
+            f, *_ = env.step(np.zeros((4, 1), dtype=np.int64))
+            for i in range(4):
+                assert np.array_equal(f[i, 0, -16:], one_hot(env.messages[i, 0]))
+                # What the learner's row holds is what the teammate sent.
+                assert env.observation(i, 0)["message"] == tuple(env.messages[i, 0])
+            out.append(env.messages.copy())
+        return np.array(out)
+
+    talk = heard("talker", 5)
+    assert len({tuple(m) for m in talk.reshape(-1, 2)}) > 20   # random words, 64 pairs
+    assert np.array_equal(talk, heard("talker", 5))           # the same seed, the same words
+    assert (heard("simple", 5) == 0).all()                     # SimpleAgent is silent
+
+
+def test_radio_actions_are_checked():
+    env = pommer.VecEnv(2, "radio", opponents="static")
+    env.reset()
+    bad = np.zeros((2, 2, 3), dtype=np.int64)
+    bad[1, 0, 2] = 8
+    with pytest.raises(ValueError, match=r"game 1: actions\[0\]\[2\]: word 8 is outside 0\.\.=7"):
+        env.step(bad)
+    bad[1, 0, 2], bad[0, 1, 1] = 0, -1
+    with pytest.raises(ValueError, match=r"game 0: actions\[1\]\[1\]: word -1 is outside 0\.\.=7"):
+        env.step(bad)
+    bad[0, 1] = [6, 0, 0]
+    with pytest.raises(ValueError, match=r"game 0: actions\[1\]: 6 is not an action"):
+        env.step(bad)
+    with pytest.raises(ValueError, match=r"shape \(2, 2, 2\), this env needs \(2, 2\) "
+                                         r"\(action ids\) or \(2, 2, 3\)"):
+        env.step(np.zeros((2, 2, 2), dtype=np.int64))
+    team = pommer.VecEnv(2, "team", opponents="static")
+    team.reset()
+    with pytest.raises(ValueError, match="words are sent only in radio games"):
+        team.step(np.zeros((2, 2, 3), dtype=np.int64))
