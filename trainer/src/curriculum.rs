@@ -32,11 +32,12 @@ pub fn canonical_opponent(name: &str) -> Result<String, String> {
         "ss-nb" | "ss_nb" | "ssnb" | "smart_simple_nobomb" => "smart_simple_nobomb",
         "ppo-18" | "ppo18" | "ppo_18" => "ppo18",
         other => {
-            if agents::registry::AGENTS.iter().any(|(n, _)| *n == other) {
+            if agents::registry::known(other) {
                 other
             } else {
                 let known: Vec<&str> = agents::registry::AGENTS
                     .iter()
+                    .chain(&agents::registry::PLANNERS)
                     .map(|(n, _)| *n)
                     .chain(["ppo18"])
                     .collect();

@@ -9,7 +9,7 @@ use rand::SeedableRng;
 use std::fmt;
 
 /// The names [`create`] knows, with what each is.
-pub const AGENTS: [(&str, &str); 7] = [
+pub const AGENTS: [(&str, &str); 6] = [
     ("static", "always Stop"),
     ("random", "uniform over the six actions"),
     ("simple", "the reference SimpleAgent, exactly"),
@@ -25,11 +25,21 @@ pub const AGENTS: [(&str, &str); 7] = [
         "talker",
         "random, sending two random words with each action in radio games",
     ),
-    (
-        "search",
-        "plans with the engine: rollouts of SimpleAgents from its own observation, per move within --search-ms",
-    ),
 ];
+
+/// Agents that plan with the engine, spending milliseconds of CPU per move: [`create`]
+/// makes them (for `pommer battle`, the trainer's opponents and evaluations), but the
+/// server does not host them yet, as every hosted agent must have its CPU bounded per
+/// client first.
+pub const PLANNERS: [(&str, &str); 1] = [(
+    "search",
+    "plans with the engine: rollouts of SimpleAgents from its own observation, per move within --search-ms",
+)];
+
+/// Whether [`create`] knows `name`.
+pub fn known(name: &str) -> bool {
+    AGENTS.iter().chain(&PLANNERS).any(|(n, _)| *n == name)
+}
 
 /// Settings of the agents that have any (from the command line of whoever hosts them).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -52,7 +62,7 @@ pub struct UnknownAgent(pub String);
 
 impl fmt::Display for UnknownAgent {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let names: Vec<&str> = AGENTS.iter().map(|(n, _)| *n).collect();
+        let names: Vec<&str> = AGENTS.iter().chain(&PLANNERS).map(|(n, _)| *n).collect();
         write!(
             f,
             "unknown agent '{}': known agents are {}",
@@ -95,9 +105,11 @@ mod tests {
 
     #[test]
     fn every_listed_name_creates_an_agent_and_others_are_refused_with_the_list() {
-        for (name, _) in AGENTS {
+        for (name, _) in AGENTS.iter().chain(&PLANNERS) {
             assert!(create(name, 1).is_ok(), "{name}");
+            assert!(known(name));
         }
+        assert!(!known("simpel"));
         let err = create("simpel", 1).err().unwrap().to_string();
         assert_eq!(
             err,

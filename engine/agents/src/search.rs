@@ -29,7 +29,7 @@ use rules::forward;
 use rules::item::Item;
 use rules::observation::Observation;
 use rules::state::State;
-use rules::Board;
+use rules::{Board, Position};
 use std::time::{Duration, Instant};
 
 /// The per-move budget when none is given (`--search-ms`).
@@ -68,7 +68,11 @@ pub struct SearchAgent {
     /// The strongest blast each seat was seen to lay.
     blast: [u8; MAX_AGENTS],
     /// The bombs in view last step, to tell new ones (and whose they are).
-    seen_bombs: Vec<rules::Position>,
+    seen_bombs: Vec<Position>,
+    /// Where each enemy was last seen (to go and find it when none is in view).
+    last_seen: [Option<Position>; MAX_AGENTS],
+    /// This move's targets: the enemies in view, or where they were last seen.
+    targets: Vec<Position>,
     root: State,
     sim: State,
     obs: Observation,
@@ -91,6 +95,8 @@ impl SearchAgent {
             memory: unseen(11),
             blast: [2; MAX_AGENTS],
             seen_bombs: Vec::new(),
+            last_seen: [None; MAX_AGENTS],
+            targets: Vec::new(),
             root: State::blank(rules::Config::team().rules, 11),
             sim: State::blank(rules::Config::team().rules, 11),
             obs: Observation::empty(11),
@@ -125,6 +131,32 @@ impl SearchAgent {
         }
         self.seen_bombs.clear();
         self.seen_bombs.extend(obs.bombs.iter().map(|b| b.position));
+        for p in obs.board.positions() {
+            if let Some(seat) = obs.board.get(p).agent_seat() {
+                self.last_seen[seat.min(MAX_AGENTS - 1)] = Some(p);
+            }
+        }
+        for (seat, seen) in self.last_seen.iter_mut().enumerate() {
+            if !obs.alive.contains(&Item::agent(seat)) {
+                *seen = None;
+            }
+        }
+        // The enemies in view, else where the living ones were last seen.
+        self.targets.clear();
+        let in_view = |e: &Item| obs.board.cells().contains(&(*e as u8));
+        let pick = |all: bool| {
+            obs.enemies
+                .iter()
+                .filter(move |e| obs.alive.contains(e) && (all || in_view(e)))
+                .filter_map(|e| e.agent_seat())
+        };
+        let seats: Vec<usize> = if pick(false).next().is_some() {
+            pick(false).collect()
+        } else {
+            pick(true).collect()
+        };
+        self.targets
+            .extend(seats.into_iter().filter_map(|s| self.last_seen[s]));
     }
 
     /// The world as the agent believes it (see the module's doc), into `self.root`.
@@ -162,6 +194,9 @@ impl SearchAgent {
             m.reset();
         }
         let team = self.sim.teammate(seat);
+        // Bits of the observer's side, to tell a kill from an enemy's own mistake (a model
+        // of SimpleAgent blows itself up more often than the opponents this plays).
+        let ours = (1u8 << seat) | team.agent_seat().map_or(0, |t| 1 << t);
         let start = Snapshot::of(&self.sim, seat);
         let mut score = 0.0;
         let mut weight = 1.0;
@@ -190,13 +225,16 @@ impl SearchAgent {
             steps += 1;
             for (s, (was, now)) in before.iter().zip(&self.sim.agents).enumerate() {
                 if was.alive && !now.alive {
+                    let ours_lit = self.sim.flame_owners(now.position) & ours != 0;
                     score += weight
                         * if s == seat {
                             -1.0
                         } else if Item::agent(s) == team {
                             -0.5
+                        } else if ours_lit {
+                            0.8
                         } else {
-                            0.7
+                            0.1
                         };
                 }
             }
@@ -206,7 +244,7 @@ impl SearchAgent {
             weight *= GAMMA;
         }
         if self.sim.agents[seat].alive {
-            score += weight * start.progress(&self.sim, seat);
+            score += weight * start.progress(&self.sim, seat, &self.targets);
         }
         (score, steps)
     }
@@ -232,20 +270,16 @@ impl Snapshot {
     }
 
     /// The small rewards of a rollout that ends with the observer alive: powers gained,
-    /// wood burnt, and nearness to the nearest living enemy (the pressure that turns
-    /// ties against passive opponents into wins).
-    fn progress(&self, s: &State, seat: usize) -> f64 {
+    /// wood burnt, and nearness to the nearest of `targets` (the enemies, see
+    /// [`SearchAgent::remember`]: the pressure that turns ties against passive opponents
+    /// into wins).
+    fn progress(&self, s: &State, seat: usize, targets: &[Position]) -> f64 {
         let a = &s.agents[seat];
         let powers = f64::from(a.ammo.saturating_sub(self.ammo))
             + f64::from(a.blast_strength.saturating_sub(self.blast))
             + if a.can_kick && !self.kick { 1.0 } else { 0.0 };
         let burnt = f64::from(self.wood.saturating_sub(wood(&s.board)));
-        let enemies = s.enemies(seat);
-        let nearest = s
-            .alive_seats()
-            .filter(|&e| enemies.contains(&Item::agent(e)))
-            .map(|e| s.agents[e].position.manhattan(a.position))
-            .min();
+        let nearest = targets.iter().map(|t| t.manhattan(a.position)).min();
         let size = f64::from(s.board.size());
         let near = nearest.map_or(0.0, |d| 1.0 - f64::from(d) / (2.0 * size));
         0.05 * powers + 0.01 * burnt + 0.05 * near
@@ -327,5 +361,85 @@ impl Agent for SearchAgent {
         self.memory.cells_mut().fill(Item::Fog as u8);
         self.blast = [2; MAX_AGENTS];
         self.seen_bombs.clear();
+        self.last_seen = [None; MAX_AGENTS];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rules::{Config, Game};
+
+    /// The moves of a `search` agent in seat 0 of a Team game against SimpleAgents, and
+    /// its stats.
+    fn moves(seed: u64, steps: usize) -> (Vec<Action>, SearchStats) {
+        let game = Game::new(Config::team()).unwrap();
+        let mut state = game.new_initial_state(seed);
+        let mut me = SearchAgent::new(2, seed);
+        let mut others: Vec<SimpleAgent> = (1..4).map(|s| SimpleAgent::from_seed(s)).collect();
+        let mut obs = Observation::empty(state.board.size());
+        let mut played = Vec::new();
+        for _ in 0..steps {
+            let mut actions = [Action::Stop; MAX_AGENTS];
+            for seat in 0..4 {
+                if state.agents[seat].alive {
+                    state.observe_into(seat, &mut obs);
+                    actions[seat] = if seat == 0 {
+                        me.act(&obs)
+                    } else {
+                        others[seat - 1].act(&obs)
+                    };
+                }
+            }
+            played.push(actions[0]);
+            if state.step(&actions).done || !state.agents[0].alive {
+                break;
+            }
+        }
+        (played, me.stats())
+    }
+
+    #[test]
+    fn moves_are_a_function_of_the_seed_and_never_suicidal() {
+        let (a, stats) = moves(11, 60);
+        let (b, _) = moves(11, 60);
+        if stats.cut_short == 0 {
+            assert_eq!(a, b, "the same seed, the same moves");
+        }
+        assert!(stats.rollouts > stats.moves, "{stats:?}");
+        assert!(
+            stats.steps
+                <= stats.moves * 2 * u64::from(STEPS_PER_MS) + u64::from(DEPTH) * stats.moves
+        );
+    }
+
+    #[test]
+    fn beside_a_bomb_about_to_blow_it_takes_the_one_way_out() {
+        // A corridor (0,0)..(0,3) turning down at (1,3), (2,3); a bomb of blast 5 at
+        // (0,0) blows in 3 steps; the agent at (0,1) lives only by going right at once.
+        let mut state = State::blank(Config::team().rules, 11);
+        for p in state.board.positions().collect::<Vec<_>>() {
+            state.board.set(p, Item::Rigid);
+        }
+        for p in [(0, 0), (0, 1), (0, 2), (0, 3), (1, 3), (2, 3)] {
+            state.board.set(Position::new(p.0, p.1), Item::Passage);
+        }
+        state.board.set(Position::new(0, 0), Item::Bomb);
+        state.bombs.push(rules::Bomb {
+            position: Position::new(0, 0),
+            bomber: 1,
+            life: 3,
+            blast_strength: 5,
+            moving: None,
+        });
+        state.place_agent(0, Position::new(0, 1));
+        for seat in 1..4 {
+            state.agents[seat].alive = false;
+        }
+        let mut obs = Observation::empty(11);
+        state.observe_into(0, &mut obs);
+        let blocked = safety::suicidal_actions(&obs);
+        assert_eq!(blocked.iter().filter(|&&b| !b).count(), 1, "{blocked:?}");
+        assert_eq!(SearchAgent::new(2, 1).act(&obs), Action::Right);
     }
 }
