@@ -29,6 +29,9 @@ use rules::item::Item;
 use rules::observation::Observation;
 use rules::position::Position;
 
+mod cells;
+use cells::Cells;
+
 /// How far (Manhattan) the reference's search looks.
 const DEPTH: i32 = 10;
 /// How many of the last "uninteresting" positions the agent avoids returning to.
@@ -42,22 +45,22 @@ const _: () = assert!(MAX_BOARD_SIZE + 2 <= STRIDE && PADDED <= 256);
 const STANDARD_SIZE: usize = 11;
 /// The id the padded board holds off the board (no item has it; nothing walks onto it).
 const BORDER: u8 = 15;
-/// The search keeps a level per cell: distance + 1 for cells reached, or one of two marks.
-/// This one for a cell the search does not hold at all (absent from the reference's
-/// `dist`); it compares below every level reached.
-const ABSENT: u8 = 0;
-/// Search level of a cell the search holds but has not reached (the reference's `np.inf`).
-const UNREACHED: u8 = u8::MAX;
-/// Per id (and [`BORDER`]): the search level a cell starts at, [`ABSENT`] for the ids the
-/// search leaves out (fog, rigid walls, flames; the border is never scanned).
-const START_LEVEL: [u8; 16] = {
-    let mut t = [UNREACHED; 16];
-    t[Item::Fog as usize] = ABSENT;
-    t[Item::Rigid as usize] = ABSENT;
-    t[Item::Flames as usize] = ABSENT;
-    t[BORDER as usize] = ABSENT;
-    t
-};
+/// The search's distances that decisions read cell by cell, with the paths to them: the
+/// nearest enemy (3), power-up (2) and wood (1, 2), the adjacent enemy (1). The search
+/// follows cells in the reference's order up to this distance; beyond it only which cells
+/// lie within which distance, and how many ties its draws settle, matter.
+const NEAR: u8 = 3;
+/// Cells within distance [`NEAR`] of a cell (a diamond), and one more for the write past
+/// the last.
+const NEAR_ROOM: usize = 32;
+const _: () = assert!(NEAR_ROOM > 2 * (NEAR as usize) * (NEAR as usize + 1) + 1);
+/// Room for the ties met within distance [`NEAR`] (a cell is reached again at most once
+/// from each of its other neighbours), and for the write past the last; a power of two,
+/// so that indices wrap without a test.
+const NEAR_TIE_ROOM: usize = 128;
+const _: () = assert!(NEAR_TIE_ROOM > 3 * NEAR_ROOM);
+/// Distances the search can reach: one more than the cells of the largest board.
+const MAX_LEVELS: usize = MAX_BOARD_SIZE * MAX_BOARD_SIZE + 1;
 /// Per id (and [`BORDER`]): whether an agent may walk onto it before enemies are taken out
 /// (`position_is_passable`: an agent, a power-up or a passage).
 const WALKABLE: [bool; 16] = {
@@ -289,7 +292,7 @@ struct SeenBomb {
 }
 
 /// The working memory of one decision, on the padded board: the observation's cells, the
-/// breadth-first search's levels and predecessors, and the bombs.
+/// breadth-first search's distances and predecessors, and the bombs.
 #[derive(Clone)]
 struct Search {
     /// Cells per side of the board.
@@ -303,14 +306,33 @@ struct Search {
     ids: [u8; PADDED],
     /// Per id: whether an agent may walk onto it (walkable and not an enemy).
     passable: [bool; 16],
-    /// Search level per padded cell: distance + 1, [`ABSENT`] outside the search,
-    /// [`UNREACHED`] for cells it holds but did not reach.
+    /// The enemies' ids, padded to three with AgentDummy's (which is not walkable).
+    enemies: [u8; 3],
+    /// The cells the search holds (the reference's `dist`: the window, less fog, rigid
+    /// walls and flames), those of them it expands once reached (the passable ones), and
+    /// the passages among them.
+    held: Cells,
+    open: Cells,
+    passage: Cells,
+    /// `within[d]`: the cells the search reached at distance `d` or less, for every
+    /// distance up to the largest (empty when the agent's own cell is not held).
+    within: ArrayVec<Cells, MAX_LEVELS>,
+    /// The cells reached within distance [`NEAR`] (the first `near_len`), in the order the
+    /// search reached them.
+    near: [u8; NEAR_ROOM],
+    near_len: u8,
+    /// Distance + 1 per padded cell of `near`, 0 elsewhere (but in cell 0, which nothing
+    /// reads).
     level: [u8; PADDED],
-    /// Predecessor on the search's path per padded cell (the reference's `prev`), set for
-    /// the cells reached (the others hold stale values that nothing reads).
+    /// Predecessor on the search's path per padded cell of `near` (the reference's `prev`;
+    /// the others hold stale values that nothing reads).
     prev: [u8; PADDED],
     /// The search's FIFO queue; also the flood fill's stack.
     queue: [u8; PADDED],
+    /// The ties met within distance [`NEAR`] in the order the search met them: a cell
+    /// reached again at its own distance (high byte) from another predecessor (low byte),
+    /// each settled by one draw after the search.
+    ties: [u16; NEAR_TIE_ROOM],
     /// Flood-fill marks of [`Search::is_stuck`].
     seen: [bool; PADDED],
     /// Bombs in view, row-major, one per cell.
@@ -326,9 +348,17 @@ impl Search {
             me_col: 0,
             ids: [BORDER; PADDED],
             passable: WALKABLE,
-            level: [ABSENT; PADDED],
+            enemies: [Item::AgentDummy as u8; 3],
+            held: Cells::EMPTY,
+            open: Cells::EMPTY,
+            passage: Cells::EMPTY,
+            within: ArrayVec::new(),
+            near: [0; NEAR_ROOM],
+            near_len: 0,
+            level: [0; PADDED],
             prev: [0; PADDED],
             queue: [0; PADDED],
+            ties: [0; NEAR_TIE_ROOM],
             seen: [false; PADDED],
             bombs: ArrayVec::new(),
         }
@@ -363,8 +393,10 @@ impl Search {
         self.me_col = obs.position.col;
         self.me = cell(self.me_row as usize, self.me_col as usize);
         self.passable = WALKABLE;
-        for &e in &obs.enemies {
+        self.enemies = [Item::AgentDummy as u8; 3];
+        for (slot, &e) in self.enemies.iter_mut().zip(&obs.enemies) {
             self.passable[e as usize] = false;
+            *slot = e as u8;
         }
 
         // Row-major, one bomb per cell (the later in state order wins, as in the dense
@@ -403,16 +435,47 @@ impl Search {
     /// The scan window is `max(0, x - depth) .. min(size, x + depth)` per axis: it stops
     /// one short of `x + depth`, so a cell exactly `depth` rows below (or columns right of)
     /// the agent is left out. Cells that cannot be walked onto get a distance but are not
-    /// expanded (the reference queues them and skips them when taken out; here they are
-    /// not queued, which leaves the order of the others unchanged). When a cell is reached
-    /// again at its own distance, one `random() < 0.5` draw decides whether the new
-    /// predecessor replaces the old.
+    /// expanded. When a cell is reached again at its own distance, one `random() < 0.5`
+    /// draw decides whether the new predecessor replaces the old.
+    ///
+    /// The reference's FIFO is followed cell by cell up to distance [`NEAR`], the only
+    /// predecessors any decision walks back along, with each tie's draw settling it in
+    /// the reference's order (all of them come before any tie farther out: the queue
+    /// holds the cells by distance). Farther out, the search goes a whole distance at a
+    /// time over [`Cells`], and the ties there, whose draws settle predecessors that
+    /// nothing reads, are only counted, then drawn: the generator ends where the
+    /// reference's does.
     ///
     /// (The reference also keeps each item's cells in a dict, with the agent's own cell
     /// added to the bombs' list when a bomb lies under it; the queries below walk the
     /// cells in the same orders instead, and nothing reads the bombs' list.)
     fn dijkstra<R: AgentRng>(&mut self, rng: &mut R) {
-        self.level = [ABSENT; PADDED];
+        for &q in &self.near[..self.near_len as usize] {
+            self.level[q as usize] = 0;
+        }
+        self.near_len = 0;
+        self.within.clear();
+        self.hold_window();
+        let me = self.me as u8;
+        if !self.held.has(me) {
+            return;
+        }
+        let ties = self.search_near(me);
+        for &tie in &self.ties[..ties] {
+            let (q, p) = ((tie >> 8) as u8, tie as u8);
+            let replace = rng.random() < 0.5;
+            self.prev[if replace { q as usize } else { 0 }] = p;
+        }
+        for _ in 0..self.search_far(me) {
+            rng.random();
+        }
+    }
+
+    /// The search's cells: [`Search::held`], [`Search::open`] and [`Search::passage`].
+    fn hold_window(&mut self) {
+        let mut held = [0u16; 16];
+        let mut open = [0u16; 16];
+        let mut passage = [0u16; 16];
         let n = self.size as i32;
         let (mx, my) = (self.me_row as i32, self.me_col as i32);
         let (c0, c1) = ((my - DEPTH).max(0), (my + DEPTH).min(n));
@@ -423,50 +486,127 @@ impl Search {
             if lo >= hi {
                 continue;
             }
-            let base = cell(r as usize, 0);
-            for p in base + lo as usize..base + hi as usize {
-                self.level[p] = START_LEVEL[self.ids[p] as usize];
-            }
+            // Padded columns lo + 1 ..= hi of padded row r + 1.
+            let window = ((1u32 << (hi + 1)) - (1u32 << (lo + 1))) as u16;
+            let start = cell(r as usize, 0) - 1;
+            let ids: &[u8; STRIDE] = self.ids[start..start + STRIDE]
+                .try_into()
+                .expect("a padded row");
+            let c = cells::classify(ids, self.enemies);
+            held[r as usize + 1] = c.held & window;
+            open[r as usize + 1] = c.open;
+            passage[r as usize + 1] = c.passage;
         }
+        self.held = Cells::from_rows(&held);
+        self.open = Cells::from_rows(&open);
+        self.passage = Cells::from_rows(&passage);
+    }
 
-        let me = self.me;
-        if self.level[me] == ABSENT {
-            return;
-        }
-        self.level[me] = 1;
-        let mut tail = 0;
-        if self.passable_at(me) {
-            self.queue[0] = me as u8;
-            tail = 1;
-        }
-        // FIFO with unit steps: a cell's first distance is final, so each cell enters the
-        // queue at most once. ABSENT (0) never compares equal to or above a level reached.
+    /// The reference's FIFO from the agent's (held) cell through the cells at distance
+    /// below [`NEAR`]: distances and predecessors of the cells within `NEAR`, listed in
+    /// [`Search::near`]. Returns how many ties it wrote to [`Search::ties`].
+    ///
+    /// Branch-free (first visits and ties are the common cases that are hard to
+    /// predict): every neighbour is written to the queue's, the near cells' and the ties'
+    /// next places, which count it only when it is one, and the level and predecessor of
+    /// a cell that is not a first visit go to cell 0, a corner of the border that nothing
+    /// reads. Levels are 0 off the near cells ([`Search::dijkstra`] clears the last
+    /// search's first), so a level of 0 means not yet reached.
+    fn search_near(&mut self, me: u8) -> usize {
+        self.level[me as usize] = 1;
+        self.near[0] = me;
+        let mut found = 1;
+        self.queue[0] = me;
+        let mut tail = self.open.has(me) as usize;
         let mut head = 0;
+        let mut ties = 0;
         while head < tail {
-            let p = self.queue[head] as usize;
-            head += 1;
-            let val = self.level[p] + 1;
-            for q in [p - STRIDE, p + STRIDE, p - 1, p + 1] {
-                // Branch-free first visits (the common case that is hard to predict).
-                let l = self.level[q];
-                let first = val < l;
-                self.level[q] = if first { val } else { l };
-                self.prev[q] = if first { p as u8 } else { self.prev[q] };
-                self.queue[tail] = q as u8;
-                tail += (first & self.passable_at(q)) as usize;
-                if val == l && rng.random() < 0.5 {
-                    self.prev[q] = p as u8;
-                }
+            let p = self.queue[head];
+            let val = self.level[p as usize] + 1;
+            if val > NEAR + 1 {
+                break;
             }
+            head += 1;
+            for q in [
+                p.wrapping_sub(STRIDE as u8),
+                p.wrapping_add(STRIDE as u8),
+                p.wrapping_sub(1),
+                p.wrapping_add(1),
+            ] {
+                let l = self.level[q as usize];
+                let first = (l == 0) & self.held.has(q);
+                let slot = if first { q as usize } else { 0 };
+                self.level[slot] = val;
+                self.prev[slot] = p;
+                self.near[found % NEAR_ROOM] = q;
+                found += first as usize;
+                self.queue[tail % PADDED] = q;
+                tail += (first & self.open.has(q)) as usize;
+                self.ties[ties % NEAR_TIE_ROOM] = (q as u16) << 8 | p as u16;
+                ties += (l == val) as usize;
+            }
+        }
+        self.near_len = found as u8;
+        ties
+    }
+
+    /// The whole search a distance at a time over [`Cells`]: `within` for every distance.
+    /// Returns how many ties the reference's FIFO meets beyond [`NEAR`].
+    ///
+    /// A cell at distance `d` is reached once from each expanded neighbour at `d - 1`,
+    /// the first time a first visit and every other time a tie. Neighbours lie one
+    /// distance apart (the board's cells alternate in colour like a chessboard, and every
+    /// step changes it), so each pair of neighbouring expanded cells beyond `NEAR - 1`
+    /// is one visit of the farther, and a cell that is not expanded is visited by those
+    /// of its expanded neighbours that are nearer.
+    fn search_far(&mut self, me: u8) -> u32 {
+        let mut reached = Cells::single(me);
+        let mut expand = reached.and(self.open);
+        self.within.push(reached);
+        loop {
+            let next = expand.neighbours().and(self.held).and_not(reached);
+            if next.is_empty() {
+                break;
+            }
+            reached = reached.or(next);
+            self.within.push(reached);
+            expand = next.and(self.open);
+        }
+        let Some(&near) = self.within.get(NEAR as usize) else {
+            return 0;
+        };
+        let far = reached.and_not(near);
+        let expanded = reached.and(self.open);
+        let mut visits = expanded
+            .and_not(self.within[NEAR as usize - 1])
+            .adjacent_pairs();
+        for q in far.and_not(self.open).iter() {
+            let d = (NEAR as usize + 1..self.within.len())
+                .find(|&d| self.within[d].has(q))
+                .expect("a far cell lies within some distance");
+            let nearer = expanded.and(self.within[d - 1]).and_not(self.within[d - 2]);
+            visits += Cells::single(q).neighbours().and(nearer).len();
+        }
+        visits - far.len()
+    }
+
+    /// Whether the search reached padded cell `p` at distance `d` or less.
+    #[inline]
+    fn within(&self, p: usize, d: u8) -> bool {
+        match self.within.last() {
+            None => false,
+            Some(all) => self.within.get(d as usize).unwrap_or(all).has(p as u8),
         }
     }
 
-    /// The search distance of padded cell `p`, `None` when the search holds it but did not
-    /// reach it or does not hold it.
+    /// The cells reached within distance `d` ≤ [`NEAR`] with their distances, in the
+    /// order the search reached them.
     #[inline]
-    fn reached(&self, p: usize) -> Option<u8> {
-        let l = self.level[p];
-        (l != ABSENT && l != UNREACHED).then(|| l - 1)
+    fn near_within(&self, d: u8) -> impl Iterator<Item = (u8, u8)> + '_ {
+        self.near[..self.near_len as usize]
+            .iter()
+            .map(|&p| (p, self.level[p as usize] - 1))
+            .filter(move |&(_, dist)| dist <= d)
     }
 
     /// The reference's `_directions_in_range_of_bomb`: for each bomb the search reaches
@@ -483,9 +623,8 @@ impl Search {
         let mut ret = UnsafeDirections::new();
         let (x, y) = (self.me_row, self.me_col);
         for b in &self.bombs {
-            match self.reached(b.cell as usize) {
-                Some(d) if d <= b.strength => {}
-                _ => continue,
+            if !self.within(b.cell as usize, b.strength) {
+                continue;
             }
             if b.cell as usize == self.me {
                 for direction in [Action::Right, Action::Left, Action::Up, Action::Down] {
@@ -597,10 +736,8 @@ impl Search {
     /// The reference's `_is_adjacent_enemy`: an enemy one search step away (so on a
     /// neighbouring cell).
     fn is_adjacent_enemy(&self, enemies: &[Item]) -> bool {
-        NEIGHBOURS.iter().any(|&d| {
-            let p = step(self.me, d);
-            self.reached(p) == Some(1) && enemies.iter().any(|&e| e as u8 == self.ids[p])
-        })
+        self.near_within(1)
+            .any(|(p, d)| d == 1 && enemies.iter().any(|&e| e as u8 == self.ids[p as usize]))
     }
 
     /// The reference's `_maybe_bomb`: with ammo, whether some reachable passage lies
@@ -609,66 +746,47 @@ impl Search {
     /// The reference iterates `items.get(Passage)`, which is `None`, and would raise, when
     /// the search holds no passage; here no passage simply means no way out (false).
     fn maybe_bomb(&self, ammo: u8, blast_strength: u8) -> bool {
-        if ammo < 1 {
+        let Some(&all) = self.within.last() else {
             return false;
-        }
-        let n = self.size as usize;
-        (0..n).any(|r| {
-            (cell(r, 0)..cell(r, 0) + n).any(|p| {
-                if self.ids[p] != Item::Passage as u8 {
-                    return false;
-                }
-                let Some(d) = self.reached(p) else {
-                    return false;
-                };
-                let (pr, pc) = row_col(p);
-                d > blast_strength || (pr != self.me_row && pc != self.me_col)
-            })
-        })
+        };
+        let blast = self
+            .within
+            .get(blast_strength as usize)
+            .unwrap_or(&all)
+            .and(Cells::cross(self.me / STRIDE, self.me % STRIDE));
+        ammo >= 1 && !self.passage.and(all).and_not(blast).is_empty()
     }
 
     /// The reference's `_nearest_position` followed by `_get_direction_towards_position`:
-    /// the first step towards the nearest cell holding one of `objs` within `radius`
-    /// search steps.
+    /// the first step towards the nearest cell holding one of `objs` within `radius` ≤
+    /// [`NEAR`] search steps.
     ///
     /// The reference goes through `objs` in order and each one's cells row-major, taking
     /// every candidate at most as far as the best so far (`<=`): the last of the nearest
     /// wins. It starts from the largest distance in the search (possibly infinite), which
-    /// every candidate is within, so that start bounds nothing. Candidates lie within
-    /// Manhattan distance `radius`, so only that diamond is scanned, row-major, keeping the
-    /// candidate that comes last in the reference's order among the nearest.
+    /// every candidate is within, so that start bounds nothing. So the winner is the
+    /// nearest, among those the one whose item comes last in `objs`, among those the last
+    /// row-major: the largest key (`NEAR` - distance, rank, padded cell) over the cells
+    /// reached within `radius`, without a branch per cell.
     fn nearest_direction(&self, objs: &[Item], radius: u8) -> Option<Action> {
+        debug_assert!(radius <= NEAR);
         // Per id: 1 + its (last) index in objs, 0 for ids not searched for.
-        let mut rank = [0u8; 16];
+        let mut rank = [0u32; 16];
         for (k, &o) in objs.iter().enumerate() {
-            rank[o as usize] = k as u8 + 1;
+            rank[o as usize] = k as u32 + 1;
         }
-        // (distance, rank, cell)
-        let mut best: Option<(u8, u8, usize)> = None;
-        let n = self.size as i32;
-        let r = radius as i32;
-        let (mx, my) = (self.me_row as i32, self.me_col as i32);
-        for row in (mx - r).max(0)..=(mx + r).min(n - 1) {
-            let rest = r - (row - mx).abs();
-            let base = cell(row as usize, 0);
-            for col in (my - rest).max(0)..=(my + rest).min(n - 1) {
-                let p = base + col as usize;
-                let k = rank[self.ids[p] as usize];
-                if k == 0 {
-                    continue;
-                }
-                let Some(d) = self.reached(p) else {
-                    continue;
-                };
-                if d > radius {
-                    continue;
-                }
-                if best.is_none_or(|(bd, bk, _)| d < bd || (d == bd && k >= bk)) {
-                    best = Some((d, k, p));
-                }
-            }
+        let best = self.near[..self.near_len as usize]
+            .iter()
+            .fold(0, |best, &p| {
+                let k = rank[self.ids[p as usize] as usize];
+                let d = (self.level[p as usize] - 1) as u32;
+                let key = ((NEAR as u32 - d) << 16) | (k << 8) | p as u32;
+                best.max(if k == 0 || d > radius as u32 { 0 } else { key })
+            });
+        if best == 0 {
+            return None;
         }
-        let (_, _, target) = best?;
+        let target = best as u8 as usize;
         // Walk back to the cell next to the agent: a candidate at distance d is d - 1
         // predecessors from it (the agent's own cell is never a candidate: its item is
         // not searched for).
