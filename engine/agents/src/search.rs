@@ -46,6 +46,21 @@ pub const DEPTH: u32 = 12;
 const GAMMA: f64 = 0.95;
 /// UCB1's exploration constant, for scores of about -1..1.
 const EXPLORE: f64 = 0.4;
+/// How often a modelled agent's move in a rollout is a random move instead of
+/// SimpleAgent's (which is nearly deterministic: without this, every rollout of an action
+/// would be the same one).
+const EPSILON: f64 = 0.15;
+/// What a first move one step nearer the enemies (see [`SearchAgent::to_target`]) is
+/// worth: the pressure that keeps the agent after a passive opponent.
+const APPROACH: f64 = 0.05;
+/// The moves a rollout's random moves draw from (a random bomb is mostly a blunder).
+const MOVES: [Action; 5] = [
+    Action::Stop,
+    Action::Up,
+    Action::Down,
+    Action::Left,
+    Action::Right,
+];
 
 /// How a search went, over the agent's life.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
@@ -73,10 +88,15 @@ pub struct SearchAgent {
     last_seen: [Option<Position>; MAX_AGENTS],
     /// This move's targets: the enemies in view, or where they were last seen.
     targets: Vec<Position>,
+    /// Steps from each cell to the nearest target, through anything but rigid walls (wood
+    /// is bombed through); `u16::MAX` where none is reachable.
+    to_target: Vec<u16>,
     root: State,
     sim: State,
     obs: Observation,
     models: Vec<SimpleAgent<FastRng>>,
+    /// The rollouts' random moves.
+    rng: FastRng,
     stats: SearchStats,
 }
 
@@ -97,10 +117,12 @@ impl SearchAgent {
             seen_bombs: Vec::new(),
             last_seen: [None; MAX_AGENTS],
             targets: Vec::new(),
+            to_target: Vec::new(),
             root: State::blank(rules::Config::team().rules, 11),
             sim: State::blank(rules::Config::team().rules, 11),
             obs: Observation::empty(11),
             models,
+            rng,
             stats: SearchStats::default(),
         }
     }
@@ -114,6 +136,14 @@ impl SearchAgent {
     fn remember(&mut self, obs: &Observation) {
         if self.memory.size() != obs.board.size() {
             self.memory = unseen(obs.board.size());
+        }
+        if self.last_seen.iter().all(Option::is_none) {
+            // A new game: every agent is where the game starts it.
+            let starts =
+                rules::boardgen::start_positions(obs.board.size(), obs.game_type.num_agents());
+            for (seen, &p) in self.last_seen.iter_mut().zip(&starts) {
+                *seen = Some(p);
+            }
         }
         for (m, &c) in self.memory.cells_mut().iter_mut().zip(obs.board.cells()) {
             if c != Item::Fog as u8 {
@@ -184,6 +214,36 @@ impl SearchAgent {
             }
         }
         self.root.rules.max_blast_strength = obs.blast_strength.max(10);
+        self.distances();
+    }
+
+    /// [`SearchAgent::to_target`] over the root world's board.
+    fn distances(&mut self) {
+        let board = &self.root.board;
+        let n = board.cells().len();
+        self.to_target.clear();
+        self.to_target.resize(n, u16::MAX);
+        let mut queue = std::collections::VecDeque::with_capacity(n);
+        for &t in &self.targets {
+            let i = board.index(t);
+            if self.to_target[i] == u16::MAX {
+                self.to_target[i] = 0;
+                queue.push_back(t);
+            }
+        }
+        while let Some(p) = queue.pop_front() {
+            let d = self.to_target[board.index(p)];
+            for a in [Action::Up, Action::Down, Action::Left, Action::Right] {
+                let Some(q) = p.step(a, board.size()) else {
+                    continue;
+                };
+                let j = board.index(q);
+                if self.to_target[j] == u16::MAX && board.get(q) != Item::Rigid {
+                    self.to_target[j] = d + 1;
+                    queue.push_back(q);
+                }
+            }
+        }
     }
 
     /// One rollout from `self.root` with the observer (`seat`) playing `first` first: its
@@ -213,16 +273,25 @@ impl SearchAgent {
                 }
                 *action = if s == seat && t == 0 {
                     first
+                } else if self.rng.random_bool(EPSILON) {
+                    MOVES[self.rng.random_range(0..MOVES.len())]
                 } else {
                     self.sim.observe_into(s, &mut self.obs);
                     self.models[s].act(&self.obs)
                 };
             }
             let before = self.sim.agents;
+            let from = self.sim.agents[seat].position;
             // The game's end is not looked at: agents out of view are not in the world,
             // so it would end when the last enemy in view dies, not when the game does.
             forward::step(&mut self.sim, &actions);
             steps += 1;
+            if t == 0 {
+                // The pressure: a first move towards the enemies is worth a little.
+                let d = |p: Position| i32::from(self.to_target[self.sim.board.index(p)].min(999));
+                let closer = d(from) - d(self.sim.agents[seat].position);
+                score += APPROACH * f64::from(closer.clamp(-1, 1));
+            }
             for (s, (was, now)) in before.iter().zip(&self.sim.agents).enumerate() {
                 if was.alive && !now.alive {
                     let ours_lit = self.sim.flame_owners(now.position) & ours != 0;
@@ -282,7 +351,7 @@ impl Snapshot {
         let nearest = targets.iter().map(|t| t.manhattan(a.position)).min();
         let size = f64::from(s.board.size());
         let near = nearest.map_or(0.0, |d| 1.0 - f64::from(d) / (2.0 * size));
-        0.05 * powers + 0.01 * burnt + 0.05 * near
+        0.05 * powers + 0.01 * burnt + 0.2 * near
     }
 }
 
@@ -376,7 +445,7 @@ mod tests {
         let game = Game::new(Config::team()).unwrap();
         let mut state = game.new_initial_state(seed);
         let mut me = SearchAgent::new(2, seed);
-        let mut others: Vec<SimpleAgent> = (1..4).map(|s| SimpleAgent::from_seed(s)).collect();
+        let mut others: Vec<SimpleAgent> = (1..4).map(SimpleAgent::from_seed).collect();
         let mut obs = Observation::empty(state.board.size());
         let mut played = Vec::new();
         for _ in 0..steps {
