@@ -143,9 +143,6 @@ impl Game {
     /// A new game: the next board of the generator.
     fn reset(&mut self) {
         self.game.reset(&mut self.state, &mut self.rng);
-        // The board generator leaves `State::radio` as the last game ended it: silence, so
-        // that the new game's first observations carry no words of the previous one.
-        self.state.send(&[None; MAX_AGENTS]);
         self.outcome = Outcome::of(&self.state);
         self.intended.clear();
         self.observe();

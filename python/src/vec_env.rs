@@ -84,9 +84,6 @@ impl Slot {
     /// Starts a new game: the next board, fresh memories, trackers and agents.
     fn new_game(&mut self, shared: &Shared) {
         shared.game.reset(&mut self.state, &mut self.rng);
-        // The board generator leaves `State::radio` as the last game ended it: silence, so
-        // that no learner hears the previous game's words in its first observation.
-        self.state.send(&[None; MAX_AGENTS]);
         self.state
             .observe_all(&mut self.obs[..shared.game.num_agents()]);
         for p in self.players.iter_mut().flatten() {

@@ -271,6 +271,8 @@ pub fn reset(state: &mut State, config: &Config, template: &BoardTemplate, rng: 
     state.bombs.clear();
     state.flames.clear();
     state.step_count = 0;
+    // A new game starts silent, whatever the last one's agents said.
+    state.radio = [[0; crate::config::RADIO_NUM_WORDS]; crate::config::MAX_AGENTS];
     for (seat, &p) in template.starts.iter().enumerate() {
         let s = config.start[seat];
         state.agents[seat] = Agent {

@@ -714,3 +714,16 @@ fn ffa_and_one_vs_one_outcomes() {
         (&[-1, -1][..], GameResult::Tie)
     );
 }
+
+#[test]
+fn a_reset_state_starts_its_game_silent() {
+    let game = rules::Game::new(Config::radio()).unwrap();
+    let mut state = game.new_initial_state(3);
+    state.send(&[Some([1, 2]), Some([3, 4]), Some([5, 6]), Some([7, 7])]);
+    state.step(&[S; 4]);
+    assert_eq!(state.observation(0).message, Some([5, 6]), "the teammate's words");
+    let mut rng = <rand::rngs::SmallRng as rand::SeedableRng>::seed_from_u64(1);
+    game.reset(&mut state, &mut rng);
+    assert_eq!(state.radio, [[0, 0]; 4]);
+    assert_eq!(state.observation(0).message, Some([0, 0]));
+}
