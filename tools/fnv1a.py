@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """64-bit FNV-1a, the hash behind the server's policy versions (`policy::content_hash`) and
-the pinned frame hash of tests/tests/ws_protocol.rs. Python standard library only.
+the pinned frame hash of tests/tests/suite/ws_protocol.rs. Python standard library only.
 
     python3 tools/fnv1a.py policies/agent0.onnx policies/ppo18.onnx
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The observation frames the reference's WebSocket server writes for the states of
 tests/fixtures/reference_json.jsonl, and the length and FNV-1a hash of them joined by
-newlines that tests/tests/ws_protocol.rs pins. Python standard library only:
+newlines that tests/tests/suite/ws_protocol.rs pins. Python standard library only:
 
     python3 tools/ws_golden.py        # frames 62, dead 5, bytes 138679, fnv1a 0x64416f6df6d4910c
 

@@ -7,7 +7,7 @@
 //! and method from the handler's `#[utoipa::path]` annotation and puts the same
 //! annotation into the document (`server/clippy.toml` forbids registering a route any other
 //! way). [`document`] is the main port's router's own document, finished by [`finish`].
-//! `tests/tests/openapi.rs` asks the running server for each documented route and
+//! `tests/tests/suite/openapi.rs` asks the running server for each documented route and
 //! validates real answers against their schemas.
 //!
 //! The types below describe the bodies that the handlers read field by field or write

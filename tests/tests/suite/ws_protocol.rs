@@ -2,7 +2,7 @@
 //! port: whole matches spoken byte for byte, our rooms with hosted agents, many matches at
 //! once, deadlines, disconnects, stale turns, bad input, limits and replays.
 //!
-//! `cargo test --release -p integration --test ws_protocol -- --nocapture` also prints the
+//! `cargo test --release --workspace --test suite -- ws_protocol:: --nocapture` also prints the
 //! speed of a match of four clients that answer at once.
 
 use integration::ws_client::{self, Client, Frame, MatchEnd, Move, Turn};

@@ -482,6 +482,6 @@ fn committed_document_is_current() {
     let committed = std::fs::read_to_string(path).unwrap_or_default();
     assert!(
         committed == served,
-        "docs/openapi.json is out of date: run POMMER_WRITE_SCHEMAS=1 cargo test --release --workspace --test openapi -- committed"
+        "docs/openapi.json is out of date: run POMMER_WRITE_SCHEMAS=1 cargo test --release --workspace --test suite -- openapi::committed"
     );
 }
