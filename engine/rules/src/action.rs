@@ -44,15 +44,12 @@ impl Action {
         )
     }
 
-    /// The (row, column) change of this action; zero for Stop and Bomb.
+    /// The (row, column) change of this action; zero for Stop and Bomb. A table, not a
+    /// branch per action (the forward model steps every agent's action through it).
+    #[inline]
     pub fn delta(self) -> (i8, i8) {
-        match self {
-            Action::Up => (-1, 0),
-            Action::Down => (1, 0),
-            Action::Left => (0, -1),
-            Action::Right => (0, 1),
-            Action::Stop | Action::Bomb => (0, 0),
-        }
+        const DELTAS: [(i8, i8); 6] = [(0, 0), (-1, 0), (1, 0), (0, -1), (0, 1), (0, 0)];
+        DELTAS[self as usize]
     }
 
     /// The reference's name of the action.

@@ -63,34 +63,39 @@ fn lay_bombs_and_aim(
     let size = state.board.size();
     for (k, &seat) in alive.iter().enumerate() {
         let pos = state.agents[seat].position;
-        desired_agent[k] = pos;
         state.board.set(pos, Item::Passage);
         let action = actions[seat];
-        match action {
-            Action::Stop => {}
-            Action::Bomb => {
-                if !state.bomb_at(pos) && state.agents[seat].ammo > 0 {
-                    let agent = &mut state.agents[seat];
-                    agent.ammo -= 1;
-                    let bomb = Bomb {
-                        position: pos,
-                        bomber: seat as u8,
-                        life: NEW_BOMB_LIFE,
-                        blast_strength: agent.blast_strength,
-                        moving: None,
-                    };
-                    // Never full: bombs sit on distinct cells.
-                    let _ = state.bombs.try_push(bomb);
-                }
-            }
-            _ => {
-                if let Some(next) = pos.step(action, size) {
-                    if !state.board.get(next).is_wall() {
-                        desired_agent[k] = next;
-                    }
-                }
-            }
+        if action == Action::Bomb && !state.bomb_at(pos) && state.agents[seat].ammo > 0 {
+            let agent = &mut state.agents[seat];
+            agent.ammo -= 1;
+            let bomb = Bomb {
+                position: pos,
+                bomber: seat as u8,
+                life: NEW_BOMB_LIFE,
+                blast_strength: agent.blast_strength,
+                moving: None,
+            };
+            // Never full: bombs sit on distinct cells.
+            let _ = state.bombs.try_push(bomb);
         }
+        // The move without a branch on the action (what is hardest to predict): one cell
+        // on, unless the edge or a wall is in the way. Stop and Bomb step onto the agent's
+        // own cell, which now reads as passage.
+        let (dr, dc) = action.delta();
+        let (row, col) = (
+            pos.row.wrapping_add_signed(dr),
+            pos.col.wrapping_add_signed(dc),
+        );
+        let next = if (row < size) & (col < size) {
+            Position::new(row, col)
+        } else {
+            pos
+        };
+        desired_agent[k] = if state.board.get(next).is_wall() {
+            pos
+        } else {
+            next
+        };
     }
 }
 
@@ -150,30 +155,32 @@ fn burn_or_place_agents(state: &mut State, alive: &[usize]) {
 /// Whether every agent can simply take its desired cell: no bomb is moving, no agent
 /// walks onto a bomb or onto another agent's cell, and no two agents want the same cell.
 /// The reference's collision rules then change nothing, so they can be skipped.
+///
+/// Every comparison is made and the answers or-ed together, without a branch on each.
 #[inline]
 fn moves_without_conflict(
     state: &State,
     alive: &[usize],
     desired: &[Position; MAX_AGENTS],
 ) -> bool {
-    if state.bombs.iter().any(|b| b.moving.is_some()) {
-        return false;
-    }
+    let mut conflict = state
+        .bombs
+        .iter()
+        .fold(false, |c, b| c | b.moving.is_some());
     for (k, &seat) in alive.iter().enumerate() {
-        let d = desired[k];
-        if d == state.agents[seat].position {
-            continue;
-        }
-        if state.bomb_at(d) {
-            return false;
-        }
+        let d = desired[k].packed();
+        let moves = d != state.agents[seat].position.packed();
+        let mut taken = state
+            .bombs
+            .iter()
+            .fold(false, |t, b| t | (b.position.packed() == d));
         for (j, &other) in alive.iter().enumerate() {
-            if j != k && (desired[j] == d || state.agents[other].position == d) {
-                return false;
-            }
+            taken |= (j != k)
+                & ((desired[j].packed() == d) | (state.agents[other].position.packed() == d));
         }
+        conflict |= moves & taken;
     }
-    true
+    !conflict
 }
 
 /// The reference's resolution of who ends where: swaps, several things wanting one cell,

@@ -3,7 +3,9 @@
 
 use crate::action::Action;
 use crate::board::{Board, BOARD_BYTES};
-use crate::config::{GameType, GAME_ENV_V0, GAME_ENV_V2, MAX_AGENTS, MAX_BOARD_SIZE, MAX_CELLS};
+use crate::config::{
+    GameType, AGENT_VIEW_SIZE, GAME_ENV_V0, GAME_ENV_V2, MAX_AGENTS, MAX_BOARD_SIZE, MAX_CELLS,
+};
 use crate::item::Item;
 use crate::position::Position;
 use crate::state::{Message, State, MAX_BOMBS, MAX_FLAMES};
@@ -163,7 +165,8 @@ impl State {
         } else {
             GAME_ENV_V0
         };
-        if obs.game_env != env {
+        // By address: the observation usually holds this very string already.
+        if !matches!(obs.game_env, Cow::Borrowed(held) if std::ptr::eq(held, env)) {
             obs.game_env = Cow::Borrowed(env);
         }
         obs.message = rules.game_type.has_radio().then(|| {
@@ -177,33 +180,44 @@ impl State {
         obs.can_kick = agent.can_kick;
         obs.teammate = self.teammate(seat);
         obs.enemies = self.enemies(seat);
+        // Lists are filled without a branch per entry (whether an agent is alive, or a
+        // bomb or flame in view, is what is hard to predict): each entry is pushed, then
+        // kept or dropped by the length.
         obs.alive.clear();
-        for s in self.alive_seats() {
+        for (s, a) in self.agents().iter().enumerate() {
+            let len = obs.alive.len();
             obs.alive.push(Item::agent(s));
+            obs.alive.truncate(len + a.alive as usize);
         }
-        obs.bombs.clear();
-        obs.flames.clear();
         let (fogged, v) = (rules.partially_observable, rules.view_size);
         if fogged {
             fog_into(&self.board, &mut obs.board, agent.position, v);
         } else {
             obs.board = self.board;
         }
-        let visible = |p: Position| !fogged || agent.position.sees(p, v);
-        for b in self.bombs.iter().filter(|b| visible(b.position)) {
+        let me = agent.position;
+        let visible =
+            |p: Position| !fogged | ((me.row.abs_diff(p.row) <= v) & (me.col.abs_diff(p.col) <= v));
+        obs.bombs.clear();
+        for b in &self.bombs {
+            let len = obs.bombs.len();
             obs.bombs.push(ObsBomb {
                 position: b.position,
                 blast_strength: b.blast_strength,
                 life: b.life,
                 moving: b.moving,
             });
+            obs.bombs.truncate(len + visible(b.position) as usize);
         }
-        for f in self.flames.iter().filter(|f| visible(f.position)) {
+        obs.flames.clear();
+        for f in &self.flames {
+            let len = obs.flames.len();
             obs.flames.push(ObsFlame {
                 position: f.position,
                 // The reader keeps loaded lives below i16::MAX.
                 life: f.life + 1,
             });
+            obs.flames.truncate(len + visible(f.position) as usize);
         }
     }
 
@@ -251,8 +265,19 @@ fn fog_into(src: &Board, dst: &mut Board, center: Position, view: u8) {
         c_span,
     };
     let (src, dst) = (src.raw(), dst.raw_mut());
+    if size as usize == STANDARD_SIZE && view == AGENT_VIEW_SIZE {
+        // Every game's board and view: the cells in view are those of two table rows.
+        let rows = &STANDARD_VIEW[0][center.row as usize];
+        let cols = &STANDARD_VIEW[1][center.col as usize];
+        let fog = Item::Fog as u8;
+        for i in 0..STANDARD_BYTES {
+            let keep = rows[i] & cols[i];
+            dst[i] = (src[i] & keep) | (fog & !keep);
+        }
+        return;
+    }
     // Over a whole fixed-length prefix of the arrays, branch-free, so that it vectorizes:
-    // the bytes of boards up to 11x11 (the standard ones), or all of them.
+    // the bytes of boards up to 11x11, or all of them.
     if (size as usize) * (size as usize) <= STANDARD_BYTES {
         fog_cells::<STANDARD_BYTES>(src, dst, rows, cols, window);
     } else {
@@ -263,6 +288,33 @@ fn fog_into(src: &Board, dst: &mut Board, center: Position, view: u8) {
 /// Bytes of the boards up to 11x11, rounded up to whole 16-byte vectors.
 const STANDARD_BYTES: usize = 128;
 const _: () = assert!(STANDARD_BYTES <= BOARD_BYTES);
+/// The side of every configured game's board.
+const STANDARD_SIZE: usize = 11;
+const _: () = assert!(STANDARD_SIZE * STANDARD_SIZE <= STANDARD_BYTES);
+
+/// On the standard board with the standard view: `STANDARD_VIEW[0][r][i]` is all ones
+/// when cell `i` lies within [`AGENT_VIEW_SIZE`] rows of row `r`, else 0;
+/// `STANDARD_VIEW[1][c][i]` the same for columns (cells past the board: 0).
+static STANDARD_VIEW: [[[u8; STANDARD_BYTES]; STANDARD_SIZE]; 2] = {
+    let mut t = [[[0; STANDARD_BYTES]; STANDARD_SIZE]; 2];
+    let v = AGENT_VIEW_SIZE as usize;
+    let mut center = 0;
+    while center < STANDARD_SIZE {
+        let mut i = 0;
+        while i < STANDARD_SIZE * STANDARD_SIZE {
+            let (row, col) = (i / STANDARD_SIZE, i % STANDARD_SIZE);
+            if row.abs_diff(center) <= v {
+                t[0][center][i] = u8::MAX;
+            }
+            if col.abs_diff(center) <= v {
+                t[1][center][i] = u8::MAX;
+            }
+            i += 1;
+        }
+        center += 1;
+    }
+    t
+};
 
 /// The cells an agent sees: rows `r0..=r0 + r_span`, columns `c0..=c0 + c_span`.
 #[derive(Clone, Copy)]

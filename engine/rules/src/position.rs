@@ -39,6 +39,13 @@ impl Position {
         self.row.abs_diff(other.row) <= radius && self.col.abs_diff(other.col) <= radius
     }
 
+    /// Row and column in one number, so that comparing cells is one comparison (and no
+    /// branch between the two halves).
+    #[inline]
+    pub(crate) fn packed(self) -> u16 {
+        (self.row as u16) << 8 | self.col as u16
+    }
+
     /// Manhattan distance.
     pub fn manhattan(self, other: Position) -> u32 {
         self.row.abs_diff(other.row) as u32 + self.col.abs_diff(other.col) as u32
