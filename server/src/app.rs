@@ -163,6 +163,10 @@ async fn subsystems(config: ServerConfig) -> anyhow::Result<AppState> {
         session_idle: Duration::from_secs(config.session_idle_s),
         batch_window: Duration::from_micros(config.batch_window_us),
         max_batch: config.max_batch,
+        options: agents::registry::Options {
+            search_ms: config.search_ms,
+        },
+        planner_seats: config.search_seats,
     })?);
     let deadline = Duration::from_millis(config.deadline_ms);
     let lobby_limits = lobby::Limits {

@@ -741,6 +741,15 @@ impl Arena {
     }
 }
 
+/// Runs `f`, which blocks for a while, telling a multi-threaded runtime so (its other
+/// tasks move to other workers); on a single-threaded one (some tests) it just runs.
+fn in_place<T>(f: impl FnOnce() -> T) -> T {
+    match tokio::runtime::Handle::try_current().map(|h| h.runtime_flavor()) {
+        Ok(tokio::runtime::RuntimeFlavor::MultiThread) => tokio::task::block_in_place(f),
+        _ => f(),
+    }
+}
+
 /// A new match id: ten characters of a UUID v4, as the reference's match ids.
 pub fn new_match_id() -> String {
     uuid::Uuid::new_v4().to_string()[..10].to_string()
@@ -907,6 +916,8 @@ struct Table<'a> {
     replay: Replay,
     seats: Seats,
     hosted: Vec<Option<Box<dyn Agent>>>,
+    /// Whether a hosted seat is a planner (`search`), whose moves take milliseconds.
+    plans: bool,
     /// Reused for every observation.
     obs: Observation,
     gzip: protocol::Gzip,
@@ -961,6 +972,10 @@ impl<'a> Table<'a> {
             state,
             seats,
             hosted,
+            plans: spec
+                .seats
+                .iter()
+                .any(|s| matches!(s, Seat::Hosted(n) if crate::hosted::is_planner(n))),
             gzip: protocol::Gzip::default(),
             dead_frame: Bytes::from(protocol::dead_frame()),
             turn: String::new(),
@@ -1013,7 +1028,13 @@ impl<'a> Table<'a> {
             if pending != 0 {
                 self.clock.send_ms += ms(sent.elapsed());
             }
-            self.hosted_actions(&mut plays);
+            if self.plans {
+                // Planners think for milliseconds: off the async worker, so that the
+                // other tasks on it move to another meanwhile.
+                in_place(|| self.hosted_actions(&mut plays));
+            } else {
+                self.hosted_actions(&mut plays);
+            }
             if pending != 0 {
                 self.await_replies(&mut replies, pending, sent, &mut plays)
                     .await;

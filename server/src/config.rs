@@ -89,6 +89,18 @@ pub struct ServerConfig {
     #[arg(long, env = "POMMER_MAX_BATCH", default_value_t = 64)]
     pub max_batch: usize,
 
+    /// The `search` agent's budget per move, in milliseconds (1 to 90: under the 100 ms
+    /// deadline).
+    #[arg(long, env = "POMMER_SEARCH_MS", default_value_t = agents::search::DEFAULT_SEARCH_MS,
+          value_parser = clap::value_parser!(u32).range(1..=agents::search::MAX_SEARCH_MS as i64))]
+    pub search_ms: u32,
+
+    /// Most `search` seats playing at once, over all matches (each spends up to
+    /// --search-ms of CPU per step); a match that would seat one more is refused, naming
+    /// this flag. 0 hosts no `search` agent.
+    #[arg(long, env = "POMMER_SEARCH_SEATS", default_value_t = 4)]
+    pub search_seats: usize,
+
     /// Ladder matches run at once (0 turns the ladder off). Off by default: hosted ladder
     /// matches run back to back at full speed (hundreds a minute per core), each keeping
     /// its replay in the database, so a server should take that CPU and disk only when

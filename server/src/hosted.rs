@@ -12,7 +12,7 @@ use rules::{Move, Observation};
 use serde::Serialize;
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, RwLock, Weak};
 use std::time::{Duration, Instant};
 
@@ -98,6 +98,78 @@ pub struct Settings {
     pub batch_window: Duration,
     /// The largest batch of one inference (`--max-batch`).
     pub max_batch: usize,
+    /// The agents' settings (`--search-ms`).
+    pub options: registry::Options,
+    /// Most planners ([`registry::PLANNERS`]: `search`) seated at once (`--search-seats`).
+    pub planner_seats: usize,
+}
+
+/// The places for planners ([`registry::PLANNERS`]), which spend milliseconds of CPU per
+/// move: a server-wide bound, as a client's own bounds (its running matches, its sockets)
+/// do not bound what all clients together make the server think.
+struct PlannerSeats {
+    max: usize,
+    taken: AtomicUsize,
+}
+
+impl PlannerSeats {
+    /// A place, unless all are taken (the error names the bound).
+    fn take(self: &Arc<Self>) -> Result<PlannerSeat, String> {
+        let free = |n: usize| (n < self.max).then_some(n + 1);
+        match self
+            .taken
+            .fetch_update(Ordering::AcqRel, Ordering::Acquire, free)
+        {
+            Ok(_) => Ok(PlannerSeat(self.clone())),
+            Err(_) => Err(self.full()),
+        }
+    }
+
+    fn full(&self) -> String {
+        format!(
+            "all {} seats for planning agents (search) are playing (the server's \
+             --search-seats); try again when a match ends",
+            self.max
+        )
+    }
+}
+
+/// One place of [`PlannerSeats`], given back when dropped.
+struct PlannerSeat(Arc<PlannerSeats>);
+
+impl Drop for PlannerSeat {
+    fn drop(&mut self) {
+        self.0.taken.fetch_sub(1, Ordering::AcqRel);
+    }
+}
+
+/// A planner holding its place for as long as it plays.
+struct Seated {
+    agent: Box<dyn Agent>,
+    _seat: PlannerSeat,
+}
+
+impl Agent for Seated {
+    fn act(&mut self, obs: &Observation) -> rules::Action {
+        self.agent.act(obs)
+    }
+    fn message(&mut self) -> Option<rules::state::Message> {
+        self.agent.message()
+    }
+    fn reset(&mut self) {
+        self.agent.reset();
+    }
+}
+
+/// Whether `name` is a planner ([`registry::PLANNERS`]): it plays only in matches (where
+/// its seats are bounded), not per request.
+pub fn is_planner(name: &str) -> bool {
+    registry::PLANNERS.iter().any(|(n, _)| *n == name)
+}
+
+/// The engine's agents by name: the hosted ones, then the planners.
+fn engine_agents() -> impl Iterator<Item = &'static (&'static str, &'static str)> {
+    registry::AGENTS.iter().chain(&registry::PLANNERS)
 }
 
 /// The agents this server hosts.
@@ -108,6 +180,8 @@ pub struct AgentHost {
     window: Duration,
     max_batch: usize,
     sessions: Arc<Sessions>,
+    options: registry::Options,
+    planners: Arc<PlannerSeats>,
 }
 
 /// Why a new policy was not swapped in.
@@ -144,6 +218,11 @@ impl AgentHost {
             window: settings.batch_window,
             max_batch: settings.max_batch,
             sessions,
+            options: settings.options,
+            planners: Arc::new(PlannerSeats {
+                max: settings.planner_seats,
+                taken: AtomicUsize::new(0),
+            }),
         };
         for p in policy::load_dir(&settings.policies)? {
             tracing::info!(name = p.name(), version = p.version(), path = %p.path().display(), "policy loaded");
@@ -203,7 +282,7 @@ impl AgentHost {
 
     /// Every hosted agent.
     pub fn list(&self) -> Vec<AgentInfo> {
-        let builtin = registry::AGENTS.iter().map(|(name, _)| AgentInfo {
+        let builtin = engine_agents().map(|(name, _)| AgentInfo {
             name: name.to_string(),
             kind: "builtin".into(),
             version: BUILTIN_VERSION.into(),
@@ -219,8 +298,7 @@ impl AgentHost {
 
     /// Every hosted name, builtin first.
     pub fn names(&self) -> Vec<String> {
-        registry::AGENTS
-            .iter()
+        engine_agents()
             .map(|(n, _)| n.to_string())
             .chain(self.read().keys().cloned())
             .collect()
@@ -239,7 +317,7 @@ impl AgentHost {
     /// version is the one hosted (so a match or a ladder entrant never plays a checkpoint
     /// swapped in after it was chosen).
     pub fn resolve(&self, name: &str) -> Result<Resolved, String> {
-        if let Some((n, _)) = registry::AGENTS.iter().find(|(n, _)| *n == name) {
+        if let Some((n, _)) = engine_agents().find(|(n, _)| *n == name) {
             return Ok(Resolved::Builtin(n));
         }
         let (base, pinned) = match name.split_once('@') {
@@ -265,8 +343,7 @@ impl AgentHost {
     pub fn version(&self, name: &str) -> Option<String> {
         match self.read().get(name) {
             Some(h) => Some(h.policy.version().to_string()),
-            None => registry::AGENTS
-                .iter()
+            None => engine_agents()
                 .any(|(n, _)| *n == name)
                 .then(|| BUILTIN_VERSION.to_string()),
         }
@@ -277,9 +354,14 @@ impl AgentHost {
         self.read().get(name).cloned()
     }
 
-    /// Whether `name` is hosted; the error lists the hosted names.
+    /// Whether `name` is hosted, and for a planner whether a seat is free now; the error
+    /// lists the hosted names or names the bound.
     pub fn check(&self, name: &str) -> Result<(), String> {
-        self.resolve(name).map(drop)
+        self.resolve(name)?;
+        if is_planner(name) && self.planners.taken.load(Ordering::Acquire) >= self.planners.max {
+            return Err(self.planners.full());
+        }
+        Ok(())
     }
 
     /// A new agent of `name` for one game (or one `/act` session), seeded by `seed`. A
@@ -287,7 +369,15 @@ impl AgentHost {
     /// [`SAMPLE_SUFFIX`]) and runs its own inference (no batching).
     pub fn create(&self, name: &str, seed: u64) -> Result<Box<dyn Agent>, String> {
         match self.resolve(name)? {
-            Resolved::Builtin(n) => registry::create(n, seed).map_err(|e| e.to_string()),
+            Resolved::Builtin(n) if is_planner(n) => {
+                let seat = self.planners.take()?;
+                let agent =
+                    registry::create_with(n, seed, self.options).map_err(|e| e.to_string())?;
+                Ok(Box::new(Seated { agent, _seat: seat }))
+            }
+            Resolved::Builtin(n) => {
+                registry::create_with(n, seed, self.options).map_err(|e| e.to_string())
+            }
             Resolved::Policy(h, pick) => {
                 Ok(Box::new(PolicyAgent::new(h.policy.clone(), pick, seed)))
             }
@@ -544,12 +634,39 @@ mod tests {
     /// A host of the engine's agents only (its policies directory does not exist).
     fn host() -> AgentHost {
         AgentHost::new(&Settings {
+            options: registry::Options::default(),
+            planner_seats: 2,
             policies: std::env::temp_dir().join("pommer-hosted-unit/policies"),
             session_idle: Duration::from_secs(300),
             batch_window: Duration::from_micros(500),
             max_batch: 64,
         })
         .unwrap()
+    }
+
+    #[test]
+    fn planners_take_a_seat_each_while_they_play_and_give_it_back() {
+        let h = host();
+        let a = h.create("search", 1).unwrap();
+        let b = h.create("search", 2).unwrap();
+        for refused in [
+            h.create("search", 3).err().unwrap(),
+            h.check("search").unwrap_err(),
+        ] {
+            assert!(
+                refused.contains("all 2 seats") && refused.contains("--search-seats"),
+                "{refused}"
+            );
+        }
+        assert!(
+            h.create("simple", 3).is_ok(),
+            "other agents are not bounded"
+        );
+        drop(a);
+        assert!(h.check("search").is_ok());
+        let c = h.create("search", 3).unwrap();
+        drop((b, c));
+        assert_eq!(h.planners.taken.load(Ordering::Acquire), 0);
     }
 
     #[test]
@@ -564,14 +681,15 @@ mod tests {
                 "simple",
                 "smart_simple",
                 "smart_simple_nobomb",
-                "talker"
+                "talker",
+                "search"
             ]
         );
         assert!(h.create("smart_simple", 3).is_ok());
         let err = h.check("ppo:nope").unwrap_err();
         assert_eq!(
             err,
-            "unknown agent 'ppo:nope': known agents are static, random, simple, smart_simple, smart_simple_nobomb, talker"
+            "unknown agent 'ppo:nope': known agents are static, random, simple, smart_simple, smart_simple_nobomb, talker, search"
         );
         assert_eq!(h.version("simple").as_deref(), Some(BUILTIN_VERSION));
         assert_eq!(h.version("nope"), None);

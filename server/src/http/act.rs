@@ -159,6 +159,9 @@ fn common<'a>(s: &AppState, f: &Fields<'a>) -> Result<Common<'a>, ApiError> {
         .agents
         .resolve(&agent)
         .map_err(|e| ApiError::new(StatusCode::NOT_FOUND, e).at("agent"))?;
+    if crate::hosted::is_planner(&agent) {
+        return Err(ApiError::bad(planner_per_request(&agent)).at("agent"));
+    }
     // A `+sample` name samples unless the request says otherwise.
     let sample = typed(f.sample, "sample", "true or false")?
         .unwrap_or(matches!(resolved, Resolved::Policy(_, Pick::Sample)));
@@ -169,6 +172,15 @@ fn common<'a>(s: &AppState, f: &Fields<'a>) -> Result<Common<'a>, ApiError> {
         sample,
         seed,
     })
+}
+
+/// Why planner `agent` is not played per request.
+pub fn planner_per_request(agent: &str) -> String {
+    format!(
+        "agent '{agent}' plays only in matches (POST /matches, vs: rooms, the ladder): each \
+         of its moves spends up to the server's --search-ms of CPU, so its seats are \
+         bounded per match (--search-seats), not per request"
+    )
 }
 
 /// The answer of `route`: the reply with its latency counted, or the error.

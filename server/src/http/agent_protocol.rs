@@ -351,6 +351,9 @@ impl Slot {
 }
 
 fn new_agent(s: &AppState, name: &str, seed: u64) -> Result<SlotAgent, ApiError> {
+    if crate::hosted::is_planner(name) {
+        return Err(ApiError::bad(crate::http::act::planner_per_request(name)));
+    }
     match s.agents.resolve(name) {
         Ok(Resolved::Policy(h, pick)) => {
             let seat = h.policy.seat(pick, seed);

@@ -225,7 +225,7 @@ async fn malformed_requests_get_a_clear_4xx_and_the_server_keeps_serving() {
         (
             json!({"agent": "simpel", "obs": o}).to_string(),
             404,
-            "known agents are static, random, simple, smart_simple, smart_simple_nobomb, talker, ppo:tiny",
+            "known agents are static, random, simple, smart_simple, smart_simple_nobomb, talker, search, ppo:tiny",
         ),
         (json!({"agent": "simple"}).to_string(), 400, "obs: missing"),
         (

@@ -13,6 +13,7 @@ mod http_seats;
 mod ladder;
 mod matches_api;
 mod openapi;
+mod planners;
 mod radio;
 mod replicas;
 mod replicas_nginx;
