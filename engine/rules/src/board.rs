@@ -18,6 +18,11 @@ static ITEM_OF_ID: [Item; 256] = {
 /// Bytes of a board's array: the cells rounded up to whole 16-byte vectors.
 pub(crate) const BOARD_BYTES: usize = MAX_CELLS.div_ceil(16) * 16;
 
+/// Bytes of the boards up to 11x11 (the standard ones), rounded up to whole 16-byte
+/// vectors: the prefix of the array that whole-array loops over them cover.
+pub(crate) const STANDARD_BYTES: usize = 128;
+const _: () = assert!(STANDARD_BYTES <= BOARD_BYTES);
+
 /// A square board of item ids, row-major, in a fixed-size array (no heap, cheap to copy).
 #[derive(Clone, Copy, Eq)]
 pub struct Board {
@@ -69,6 +74,25 @@ impl Board {
     #[inline]
     pub fn get(&self, p: Position) -> Item {
         ITEM_OF_ID[self.id(p) as usize]
+    }
+
+    /// Whether a rigid or wood wall stands at `p` (from the id, without going through
+    /// [`Item`]).
+    #[inline]
+    pub fn is_wall(&self, p: Position) -> bool {
+        self.id(p).wrapping_sub(Item::Rigid as u8) < 2
+    }
+
+    /// Makes this board a copy of `other`, copying a fixed-length prefix of the array when
+    /// it holds the board (no call for the standard boards).
+    #[inline]
+    pub fn copy_from(&mut self, other: &Board) {
+        self.size = other.size;
+        if other.size as usize * other.size as usize <= STANDARD_BYTES {
+            self.cells[..STANDARD_BYTES].copy_from_slice(&other.cells[..STANDARD_BYTES]);
+        } else {
+            self.cells = other.cells;
+        }
     }
 
     /// Puts `item` at `p`.

@@ -91,11 +91,7 @@ fn lay_bombs_and_aim(
         } else {
             pos
         };
-        desired_agent[k] = if state.board.get(next).is_wall() {
-            pos
-        } else {
-            next
-        };
+        desired_agent[k] = if state.board.is_wall(next) { pos } else { next };
     }
 }
 
@@ -109,20 +105,20 @@ fn move_agents(state: &mut State, alive: &[usize], desired_agent: &[Position; MA
     let max_blast_strength = state.rules.max_blast_strength;
     for (k, &seat) in alive.iter().enumerate() {
         let agent = &mut state.agents[seat];
-        if desired_agent[k] != agent.position {
-            agent.position = desired_agent[k];
-            match state.board.get(agent.position) {
-                Item::ExtraBomb => agent.ammo = agent.ammo.saturating_add(1).min(MAX_AMMO),
-                Item::IncrRange => {
-                    agent.blast_strength = agent
-                        .blast_strength
-                        .saturating_add(1)
-                        .min(max_blast_strength)
-                }
-                Item::Kick => agent.can_kick = true,
-                _ => {}
-            }
+        // Without a branch on what lies there: an agent that stays is on a cell that reads
+        // as passage (its own, cleared when it acted), so it picks up nothing.
+        agent.position = desired_agent[k];
+        let item = state.board.id(agent.position);
+        if item == Item::ExtraBomb as u8 {
+            agent.ammo = agent.ammo.saturating_add(1).min(MAX_AMMO);
         }
+        if item == Item::IncrRange as u8 {
+            agent.blast_strength = agent
+                .blast_strength
+                .saturating_add(1)
+                .min(max_blast_strength);
+        }
+        agent.can_kick |= item == Item::Kick as u8;
     }
 }
 
@@ -156,31 +152,41 @@ fn burn_or_place_agents(state: &mut State, alive: &[usize]) {
 /// walks onto a bomb or onto another agent's cell, and no two agents want the same cell.
 /// The reference's collision rules then change nothing, so they can be skipped.
 ///
-/// Every comparison is made and the answers or-ed together, without a branch on each.
+/// Every comparison is made and the answers or-ed together, without a branch on each,
+/// over four places whatever the number alive (the empty ones hold cells off every
+/// board, each its own, and neither move nor meet anything).
 #[inline]
 fn moves_without_conflict(
     state: &State,
     alive: &[usize],
     desired: &[Position; MAX_AGENTS],
 ) -> bool {
-    let mut conflict = state
-        .bombs
-        .iter()
-        .fold(false, |c, b| c | b.moving.is_some());
+    let mut current = std::array::from_fn::<u16, MAX_AGENTS, _>(|k| u16::MAX - k as u16);
+    let mut wanted = current;
     for (k, &seat) in alive.iter().enumerate() {
-        let d = desired[k].packed();
-        let moves = d != state.agents[seat].position.packed();
-        let mut taken = state
-            .bombs
-            .iter()
-            .fold(false, |t, b| t | (b.position.packed() == d));
-        for (j, &other) in alive.iter().enumerate() {
-            taken |= (j != k)
-                & ((desired[j].packed() == d) | (state.agents[other].position.packed() == d));
-        }
-        conflict |= moves & taken;
+        current[k] = state.agents[seat].position.packed();
+        wanted[k] = desired[k].packed();
     }
-    !conflict
+    let mut conflict = [false; MAX_AGENTS];
+    let mut moving = false;
+    for b in &state.bombs {
+        moving |= b.moving.is_some();
+        let at = b.position.packed();
+        for k in 0..MAX_AGENTS {
+            conflict[k] |= wanted[k] == at;
+        }
+    }
+    for k in 0..MAX_AGENTS {
+        for j in 0..MAX_AGENTS {
+            // An agent's own cell only matters when it moves, which the end checks.
+            conflict[k] |= ((j != k) & (wanted[j] == wanted[k])) | (current[j] == wanted[k]);
+        }
+    }
+    let mut any = moving;
+    for k in 0..MAX_AGENTS {
+        any |= conflict[k] & (wanted[k] != current[k]);
+    }
+    !any
 }
 
 /// The reference's resolution of who ends where: swaps, several things wanting one cell,
@@ -209,8 +215,8 @@ struct Collisions<'a> {
     size: u8,
     alive: &'a [usize],
     desired_agent: &'a mut [Position; MAX_AGENTS],
-    /// The first `num_bombs` entries are the bombs' desired cells.
-    desired_bomb: [Position; MAX_BOMBS],
+    /// The bombs' desired cells (filled by `aim_bombs`).
+    desired_bomb: ArrayVec<Position, MAX_BOMBS>,
     num_bombs: usize,
     /// Per cell, how many agents / bombs want it. Reverted ones add to their own cell and
     /// never leave the cell they wanted, as in the reference.
@@ -253,7 +259,7 @@ impl<'a> Collisions<'a> {
             size: state.board.size(),
             alive,
             desired_agent,
-            desired_bomb: [Position::default(); MAX_BOMBS],
+            desired_bomb: ArrayVec::new(),
             num_bombs: state.bombs.len(),
             agent_occ: [0; MAX_CELLS],
             bomb_occ: [0; MAX_CELLS],
@@ -265,17 +271,18 @@ impl<'a> Collisions<'a> {
     /// wall (nor the edge) is in the way.
     #[inline]
     fn aim_bombs(&mut self, state: &State) {
-        for i in 0..self.num_bombs {
-            let bomb = state.bombs[i];
-            self.desired_bomb[i] = bomb.position;
+        for bomb in &state.bombs {
+            let mut desired = bomb.position;
             if let Some(dir) = bomb.moving {
                 if let Some(next) = bomb.position.step(dir, self.size) {
                     let item = state.board.get(next);
                     if !item.is_powerup() && !item.is_wall() {
-                        self.desired_bomb[i] = next;
+                        desired = next;
                     }
                 }
             }
+            // Never full: one per bomb.
+            let _ = self.desired_bomb.try_push(desired);
         }
     }
 
@@ -504,21 +511,33 @@ impl<'a> Collisions<'a> {
 /// Puts out flames whose life is over (revealing what they hid) and ticks the others.
 fn burn_flames(state: &mut State) {
     let mut kept = 0;
-    let mut any_out = false;
+    // Per cell, how many hidden items lie there: counted at the first flame that goes
+    // out, so that the others are looked up in the list only where one is.
+    let mut hidden: Option<[u8; MAX_CELLS]> = None;
     for i in 0..state.flames.len() {
         let flame = state.flames[i];
         if flame.life == 0 {
+            let cell = state.board.index(flame.position);
+            let hidden = hidden.get_or_insert_with(|| {
+                let mut counts = [0; MAX_CELLS];
+                for h in &state.items {
+                    counts[state.board.index(h.position)] += 1;
+                }
+                counts
+            });
             // A hidden item shows once; a second flame on the cell leaves a passage after it.
-            let revealed = match state
-                .items
-                .iter()
-                .position(|h| h.position == flame.position)
-            {
-                Some(j) => state.items.remove(j).item,
-                None => Item::Passage,
+            let revealed = if hidden[cell] == 0 {
+                Item::Passage
+            } else {
+                hidden[cell] -= 1;
+                let j = state
+                    .items
+                    .iter()
+                    .position(|h| h.position == flame.position)
+                    .expect("counted");
+                state.items.remove(j).item
             };
             state.board.set(flame.position, revealed);
-            any_out = true;
         } else {
             // Lives below 0 (loaded ones) never reach 0 again: such a flame never goes out.
             state.flames[kept] = Flame {
@@ -531,30 +550,33 @@ fn burn_flames(state: &mut State) {
     state.flames.truncate(kept);
     // Flames that still burn keep their cells; only a cell shared with a flame that went out
     // needs drawing again (the board always shows every flame at the start of a step).
-    if any_out {
+    if hidden.is_some() {
         for flame in &state.flames {
             state.board.set(flame.position, Item::Flames);
         }
     }
 }
 
+/// Bytes of [`explode`]'s per-cell array: the cells in whole 8-byte words.
+const EXPLODED_BYTES: usize = MAX_CELLS.div_ceil(8) * 8;
+
 /// Ticks bombs, explodes those due or on fire, chains explosions, and lights the flames.
 fn explode(state: &mut State) {
     let size = state.board.size() as i16;
-    // Per cell, the seats whose blasts reached it this step (0: not reached).
-    let mut exploded = [0u8; MAX_CELLS];
-    let mut any_exploded = false;
     let mut pending = false;
     for bomb in state.bombs.iter_mut() {
         // A bomb loaded with life 0 or less ticks on below 0: only flames set it off.
-        bomb.life = bomb.life.saturating_sub(1);
-        if bomb.life == 0 {
-            pending = true;
-        } else if state.board.get(bomb.position) == Item::Flames {
-            bomb.life = 0;
-            pending = true;
-        }
+        let life = bomb.life.saturating_sub(1);
+        let on_fire = state.board.id(bomb.position) == Item::Flames as u8;
+        bomb.life = if on_fire { 0 } else { life };
+        pending |= bomb.life == 0;
     }
+    if !pending {
+        return;
+    }
+    // Per cell, the seats whose blasts reached it this step (0: not reached); whole
+    // words, for the scan below.
+    let mut exploded = [0u8; EXPLODED_BYTES];
 
     while pending {
         pending = false;
@@ -569,7 +591,6 @@ fn explode(state: &mut State) {
             // `incr_ammo` as for a pickup (see `move_agents`).
             let bomber = &mut state.agents[bomb.bomber as usize];
             bomber.ammo = bomber.ammo.saturating_add(1).min(MAX_AMMO);
-            any_exploded = true;
             let (r, c) = (bomb.position.row as i16, bomb.position.col as i16);
             let bs = bomb.blast_strength as i16;
             // The reference's ranges: up, left and right start one cell away; down starts at
@@ -602,16 +623,22 @@ fn explode(state: &mut State) {
         }
     }
 
-    if any_exploded {
-        let n = state.board.cells().len();
-        for (cell, &owners) in exploded[..n].iter().enumerate().filter(|(_, &e)| e != 0) {
-            let position = state.board.position(cell);
+    // The reached cells in order, eight at a time: a word's bytes that are not 0 have
+    // their top bits set in `reached`, which is walked bit by bit.
+    let n = state.board.cells().len();
+    for (w, word) in exploded[..n.div_ceil(8) * 8].chunks_exact(8).enumerate() {
+        let word = u64::from_le_bytes(word.try_into().expect("8 bytes"));
+        const LOW7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
+        let mut reached = ((word & LOW7).wrapping_add(LOW7) | word) & !LOW7;
+        while reached != 0 {
+            let cell = 8 * w + reached.trailing_zeros() as usize / 8;
+            reached &= reached - 1;
             // Never full: at most one new flame per cell and step, three steps' alive, and
             // the reader leaves room for them beside a loaded state's flames.
             let _ = state.flames.try_push(Flame {
-                position,
+                position: state.board.position(cell),
                 life: NEW_FLAME_LIFE,
-                owners,
+                owners: exploded[cell],
             });
         }
     }

@@ -2,7 +2,7 @@
 //! without allocating, and the reference's dense per-cell arrays, made only on demand.
 
 use crate::action::Action;
-use crate::board::{Board, BOARD_BYTES};
+use crate::board::{Board, BOARD_BYTES, STANDARD_BYTES};
 use crate::config::{
     GameType, AGENT_VIEW_SIZE, GAME_ENV_V0, GAME_ENV_V2, MAX_AGENTS, MAX_BOARD_SIZE, MAX_CELLS,
 };
@@ -193,7 +193,7 @@ impl State {
         if fogged {
             fog_into(&self.board, &mut obs.board, agent.position, v);
         } else {
-            obs.board = self.board;
+            obs.board.copy_from(&self.board);
         }
         let me = agent.position;
         let visible =
@@ -285,9 +285,6 @@ fn fog_into(src: &Board, dst: &mut Board, center: Position, view: u8) {
     }
 }
 
-/// Bytes of the boards up to 11x11, rounded up to whole 16-byte vectors.
-const STANDARD_BYTES: usize = 128;
-const _: () = assert!(STANDARD_BYTES <= BOARD_BYTES);
 /// The side of every configured game's board.
 const STANDARD_SIZE: usize = 11;
 const _: () = assert!(STANDARD_SIZE * STANDARD_SIZE <= STANDARD_BYTES);

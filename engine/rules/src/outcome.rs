@@ -75,8 +75,8 @@ impl Outcome {
         let game_type = state.rules.game_type;
         let timed_out = state.step_count >= state.rules.max_steps;
         let mut alive_mask = 0u8;
-        for s in state.alive_seats() {
-            alive_mask |= 1 << s;
+        for (s, a) in state.agents().iter().enumerate() {
+            alive_mask |= (a.alive as u8) << s;
         }
         let num_alive = alive_mask.count_ones();
 
