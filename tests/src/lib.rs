@@ -115,6 +115,23 @@ impl TestServer {
         r.json().await.expect("a JSON answer")
     }
 
+    /// Polls `GET /matches/<id>` until the match is finished, at most `secs` seconds
+    /// (panics then, showing the record); the finished record.
+    pub async fn finished(&self, id: &str, secs: u64) -> serde_json::Value {
+        let until = std::time::Instant::now() + std::time::Duration::from_secs(secs);
+        loop {
+            let m = self.get_json(&format!("/matches/{id}")).await;
+            if m["status"] == "finished" {
+                return m;
+            }
+            assert!(
+                std::time::Instant::now() < until,
+                "match {id} not finished in {secs} s: {m}"
+            );
+            tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+        }
+    }
+
     /// `POST path` with a JSON body, the answer's body as JSON.
     pub async fn post_json(&self, path: &str, body: &serde_json::Value) -> serde_json::Value {
         let r = reqwest::Client::new()

@@ -39,19 +39,6 @@ async fn send(
     (status, r.json().await.expect("a JSON answer"))
 }
 
-/// Polls `GET /matches/<id>` until the match is finished (at most `secs`).
-async fn finished(s: &TestServer, id: &str, secs: u64) -> Value {
-    let until = Instant::now() + Duration::from_secs(secs);
-    loop {
-        let m = s.get_json(&format!("/matches/{id}")).await;
-        if m["status"] == "finished" {
-            return m;
-        }
-        assert!(Instant::now() < until, "not finished in {secs} s: {m}");
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-}
-
 /// A server listing loopback for HTTP seats, with the admin token and `agents` agent ports.
 async fn seat_server(agents: &[&str], edit: impl FnOnce(&mut server::ServerConfig)) -> TestServer {
     TestServer::start_with(|c| {
@@ -83,7 +70,7 @@ async fn a_match_seats_our_agent_port_by_url_and_records_its_timings() {
     assert_eq!(m["seats"][0], json!(url), "{m}");
     assert_eq!(m["deadline_ms"], 150, "the reference DockerAgent's timeout");
     let id = m["id"].as_str().unwrap();
-    let done = finished(&s, id, 120).await;
+    let done = s.finished(id, 120).await;
     let seat = &done["timings"]["seats"][0];
     assert_eq!(seat["kind"], "http", "{seat}");
     assert_eq!(seat["url"], json!(url));
@@ -265,7 +252,7 @@ async fn requests_are_the_reference_dockeragents_and_late_big_or_bad_answers_pla
     .await;
     assert_eq!(status, 201, "{m}");
     let id = m["id"].as_str().unwrap().to_string();
-    let done = finished(&s, &id, 120).await;
+    let done = s.finished(&id, 120).await;
     let seat = &done["timings"]["seats"][1];
     assert_eq!(seat["kind"], "http");
     assert_eq!(seat["missing"], 3, "3 late: {seat}");
@@ -342,7 +329,7 @@ async fn a_seat_that_never_answers_plays_stop_and_the_match_ends() {
     )
     .await;
     assert_eq!(status, 201, "{m}");
-    let done = finished(&s, m["id"].as_str().unwrap(), 60).await;
+    let done = s.finished(m["id"].as_str().unwrap(), 60).await;
     let seat = &done["timings"]["seats"][0];
     assert_eq!(
         (seat["left_at_step"].clone(), seat["on_time"].clone()),
@@ -510,7 +497,7 @@ on_both_backends! {
         let (status, m) = post(&s, "/matches", Some(&key), &body).await;
         assert_eq!(status, 201, "{m}");
         assert_eq!(m["owner"], "bob");
-        finished(&s, m["id"].as_str().unwrap(), 120).await;
+        s.finished(m["id"].as_str().unwrap(), 120).await;
         // Taken away, refused again at once.
         let (status, _) = send(&s, reqwest::Method::PUT, path, Some(ADMIN), &permit(json!([]))).await;
         assert_eq!(status, 200);
@@ -559,7 +546,7 @@ async fn in_radio_games_the_action_space_is_a_tuple_and_a_list_answer_talks() {
     .await;
     assert_eq!(status, 201, "{m}");
     let id = m["id"].as_str().unwrap().to_string();
-    let done = finished(&s, &id, 120).await;
+    let done = s.finished(&id, 120).await;
     let heard = heard.lock().unwrap().clone();
     assert_eq!(heard[1].1, r#"{"id": "0", "game_type": "3"}"#);
     let acts: Vec<&(String, String)> = heard.iter().filter(|(r, _)| r == "POST /action").collect();
@@ -613,7 +600,7 @@ async fn a_vs_room_seats_agent_servers_by_url_for_whoever_may_name_them() {
     let id = c.wait_start().await;
     let end = c.play(ws_client::stop).await;
     assert!(end.reward.is_some(), "{end:?}");
-    let m = finished(&s, &id, 120).await;
+    let m = s.finished(&id, 120).await;
     assert_eq!(m["seats"], json!(["remote", a, "static", b]), "{m}");
     assert_eq!(m["source"], "vs");
     assert_eq!(m["deadline_ms"], 150, "the reference DockerAgent's timeout");

@@ -27,19 +27,6 @@ async fn get(s: &TestServer, path: &str) -> (u16, Value) {
     (status, r.json().await.expect("a JSON answer"))
 }
 
-/// Polls `GET /matches/<id>` until the match is finished (at most 30 s).
-async fn finished(s: &TestServer, id: &str) -> Value {
-    for _ in 0..3000 {
-        let (status, m) = get(s, &format!("/matches/{id}")).await;
-        assert_eq!(status, 200, "{m}");
-        if m["status"] == "finished" {
-            return m;
-        }
-        tokio::time::sleep(Duration::from_millis(10)).await;
-    }
-    panic!("match {id} did not finish");
-}
-
 async fn replay(s: &TestServer, id: &str) -> Replay {
     let (status, v) = get(s, &format!("/replays/{id}")).await;
     assert_eq!(status, 200, "{v}");
@@ -59,7 +46,7 @@ integration::on_both_backends! {
         assert_eq!(created["source"], "api");
         assert!(created["room"].is_null());
 
-        let m = finished(&s, &id).await;
+        let m = s.finished(&id, 30).await;
         assert_eq!(m["seats"], json!(["simple", "static", "simple", "static"]));
         let r = replay(&s, &id).await;
         let (_, outcome) = r.resimulate().unwrap();
@@ -78,7 +65,7 @@ integration::on_both_backends! {
         // The same seed plays the same game again.
         let (_, again) = post(&s, body).await;
         let id2 = again["id"].as_str().unwrap().to_string();
-        let m2 = finished(&s, &id2).await;
+        let m2 = s.finished(&id2, 30).await;
         assert_eq!(m2["steps"], m["steps"]);
         assert_eq!(replay(&s, &id2).await.actions, r.actions);
 
@@ -101,7 +88,7 @@ integration::on_both_backends! {
         )
         .await;
         assert_eq!(status, 201, "{ffa}");
-        let m = finished(&s, ffa["id"].as_str().unwrap()).await;
+        let m = s.finished(ffa["id"].as_str().unwrap(), 30).await;
         assert_eq!(m["env"], "PommeFFACompetition-v0");
         let (status, duel) = post(
             &s,
@@ -110,7 +97,7 @@ integration::on_both_backends! {
         .await;
         assert_eq!(status, 201, "{duel}");
         let id = duel["id"].as_str().unwrap();
-        finished(&s, id).await;
+        s.finished(id, 30).await;
         replay(&s, id).await.resimulate().unwrap();
     }
 }
@@ -273,7 +260,7 @@ integration::on_both_backends! {
             [2, 0],
             "each token's seat, whatever the order of joining"
         );
-        let m = finished(&s, &id).await;
+        let m = s.finished(&id, 30).await;
         assert_eq!(m["winners"], json!([1, 3]));
         assert_eq!(m["seed"], 3);
         let r = replay(&s, &id).await;
@@ -318,7 +305,7 @@ integration::on_both_backends! {
         )
         .await;
         let done = m["id"].as_str().unwrap().to_string();
-        let before = finished(&first, &done).await;
+        let before = first.finished(&done, 30).await;
         assert!(
             before.get("step").is_none(),
             "a finished record has no live step: {before}"

@@ -6,19 +6,6 @@
 use integration::ws_client::{self, Client};
 use integration::TestServer;
 use serde_json::{json, Value};
-use std::time::{Duration, Instant};
-
-async fn finished(s: &TestServer, id: &str) -> Value {
-    let until = Instant::now() + Duration::from_secs(120);
-    loop {
-        let m = s.get_json(&format!("/matches/{id}")).await;
-        if m["status"] == "finished" {
-            return m;
-        }
-        assert!(Instant::now() < until, "not finished: {m}");
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn search_seats_are_bounded_server_wide_and_given_back_when_the_match_ends() {
@@ -69,7 +56,7 @@ async fn search_seats_are_bounded_server_wide_and_given_back_when_the_match_ends
         })
         .await;
     assert!(end.reward.is_some(), "{end:?}");
-    let m = finished(&s, &id).await;
+    let m = s.finished(&id, 120).await;
     assert_eq!(m["seats"], json!(["remote", "search", "search", "search"]));
     for seat in 1..4 {
         let t = &m["timings"]["seats"][seat];

@@ -11,18 +11,6 @@ use rules::replay::Replay;
 use serde_json::{json, Value};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
-
-async fn finished(s: &TestServer, id: &str) -> Value {
-    for _ in 0..500 {
-        let m = s.get_json(&format!("/matches/{id}")).await;
-        if m["status"] == "finished" {
-            return m;
-        }
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
-    panic!("match {id} did not finish");
-}
 
 /// What a seat heard, turn by turn: the turn id and the observation's message.
 type Heard = Vec<(String, [u8; 2])>;
@@ -85,7 +73,7 @@ async fn a_clients_words_reach_its_teammate_and_the_replay_plays_them_again() {
         let end = t.await.unwrap();
         assert!(end.unexpected.is_empty(), "{:?}", end.unexpected);
     }
-    let record = finished(&s, &id).await;
+    let record = s.finished(&id, 10).await;
     assert_eq!(record["env"], "PommeRadioCompetition-v2");
 
     // Each observation of seat 2 carries what seat 0 sent in the step before it (silence
@@ -156,7 +144,7 @@ async fn hosted_radio_matches_record_the_talkers_words_and_team_games_none() {
         .await;
     for (m, radio) in [(&radio, true), (&team, false)] {
         let id = m["id"].as_str().unwrap();
-        finished(&s, id).await;
+        s.finished(id, 10).await;
         let raw = s.get_json(&format!("/replays/{id}")).await;
         assert_eq!(raw.get("messages").is_some(), radio, "{id}");
         let replay: Replay = serde_json::from_value(raw).unwrap();
