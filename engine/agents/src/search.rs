@@ -50,6 +50,8 @@ const EXPLORE: f64 = 0.4;
 /// SimpleAgent's (which is nearly deterministic: without this, every rollout of an action
 /// would be the same one).
 const EPSILON: f64 = 0.15;
+/// Observations in a row on one cell after which an agent is modelled standing still.
+const STILL: u32 = 20;
 /// What a first move one step nearer the enemies (see [`SearchAgent::to_target`]) is
 /// worth: the pressure that keeps the agent after a passive opponent.
 const APPROACH: f64 = 0.05;
@@ -86,6 +88,13 @@ pub struct SearchAgent {
     seen_bombs: Vec<Position>,
     /// Where each enemy was last seen (to go and find it when none is in view).
     last_seen: [Option<Position>; MAX_AGENTS],
+    /// Whether each agent was seen to lay a bomb: one never seen to is given none in the
+    /// believed world (a passive opponent modelled as SimpleAgent would scare the agent
+    /// away from it with bombs it never lays).
+    laid: [bool; MAX_AGENTS],
+    /// For how many observations in a row each agent was seen on the same cell: one that
+    /// stands still long is modelled standing still.
+    still: [u32; MAX_AGENTS],
     /// This move's targets: the enemies in view, or where they were last seen.
     targets: Vec<Position>,
     /// Steps from each cell to the nearest target, through anything but rigid walls (wood
@@ -116,6 +125,8 @@ impl SearchAgent {
             blast: [2; MAX_AGENTS],
             seen_bombs: Vec::new(),
             last_seen: [None; MAX_AGENTS],
+            laid: [false; MAX_AGENTS],
+            still: [0; MAX_AGENTS],
             targets: Vec::new(),
             to_target: Vec::new(),
             root: State::blank(rules::Config::team().rules, 11),
@@ -155,15 +166,19 @@ impl SearchAgent {
                 continue;
             }
             if let Some(seat) = obs.board.get(b.position).agent_seat() {
-                let best = &mut self.blast[seat.min(MAX_AGENTS - 1)];
-                *best = (*best).max(b.blast_strength);
+                let seat = seat.min(MAX_AGENTS - 1);
+                self.blast[seat] = self.blast[seat].max(b.blast_strength);
+                self.laid[seat] = true;
             }
         }
         self.seen_bombs.clear();
         self.seen_bombs.extend(obs.bombs.iter().map(|b| b.position));
         for p in obs.board.positions() {
             if let Some(seat) = obs.board.get(p).agent_seat() {
-                self.last_seen[seat.min(MAX_AGENTS - 1)] = Some(p);
+                let seat = seat.min(MAX_AGENTS - 1);
+                let stayed = self.last_seen[seat] == Some(p);
+                self.still[seat] = if stayed { self.still[seat] + 1 } else { 0 };
+                self.last_seen[seat] = Some(p);
             }
         }
         for (seat, seen) in self.last_seen.iter_mut().enumerate() {
@@ -209,7 +224,7 @@ impl SearchAgent {
         }
         for (s, a) in self.root.agents.iter_mut().enumerate() {
             if s != seat && a.alive {
-                a.ammo = 1;
+                a.ammo = u8::from(self.laid[s]);
                 a.blast_strength = self.blast[s];
             }
         }
@@ -273,6 +288,8 @@ impl SearchAgent {
                 }
                 *action = if s == seat && t == 0 {
                     first
+                } else if s != seat && self.still[s] >= STILL {
+                    Action::Stop
                 } else if self.rng.random_bool(EPSILON) {
                     MOVES[self.rng.random_range(0..MOVES.len())]
                 } else {
@@ -351,7 +368,7 @@ impl Snapshot {
         let nearest = targets.iter().map(|t| t.manhattan(a.position)).min();
         let size = f64::from(s.board.size());
         let near = nearest.map_or(0.0, |d| 1.0 - f64::from(d) / (2.0 * size));
-        0.05 * powers + 0.01 * burnt + 0.2 * near
+        0.05 * powers + 0.04 * burnt + 0.2 * near
     }
 }
 
@@ -431,6 +448,8 @@ impl Agent for SearchAgent {
         self.blast = [2; MAX_AGENTS];
         self.seen_bombs.clear();
         self.last_seen = [None; MAX_AGENTS];
+        self.laid = [false; MAX_AGENTS];
+        self.still = [0; MAX_AGENTS];
     }
 }
 
