@@ -4,7 +4,8 @@
 //! Each move it rebuilds the world from its observation ([`SearchAgent::world`]): cells in
 //! fog are what it last saw there, and wood where it never saw them (pessimistic: unknown
 //! ground neither opens a way out nor hides a way in); the other agents it sees are given
-//! one bomb and the strongest blast it saw each lay. Then, for each action that is not
+//! the strongest blast it saw each lay, one bomb if it ever saw them lay one, and those it
+//! saw stand still long stand still in its rollouts. Then, for each action that is not
 //! definitely suicidal ([`crate::safety`]), it plays rollouts of [`DEPTH`] steps in that
 //! world: its first action fixed, every agent (itself afterwards included) played by
 //! SimpleAgent with its own random stream, and scores how each rollout went
