@@ -11,6 +11,8 @@ use agents::smart::SmartSimpleAgent;
 use agents::Agent;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use pyo3::types::PyList;
+use pyo3::IntoPyObjectExt;
 use rules::{Move, Observation};
 use std::sync::Mutex;
 
@@ -90,7 +92,7 @@ impl NativeAgent {
     fn act_json<'py>(&mut self, py: Python<'py>, json: &str) -> PyResult<Bound<'py, PyAny>> {
         let obs = Observation::from_json(json)
             .map_err(|e| PyValueError::new_err(format!("the observation: {e}")))?;
-        crate::game::move_object(py, self.play_on(&obs))
+        move_object(py, self.play_on(&obs))
     }
 
     /// Forgets the game played so far (before a new one).
@@ -106,5 +108,14 @@ impl NativeAgent {
     #[getter]
     fn spec(&self) -> &str {
         &self.spec
+    }
+}
+
+/// A move as the reference's agents answer: the action id when silent, else `[action,
+/// word, word]` (what [`Game::step`] takes back).
+pub fn move_object(py: Python<'_>, play: Move) -> PyResult<Bound<'_, PyAny>> {
+    match play.message {
+        None => play.action.id().into_bound_py_any(py),
+        Some([w1, w2]) => Ok(PyList::new(py, [play.action.id(), w1, w2])?.into_any()),
     }
 }

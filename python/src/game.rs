@@ -2,14 +2,13 @@
 //! after its last step, the reference's state JSON in and out, and an RGB picture. The
 //! reference's env class (`pommer.envs.Pomme`) is Python around this.
 
-use crate::agent::NativeAgent;
+use crate::agent::{move_object, NativeAgent};
 use crate::dicts;
 use crate::spec;
 use numpy::{PyArray3, PyArrayMethods};
 use pyo3::exceptions::{PyIndexError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
-use pyo3::IntoPyObjectExt;
 use rand::SeedableRng;
 use rules::{Action, GameRng, Move, Observation, Outcome, State, MAX_AGENTS};
 
@@ -399,15 +398,6 @@ impl Game {
     #[getter]
     fn view_size(&self) -> u8 {
         self.game.config().rules.view_size
-    }
-}
-
-/// A move as the reference's agents answer: the action id when silent, else `[action,
-/// word, word]` (what [`Game::step`] takes back).
-pub fn move_object(py: Python<'_>, play: Move) -> PyResult<Bound<'_, PyAny>> {
-    match play.message {
-        None => play.action.id().into_bound_py_any(py),
-        Some([w1, w2]) => Ok(PyList::new(py, [play.action.id(), w1, w2])?.into_any()),
     }
 }
 
