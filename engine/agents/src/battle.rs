@@ -67,7 +67,7 @@ pub fn play_game(
         if radio {
             state.send(&messages);
         }
-        let was_alive: Vec<bool> = state.agents().iter().map(|a| a.alive).collect();
+        let was_alive: [bool; MAX_AGENTS] = std::array::from_fn(|s| state.agents[s].alive);
         let outcome = state.step(&actions);
         for seat in 0..n {
             if was_alive[seat] && !state.agents[seat].alive {

@@ -50,15 +50,15 @@ const BORDER: u8 = 15;
 /// follows cells in the reference's order up to this distance; beyond it only which cells
 /// lie within which distance, and how many ties its draws settle, matter.
 const NEAR: u8 = 3;
-/// Cells within distance [`NEAR`] of a cell (a diamond), and one more for the write past
-/// the last.
-const NEAR_ROOM: usize = 32;
-const _: () = assert!(NEAR_ROOM > 2 * (NEAR as usize) * (NEAR as usize + 1) + 1);
-/// Room for the ties met within distance [`NEAR`] (a cell is reached again at most once
-/// from each of its other neighbours), and for the write past the last; a power of two,
-/// so that indices wrap without a test.
-const NEAR_TIE_ROOM: usize = 128;
-const _: () = assert!(NEAR_TIE_ROOM > 3 * NEAR_ROOM);
+/// Marks of [`Search::level`] for the cells not reached yet, near the agent: one the search
+/// does not hold (absent from the reference's `dist`), and two above every level reached
+/// (at most one more than the cells of the largest board), for a held cell that cannot
+/// be walked onto and for one that is expanded once reached. A first visit is a level
+/// below the cell's, a tie one equal to it.
+const ABSENT: u8 = 0;
+const BLOCKED: u8 = u8::MAX - 1;
+const OPEN: u8 = u8::MAX;
+const _: () = assert!(MAX_BOARD_SIZE * MAX_BOARD_SIZE + 1 < BLOCKED as usize);
 /// Distances the search can reach: one more than the cells of the largest board.
 const MAX_LEVELS: usize = MAX_BOARD_SIZE * MAX_BOARD_SIZE + 1;
 /// Per id (and [`BORDER`]): whether an agent may walk onto it before enemies are taken out
@@ -318,11 +318,11 @@ struct Search {
     /// distance up to the largest (empty when the agent's own cell is not held).
     within: ArrayVec<Cells, MAX_LEVELS>,
     /// The cells reached within distance [`NEAR`] (the first `near_len`), in the order the
-    /// search reached them.
-    near: [u8; NEAR_ROOM],
+    /// search reached them (room for a write past each: counts index without a test).
+    near: [u8; PADDED],
     near_len: u8,
-    /// Distance + 1 per padded cell of `near`, 0 elsewhere (but in cell 0, which nothing
-    /// reads).
+    /// Distance + 1 per padded cell of `near`, and the marks of the cells not reached in
+    /// the rows within `NEAR` of the agent (elsewhere stale values that nothing reads).
     level: [u8; PADDED],
     /// Predecessor on the search's path per padded cell of `near` (the reference's `prev`;
     /// the others hold stale values that nothing reads).
@@ -330,9 +330,10 @@ struct Search {
     /// The search's FIFO queue; also the flood fill's stack.
     queue: [u8; PADDED],
     /// The ties met within distance [`NEAR`] in the order the search met them: a cell
-    /// reached again at its own distance (high byte) from another predecessor (low byte),
-    /// each settled by one draw after the search.
-    ties: [u16; NEAR_TIE_ROOM],
+    /// reached again at its own distance and its other predecessor, each settled by one
+    /// draw after the search.
+    tie_cells: [u8; PADDED],
+    tie_prevs: [u8; PADDED],
     /// Flood-fill marks of [`Search::is_stuck`].
     seen: [bool; PADDED],
     /// Bombs in view, row-major, one per cell.
@@ -353,12 +354,13 @@ impl Search {
             open: Cells::EMPTY,
             passage: Cells::EMPTY,
             within: ArrayVec::new(),
-            near: [0; NEAR_ROOM],
+            near: [0; PADDED],
             near_len: 0,
             level: [0; PADDED],
             prev: [0; PADDED],
             queue: [0; PADDED],
-            ties: [0; NEAR_TIE_ROOM],
+            tie_cells: [0; PADDED],
+            tie_prevs: [0; PADDED],
             seen: [false; PADDED],
             bombs: ArrayVec::new(),
         }
@@ -441,18 +443,15 @@ impl Search {
     /// The reference's FIFO is followed cell by cell up to distance [`NEAR`], the only
     /// predecessors any decision walks back along, with each tie's draw settling it in
     /// the reference's order (all of them come before any tie farther out: the queue
-    /// holds the cells by distance). Farther out, the search goes a whole distance at a
-    /// time over [`Cells`], and the ties there, whose draws settle predecessors that
-    /// nothing reads, are only counted, then drawn: the generator ends where the
-    /// reference's does.
+    /// holds the cells by distance). The whole search also goes a whole distance at a time
+    /// over [`Cells`], which answers which cells lie within which distance, and counts
+    /// all the ties: those beyond `NEAR`, whose draws settle predecessors that nothing
+    /// reads, are only drawn, so that the generator ends where the reference's does.
     ///
     /// (The reference also keeps each item's cells in a dict, with the agent's own cell
     /// added to the bombs' list when a bomb lies under it; the queries below walk the
     /// cells in the same orders instead, and nothing reads the bombs' list.)
     fn dijkstra<R: AgentRng>(&mut self, rng: &mut R) {
-        for &q in &self.near[..self.near_len as usize] {
-            self.level[q as usize] = 0;
-        }
         self.near_len = 0;
         self.within.clear();
         self.hold_window();
@@ -460,13 +459,13 @@ impl Search {
         if !self.held.has(me) {
             return;
         }
-        let ties = self.search_near(me);
-        for &tie in &self.ties[..ties] {
-            let (q, p) = ((tie >> 8) as u8, tie as u8);
+        let ties = self.search_far(me);
+        let near = self.search_near(me);
+        for (&q, &p) in self.tie_cells[..near].iter().zip(&self.tie_prevs[..near]) {
             let replace = rng.random() < 0.5;
             self.prev[if replace { q as usize } else { 0 }] = p;
         }
-        for _ in 0..self.search_far(me) {
+        for _ in near as u32..ties {
             rng.random();
         }
     }
@@ -497,9 +496,9 @@ impl Search {
             open[r as usize + 1] = c.open;
             passage[r as usize + 1] = c.passage;
         }
-        self.held = Cells::from_rows(&held);
-        self.open = Cells::from_rows(&open);
-        self.passage = Cells::from_rows(&passage);
+        self.held = Cells::from_row_fn(|r| held[r]);
+        self.open = Cells::from_row_fn(|r| open[r]);
+        self.passage = Cells::from_row_fn(|r| passage[r]);
     }
 
     /// The reference's FIFO from the agent's (held) cell through the cells at distance
@@ -510,18 +509,26 @@ impl Search {
     /// predict): every neighbour is written to the queue's, the near cells' and the ties'
     /// next places, which count it only when it is one, and the level and predecessor of
     /// a cell that is not a first visit go to cell 0, a corner of the border that nothing
-    /// reads. Levels are 0 off the near cells ([`Search::dijkstra`] clears the last
-    /// search's first), so a level of 0 means not yet reached.
+    /// reads. Every count stays below 256 (a cell is reached once, and again at most once
+    /// from each other neighbour).
     fn search_near(&mut self, me: u8) -> usize {
+        // Every cell a FIFO through distance NEAR - 1 looks at lies within NEAR rows of the
+        // agent (and within the window: NEAR < DEPTH), and starts at its mark.
+        let centre = self.me / STRIDE;
+        for r in centre.saturating_sub(NEAR as usize)..(centre + NEAR as usize + 1).min(STRIDE) {
+            let cells = r * STRIDE..(r + 1) * STRIDE;
+            let ids: &[u8; STRIDE] = self.ids[cells.clone()].try_into().expect("a padded row");
+            self.level[cells].copy_from_slice(&cells::marks(ids, self.enemies));
+        }
+        let mut tail = (self.level[me as usize] == OPEN) as u8;
         self.level[me as usize] = 1;
         self.near[0] = me;
-        let mut found = 1;
+        let mut found = 1u8;
         self.queue[0] = me;
-        let mut tail = self.open.has(me) as usize;
-        let mut head = 0;
-        let mut ties = 0;
+        let mut head = 0u8;
+        let mut ties = 0u8;
         while head < tail {
-            let p = self.queue[head];
+            let p = self.queue[head as usize];
             let val = self.level[p as usize] + 1;
             if val > NEAR + 1 {
                 break;
@@ -534,31 +541,34 @@ impl Search {
                 p.wrapping_add(1),
             ] {
                 let l = self.level[q as usize];
-                let first = (l == 0) & self.held.has(q);
+                let first = val < l;
                 let slot = if first { q as usize } else { 0 };
                 self.level[slot] = val;
                 self.prev[slot] = p;
-                self.near[found % NEAR_ROOM] = q;
-                found += first as usize;
-                self.queue[tail % PADDED] = q;
-                tail += (first & self.open.has(q)) as usize;
-                self.ties[ties % NEAR_TIE_ROOM] = (q as u16) << 8 | p as u16;
-                ties += (l == val) as usize;
+                self.near[found as usize] = q;
+                found += first as u8;
+                self.queue[tail as usize] = q;
+                tail += (first & (l == OPEN)) as u8;
+                self.tie_cells[ties as usize] = q;
+                self.tie_prevs[ties as usize] = p;
+                ties += (l == val) as u8;
             }
         }
-        self.near_len = found as u8;
-        ties
+        self.near_len = found;
+        ties as usize
     }
 
     /// The whole search a distance at a time over [`Cells`]: `within` for every distance.
-    /// Returns how many ties the reference's FIFO meets beyond [`NEAR`].
+    /// Returns how many ties the reference's FIFO meets in all.
     ///
     /// A cell at distance `d` is reached once from each expanded neighbour at `d - 1`,
     /// the first time a first visit and every other time a tie. Neighbours lie one
     /// distance apart (the board's cells alternate in colour like a chessboard, and every
-    /// step changes it), so each pair of neighbouring expanded cells beyond `NEAR - 1`
-    /// is one visit of the farther, and a cell that is not expanded is visited by those
-    /// of its expanded neighbours that are nearer.
+    /// step changes it), so every pair of neighbouring expanded cells is one visit of the
+    /// farther: the expanded cells' ties are the pairs less the cells (but the agent's
+    /// own, never visited). A cell that is not expanded is visited by those of its
+    /// expanded neighbours that are nearer, and has a tie only if it has two expanded
+    /// neighbours at all; those few are counted one by one.
     fn search_far(&mut self, me: u8) -> u32 {
         let mut reached = Cells::single(me);
         let mut expand = reached.and(self.open);
@@ -572,22 +582,31 @@ impl Search {
             self.within.push(reached);
             expand = next.and(self.open);
         }
-        let Some(&near) = self.within.get(NEAR as usize) else {
-            return 0;
-        };
-        let far = reached.and_not(near);
         let expanded = reached.and(self.open);
-        let mut visits = expanded
-            .and_not(self.within[NEAR as usize - 1])
-            .adjacent_pairs();
-        for q in far.and_not(self.open).iter() {
-            let d = (NEAR as usize + 1..self.within.len())
+        let me_expanded = expanded.has(me) as u32;
+        let mut ties = expanded.adjacent_pairs() + me_expanded - expanded.len();
+        let others = reached.and_not(self.open).and_not(self.within[0]);
+        for q in expanded.twice_neighboured().and(others).iter() {
+            let d = (1..self.within.len())
                 .find(|&d| self.within[d].has(q))
-                .expect("a far cell lies within some distance");
-            let nearer = expanded.and(self.within[d - 1]).and_not(self.within[d - 2]);
-            visits += Cells::single(q).neighbours().and(nearer).len();
+                .expect("a reached cell lies within some distance");
+            let nearer = expanded.and(self.within[d - 1]).and_not(if d >= 2 {
+                self.within[d - 2]
+            } else {
+                Cells::EMPTY
+            });
+            let visits = [
+                q.wrapping_sub(STRIDE as u8),
+                q.wrapping_add(STRIDE as u8),
+                q.wrapping_sub(1),
+                q.wrapping_add(1),
+            ]
+            .into_iter()
+            .filter(|&p| nearer.has(p))
+            .count() as u32;
+            ties += visits - 1;
         }
-        visits - far.len()
+        ties
     }
 
     /// Whether the search reached padded cell `p` at distance `d` or less.

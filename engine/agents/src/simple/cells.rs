@@ -8,7 +8,7 @@ use rules::item::Item;
 /// A set of padded cells: cell `p` is bit `p % 64` of word `p / 64`, so that padded row `r`
 /// is the 16 bits from bit `16 * (r % 4)` of word `r / 4`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub(super) struct Cells([u64; 4]);
+pub(super) struct Cells(pub [u64; 4]);
 
 const _: () = assert!(STRIDE == 16);
 
@@ -24,11 +24,11 @@ impl Cells {
         c
     }
 
-    /// A set from its padded rows' bits.
+    /// A set from its padded rows' bits, `row(r)` for row `r`.
     #[inline]
-    pub fn from_rows(rows: &[u16; 16]) -> Cells {
+    pub fn from_row_fn(mut row: impl FnMut(usize) -> u16) -> Cells {
         Cells(std::array::from_fn(|w| {
-            (0..4).fold(0, |word, k| word | (rows[4 * w + k] as u64) << (16 * k))
+            (0..4).fold(0, |word, k| word | (row(4 * w + k) as u64) << (16 * k))
         }))
     }
 
@@ -71,7 +71,7 @@ impl Cells {
     /// How many cells the set has.
     #[inline]
     pub fn len(self) -> u32 {
-        self.0.iter().map(|w| w.count_ones()).sum()
+        count(&self.0)
     }
 
     /// Every cell moved `k` cells on (towards higher indices: `k = 1` one column right,
@@ -99,22 +99,47 @@ impl Cells {
         ])
     }
 
-    /// The cells one step up, down, left or right of a cell of the set. A step off a row
-    /// lands on the border (or wraps to the border column of the next row), which no set
-    /// of held cells contains.
+    /// The cells one step up, down, left or right of a cell of the set, which holds no
+    /// border cell: a step off a row lands on the border, so a step right or left stays
+    /// within its word (what would cross into the next is a border cell's).
     #[inline]
     pub fn neighbours(self) -> Cells {
-        self.shifted_on(STRIDE as u32)
-            .or(self.shifted_back(STRIDE as u32))
-            .or(self.shifted_on(1))
-            .or(self.shifted_back(1))
+        let (down, up) = (
+            self.shifted_on(STRIDE as u32),
+            self.shifted_back(STRIDE as u32),
+        );
+        Cells(std::array::from_fn(|i| {
+            down.0[i] | up.0[i] | self.0[i] << 1 | self.0[i] >> 1
+        }))
     }
 
-    /// How many pairs of cells of the set are neighbours (for sets of cells on the board:
-    /// two cells of one row next to each other, or of one column).
+    /// The cells with at least two neighbours in the set, which holds no border cell.
+    #[inline]
+    pub fn twice_neighboured(self) -> Cells {
+        let (down, up) = (
+            self.shifted_on(STRIDE as u32),
+            self.shifted_back(STRIDE as u32),
+        );
+        Cells(std::array::from_fn(|i| {
+            let (a, b) = (down.0[i], up.0[i]);
+            let (c, d) = (self.0[i] << 1, self.0[i] >> 1);
+            (a & b) | (c & d) | ((a | b) & (c | d))
+        }))
+    }
+
+    /// How many pairs of cells of the set, which holds no border cell, are neighbours: two
+    /// cells of one row next to each other, or of one column.
     #[inline]
     pub fn adjacent_pairs(self) -> u32 {
-        self.and(self.shifted_on(1)).len() + self.and(self.shifted_on(STRIDE as u32)).len()
+        let below = self.shifted_on(STRIDE as u32);
+        let pairs: [u64; 8] = std::array::from_fn(|i| {
+            if i < 4 {
+                self.0[i] & self.0[i] << 1
+            } else {
+                self.0[i - 4] & below.0[i - 4]
+            }
+        });
+        count(&pairs)
     }
 
     /// The cells of the set, in increasing order.
@@ -137,8 +162,24 @@ impl Cells {
     pub fn cross(row: usize, col: usize) -> Cells {
         let mut rows = [1u16 << col; 16];
         rows[row] = u16::MAX;
-        Cells::from_rows(&rows)
+        Cells::from_row_fn(|r| rows[r])
     }
+}
+
+/// The bits set in `words` (at most 31: each byte of the sum below counts at most 8 per
+/// word), with one multiplication in all rather than a count per word (the targets'
+/// baseline has no population-count instruction).
+#[inline]
+fn count(words: &[u64]) -> u32 {
+    debug_assert!(words.len() < 32);
+    let bytes = words.iter().fold(0u64, |sum, &w| {
+        let w = w - (w >> 1 & 0x5555_5555_5555_5555);
+        let w = (w & 0x3333_3333_3333_3333) + (w >> 2 & 0x3333_3333_3333_3333);
+        sum + ((w + (w >> 4)) & 0x0f0f_0f0f_0f0f_0f0f)
+    });
+    // Pairs of bytes into 16-bit lanes, so that the total may pass 255.
+    let lanes = (bytes & 0x00ff_00ff_00ff_00ff) + (bytes >> 8 & 0x00ff_00ff_00ff_00ff);
+    (lanes.wrapping_mul(0x0001_0001_0001_0001) >> 48) as u32
 }
 
 /// What one padded row's cells are to the search, one bit per cell: whether it holds them
@@ -157,6 +198,48 @@ pub(super) struct RowClasses {
 #[cfg(target_arch = "x86_64")]
 #[inline]
 pub(super) fn classify(ids: &[u8; 16], enemies: [u8; 3]) -> RowClasses {
+    use std::arch::x86_64::*;
+    let (held, open, passage) = class_bytes(ids, enemies);
+    // SAFETY: every x86_64 target has SSE2, the intrinsics' only requirement.
+    let bits = |m: __m128i| unsafe { _mm_movemask_epi8(m) } as u16;
+    RowClasses {
+        held: bits(held),
+        open: bits(open),
+        passage: bits(passage),
+    }
+}
+
+/// The search's marks of the 16 cells of a padded row (`ABSENT`, `BLOCKED` or `OPEN`,
+/// see `simple`), with SSE2.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+pub(super) fn marks(ids: &[u8; 16], enemies: [u8; 3]) -> [u8; 16] {
+    use std::arch::x86_64::*;
+    // Not held: all bits clear.
+    const _: () = assert!(super::ABSENT == 0);
+    let (held, open, _) = class_bytes(ids, enemies);
+    let mut out = [0u8; 16];
+    // SAFETY: as in `classify`; the store writes the 16 bytes of `out`.
+    unsafe {
+        let blocked = _mm_set1_epi8(super::BLOCKED as i8);
+        let open_bit = _mm_and_si128(open, _mm_set1_epi8((super::OPEN ^ super::BLOCKED) as i8));
+        let m = _mm_and_si128(held, _mm_or_si128(blocked, open_bit));
+        _mm_storeu_si128(out.as_mut_ptr().cast(), m);
+    }
+    out
+}
+
+/// Byte masks (all ones or 0 per cell) of the held, open and passage cells of a padded row.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn class_bytes(
+    ids: &[u8; 16],
+    enemies: [u8; 3],
+) -> (
+    std::arch::x86_64::__m128i,
+    std::arch::x86_64::__m128i,
+    std::arch::x86_64::__m128i,
+) {
     use std::arch::x86_64::*;
     // SAFETY: every x86_64 target has SSE2 (the intrinsics' only requirement), and the
     // load reads the 16 bytes of `ids` (an unaligned load takes any address).
@@ -183,12 +266,8 @@ pub(super) fn classify(ids: &[u8; 16], enemies: [u8; 3]) -> RowClasses {
             ),
         );
         let enemy = _mm_or_si128(eq(enemies[0]), _mm_or_si128(eq(enemies[1]), eq(enemies[2])));
-        let bits = |m: __m128i| _mm_movemask_epi8(m) as u16;
-        RowClasses {
-            held: !bits(not_held),
-            open: bits(_mm_andnot_si128(enemy, walkable)),
-            passage: bits(passage),
-        }
+        let held = _mm_andnot_si128(not_held, _mm_set1_epi8(-1));
+        (held, _mm_andnot_si128(enemy, walkable), passage)
     }
 }
 
@@ -217,12 +296,27 @@ pub(super) fn classify_cells(ids: &[u8; 16], enemies: [u8; 3]) -> RowClasses {
 #[cfg(not(target_arch = "x86_64"))]
 pub(super) use classify_cells as classify;
 
+/// [`marks`] from [`classify_cells`]: the definition, for targets without SSE2 (and for
+/// the test that the two agree).
+#[cfg(any(test, not(target_arch = "x86_64")))]
+pub(super) fn marks_of_cells(ids: &[u8; 16], enemies: [u8; 3]) -> [u8; 16] {
+    let c = classify_cells(ids, enemies);
+    std::array::from_fn(|i| match ((c.held >> i) & 1, (c.open >> i) & 1) {
+        (0, _) => super::ABSENT,
+        (_, 0) => super::BLOCKED,
+        _ => super::OPEN,
+    })
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+pub(super) use marks_of_cells as marks;
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn classify_agrees_with_its_definition_on_every_id_in_every_lane() {
+    fn classify_and_marks_agree_with_their_definitions_on_every_id_in_every_lane() {
         let enemy_sets = [[11, 13, 9], [10, 12, 9], [11, 12, 13], [10, 9, 9]];
         for enemies in enemy_sets {
             for shift in 0..16 {
@@ -232,13 +326,15 @@ mod tests {
                     classify_cells(&ids, enemies),
                     "{ids:?} {enemies:?}"
                 );
+                assert_eq!(marks(&ids, enemies), marks_of_cells(&ids, enemies));
             }
         }
     }
 
     #[test]
     fn shifts_cross_words_and_neighbours_are_the_four_steps() {
-        for p in [17u8, 63, 64, 79, 127, 128, 200, 238] {
+        // Cells off the border, next to word boundaries among them (rows 3/4, 7/8, 11/12).
+        for p in [17u8, 30, 49, 62, 65, 78, 113, 142, 190, 193, 238] {
             let n = Cells::single(p).neighbours();
             let expected: Vec<u8> = {
                 let mut v = vec![p - 16, p - 1, p + 1, p + 16];
@@ -253,6 +349,15 @@ mod tests {
         // 20-21, 21-22 side by side; 20-36 one above the other.
         assert_eq!(row.adjacent_pairs(), 3);
         assert_eq!(row.len(), 4);
+        let all = Cells([u64::MAX; 4]);
+        assert_eq!(all.len(), 256);
+        // The largest board, every cell held: more pairs than a byte counts.
+        let mut rows = [0u16; 16];
+        rows[1..15].fill(0x7ffe);
+        let board = Cells::from_row_fn(|r| rows[r]);
+        assert_eq!(board.len(), 196);
+        assert_eq!(board.adjacent_pairs(), 2 * 14 * 13);
+        assert_eq!(Cells([u64::MAX, 0, 1, 1 << 63]).len(), 66);
         assert!(Cells::cross(3, 5).has(3 * 16 + 9) && Cells::cross(3, 5).has(7 * 16 + 5));
         assert!(!Cells::cross(3, 5).has(7 * 16 + 6));
     }
