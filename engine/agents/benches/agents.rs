@@ -1,5 +1,6 @@
 //! Agent speed: one `act()` per agent kind on observations of real Team games, and whole
-//! games of four SimpleAgents. `cargo bench -p agents --bench agents`.
+//! games of four SimpleAgents, per game and in steps per second.
+//! `cargo bench --workspace --bench agents -- --noplot`.
 
 use agents::{registry, Agent};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
@@ -70,6 +71,32 @@ fn benches(c: &mut Criterion) {
                         .steps,
                 )
             })
+        });
+    }
+    group.finish();
+
+    // The same games in steps per second: a fixed set of games per iteration, their steps
+    // (the same every time: the games are seeded) as the throughput.
+    let mut group = c.benchmark_group("game steps");
+    group.sample_size(10);
+    for (env, config) in [("team", Config::team()), ("ffa", Config::ffa())] {
+        let game = Game::new(config).unwrap();
+        let play = |seeds: std::ops::Range<u64>| -> u64 {
+            seeds
+                .map(|seed| {
+                    let mut agents: Vec<Box<dyn Agent>> = (0..4)
+                        .map(|s| registry::create("simple", seed * 4 + s).unwrap())
+                        .collect();
+                    agents::battle::play_game(&game, &mut agents, seed, None)
+                        .0
+                        .steps as u64
+                })
+                .sum()
+        };
+        const GAMES: u64 = 20;
+        group.throughput(Throughput::Elements(play(0..GAMES)));
+        group.bench_function(format!("{env}: 4 simple, {GAMES} games"), |b| {
+            b.iter(|| black_box(play(0..GAMES)))
         });
     }
     group.finish();

@@ -97,6 +97,9 @@ enum Command {
         seed: u64,
     },
     /// Measure steps per second of random-action games on one core.
+    ///
+    /// Then whole games of one agent kind in every seat (each step: every living seat
+    /// observes and acts, then the step), for a quarter of `--steps`.
     Bench {
         #[arg(long, default_value = "team")]
         env: String,
@@ -105,6 +108,9 @@ enum Command {
         steps: u64,
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// The agent playing every seat of the whole games (`none`: no such row).
+        #[arg(long, default_value = "simple")]
+        agents: String,
     },
 }
 
@@ -170,7 +176,12 @@ fn run(cli: Cli) -> Result<()> {
             agents,
             quiet,
         } => play(&env, seed, agents, quiet),
-        Command::Bench { env, steps, seed } => bench(&env, steps, seed),
+        Command::Bench {
+            env,
+            steps,
+            seed,
+            agents,
+        } => bench(&env, steps, seed, &agents),
         Command::New { env, seed } => new_game(&env, seed),
         Command::Battle(args) => battle(args),
     }
@@ -360,21 +371,30 @@ fn play(env: &str, seed: u64, mover: Mover, quiet: bool) -> Result<()> {
     }
 }
 
-/// Plays random-action games for `steps` steps; `observe` is called after every step.
+/// Plays random-action games for `steps` steps; `observe` is called after every step. The
+/// joint actions are drawn before the clock starts (a tape of them, cycled), so that the
+/// rows time the engine rather than the generator.
 fn time_steps(game: &Game, steps: u64, seed: u64, mut observe: impl FnMut(&State)) -> (f64, u64) {
     let mut rng = rules::GameRng::seed_from_u64(seed);
     let n = game.num_agents();
+    let tape: Vec<[Action; MAX_AGENTS]> = (0..1 << 16)
+        .map(|_| {
+            let bits: u32 = rng.random();
+            // 8 bits per seat; the modulo bias (256 = 42*6 + 4) is irrelevant for a benchmark.
+            std::array::from_fn(|seat| {
+                if seat < n {
+                    ALL_ACTIONS[((bits >> (8 * seat)) & 0xff) as usize % 6]
+                } else {
+                    Action::Stop
+                }
+            })
+        })
+        .collect();
     let mut state = game.new_initial_state_with(&mut rng);
     let mut games = 0u64;
     let start = Instant::now();
-    for _ in 0..steps {
-        let bits: u32 = rng.random();
-        let mut actions = [Action::Stop; MAX_AGENTS];
-        for (seat, a) in actions.iter_mut().enumerate().take(n) {
-            // 8 bits per seat; the modulo bias (256 = 42*6 + 4) is irrelevant for a benchmark.
-            *a = ALL_ACTIONS[((bits >> (8 * seat)) & 0xff) as usize % 6];
-        }
-        let outcome = state.step(&actions);
+    for i in 0..steps as usize {
+        let outcome = state.step(&tape[i % tape.len()]);
         observe(&state);
         if outcome.done {
             games += 1;
@@ -384,14 +404,17 @@ fn time_steps(game: &Game, steps: u64, seed: u64, mut observe: impl FnMut(&State
     (start.elapsed().as_secs_f64(), games)
 }
 
-fn bench(env: &str, steps: u64, seed: u64) -> Result<()> {
+fn bench(env: &str, steps: u64, seed: u64, agent: &str) -> Result<()> {
     let game = game(env)?;
     if steps == 0 {
         bail!("--steps must be positive");
     }
+    if agent != "none" && !agents::registry::known(agent) {
+        bail!("unknown agent {agent:?}");
+    }
     let n = game.num_agents();
     say!(
-        "{}: random actions, one core, {steps} steps per row (new games included)",
+        "{}: random actions (drawn beforehand), one core, {steps} steps per row (new games included)",
         game.config().env_id
     );
     let report = |label: &str, secs: f64, steps: u64, games: u64| {
@@ -454,5 +477,30 @@ fn bench(env: &str, steps: u64, seed: u64) -> Result<()> {
         games,
     );
     std::hint::black_box(sink);
+    if agent != "none" {
+        let (secs, played, games) = time_games(&game, agent, (steps / 4).max(1), seed)?;
+        report(
+            &format!("whole games, {n} x {agent} (observe, act, step)"),
+            secs,
+            played,
+            games,
+        );
+    }
     Ok(())
+}
+
+/// Plays whole games of `agent` in every seat, seeded as `pommer battle` seeds them, until
+/// at least `steps` steps; returns the seconds, the steps and the games.
+fn time_games(game: &Game, agent: &str, steps: u64, seed: u64) -> Result<(f64, u64, u64)> {
+    let (mut played, mut games) = (0u64, 0u64);
+    let start = Instant::now();
+    while played < steps {
+        let game_seed = battle::game_seed(seed, games as usize);
+        let mut seats = (0..game.num_agents())
+            .map(|seat| agents::registry::create(agent, battle::game_seed(game_seed, seat + 1)))
+            .collect::<Result<Vec<_>, _>>()?;
+        played += battle::play_game(game, &mut seats, game_seed, None).0.steps as u64;
+        games += 1;
+    }
+    Ok((start.elapsed().as_secs_f64(), played, games))
 }

@@ -1,5 +1,6 @@
 //! Engine speed: stepping random-action games, building observations, making new games.
-//! `cargo bench -p rules --bench step`; `pommer bench` measures the same loops.
+//! `cargo bench --workspace --bench step -- --noplot`; `pommer bench` measures the same
+//! loops.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use rand::{Rng, SeedableRng};
