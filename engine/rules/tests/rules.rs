@@ -721,7 +721,11 @@ fn a_reset_state_starts_its_game_silent() {
     let mut state = game.new_initial_state(3);
     state.send(&[Some([1, 2]), Some([3, 4]), Some([5, 6]), Some([7, 7])]);
     state.step(&[S; 4]);
-    assert_eq!(state.observation(0).message, Some([5, 6]), "the teammate's words");
+    assert_eq!(
+        state.observation(0).message,
+        Some([5, 6]),
+        "the teammate's words"
+    );
     let mut rng = <rand::rngs::SmallRng as rand::SeedableRng>::seed_from_u64(1);
     game.reset(&mut state, &mut rng);
     assert_eq!(state.radio, [[0, 0]; 4]);
