@@ -42,8 +42,9 @@ pub fn start_positions(size: u8, num_agents: usize) -> ArrayVec<Position, 4> {
 #[derive(Clone, Debug)]
 pub struct BoardTemplate {
     base: Board,
-    /// Upper-triangle cells (row < col) free for walls; each stands for itself and its mirror.
-    pairs: ArrayVec<Position, MAX_CELLS>,
+    /// Upper-triangle cells (row < col) free for walls, each with its mirror, as board
+    /// indices.
+    pairs: ArrayVec<[u8; 2], MAX_CELLS>,
     /// Wood walls still to lay after the corridors.
     wood_left: u16,
     num_rigid: u16,
@@ -105,7 +106,8 @@ impl BoardTemplate {
             for c in r + 1..size {
                 let p = Position::new(r, c);
                 if !excluded[base_index(size, p)] {
-                    pairs.push(p);
+                    let mirror = Position::new(c, r);
+                    pairs.push([base_index(size, p) as u8, base_index(size, mirror) as u8]);
                 }
             }
         }
@@ -143,13 +145,14 @@ impl BoardTemplate {
     /// One attempt at a board: rigid walls, then wood, each laid on a random free cell and
     /// its mirror (a partial shuffle of the free pairs).
     fn lay(&self, rng: &mut impl Rng) -> Laid {
-        let size = self.base.size();
         let mut laid = Laid {
             board: self.base,
             rigid: 0,
             wood: self.base_wood,
         };
-        let mut free = self.pairs.clone();
+        // Copied whole (a derived clone pushes entry by entry).
+        let mut free: ArrayVec<[u8; 2], MAX_CELLS> = ArrayVec::new();
+        let _ = free.try_extend_from_slice(&self.pairs);
         let mut taken = 0;
         for (item, count) in [(Item::Rigid, self.num_rigid), (Item::Wood, self.wood_left)] {
             for _ in 0..count.div_ceil(2) {
@@ -158,12 +161,12 @@ impl BoardTemplate {
                 }
                 let j = rng.random_range(taken..free.len());
                 free.swap(taken, j);
-                let p = free[taken];
+                let [cell, mirror] = free[taken];
                 taken += 1;
-                let mirror = Position::new(p.col, p.row);
-                laid.board.set(p, item);
-                laid.board.set(mirror, item);
-                let bits = bit(size, p) | bit(size, mirror);
+                let cells = laid.board.cells_mut();
+                cells[cell as usize] = item as u8;
+                cells[mirror as usize] = item as u8;
+                let bits = (1u128 << cell) | (1u128 << mirror);
                 match item {
                     Item::Rigid => laid.rigid |= bits,
                     _ => laid.wood |= bits,
@@ -237,19 +240,21 @@ pub fn make_board(config: &Config, rng: &mut impl Rng) -> Board {
 }
 
 /// Hides `num_items` power-ups under distinct wood cells (the set bits of `wood`), each
-/// uniformly one of extra bomb, range and kick.
+/// uniformly one of extra bomb, range and kick, as the list `items` (written in place: a
+/// state's list is most of its bytes).
 fn make_items(
+    items: &mut ArrayVec<HiddenItem, MAX_CELLS>,
     board: &Board,
     mut wood: u128,
     num_items: usize,
     rng: &mut impl Rng,
-) -> ArrayVec<HiddenItem, MAX_CELLS> {
+) {
     let mut cells: ArrayVec<u8, MAX_CELLS> = ArrayVec::new();
     while wood != 0 {
         cells.push(wood.trailing_zeros() as u8);
         wood &= wood - 1;
     }
-    let mut items = ArrayVec::new();
+    items.clear();
     for _ in 0..num_items.min(cells.len()) {
         let cell = cells.swap_remove(rng.random_range(0..cells.len()));
         let item = [Item::ExtraBomb, Item::IncrRange, Item::Kick][rng.random_range(0..3)];
@@ -258,14 +263,19 @@ fn make_items(
             item,
         });
     }
-    items
 }
 
 /// Sets `state` to a new game of `config` drawn from `rng`, reusing its storage.
 pub fn reset(state: &mut State, config: &Config, template: &BoardTemplate, rng: &mut impl Rng) {
     state.rules = config.rules;
     let laid = template.make(rng);
-    state.items = make_items(&laid.board, laid.wood, config.num_items as usize, rng);
+    make_items(
+        &mut state.items,
+        &laid.board,
+        laid.wood,
+        config.num_items as usize,
+        rng,
+    );
     state.board = laid.board;
     state.num_agents = config.num_agents() as u8;
     state.bombs.clear();
