@@ -4,10 +4,27 @@ use crate::action::Action;
 use std::fmt;
 
 /// A cell of the board: row first, as in the reference's `(row, col)` tuples.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default, PartialOrd, Ord)]
+#[derive(Clone, Copy, Debug, Eq, Default, PartialOrd, Ord)]
 pub struct Position {
     pub row: u8,
     pub col: u8,
+}
+
+/// Both halves in one comparison: a derived `==` tests the column only when the rows
+/// agree, a branch that the forward model's searches of its lists cannot predict.
+impl PartialEq for Position {
+    #[inline]
+    fn eq(&self, other: &Position) -> bool {
+        self.packed() == other.packed()
+    }
+}
+
+/// As derived (row, then column), consistent with `==`.
+impl std::hash::Hash for Position {
+    fn hash<H: std::hash::Hasher>(&self, h: &mut H) {
+        self.row.hash(h);
+        self.col.hash(h);
+    }
 }
 
 impl Position {
