@@ -377,7 +377,8 @@ fn play(env: &str, seed: u64, mover: Mover, quiet: bool) -> Result<()> {
 fn time_steps(game: &Game, steps: u64, seed: u64, mut observe: impl FnMut(&State)) -> (f64, u64) {
     let mut rng = rules::GameRng::seed_from_u64(seed);
     let n = game.num_agents();
-    let tape: Vec<[Action; MAX_AGENTS]> = (0..1 << 16)
+    const TAPE: usize = 1 << 16;
+    let tape: Vec<[Action; MAX_AGENTS]> = (0..TAPE)
         .map(|_| {
             let bits: u32 = rng.random();
             // 8 bits per seat; the modulo bias (256 = 42*6 + 4) is irrelevant for a benchmark.
@@ -394,7 +395,8 @@ fn time_steps(game: &Game, steps: u64, seed: u64, mut observe: impl FnMut(&State
     let mut games = 0u64;
     let start = Instant::now();
     for i in 0..steps as usize {
-        let outcome = state.step(&tape[i % tape.len()]);
+        // A power of two: the index is a mask, not a division.
+        let outcome = state.step(&tape[i & (TAPE - 1)]);
         observe(&state);
         if outcome.done {
             games += 1;
