@@ -417,7 +417,10 @@ struct Agent {
 
 /// What a failed `/action` means for the seat.
 enum Failure {
-    /// Stop this step (late, failed or malformed).
+    /// No answer before the deadline: Stop this step (the deadline has passed already).
+    Late,
+    /// A failed or malformed answer (its outcome label, and why): Stop this step, told at
+    /// once so that the step need not wait out the deadline.
     Stop(&'static str, String),
     /// The agent server cannot be reached any more: Stop from now on.
     Gone(String),
@@ -475,7 +478,7 @@ impl Agent {
                 read_action(&body).map_err(|e| Failure::Stop("malformed", e))
             }
             Ok((status, _)) => Err(Failure::Stop("status", format!("answered {status}"))),
-            Err(CallError::Timeout) => Err(Failure::Stop("late", CallError::Timeout.to_string())),
+            Err(CallError::Timeout) => Err(Failure::Late),
             Err(e @ CallError::Connect(_)) => Err(Failure::Gone(e.to_string())),
             Err(e @ CallError::Failed(_)) => Err(Failure::Stop("failed", e.to_string())),
         }
@@ -516,14 +519,14 @@ async fn serve(
                             play,
                         });
                     }
+                    Err(Failure::Late) => {
+                        metrics.inc("http_seat_calls_total", label("outcome", "late"));
+                        tracing::debug!(seat, "HTTP seat plays Stop this step: no answer in time");
+                    }
                     Err(Failure::Stop(outcome, why)) => {
                         metrics.inc("http_seat_calls_total", label("outcome", outcome));
                         tracing::debug!(seat, "HTTP seat plays Stop this step: {why}");
-                        // A late answer's deadline has passed already; a failed one
-                        // is told at once so the step need not wait the deadline out.
-                        if outcome != "late" {
-                            let _ = r.send(Reply::Failed { seat, turn_id });
-                        }
+                        let _ = r.send(Reply::Failed { seat, turn_id });
                     }
                     Err(Failure::Gone(why)) => {
                         metrics.inc("http_seat_calls_total", label("outcome", "gone"));
