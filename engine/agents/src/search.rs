@@ -174,12 +174,14 @@ impl SearchAgent {
         }
         self.seen_bombs.clear();
         self.seen_bombs.extend(obs.bombs.iter().map(|b| b.position));
+        let mut in_view = [false; MAX_AGENTS];
         for p in obs.board.positions() {
             if let Some(seat) = obs.board.get(p).agent_seat() {
                 let seat = seat.min(MAX_AGENTS - 1);
                 let stayed = self.last_seen[seat] == Some(p);
                 self.still[seat] = if stayed { self.still[seat] + 1 } else { 0 };
                 self.last_seen[seat] = Some(p);
+                in_view[seat] = true;
             }
         }
         for (seat, seen) in self.last_seen.iter_mut().enumerate() {
@@ -188,21 +190,19 @@ impl SearchAgent {
             }
         }
         // The enemies in view, else where the living ones were last seen.
+        let living: arrayvec::ArrayVec<usize, 3> = obs
+            .enemies
+            .iter()
+            .filter(|e| obs.alive.contains(e))
+            .filter_map(|e| e.agent_seat())
+            .collect();
+        let any_in_view = living.iter().any(|&s| in_view[s]);
         self.targets.clear();
-        let in_view = |e: &Item| obs.board.cells().contains(&(*e as u8));
-        let pick = |all: bool| {
-            obs.enemies
-                .iter()
-                .filter(move |e| obs.alive.contains(e) && (all || in_view(e)))
-                .filter_map(|e| e.agent_seat())
-        };
-        let seats: Vec<usize> = if pick(false).next().is_some() {
-            pick(false).collect()
-        } else {
-            pick(true).collect()
-        };
-        self.targets
-            .extend(seats.into_iter().filter_map(|s| self.last_seen[s]));
+        for &s in &living {
+            if in_view[s] || !any_in_view {
+                self.targets.extend(self.last_seen[s]);
+            }
+        }
     }
 
     /// The world as the agent believes it (see the module's doc), into `self.root`.
