@@ -362,6 +362,21 @@ mod tests {
     }
 
     #[test]
+    fn room_names_are_bounded() {
+        let room = |n: usize| format!(r#"{{"intent":3,"room":"{}"}}"#, "r".repeat(n));
+        assert_eq!(
+            parse_request(room(MAX_ROOM_LEN).as_bytes()),
+            Ok(Request::Room("r".repeat(MAX_ROOM_LEN)))
+        );
+        for n in [0, MAX_ROOM_LEN + 1] {
+            assert_eq!(
+                parse_request(room(n).as_bytes()).unwrap_err(),
+                format!("'room' must have 1 to {MAX_ROOM_LEN} bytes")
+            );
+        }
+    }
+
+    #[test]
     fn the_kept_compressor_writes_gzip_that_decompresses() {
         use std::io::Read;
         let mut gz = Gzip::default();
