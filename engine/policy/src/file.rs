@@ -6,6 +6,7 @@
 
 use crate::decision::{Logits, Pick, Seat, NUM_ACTIONS};
 use crate::meta::Meta;
+use crate::sparse::SparseMlp;
 use anyhow::{anyhow, bail, Context};
 use features::Layout;
 use std::path::{Path, PathBuf};
@@ -22,6 +23,16 @@ pub struct Policy {
     logits_output: usize,
     value_output: Option<usize>,
     meta: Meta,
+    /// The same network evaluated skipping zero inputs, where the file is a plain MLP
+    /// and the check agreed with tract ([`crate::sparse`]).
+    sparse: Option<Sparse>,
+}
+
+/// The MLP chains of a file's outputs.
+struct Sparse {
+    logits: SparseMlp,
+    /// The value output's chain, where the file has one and it is an MLP too.
+    value: Option<SparseMlp>,
 }
 
 impl std::fmt::Debug for Policy {
@@ -56,8 +67,12 @@ impl Policy {
 
     /// A policy from the bytes of an ONNX file, checked on sample observations.
     pub fn from_bytes(name: &str, bytes: &[u8]) -> anyhow::Result<Policy> {
-        let mut model = tract_onnx::onnx()
-            .model_for_read(&mut &*bytes)
+        let onnx = tract_onnx::onnx();
+        let proto = onnx
+            .proto_model_for_read(&mut &*bytes)
+            .context("not a readable ONNX model")?;
+        let mut model = onnx
+            .model_for_proto_model(&proto)
             .context("not a readable ONNX model")?;
         let inputs = model.input_outlets()?.len();
         if inputs != 1 {
@@ -93,7 +108,7 @@ impl Policy {
                 )
             })?
             .into_runnable()?;
-        let policy = Policy {
+        let mut policy = Policy {
             name: name.to_string(),
             version: content_hash(bytes),
             path: PathBuf::new(),
@@ -101,18 +116,56 @@ impl Policy {
             logits_output,
             value_output,
             meta,
+            sparse: None,
         };
         policy
             .check()
             .context("the check on sample observations failed")?;
+        let chain = |i: usize, width: usize| {
+            let graph = proto.graph.as_ref()?;
+            let mlp = SparseMlp::from_graph(graph, outputs[i].as_deref()?, features)?;
+            (mlp.outputs() == width).then_some(mlp)
+        };
+        if let Some(logits) = chain(logits_output, NUM_ACTIONS) {
+            let value = value_output.and_then(|i| chain(i, 1));
+            let sparse = Sparse { logits, value };
+            if policy.agrees(&sparse)? {
+                policy.sparse = Some(sparse);
+            }
+        }
         Ok(policy)
+    }
+
+    /// Whether `sparse` gives tract's logits and values on sample rows, up to rounding.
+    fn agrees(&self, sparse: &Sparse) -> anyhow::Result<bool> {
+        let rows = sample_rows(self.meta.layout, 3);
+        let (logits, values) = self.evaluate_tract(&rows)?;
+        let close = |a: &[f32], b: &[f32]| {
+            let scale = b.iter().fold(1.0f32, |m, v| m.max(v.abs()));
+            a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-4 * scale)
+        };
+        let mut out = Vec::new();
+        sparse.logits.run(&rows, &mut out);
+        let mut agree = close(&out, logits.as_flattened());
+        if let (Some(mlp), Some(v)) = (&sparse.value, &values) {
+            out.clear();
+            mlp.run(&rows, &mut out);
+            agree &= close(&out, v);
+        }
+        Ok(agree)
+    }
+
+    /// Whether inference skips zero inputs ([`crate::sparse`]): the file is a plain MLP
+    /// whose evaluation that way agreed with tract's on sample rows.
+    pub fn skips_zeros(&self) -> bool {
+        self.sparse.is_some()
     }
 
     /// [`check_on_samples`] with tract's inference, and one value per row where the model
     /// has a value output.
     fn check(&self) -> anyhow::Result<()> {
         check_on_samples(self.meta.layout, |rows| {
-            let (logits, values) = self.evaluate(rows)?;
+            let (logits, values) = self.evaluate_tract(rows)?;
             if let Some(v) = values {
                 if v.len() != logits.len() {
                     bail!("{} values for {} observations", v.len(), logits.len());
@@ -172,11 +225,33 @@ impl Policy {
     /// The logits of each row of `rows` (rows of the layout's length, back to back), in
     /// one inference.
     pub fn logits(&self, rows: &[f32]) -> anyhow::Result<Vec<Logits>> {
-        Ok(self.evaluate(rows)?.0)
+        match &self.sparse {
+            Some(s) => {
+                self.check_rows(rows)?;
+                Ok(sparse_logits(&s.logits, rows))
+            }
+            None => Ok(self.evaluate_tract(rows)?.0),
+        }
     }
 
     /// Logits and, when the model has one, values of each row, in one inference.
     pub fn evaluate(&self, rows: &[f32]) -> anyhow::Result<(Vec<Logits>, Option<Vec<f32>>)> {
+        match &self.sparse {
+            Some(s) if s.value.is_some() || self.value_output.is_none() => {
+                self.check_rows(rows)?;
+                let values = s.value.as_ref().map(|v| {
+                    let mut out = Vec::new();
+                    v.run(rows, &mut out);
+                    out
+                });
+                Ok((sparse_logits(&s.logits, rows), values))
+            }
+            _ => self.evaluate_tract(rows),
+        }
+    }
+
+    /// An error unless `rows` is one or more whole rows of the layout.
+    fn check_rows(&self, rows: &[f32]) -> anyhow::Result<()> {
         let features = self.meta.layout.row_len();
         if rows.is_empty() || !rows.len().is_multiple_of(features) {
             bail!(
@@ -185,6 +260,13 @@ impl Policy {
                 self.meta.layout.name()
             );
         }
+        Ok(())
+    }
+
+    /// [`Policy::evaluate`] by tract.
+    fn evaluate_tract(&self, rows: &[f32]) -> anyhow::Result<(Vec<Logits>, Option<Vec<f32>>)> {
+        let features = self.meta.layout.row_len();
+        self.check_rows(rows)?;
         let n = rows.len() / features;
         let input = Tensor::from_shape(&[n, features], rows)?;
         let out = self.plan.run(tvec!(input.into()))?;
@@ -219,6 +301,15 @@ impl Policy {
         };
         Ok((rows_out, values))
     }
+}
+
+/// The logits of `rows` by the MLP `mlp` (its last layer 6 wide).
+fn sparse_logits(mlp: &SparseMlp, rows: &[f32]) -> Vec<Logits> {
+    let mut flat = Vec::new();
+    mlp.run(rows, &mut flat);
+    flat.chunks_exact(NUM_ACTIONS)
+        .map(|c| c.try_into().expect("6 logits"))
+        .collect()
 }
 
 /// The value of ONNX metadata `key`, if the file has it.

@@ -1,0 +1,357 @@
+//! A second evaluator for the policies that are plain MLPs (a chain of `Gemm` layers with
+//! `Relu` between them, as the trainer exports and `docs/model.md` describes), which skips
+//! the zero inputs of every layer.
+//!
+//! A feature row is mostly zeros (the one-hot planes: about 260 of the `board` layout's
+//! 2,429 values are non-zero) and so is a layer after `Relu` (about half), so the layer
+//! `y = b + Σ_j x_j W_j` summed over the non-zero `x_j` only does a tenth of the first
+//! layer's multiplications and half of the next. tract multiplies every zero, and at batch
+//! 1 reads every weight of the file for each row. The sum runs over `j` in order with one
+//! rounding per multiply and per add, the same on every machine (the AVX-512 and AVX2 paths only do
+//! 16 or 8 outputs at a time, no fused multiply-add); it differs from tract's blocked kernels only
+//! in rounding. [`crate::Policy`] uses it only after checking it against tract on sample
+//! rows, and only for files whose weights are all finite (a zero times an infinite weight
+//! is NaN in tract and skipped here).
+
+use tract_onnx::pb;
+
+/// One `Gemm` layer: `y = b + x W`, `W` stored input-major (row `j` is what input `j`
+/// adds to every output), then `Relu` when `relu`.
+#[derive(Debug)]
+struct Layer {
+    d_in: usize,
+    d_out: usize,
+    weight: Vec<f32>,
+    bias: Vec<f32>,
+    relu: bool,
+}
+
+/// A chain of layers from the model's input to one of its outputs.
+#[derive(Debug)]
+pub struct SparseMlp {
+    layers: Vec<Layer>,
+}
+
+impl SparseMlp {
+    /// The chain that computes graph output `output` from the single graph input, if the
+    /// graph computes it that way: `Gemm` (alpha 1, beta 1, `A` not transposed, `B` and `C`
+    /// initializers, every weight finite) and `Relu` nodes only. `None` for anything else
+    /// (the policy is then run by tract alone).
+    pub fn from_graph(graph: &pb::GraphProto, output: &str, d_in: usize) -> Option<SparseMlp> {
+        let init = |name: &str| graph.initializer.iter().find(|t| t.name == name);
+        let producer = |name: &str| {
+            let mut found = graph
+                .node
+                .iter()
+                .filter(|n| n.output.iter().any(|o| o == name));
+            let node = found.next()?;
+            found.next().is_none().then_some(node)
+        };
+        let inputs: Vec<&str> = graph
+            .input
+            .iter()
+            .map(|i| i.name.as_str())
+            .filter(|n| init(n).is_none())
+            .collect();
+        let [input] = inputs[..] else { return None };
+        // Walk back from the output: Gemm, then optionally Relu before it, and so on.
+        let mut layers = Vec::new();
+        let mut at = output;
+        let mut relu_after = false;
+        while at != input {
+            let node = producer(at)?;
+            match node.op_type.as_str() {
+                "Relu" if !relu_after && node.input.len() == 1 => {
+                    relu_after = true;
+                    at = &node.input[0];
+                }
+                "Gemm" if node.input.len() == 3 && node.output.len() == 1 => {
+                    let layer = gemm(node, init(&node.input[1])?, init(&node.input[2])?)?;
+                    layers.push(Layer {
+                        relu: relu_after,
+                        ..layer
+                    });
+                    relu_after = false;
+                    at = &node.input[0];
+                }
+                _ => return None,
+            }
+        }
+        if relu_after || layers.is_empty() {
+            return None;
+        }
+        layers.reverse();
+        let widths_chain = layers.windows(2).all(|w| w[0].d_out == w[1].d_in);
+        (layers[0].d_in == d_in && widths_chain).then_some(SparseMlp { layers })
+    }
+
+    /// The width of the last layer.
+    pub fn outputs(&self) -> usize {
+        self.layers.last().map_or(0, |l| l.d_out)
+    }
+
+    /// The outputs of each row of `rows` (rows of the input width, back to back), appended
+    /// to `out` row after row.
+    pub fn run(&self, rows: &[f32], out: &mut Vec<f32>) {
+        let d_in = self.layers[0].d_in;
+        let widest = self.layers.iter().map(|l| l.d_out).max().unwrap_or(0);
+        let (mut a, mut b) = (vec![0.0f32; widest], vec![0.0f32; widest]);
+        let mut nz = Vec::with_capacity(d_in);
+        out.reserve(rows.len() / d_in * self.outputs());
+        for row in rows.chunks_exact(d_in) {
+            let mut x: &[f32] = row;
+            for layer in &self.layers {
+                let y = &mut a[..layer.d_out];
+                layer.apply(x, y, &mut nz);
+                std::mem::swap(&mut a, &mut b);
+                x = &b[..layer.d_out];
+            }
+            out.extend_from_slice(x);
+        }
+    }
+}
+
+/// Outputs summed at a time: one block's sums stay in registers while the non-zero inputs
+/// stream their weights past them.
+const BLOCK: usize = 64;
+
+impl Layer {
+    /// `y = b + Σ_{x_j ≠ 0} x_j W_j`, then `Relu`; `nz` is scratch for the non-zero inputs.
+    fn apply(&self, x: &[f32], y: &mut [f32], nz: &mut Vec<(usize, f32)>) {
+        nz.clear();
+        nz.extend(
+            x.iter()
+                .enumerate()
+                .filter(|(_, &v)| v != 0.0)
+                .map(|(j, &v)| (j, v)),
+        );
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU has AVX-512F, checked just above.
+                return unsafe { self.sum_avx512(nz, y) };
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2, checked just above.
+                return unsafe { self.sum_avx2(nz, y) };
+            }
+        }
+        self.sum(nz, y);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    fn sum_avx512(&self, nz: &[(usize, f32)], y: &mut [f32]) {
+        self.sum(nz, y);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn sum_avx2(&self, nz: &[(usize, f32)], y: &mut [f32]) {
+        self.sum(nz, y);
+    }
+
+    /// The loop every path compiles (inlined into the wider ones, which vectorize it).
+    #[inline(always)]
+    fn sum(&self, nz: &[(usize, f32)], y: &mut [f32]) {
+        let full = self.d_out / BLOCK * BLOCK;
+        for o in (0..full).step_by(BLOCK) {
+            let mut acc: [f32; BLOCK] = self.bias[o..o + BLOCK].try_into().expect("a block");
+            for &(j, v) in nz {
+                let start = j * self.d_out + o;
+                let w: &[f32; BLOCK] = self.weight[start..start + BLOCK]
+                    .try_into()
+                    .expect("a block");
+                for (a, &wv) in acc.iter_mut().zip(w) {
+                    *a += v * wv;
+                }
+            }
+            y[o..o + BLOCK].copy_from_slice(&acc);
+        }
+        // The outputs past the last whole block (all of a narrow layer's).
+        let rest = &mut y[full..];
+        rest.copy_from_slice(&self.bias[full..]);
+        for &(j, v) in nz {
+            let w = &self.weight[j * self.d_out + full..(j + 1) * self.d_out];
+            for (a, &wv) in rest.iter_mut().zip(w) {
+                *a += v * wv;
+            }
+        }
+        if self.relu {
+            for a in y.iter_mut() {
+                *a = a.max(0.0);
+            }
+        }
+    }
+}
+
+/// The layer of `Gemm` node `node` with weight `b` and bias `c`, if it is one this module
+/// computes exactly.
+fn gemm(node: &pb::NodeProto, b: &pb::TensorProto, c: &pb::TensorProto) -> Option<Layer> {
+    let attr = |name: &str| node.attribute.iter().find(|a| a.name == name);
+    let float_is = |name: &str, want: f32| attr(name).is_none_or(|a| a.f == want);
+    let int_of = |name: &str| attr(name).map_or(0, |a| a.i);
+    if !float_is("alpha", 1.0) || !float_is("beta", 1.0) || int_of("transA") != 0 {
+        return None;
+    }
+    let trans_b = match int_of("transB") {
+        0 => false,
+        1 => true,
+        _ => return None,
+    };
+    let [rows, cols] = b.dims[..] else {
+        return None;
+    };
+    let (rows, cols) = (usize::try_from(rows).ok()?, usize::try_from(cols).ok()?);
+    let stored = floats(b)?;
+    let (d_in, d_out) = if trans_b { (cols, rows) } else { (rows, cols) };
+    if stored.len() != d_in * d_out || d_in == 0 || d_out == 0 {
+        return None;
+    }
+    let weight = if trans_b {
+        // Stored [out, in]: transpose to input-major.
+        let mut w = vec![0.0; d_in * d_out];
+        for (o, row) in stored.chunks_exact(d_in).enumerate() {
+            for (j, &v) in row.iter().enumerate() {
+                w[j * d_out + o] = v;
+            }
+        }
+        w
+    } else {
+        stored
+    };
+    // The bias broadcasts only as [out] or [1, out] here.
+    let bias_shape_ok = matches!(c.dims[..], [n] | [1, n] if n == d_out as i64);
+    let bias = floats(c)?;
+    if !bias_shape_ok || bias.len() != d_out {
+        return None;
+    }
+    let finite = weight.iter().chain(&bias).all(|v| v.is_finite());
+    finite.then_some(Layer {
+        d_in,
+        d_out,
+        weight,
+        bias,
+        relu: false,
+    })
+}
+
+/// The float32 values of an initializer (raw little-endian bytes or `float_data`).
+fn floats(t: &pb::TensorProto) -> Option<Vec<f32>> {
+    let external = pb::tensor_proto::DataLocation::External as i32;
+    if t.data_type != pb::tensor_proto::DataType::Float as i32
+        || t.data_location == Some(external)
+        || t.segment.is_some()
+    {
+        return None;
+    }
+    if !t.raw_data.is_empty() {
+        let bytes = t.raw_data.chunks_exact(4);
+        if !bytes.remainder().is_empty() {
+            return None;
+        }
+        return Some(
+            bytes
+                .map(|b| f32::from_le_bytes(b.try_into().expect("4 bytes")))
+                .collect(),
+        );
+    }
+    Some(t.float_data.clone())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tensor(name: &str, dims: &[i64], values: &[f32]) -> pb::TensorProto {
+        pb::TensorProto {
+            name: name.into(),
+            dims: dims.to_vec(),
+            data_type: pb::tensor_proto::DataType::Float as i32,
+            raw_data: values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            ..Default::default()
+        }
+    }
+
+    fn node(op: &str, inputs: &[&str], output: &str) -> pb::NodeProto {
+        pb::NodeProto {
+            op_type: op.into(),
+            input: inputs.iter().map(|s| s.to_string()).collect(),
+            output: vec![output.into()],
+            ..Default::default()
+        }
+    }
+
+    /// `x (3) -> Gemm 3x4 -> Relu -> Gemm 4x2 (stored transposed) -> out`.
+    fn graph(w0: Vec<f32>) -> pb::GraphProto {
+        let w1: Vec<f32> = (0..8).map(|i| i as f32 * 0.25 - 1.0).collect();
+        let mut second = node("Gemm", &["h", "w1", "b1"], "out");
+        second.attribute.push(pb::AttributeProto {
+            name: "transB".into(),
+            i: 1,
+            ..Default::default()
+        });
+        pb::GraphProto {
+            input: vec![pb::ValueInfoProto {
+                name: "x".into(),
+                ..Default::default()
+            }],
+            node: vec![
+                node("Gemm", &["x", "w0", "b0"], "g"),
+                node("Relu", &["g"], "h"),
+                second,
+            ],
+            initializer: vec![
+                tensor("w0", &[3, 4], &w0),
+                tensor("b0", &[4], &[0.5, -0.5, 0.0, 1.0]),
+                tensor("w1", &[2, 4], &w1),
+                tensor("b1", &[2], &[0.1, 0.2]),
+            ],
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn an_mlp_chain_gives_the_dense_computation() {
+        let w0: Vec<f32> = (0..12).map(|i| (i as f32 - 5.0) * 0.3).collect();
+        let mlp = SparseMlp::from_graph(&graph(w0.clone()), "out", 3).expect("an MLP");
+        assert_eq!(mlp.outputs(), 2);
+        let rows = [1.0, 0.0, -2.0, 0.0, 0.0, 0.0];
+        let mut out = Vec::new();
+        mlp.run(&rows, &mut out);
+        let b0 = [0.5, -0.5, 0.0, 1.0];
+        let w1: Vec<f64> = (0..8).map(|i| i as f64 * 0.25 - 1.0).collect();
+        for (r, row) in rows.chunks(3).enumerate() {
+            let h: Vec<f64> = (0..4)
+                .map(|o| {
+                    let s: f64 = (0..3).map(|j| row[j] as f64 * w0[j * 4 + o] as f64).sum();
+                    (s + b0[o]).max(0.0)
+                })
+                .collect();
+            for o in 0..2 {
+                let want = [0.1, 0.2][o] + (0..4).map(|j| h[j] * w1[o * 4 + j]).sum::<f64>();
+                assert!((out[r * 2 + o] as f64 - want).abs() < 1e-5, "{out:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn other_graphs_and_non_finite_weights_are_left_to_tract() {
+        let w0 = vec![0.5; 12];
+        assert!(SparseMlp::from_graph(&graph(w0.clone()), "g", 4).is_none());
+        assert!(SparseMlp::from_graph(&graph(w0.clone()), "nowhere", 3).is_none());
+        let mut scaled = graph(w0.clone());
+        scaled.node[0].attribute.push(pb::AttributeProto {
+            name: "alpha".into(),
+            f: 2.0,
+            ..Default::default()
+        });
+        assert!(SparseMlp::from_graph(&scaled, "out", 3).is_none());
+        let mut sigmoid = graph(w0.clone());
+        sigmoid.node[1].op_type = "Sigmoid".into();
+        assert!(SparseMlp::from_graph(&sigmoid, "out", 3).is_none());
+        let mut nan = w0;
+        nan[3] = f32::NAN;
+        assert!(SparseMlp::from_graph(&graph(nan), "out", 3).is_none());
+    }
+}
