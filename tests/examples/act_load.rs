@@ -289,7 +289,12 @@ fn main() {
 fn time_inference_alone(path: &Path) {
     let policy = policy::Policy::load("ppo:bench", path).expect("policy");
     let rows = policy::sample_rows(features::Layout::Board, 64);
-    let mut line = String::from("inference alone (one thread), us per batch / rows per s:");
+    let evaluator = if policy.skips_zeros() {
+        "skipping zero inputs"
+    } else {
+        "tract"
+    };
+    let mut line = format!("inference alone (one thread, {evaluator}), us per batch / rows per s:");
     for n in [1, 4, 16, 64] {
         let batch = &rows[..n * NUM_FEATURES];
         let t = Instant::now();
