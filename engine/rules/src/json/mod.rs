@@ -3,10 +3,12 @@
 //! writes them for HTTP agents (`observation.rs`). Output is formatted as Python's
 //! `json.dumps` formats it (`", "` and `": "`), so it matches the reference byte for byte.
 //! Input is read through the captures of `capture.rs`, from text and from parsed values
-//! alike, and every error names the field that is wrong.
+//! alike (observation text through the byte scanner of `scan.rs` where it can), and every
+//! error names the field that is wrong.
 
 mod capture;
 mod observation;
+mod scan;
 mod state;
 
 pub use observation::ItemNames;

@@ -3,6 +3,7 @@
 //! reference's agents receive them.
 
 use super::capture::{self, Capture, Grid, List, Scalar, Seed};
+use super::scan::{Bail, Scan, Scanner};
 use super::{bad, pos, to_py_string, JsonError};
 use crate::action::Action;
 use crate::board::Board;
@@ -154,9 +155,15 @@ impl Observation {
 
     /// Reads an observation dict as the reference's agents receive it: arrays as nested
     /// lists (ints or floats), teammate and enemies as ids or names. The text is read
-    /// straight into the observation's fields (no `serde_json::Value` is built).
+    /// straight into the observation's fields (no `serde_json::Value` is built): by the
+    /// byte scanner of `scan.rs` where it can, else through serde, to the same values and
+    /// errors.
     pub fn from_json(text: &str) -> Result<Observation, JsonError> {
-        capture::from_text::<Fields>(text)?.read()
+        let mut w = Wire::default();
+        match scanned(text, &mut w) {
+            Ok(()) => w.read(),
+            Err(Bail) => from_json_serde(text),
+        }
     }
 
     /// [`Observation::from_json`] from a parsed value: the same reader, the same errors.
@@ -168,6 +175,48 @@ impl Observation {
 // ---------------------------------------------------------------------------------------
 // Reading
 // ---------------------------------------------------------------------------------------
+
+/// [`Observation::from_json`] through serde alone.
+fn from_json_serde(text: &str) -> Result<Observation, JsonError> {
+    capture::from_text::<Fields>(text)?.read()
+}
+
+/// The fields of the observation dict `text`, scanned into `w`.
+fn scanned<'a>(text: &'a str, w: &mut Wire<'a>) -> Result<(), Bail> {
+    let mut s = Scanner::new(text);
+    s.object(|s, key| w.set(key, s))?;
+    s.end()
+}
+
+/// Where the values of an observation dict's fields come from: serde's map of the text or
+/// of a parsed value, or the scanner.
+trait Values<'de> {
+    type Error;
+    /// The next field's value as capture `T`.
+    fn value<T: Capture<'de> + Scan<'de>>(&mut self) -> Result<T, Self::Error>;
+    /// Skips the next field's value.
+    fn skip(&mut self) -> Result<(), Self::Error>;
+}
+
+impl<'de, A: MapAccess<'de>> Values<'de> for A {
+    type Error = A::Error;
+    fn value<T: Capture<'de> + Scan<'de>>(&mut self) -> Result<T, A::Error> {
+        self.next_value_seed(Seed::new())
+    }
+    fn skip(&mut self) -> Result<(), A::Error> {
+        self.next_value::<IgnoredAny>().map(drop)
+    }
+}
+
+impl<'de> Values<'de> for Scanner<'de> {
+    type Error = Bail;
+    fn value<T: Capture<'de> + Scan<'de>>(&mut self) -> Result<T, Bail> {
+        T::scan(self)
+    }
+    fn skip(&mut self) -> Result<(), Bail> {
+        self.skip(0)
+    }
+}
 
 /// An observation dict as captured; or, for anything but an object, its kind.
 enum Fields<'a> {
@@ -209,34 +258,36 @@ impl<'de> Capture<'de> for Fields<'de> {
                 Scalar::Str(name) => name.as_ref(),
                 _ => "",
             };
-            match key {
-                "alive" => w.alive = Some(map.next_value_seed(Seed::new())?),
-                "board" => w.board = Some(map.next_value_seed(Seed::new())?),
-                "bomb_blast_strength" => {
-                    w.bomb_blast_strength = Some(map.next_value_seed(Seed::new())?)
-                }
-                "bomb_life" => w.bomb_life = Some(map.next_value_seed(Seed::new())?),
-                "bomb_moving_direction" => {
-                    w.bomb_moving_direction = Some(map.next_value_seed(Seed::new())?)
-                }
-                "flame_life" => w.flame_life = Some(map.next_value_seed(Seed::new())?),
-                "game_type" => w.game_type = Some(map.next_value_seed(Seed::new())?),
-                "game_env" => w.game_env = Some(map.next_value_seed(Seed::new())?),
-                "position" => w.position = Some(map.next_value_seed(Seed::new())?),
-                "blast_strength" => w.blast_strength = Some(map.next_value_seed(Seed::new())?),
-                "can_kick" => w.can_kick = Some(map.next_value_seed(Seed::new())?),
-                "teammate" => w.teammate = Some(map.next_value_seed(Seed::new())?),
-                "ammo" => w.ammo = Some(map.next_value_seed(Seed::new())?),
-                "enemies" => w.enemies = Some(map.next_value_seed(Seed::new())?),
-                "step_count" => w.step_count = Some(map.next_value_seed(Seed::new())?),
-                "message" => w.message = Some(map.next_value_seed(Seed::new())?),
-                // Keys the observation does not use.
-                _ => {
-                    map.next_value::<IgnoredAny>()?;
-                }
-            }
+            w.set(key, &mut map)?;
         }
         Ok(Fields::Object(w))
+    }
+}
+
+impl<'a> Wire<'a> {
+    /// Captures the value of field `key` from `values` (skips it for a key the observation
+    /// does not use).
+    fn set<V: Values<'a>>(&mut self, key: &str, values: &mut V) -> Result<(), V::Error> {
+        match key {
+            "alive" => self.alive = Some(values.value()?),
+            "board" => self.board = Some(values.value()?),
+            "bomb_blast_strength" => self.bomb_blast_strength = Some(values.value()?),
+            "bomb_life" => self.bomb_life = Some(values.value()?),
+            "bomb_moving_direction" => self.bomb_moving_direction = Some(values.value()?),
+            "flame_life" => self.flame_life = Some(values.value()?),
+            "game_type" => self.game_type = Some(values.value()?),
+            "game_env" => self.game_env = Some(values.value()?),
+            "position" => self.position = Some(values.value()?),
+            "blast_strength" => self.blast_strength = Some(values.value()?),
+            "can_kick" => self.can_kick = Some(values.value()?),
+            "teammate" => self.teammate = Some(values.value()?),
+            "ammo" => self.ammo = Some(values.value()?),
+            "enemies" => self.enemies = Some(values.value()?),
+            "step_count" => self.step_count = Some(values.value()?),
+            "message" => self.message = Some(values.value()?),
+            _ => values.skip()?,
+        }
+        Ok(())
     }
 }
 
@@ -248,24 +299,26 @@ fn required<'w, T>(field: &'w Option<T>, key: &str) -> Result<&'w T, JsonError> 
 impl Fields<'_> {
     /// The observation the fields describe, checked field by field.
     fn read(self) -> Result<Observation, JsonError> {
-        let w = match self {
-            Fields::Object(w) => w,
-            Fields::Not(kind) => {
-                return Err(bad("obs", format!("expected an object, found {kind}")))
-            }
-        };
-        let board = w.board()?;
-        let mut obs = Observation::empty(board.size());
-        obs.board = board;
-        w.read_scalars(&mut obs)?;
-        w.read_agents(&mut obs)?;
-        w.read_bombs_and_flames(&mut obs)?;
-        obs.message = w.message()?;
-        Ok(obs)
+        match self {
+            Fields::Object(w) => w.read(),
+            Fields::Not(kind) => Err(bad("obs", format!("expected an object, found {kind}"))),
+        }
     }
 }
 
 impl Wire<'_> {
+    /// The observation the fields describe, checked field by field.
+    fn read(&self) -> Result<Observation, JsonError> {
+        let board = self.board()?;
+        let mut obs = Observation::empty(board.size());
+        obs.board = board;
+        self.read_scalars(&mut obs)?;
+        self.read_agents(&mut obs)?;
+        self.read_bombs_and_flames(&mut obs)?;
+        obs.message = self.message()?;
+        Ok(obs)
+    }
+
     /// The board, whose number of rows gives the observation's board size.
     fn board(&self) -> Result<Board, JsonError> {
         let grid = required(&self.board, "board")?;
@@ -429,4 +482,127 @@ fn grid(
         Ok(())
     })?;
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    /// Every observation recorded from the reference (`tests/fixtures/conformance`).
+    fn recorded() -> Vec<Value> {
+        let dir =
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/conformance");
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+            .expect("fixtures directory")
+            .map(|e| e.expect("entry").path())
+            .filter(|p| p.to_string_lossy().ends_with(".jsonl.gz"))
+            .collect();
+        files.sort();
+        let mut out = Vec::new();
+        for f in files {
+            for trace in crate::conform::read_traces(&f).expect("traces") {
+                for step in trace.steps {
+                    out.extend(step.obs.into_iter().flatten());
+                }
+            }
+        }
+        out
+    }
+
+    /// The reader's answer for `text`, and serde's alone: the same observation, or the same
+    /// error.
+    fn same(text: &str) {
+        match (Observation::from_json(text), from_json_serde(text)) {
+            (Ok(a), Ok(b)) => assert_eq!(a, b, "{text}"),
+            (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string(), "{text}"),
+            (a, b) => panic!("{text}\nscanned: {a:?}\nserde: {b:?}"),
+        }
+    }
+
+    #[test]
+    fn the_scanner_reads_every_recorded_observation_as_serde_does() {
+        let recorded = recorded();
+        assert!(recorded.len() > 10_000, "{} observations", recorded.len());
+        for value in &recorded {
+            let obs = Observation::from_json_value(value).expect("a recorded observation");
+            // As recorded, as the reference's HTTP agents get it (ids or names), and pretty.
+            for text in [
+                value.to_string(),
+                obs.to_json(),
+                obs.to_json_with(ItemNames::Names),
+                serde_json::to_string_pretty(value).unwrap(),
+            ] {
+                assert!(scanned(&text, &mut Wire::default()).is_ok(), "{text}");
+                assert_eq!(Observation::from_json(&text).unwrap(), obs, "{text}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_scanner_accepts_and_refuses_what_serde_does_with_the_same_errors() {
+        let recorded = recorded();
+        // A free-for-all, a team and a radio game's observation (with a message), mid-game.
+        let picks = [recorded.len() / 7, recorded.len() / 2, recorded.len() - 5];
+        let edits = [
+            "",
+            " ",
+            "-",
+            "0",
+            "1",
+            "7",
+            ".",
+            ".5",
+            ".0",
+            "e1",
+            "E-2",
+            "\"",
+            "\\",
+            "\\n",
+            ",",
+            "]",
+            "[",
+            "}",
+            "{",
+            ":",
+            "null",
+            "true",
+            "fals",
+            "99999",
+            "1e400",
+            "1.0",
+            "-0",
+            "\u{1}",
+            "é",
+            "[1]",
+            "{\"a\":1}",
+            "12345678901234567890",
+        ];
+        for &i in &picks {
+            let text = Observation::from_json_value(&recorded[i])
+                .unwrap()
+                .to_json();
+            same(&text);
+            for at in (0..text.len()).filter(|&at| text.is_char_boundary(at)) {
+                let next = (at + 1..=text.len()).find(|&e| text.is_char_boundary(e));
+                // Each edit at every fourth place, each place with a quarter of the edits.
+                for edit in edits.iter().skip(at % 4).step_by(4) {
+                    same(&format!("{}{edit}{}", &text[..at], &text[at..]));
+                    if let Some(next) = next {
+                        same(&format!("{}{edit}{}", &text[..at], &text[next..]));
+                    }
+                }
+            }
+        }
+        for text in [
+            "",
+            "{}",
+            "[]",
+            "1",
+            "{\"board\": []}",
+            "{\"extra\": [[[{}]]]}",
+        ] {
+            same(text);
+        }
+    }
 }

@@ -1,0 +1,242 @@
+//! A byte scanner that fills the captures of `capture.rs` straight from JSON text, for the
+//! observation hot path (`/act`): serde's generic visitor machinery cost most of an
+//! observation's read. It takes only the plain shapes the reference sends — numbers
+//! without exponents, strings without escapes, grids and lists within a capture's bounds
+//! — and gives up ([`Bail`]) on anything else, valid or not; the caller then reads the
+//! text through serde, so the values accepted and the errors given stay serde's. Whatever
+//! it does take is valid JSON and yields the very captures serde's reading would.
+
+use super::capture::{Grid, List, Row, Scalar};
+use crate::config::MAX_BOARD_SIZE;
+use arrayvec::ArrayVec;
+use std::borrow::Cow;
+
+/// The scanner met something it leaves to serde.
+#[derive(Debug)]
+pub(super) struct Bail;
+
+/// Deepest nesting skipped in a value no capture reads (serde's own limit is 128).
+const MAX_DEPTH: usize = 100;
+
+/// A position in JSON text.
+pub(super) struct Scanner<'a> {
+    text: &'a str,
+    at: usize,
+}
+
+impl<'a> Scanner<'a> {
+    pub(super) fn new(text: &'a str) -> Self {
+        Scanner { text, at: 0 }
+    }
+
+    fn bytes(&self) -> &'a [u8] {
+        self.text.as_bytes()
+    }
+
+    /// The next byte after JSON whitespace, not consumed.
+    fn peek(&mut self) -> Option<u8> {
+        while let Some(&b) = self.bytes().get(self.at) {
+            if !matches!(b, b' ' | b'\t' | b'\n' | b'\r') {
+                return Some(b);
+            }
+            self.at += 1;
+        }
+        None
+    }
+
+    /// Consumes `b` if it comes next (after whitespace).
+    fn eat(&mut self, b: u8) -> bool {
+        let next = self.peek() == Some(b);
+        self.at += next as usize;
+        next
+    }
+
+    fn expect(&mut self, b: u8) -> Result<(), Bail> {
+        self.eat(b).then_some(()).ok_or(Bail)
+    }
+
+    /// Only whitespace is left.
+    pub(super) fn end(&mut self) -> Result<(), Bail> {
+        self.peek().map_or(Ok(()), |_| Err(Bail))
+    }
+
+    /// The elements of a list, each read by `each`.
+    fn list(&mut self, mut each: impl FnMut(&mut Self) -> Result<(), Bail>) -> Result<(), Bail> {
+        self.expect(b'[')?;
+        if self.eat(b']') {
+            return Ok(());
+        }
+        loop {
+            each(self)?;
+            if !self.eat(b',') {
+                return self.expect(b']');
+            }
+        }
+    }
+
+    /// The entries of an object, each value read by `each` given its key.
+    pub(super) fn object(
+        &mut self,
+        mut each: impl FnMut(&mut Self, &'a str) -> Result<(), Bail>,
+    ) -> Result<(), Bail> {
+        self.expect(b'{')?;
+        if self.eat(b'}') {
+            return Ok(());
+        }
+        loop {
+            let key = self.string()?;
+            self.expect(b':')?;
+            each(self, key)?;
+            if !self.eat(b',') {
+                return self.expect(b'}');
+            }
+        }
+    }
+
+    /// A string without escapes or control characters.
+    fn string(&mut self) -> Result<&'a str, Bail> {
+        if self.peek() != Some(b'"') {
+            return Err(Bail);
+        }
+        let start = self.at + 1;
+        let len = self.bytes()[start..]
+            .iter()
+            .position(|&b| b == b'"' || b == b'\\' || b < 0x20)
+            .ok_or(Bail)?;
+        if self.bytes()[start + len] != b'"' {
+            return Err(Bail);
+        }
+        self.at = start + len + 1;
+        // Both ends are ASCII quotes, so the slice lies on character boundaries.
+        Ok(&self.text[start..start + len])
+    }
+
+    /// A number without an exponent, as serde_json reads it: an integer as `Int` (`-0` as
+    /// the float `-0.0`), a fraction as `Float`. Fractions other than zeros (`9.0`) and
+    /// integers of more than 15 digits are left to serde, whose float parsing they would
+    /// need to match.
+    fn number(&mut self) -> Result<Scalar<'a>, Bail> {
+        self.peek();
+        let b = self.bytes();
+        let negative = b.get(self.at) == Some(&b'-');
+        let start = self.at + negative as usize;
+        let digits = b[start..].iter().take_while(|c| c.is_ascii_digit()).count();
+        // JSON has no leading zeros; 15 digits keep the value exact in an f64.
+        if digits == 0 || digits > 15 || (digits > 1 && b[start] == b'0') {
+            return Err(Bail);
+        }
+        let mut end = start + digits;
+        let magnitude = b[start..end]
+            .iter()
+            .fold(0i64, |n, c| n * 10 + i64::from(c - b'0'));
+        let fraction = b.get(end) == Some(&b'.');
+        if fraction {
+            let zeros = b[end + 1..].iter().take_while(|&&c| c == b'0').count();
+            end += 1 + zeros;
+            if zeros == 0 || b.get(end).is_some_and(u8::is_ascii_digit) {
+                return Err(Bail);
+            }
+        }
+        if matches!(b.get(end), Some(b'e' | b'E')) {
+            return Err(Bail);
+        }
+        self.at = end;
+        Ok(match (negative, fraction || (negative && magnitude == 0)) {
+            (false, false) => Scalar::Int(magnitude),
+            (true, false) => Scalar::Int(-magnitude),
+            (false, true) => Scalar::Float(magnitude as f64),
+            (true, true) => Scalar::Float(-(magnitude as f64)),
+        })
+    }
+
+    /// A value that is not a list or an object.
+    fn scalar(&mut self) -> Result<Scalar<'a>, Bail> {
+        match self.peek().ok_or(Bail)? {
+            b'"' => self.string().map(|s| Scalar::Str(Cow::Borrowed(s))),
+            b'-' | b'0'..=b'9' => self.number(),
+            b't' => self.word("true", Scalar::Bool(true)),
+            b'f' => self.word("false", Scalar::Bool(false)),
+            b'n' => self.word("null", Scalar::Other("null")),
+            _ => Err(Bail),
+        }
+    }
+
+    /// `value` if the literal `word` comes next.
+    fn word(&mut self, word: &str, value: Scalar<'a>) -> Result<Scalar<'a>, Bail> {
+        if !self.text[self.at..].starts_with(word) {
+            return Err(Bail);
+        }
+        self.at += word.len();
+        Ok(value)
+    }
+
+    /// A grid row of at most [`MAX_BOARD_SIZE`] whole numbers in `i16`'s range (a row with
+    /// any other cell is left to serde, which keeps the cell for its error).
+    fn row(&mut self) -> Result<Row, Bail> {
+        let mut cells = [0; MAX_BOARD_SIZE];
+        let mut len = 0;
+        self.list(|s| {
+            let cell = cells.get_mut(len).ok_or(Bail)?;
+            *cell = match s.number()? {
+                Scalar::Int(i) => i16::try_from(i).map_err(|_| Bail)?,
+                Scalar::Float(f) if (f64::from(i16::MIN)..=f64::from(i16::MAX)).contains(&f) => {
+                    f as i16
+                }
+                _ => return Err(Bail),
+            };
+            len += 1;
+            Ok(())
+        })?;
+        Ok(Row::Cells {
+            len,
+            cells,
+            bad: None,
+        })
+    }
+
+    /// Skips any value, checking its syntax as far as this scanner reads.
+    pub(super) fn skip(&mut self, depth: usize) -> Result<(), Bail> {
+        if depth > MAX_DEPTH {
+            return Err(Bail);
+        }
+        match self.peek().ok_or(Bail)? {
+            b'[' => self.list(|s| s.skip(depth + 1)),
+            b'{' => self.object(|s, _| s.skip(depth + 1)),
+            _ => self.scalar().map(drop),
+        }
+    }
+}
+
+/// A capture the scanner reads.
+pub(super) trait Scan<'a>: Sized {
+    fn scan(s: &mut Scanner<'a>) -> Result<Self, Bail>;
+}
+
+impl<'a> Scan<'a> for Scalar<'a> {
+    fn scan(s: &mut Scanner<'a>) -> Result<Self, Bail> {
+        s.scalar()
+    }
+}
+
+/// A list of at most `N` scalars.
+impl<'a, const N: usize> Scan<'a> for List<'a, N> {
+    fn scan(s: &mut Scanner<'a>) -> Result<Self, Bail> {
+        let mut items = ArrayVec::new();
+        s.list(|s| items.try_push(s.scalar()?).map_err(|_| Bail))?;
+        Ok(List::Of(items.len(), items))
+    }
+}
+
+/// A grid of at most [`MAX_BOARD_SIZE`] rows.
+impl<'a> Scan<'a> for Grid {
+    fn scan(s: &mut Scanner<'a>) -> Result<Self, Bail> {
+        let mut rows = [Row::Not("missing"); MAX_BOARD_SIZE];
+        let mut len = 0;
+        s.list(|s| {
+            *rows.get_mut(len).ok_or(Bail)? = s.row()?;
+            len += 1;
+            Ok(())
+        })?;
+        Ok(Grid::Rows { len, rows })
+    }
+}
