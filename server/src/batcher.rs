@@ -2,12 +2,14 @@
 //!
 //! [`Batcher`] gathers concurrent single-row requests for one policy into one inference: it
 //! waits after the first request for up to the batch window, or until the batch holds
-//! `max_batch` rows, and closes the batch early once every announced request is in it (so a
-//! lone client pays no window, only the hand-off to the thread). While a batch is being
-//! computed the next one gathers, so under load batches form without any wait. It runs on
-//! its own thread: tokio's timer has millisecond resolution, too coarse for windows
-//! of a few hundred microseconds, and inference would otherwise block the async workers
-//! that parse requests.
+//! `max_batch` rows, and closes the batch early once every announced request is in it. While
+//! a batch is being computed the next one gathers, so under load batches form without any
+//! wait. It runs on its own thread: tokio's timer has millisecond resolution, too coarse for
+//! windows of a few hundred microseconds, and inference would otherwise block the async
+//! workers that parse requests. A request that finds no other announced (nothing gathering,
+//! nothing being computed) is a batch of one: it is computed on the request's own task,
+//! sparing it the hand-off to the thread and back (two wake-ups, which cost more than a
+//! fast policy's row).
 
 use policy::{Logits, Policy};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -30,6 +32,7 @@ pub struct BatchStats {
 /// Gathers concurrent requests for one policy into batched inferences (see the module
 /// documentation). Dropping it ends its thread once the queue is empty.
 pub struct Batcher {
+    policy: Arc<Policy>,
     tx: mpsc::Sender<Job>,
     /// Requests announced (with [`Batcher::announce`]) and not yet answered.
     pending: Arc<AtomicUsize>,
@@ -60,6 +63,7 @@ impl Batcher {
         let pending = Arc::new(AtomicUsize::new(0));
         let stats = Arc::new(BatchStats::default());
         let (p, s, pol) = (pending.clone(), stats.clone(), policy.clone());
+
         let max_batch = max_batch.max(1);
         std::thread::Builder::new()
             .name(format!("batch {}", policy.name()))
@@ -67,6 +71,7 @@ impl Batcher {
             .expect("spawn the batching thread");
         let features = policy.layout().row_len();
         Batcher {
+            policy,
             tx,
             pending,
             stats,
@@ -86,6 +91,11 @@ impl Batcher {
     /// The logits of one featurized row, computed in a batch with concurrent requests.
     pub async fn logits(&self, mut ticket: Ticket, row: Box<[f32]>) -> Result<Logits, String> {
         assert_eq!(row.len(), self.features, "a row of the policy's layout");
+        // Only this request is announced: the thread has no batch to add it to. Its ticket,
+        // dropped once the row is computed, counts it off.
+        if self.pending.load(Ordering::Acquire) == 1 {
+            return infer(&self.policy, &row, 1, &self.stats).map(|l| l[0]);
+        }
         // From here the batching thread counts the request off.
         ticket.armed = false;
         let (reply, rx) = tokio::sync::oneshot::channel();
@@ -146,10 +156,7 @@ fn run_batches(
             rows.extend_from_slice(&job.row);
         }
         let n = batch.len();
-        let result = policy.logits(&rows);
-        stats.batches.fetch_add(1, Ordering::Relaxed);
-        stats.rows.fetch_add(n, Ordering::Relaxed);
-        stats.largest.fetch_max(n, Ordering::Relaxed);
+        let result = infer(policy, &rows, n, stats);
         pending.fetch_sub(n, Ordering::AcqRel);
         match result {
             Ok(logits) => {
@@ -157,14 +164,27 @@ fn run_batches(
                     let _ = job.reply.send(Ok(l));
                 }
             }
-            Err(e) => {
-                let msg = format!("inference failed: {e:#}");
+            Err(msg) => {
                 for job in batch.drain(..) {
                     let _ = job.reply.send(Err(msg.clone()));
                 }
             }
         }
     }
+}
+
+/// One batch of `n` rows, counted in `stats`.
+fn infer(
+    policy: &Policy,
+    rows: &[f32],
+    n: usize,
+    stats: &BatchStats,
+) -> Result<Vec<Logits>, String> {
+    let result = policy.logits(rows);
+    stats.batches.fetch_add(1, Ordering::Relaxed);
+    stats.rows.fetch_add(n, Ordering::Relaxed);
+    stats.largest.fetch_max(n, Ordering::Relaxed);
+    result.map_err(|e| format!("inference failed: {e:#}"))
 }
 
 /// A loaded policy with its batcher (none when the batch window is 0).
