@@ -17,51 +17,72 @@ struct Histogram {
     sum: f64,
 }
 
-/// A series is a metric name plus its labels, e.g. `("requests_total", "route=\"/act\"")`.
-type Series = (&'static str, String);
+/// The series of one kind of metric: by name, then by label text (e.g. `requests_total`,
+/// then `route="/act"`). Keyed in two levels so that a series already there is found from
+/// borrowed label text, without building a key per request.
+type Series<T> = BTreeMap<&'static str, BTreeMap<String, T>>;
 
 /// All metrics of one server.
 #[derive(Default)]
 pub struct Metrics {
-    counters: Mutex<BTreeMap<Series, u64>>,
-    gauges: Mutex<BTreeMap<Series, i64>>,
-    histograms: Mutex<BTreeMap<Series, Histogram>>,
+    counters: Mutex<Series<u64>>,
+    gauges: Mutex<Series<i64>>,
+    histograms: Mutex<Series<Histogram>>,
 }
 
 /// `key="value"` label text for one label.
 pub fn label(key: &str, value: &str) -> String {
+    if !value.contains(['\\', '"']) {
+        return format!("{key}=\"{value}\"");
+    }
     format!(
         "{key}=\"{}\"",
         value.replace('\\', "\\\\").replace('"', "\\\"")
     )
 }
 
+/// Every series of `series` with its value, in order.
+fn flat<T>(series: &Series<T>) -> impl Iterator<Item = (&'static str, &str, &T)> {
+    series.iter().flat_map(|(&name, by_labels)| {
+        by_labels
+            .iter()
+            .map(move |(labels, v)| (name, labels.as_str(), v))
+    })
+}
+
+/// The entry of series `name` with `labels` in `series`, made the first time.
+fn entry<'a, T: Default>(series: &'a mut Series<T>, name: &'static str, labels: &str) -> &'a mut T {
+    let by_labels = series.entry(name).or_default();
+    if !by_labels.contains_key(labels) {
+        by_labels.insert(labels.to_string(), T::default());
+    }
+    by_labels.get_mut(labels).expect("just made")
+}
+
 impl Metrics {
     /// Adds one to a counter.
-    pub fn inc(&self, name: &'static str, labels: String) {
-        *self
-            .counters
-            .lock()
-            .expect("metrics lock")
-            .entry((name, labels))
-            .or_default() += 1;
+    pub fn inc(&self, name: &'static str, labels: impl AsRef<str>) {
+        *entry(
+            &mut self.counters.lock().expect("metrics lock"),
+            name,
+            labels.as_ref(),
+        ) += 1;
     }
 
     /// Moves a gauge by `delta`.
-    pub fn gauge_add(&self, name: &'static str, labels: String, delta: i64) {
-        *self
-            .gauges
-            .lock()
-            .expect("metrics lock")
-            .entry((name, labels))
-            .or_default() += delta;
+    pub fn gauge_add(&self, name: &'static str, labels: impl AsRef<str>, delta: i64) {
+        *entry(
+            &mut self.gauges.lock().expect("metrics lock"),
+            name,
+            labels.as_ref(),
+        ) += delta;
     }
 
     /// Records one latency.
-    pub fn observe(&self, name: &'static str, labels: String, elapsed: Duration) {
+    pub fn observe(&self, name: &'static str, labels: impl AsRef<str>, elapsed: Duration) {
         let secs = elapsed.as_secs_f64();
         let mut h = self.histograms.lock().expect("metrics lock");
-        let h = h.entry((name, labels)).or_default();
+        let h = entry(&mut h, name, labels.as_ref());
         for (i, &b) in BUCKETS.iter().enumerate() {
             if secs <= b {
                 h.counts[i] += 1;
@@ -76,7 +97,8 @@ impl Metrics {
         self.counters
             .lock()
             .expect("metrics lock")
-            .get(&(name, labels.to_string()))
+            .get(name)
+            .and_then(|by_labels| by_labels.get(labels))
             .copied()
             .unwrap_or(0)
     }
@@ -96,20 +118,20 @@ impl Metrics {
             }
         };
         let mut typed = std::collections::BTreeSet::new();
-        for ((name, labels), v) in self.counters.lock().expect("metrics lock").iter() {
-            if typed.insert(*name) {
+        for (name, labels, v) in flat(&self.counters.lock().expect("metrics lock")) {
+            if typed.insert(name) {
                 let _ = writeln!(out, "# TYPE pommer_{name} counter");
             }
             let _ = writeln!(out, "{} {v}", series(name, labels, ""));
         }
-        for ((name, labels), v) in self.gauges.lock().expect("metrics lock").iter() {
-            if typed.insert(*name) {
+        for (name, labels, v) in flat(&self.gauges.lock().expect("metrics lock")) {
+            if typed.insert(name) {
                 let _ = writeln!(out, "# TYPE pommer_{name} gauge");
             }
             let _ = writeln!(out, "{} {v}", series(name, labels, ""));
         }
-        for ((name, labels), h) in self.histograms.lock().expect("metrics lock").iter() {
-            if typed.insert(*name) {
+        for (name, labels, h) in flat(&self.histograms.lock().expect("metrics lock")) {
+            if typed.insert(name) {
                 let _ = writeln!(out, "# TYPE pommer_{name} histogram");
             }
             for (i, b) in BUCKETS.iter().enumerate() {

@@ -236,7 +236,8 @@ async fn act(
     request: Request,
 ) -> Response {
     let started = Instant::now();
-    s.metrics.inc("http_requests_total", label("route", "/act"));
+    // `label("route", "/act")`, written out: this counts every request.
+    s.metrics.inc("http_requests_total", r#"route="/act""#);
     let r = match read_json(
         request,
         s.config.max_frame_bytes,
