@@ -91,12 +91,8 @@ pub fn state_of(obs: &Observation) -> State {
 
 /// For each of the six actions, whether it is definitely suicidal for the observer.
 pub fn suicidal_actions(obs: &Observation) -> [bool; 6] {
-    let world = state_of(obs);
-    let mut out = [false; 6];
-    for a in ALL_ACTIONS {
-        out[a.id() as usize] = is_suicidal_in(&world, obs.seat(), a);
-    }
-    out
+    let mut judge = Judge::new(obs);
+    ALL_ACTIONS.map(|a| judge.is_suicidal(a))
 }
 
 /// How much a blocked action's logit is lowered: enough that softmax gives it no mass
@@ -125,102 +121,297 @@ pub fn block_suicidal(obs: &Observation, logits: &mut [f32]) -> u8 {
 
 /// Whether `action` is definitely suicidal for the observer of `obs`.
 pub fn is_suicidal(obs: &Observation, action: Action) -> bool {
-    // Nothing in view can hurt: only a bomb laid now could, and there is room to run from it
-    // unless the search says otherwise.
-    if obs.bombs.is_empty() && obs.flames.is_empty() && action != Action::Bomb {
-        return false;
-    }
-    is_suicidal_in(&state_of(obs), obs.seat(), action)
-}
-
-/// [`is_suicidal`] on a world already built by [`state_of`].
-pub fn is_suicidal_in(world: &State, seat: usize, action: Action) -> bool {
-    let mut s = world.clone();
-    let mut actions = [Action::Stop; MAX_AGENTS];
-    actions[seat] = action;
-    s.step(&actions);
-    if !s.agents[seat].alive {
-        return true;
-    }
-    let start = s.agents[seat].position;
-
-    // The future without the agent: what burns and what blocks at each step.
-    s.agents[seat].alive = false;
-    s.board.set(
-        start,
-        if s.bomb_at(start) {
-            Item::Bomb
-        } else {
-            Item::Passage
-        },
-    );
-    let size = s.board.size();
-    let mut burning = [[false; MAX_CELLS]; HORIZON];
-    let mut blocked = [[false; MAX_CELLS]; HORIZON];
-    let mut horizon = 0;
-    while horizon < HORIZON && (!s.bombs.is_empty() || !s.flames.is_empty()) {
-        s.step(&[Action::Stop; MAX_AGENTS]);
-        for (i, &id) in s.board.cells().iter().enumerate() {
-            burning[horizon][i] = id == Item::Flames as u8;
-            blocked[horizon][i] = id == Item::Rigid as u8
-                || id == Item::Wood as u8
-                || id == Item::Bomb as u8
-                || Item::from_id(id).and_then(Item::agent_seat).is_some();
-        }
-        // A bomb hidden under a standing agent blocks too.
-        for b in &s.bombs {
-            blocked[horizon][s.board.index(b.position)] = true;
-        }
-        horizon += 1;
-    }
-    if horizon == 0 {
-        return false;
-    }
-
-    // Cells the agent can be on after each step.
-    let mut reach = [false; MAX_CELLS];
-    reach[s.board.index(start)] = true;
-    for t in 0..horizon {
-        let mut next = [false; MAX_CELLS];
-        let mut any = false;
-        let cells = size as usize * size as usize;
-        for (i, _) in reach[..cells].iter().enumerate().filter(|(_, &r)| r) {
-            let p = s.board.position(i);
-            for a in [
-                Action::Stop,
-                Action::Up,
-                Action::Down,
-                Action::Left,
-                Action::Right,
-            ] {
-                let Some(q) = p.step(a, size) else { continue };
-                let j = s.board.index(q);
-                let stays = q == p;
-                if (!stays && blocked[t][j]) || burning[t][j] {
-                    continue;
-                }
-                next[j] = true;
-                any = true;
-            }
-        }
-        if !any {
-            return true;
-        }
-        reach = next;
-    }
-    false
+    Judge::new(obs).is_suicidal(action)
 }
 
 /// The first action of `preference` that is not definitely suicidal, or Stop when all are.
 pub fn first_safe(obs: &Observation, preference: &[Action]) -> Action {
-    let mut world = None;
-    for &a in preference {
-        let w = world.get_or_insert_with(|| state_of(obs));
-        if !is_suicidal_in(w, obs.seat(), a) {
-            return a;
+    let mut judge = Judge::new(obs);
+    preference
+        .iter()
+        .copied()
+        .find(|&a| !judge.is_suicidal(a))
+        .unwrap_or(Action::Stop)
+}
+
+/// A set of cells by index (`row · size + column`).
+#[derive(Clone, Copy, Default, PartialEq, Eq)]
+struct Cells([u64; MAX_CELLS.div_ceil(64)]);
+
+impl Cells {
+    #[inline]
+    fn insert(&mut self, i: usize) {
+        self.0[i / 64] |= 1 << (i % 64);
+    }
+
+    fn is_empty(&self) -> bool {
+        self.0.iter().all(|&w| w == 0)
+    }
+
+    /// The cells of `self` not in `other`.
+    #[inline]
+    fn and_not(&self, other: &Cells) -> Cells {
+        Cells(std::array::from_fn(|k| self.0[k] & !other.0[k]))
+    }
+
+    /// Every index raised by `n` (below 64); those past the last word fall off.
+    #[inline]
+    fn shifted_up(&self, n: usize) -> Cells {
+        let w = &self.0;
+        Cells(std::array::from_fn(|k| {
+            let carry = if k == 0 { 0 } else { w[k - 1] >> (64 - n) };
+            (w[k] << n) | carry
+        }))
+    }
+
+    /// Every index lowered by `n` (below 64); those below 0 fall off.
+    #[inline]
+    fn shifted_down(&self, n: usize) -> Cells {
+        let w = &self.0;
+        Cells(std::array::from_fn(|k| {
+            let carry = if k + 1 == w.len() {
+                0
+            } else {
+                w[k + 1] << (64 - n)
+            };
+            (w[k] >> n) | carry
+        }))
+    }
+}
+
+impl std::ops::BitOr for Cells {
+    type Output = Cells;
+
+    #[inline]
+    fn bitor(self, other: Cells) -> Cells {
+        Cells(std::array::from_fn(|k| self.0[k] | other.0[k]))
+    }
+}
+
+impl std::ops::BitAnd for Cells {
+    type Output = Cells;
+
+    #[inline]
+    fn bitand(self, other: Cells) -> Cells {
+        Cells(std::array::from_fn(|k| self.0[k] & other.0[k]))
+    }
+}
+
+/// What each item id means to the future: bit 0 burning, bit 1 blocking (walls, wood,
+/// bombs, agents). Ids past the table mean neither.
+const CELL_CLASS: [u8; 16] = {
+    let mut t = [0u8; 16];
+    t[Item::Flames as usize] = 1;
+    t[Item::Rigid as usize] = 2;
+    t[Item::Wood as usize] = 2;
+    t[Item::Bomb as usize] = 2;
+    t[Item::Agent0 as usize] = 2;
+    t[Item::Agent1 as usize] = 2;
+    t[Item::Agent2 as usize] = 2;
+    t[Item::Agent3 as usize] = 2;
+    t
+};
+
+/// The bombs' and flames' future without the observer: for every later step, the cells
+/// burning and the cells blocked by walls, bombs and agents.
+struct Future {
+    horizon: usize,
+    burning: [Cells; HORIZON],
+    blocked: [Cells; HORIZON],
+}
+
+impl Future {
+    const NONE: Future = Future {
+        horizon: 0,
+        burning: [Cells([0; MAX_CELLS.div_ceil(64)]); HORIZON],
+        blocked: [Cells([0; MAX_CELLS.div_ceil(64)]); HORIZON],
+    };
+
+    /// Plays `s` on (the observer already off the board, everyone standing still) until
+    /// no bomb or flame is left, or [`HORIZON`] steps, into `self` (which starts empty).
+    fn play(&mut self, s: &mut State) {
+        while self.horizon < HORIZON && (!s.bombs.is_empty() || !s.flames.is_empty()) {
+            s.step(&[Action::Stop; MAX_AGENTS]);
+            let t = self.horizon;
+            let (burning, blocked) = (&mut self.burning[t], &mut self.blocked[t]);
+            for (i, &id) in s.board.cells().iter().enumerate() {
+                let class = CELL_CLASS.get(id as usize).copied().unwrap_or(0);
+                burning.0[i / 64] |= ((class & 1) as u64) << (i % 64);
+                blocked.0[i / 64] |= ((class >> 1) as u64) << (i % 64);
+            }
+            // A bomb hidden under a standing agent blocks too.
+            for b in &s.bombs {
+                blocked.insert(s.board.index(b.position));
+            }
+            self.horizon += 1;
         }
     }
-    Action::Stop
+
+    /// Whether no sequence of moves and stops from `start` stays on unburnt cells until
+    /// the future ends. The cells it can be on are a set stepped a whole step at a time:
+    /// it stays where nothing burns, or moves to a neighbour that neither burns nor blocks.
+    fn traps(&self, start: usize, size: usize) -> bool {
+        let edges = Edges::of(size);
+        let mut reach = Cells::default();
+        reach.insert(start);
+        for t in 0..self.horizon {
+            let moved = reach.and_not(&edges.last_col).shifted_up(1)
+                | reach.and_not(&edges.first_col).shifted_down(1)
+                | reach.shifted_up(size) & edges.board
+                | reach.shifted_down(size);
+            let next = (reach | moved.and_not(&self.blocked[t])).and_not(&self.burning[t]);
+            if next.is_empty() {
+                return true;
+            }
+            reach = next;
+        }
+        false
+    }
+}
+
+/// The cells of a board of one size, and those of its first and last columns.
+struct Edges {
+    board: Cells,
+    first_col: Cells,
+    last_col: Cells,
+}
+
+impl Edges {
+    fn of(size: usize) -> Edges {
+        let mut e = Edges {
+            board: Cells::default(),
+            first_col: Cells::default(),
+            last_col: Cells::default(),
+        };
+        for i in 0..size * size {
+            e.board.insert(i);
+            if i % size == 0 {
+                e.first_col.insert(i);
+            }
+            if i % size == size - 1 {
+                e.last_col.insert(i);
+            }
+        }
+        e
+    }
+}
+
+/// Bombs and flames a [`Key`] holds; a world with more is judged without sharing.
+const KEY_BOMBS: usize = 24;
+const KEY_FLAMES: usize = 96;
+
+/// What a future follows from: the world after an action, the observer off the board.
+/// Small, so that a judge stays cheap to build.
+#[derive(PartialEq)]
+struct Key {
+    board: rules::board::Board,
+    agents: [Bomber; MAX_AGENTS],
+    bombs: arrayvec::ArrayVec<Bomb, KEY_BOMBS>,
+    flames: arrayvec::ArrayVec<Flame, KEY_FLAMES>,
+}
+
+impl Key {
+    /// The key of `s`, unless it holds too many bombs or flames to keep.
+    fn of(s: &State) -> Option<Key> {
+        Some(Key {
+            board: s.board,
+            agents: s.agents,
+            bombs: arrayvec::ArrayVec::try_from(s.bombs.as_slice()).ok()?,
+            flames: arrayvec::ArrayVec::try_from(s.flames.as_slice()).ok()?,
+        })
+    }
+}
+
+/// Judges the observer's actions in the world of one observation. Actions that leave the
+/// same world behind once the observer is off the board (most moves, when no bomb is
+/// kicked and nothing picked up) share one [`Future`], and each action is judged once.
+pub struct Judge {
+    world: State,
+    seat: usize,
+    verdicts: [Option<bool>; 6],
+    keys: arrayvec::ArrayVec<Key, 6>,
+    futures: [Future; 6],
+}
+
+impl Judge {
+    /// A judge of `obs`'s actions (its world built by [`state_of`]).
+    pub fn new(obs: &Observation) -> Judge {
+        Judge::in_world(state_of(obs), obs.seat())
+    }
+
+    /// A judge of `seat`'s actions in `world`.
+    pub fn in_world(world: State, seat: usize) -> Judge {
+        Judge {
+            world,
+            seat,
+            verdicts: [None; 6],
+            keys: arrayvec::ArrayVec::new(),
+            futures: [const { Future::NONE }; 6],
+        }
+    }
+
+    /// Whether `action` is definitely suicidal.
+    pub fn is_suicidal(&mut self, action: Action) -> bool {
+        let k = action.id() as usize;
+        if let Some(v) = self.verdicts[k] {
+            return v;
+        }
+        // With no bomb or flame about, only laying one can hurt.
+        let calm = self.world.bombs.is_empty() && self.world.flames.is_empty();
+        let v = !(calm && action != Action::Bomb) && self.judge(action);
+        self.verdicts[k] = Some(v);
+        v
+    }
+
+    fn judge(&mut self, action: Action) -> bool {
+        let seat = self.seat;
+        let mut s = self.world.clone();
+        let mut actions = [Action::Stop; MAX_AGENTS];
+        actions[seat] = action;
+        s.step(&actions);
+        if !s.agents[seat].alive {
+            return true;
+        }
+        let start = s.agents[seat].position;
+        s.board.set(
+            start,
+            if s.bomb_at(start) {
+                Item::Bomb
+            } else {
+                Item::Passage
+            },
+        );
+        // Off the board, the observer's own entry (where it went, what it carries) no
+        // longer changes the future.
+        s.agents[seat] = Bomber {
+            alive: false,
+            ..self.world.agents[seat]
+        };
+        let start = s.board.index(start);
+        let key = Key::of(&s);
+        if let Some(k) = key
+            .as_ref()
+            .and_then(|key| self.keys.iter().position(|known| known == key))
+        {
+            return self.futures[k].traps(start, s.board.size() as usize);
+        }
+        let size = s.board.size() as usize;
+        let slot = match key {
+            Some(key) => {
+                self.keys.push(key);
+                self.keys.len() - 1
+            }
+            // Not kept: played in the next free slot, which no key names (its verdict is
+            // kept, so the slot may be taken later).
+            None => self.keys.len(),
+        };
+        let future = &mut self.futures[slot];
+        future.horizon = 0;
+        future.burning = [Cells::default(); HORIZON];
+        future.blocked = [Cells::default(); HORIZON];
+        future.play(&mut s);
+        future.traps(start, size)
+    }
 }
 
 /// Plays `agent` in `seat` from `state` with everyone else standing still, until no bomb
@@ -370,5 +561,148 @@ mod tests {
             first_safe(&obs, &[Action::Right, Action::Down]),
             Action::Down
         );
+    }
+
+    /// The filter as first written: every action plays its own future over cell arrays.
+    /// The shared-future judge must agree with it everywhere.
+    fn reference_is_suicidal(world: &State, seat: usize, action: Action) -> bool {
+        let mut s = world.clone();
+        let mut actions = [Action::Stop; MAX_AGENTS];
+        actions[seat] = action;
+        s.step(&actions);
+        if !s.agents[seat].alive {
+            return true;
+        }
+        let start = s.agents[seat].position;
+
+        // The future without the agent: what burns and what blocks at each step.
+        s.agents[seat].alive = false;
+        s.board.set(
+            start,
+            if s.bomb_at(start) {
+                Item::Bomb
+            } else {
+                Item::Passage
+            },
+        );
+        let size = s.board.size();
+        let mut burning = [[false; MAX_CELLS]; HORIZON];
+        let mut blocked = [[false; MAX_CELLS]; HORIZON];
+        let mut horizon = 0;
+        while horizon < HORIZON && (!s.bombs.is_empty() || !s.flames.is_empty()) {
+            s.step(&[Action::Stop; MAX_AGENTS]);
+            for (i, &id) in s.board.cells().iter().enumerate() {
+                burning[horizon][i] = id == Item::Flames as u8;
+                blocked[horizon][i] = id == Item::Rigid as u8
+                    || id == Item::Wood as u8
+                    || id == Item::Bomb as u8
+                    || Item::from_id(id).and_then(Item::agent_seat).is_some();
+            }
+            // A bomb hidden under a standing agent blocks too.
+            for b in &s.bombs {
+                blocked[horizon][s.board.index(b.position)] = true;
+            }
+            horizon += 1;
+        }
+        if horizon == 0 {
+            return false;
+        }
+
+        // Cells the agent can be on after each step.
+        let mut reach = [false; MAX_CELLS];
+        reach[s.board.index(start)] = true;
+        for t in 0..horizon {
+            let mut next = [false; MAX_CELLS];
+            let mut any = false;
+            let cells = size as usize * size as usize;
+            for (i, _) in reach[..cells].iter().enumerate().filter(|(_, &r)| r) {
+                let p = s.board.position(i);
+                for a in [
+                    Action::Stop,
+                    Action::Up,
+                    Action::Down,
+                    Action::Left,
+                    Action::Right,
+                ] {
+                    let Some(q) = p.step(a, size) else { continue };
+                    let j = s.board.index(q);
+                    let stays = q == p;
+                    if (!stays && blocked[t][j]) || burning[t][j] {
+                        continue;
+                    }
+                    next[j] = true;
+                    any = true;
+                }
+            }
+            if !any {
+                return true;
+            }
+            reach = next;
+        }
+        false
+    }
+
+    #[test]
+    fn the_judge_agrees_with_the_filter_as_first_written_on_random_games() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::SmallRng::seed_from_u64(8);
+        let (mut judged, mut suicidal) = (0, 0);
+        for config in [Config::team(), Config::ffa()] {
+            let game = rules::Game::new(config).unwrap();
+            for g in 0..40 {
+                let mut state = game.new_initial_state(g);
+                for _ in 0..400 {
+                    for seat in 0..4 {
+                        if !state.agents[seat].alive {
+                            continue;
+                        }
+                        let obs = state.observation(seat);
+                        let world = state_of(&obs);
+                        let got = suicidal_actions(&obs);
+                        for a in ALL_ACTIONS {
+                            let want = reference_is_suicidal(&world, seat, a);
+                            assert_eq!(got[a.id() as usize], want, "game {g} seat {seat} {a:?}");
+                            judged += 1;
+                            suicidal += want as usize;
+                        }
+                    }
+                    // Bomb-heavy random play, so that kicks, chains and traps occur.
+                    let mut actions = [Action::Stop; MAX_AGENTS];
+                    for a in actions.iter_mut() {
+                        *a = ALL_ACTIONS[rng.random_range(0..6)];
+                    }
+                    if state.step(&actions).done {
+                        break;
+                    }
+                }
+            }
+        }
+        assert!(
+            judged > 20_000 && suicidal > 1_000,
+            "{judged} judged, {suicidal} suicidal"
+        );
+    }
+
+    #[test]
+    fn worlds_with_more_bombs_than_a_key_holds_are_judged_alike() {
+        let game = rules::Game::new(Config::ffa()).unwrap();
+        let mut state = game.new_initial_state(3);
+        let passages: Vec<Position> = state
+            .board
+            .positions()
+            .filter(|&q| state.board.get(q) == Item::Passage)
+            .collect();
+        for (k, &q) in passages.iter().take(KEY_BOMBS + 6).enumerate() {
+            state.add_bomb(q, k % 4, 2 + (k % 8) as i16, 1 + (k % 3) as u8);
+        }
+        assert!(state.bombs.len() > KEY_BOMBS);
+        for seat in 0..4 {
+            let obs = state.observation(seat);
+            let world = state_of(&obs);
+            let got = suicidal_actions(&obs);
+            for a in ALL_ACTIONS {
+                assert_eq!(got[a.id() as usize], reference_is_suicidal(&world, seat, a));
+            }
+        }
     }
 }

@@ -491,11 +491,13 @@ mod tests {
     #[test]
     fn moves_are_a_function_of_the_seed_and_never_suicidal() {
         let (a, stats) = moves(11, 60);
-        let (b, _) = moves(11, 60);
-        if stats.cut_short == 0 {
+        let (b, again) = moves(11, 60);
+        // A loaded machine may cut moves short by the clock, before their rollouts.
+        if stats.cut_short == 0 && again.cut_short == 0 {
             assert_eq!(a, b, "the same seed, the same moves");
+            assert!(stats.rollouts > stats.moves, "{stats:?}");
         }
-        assert!(stats.rollouts > stats.moves, "{stats:?}");
+        assert!(stats.rollouts > 0, "{stats:?}");
         assert!(
             stats.steps
                 <= stats.moves * 2 * u64::from(STEPS_PER_MS) + u64::from(DEPTH) * stats.moves

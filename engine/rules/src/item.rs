@@ -45,6 +45,7 @@ pub const ALL_ITEMS: [Item; 14] = [
 
 impl Item {
     /// The item with this id, or `None` for an id the reference does not define.
+    #[inline]
     pub fn from_id(id: u8) -> Option<Item> {
         ALL_ITEMS.get(id as usize).copied()
     }
@@ -60,6 +61,7 @@ impl Item {
     }
 
     /// The seat of an agent item, `None` for any other item (`AgentDummy` included).
+    #[inline]
     pub fn agent_seat(self) -> Option<usize> {
         let id = self as u8;
         (10..=13).contains(&id).then(|| (id - 10) as usize)
