@@ -308,9 +308,8 @@ pub fn ablation_markdown(cells: &[AblationCell]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::{Mlp, NUM_ACTIONS};
+    use crate::model::{tests::random_net, NUM_ACTIONS};
     use crate::onnx::Meta;
-    use burn::tensor::Device;
     use features::Layout;
 
     const EGO: Meta = Meta {
@@ -320,10 +319,8 @@ mod tests {
 
     #[test]
     fn a_table_per_opponent_whose_rates_add_up() {
-        let device = Device::flex();
-        device.seed(1);
         let p = Arc::new(PolicyNet::mlp(
-            Mlp::new(EGO.layout.row_len(), &[16], NUM_ACTIONS, &device).to_dense(),
+            random_net(&[EGO.layout.row_len(), 16, NUM_ACTIONS], 1),
             EGO,
         ));
         let spec = EvalSpec {
@@ -389,10 +386,8 @@ mod tests {
 
     #[test]
     fn the_ablation_plays_every_setting_against_every_opponent() {
-        let device = Device::flex();
-        device.seed(4);
         let p = Arc::new(PolicyNet::mlp(
-            Mlp::new(EGO.layout.row_len(), &[8], NUM_ACTIONS, &device).to_dense(),
+            random_net(&[EGO.layout.row_len(), 8, NUM_ACTIONS], 4),
             Meta {
                 action_filter: true,
                 ..EGO

@@ -135,26 +135,12 @@ pub fn accuracy(learner: &Learner, samples: &Samples) -> (f64, f64) {
     if n == 0 {
         return (0.0, 0.0);
     }
-    let mut right = 0usize;
-    let chunk = 2048;
-    let mut start = 0;
-    while start < n {
-        let end = (start + chunk).min(n);
-        let f = learner.layout.row_len();
-        let mut rows = vec![0.0; (end - start) * f];
-        for i in start..end {
-            samples
-                .rows
-                .write_dense(i, &mut rows[(i - start) * f..(i - start + 1) * f]);
-        }
-        let pred = learner.greedy(rows);
-        right += pred
-            .iter()
-            .zip(&samples.actions[start..end])
-            .filter(|(p, a)| p == a)
-            .count();
-        start = end;
-    }
+    let pred = learner.greedy(&samples.rows, 0..n);
+    let right = pred
+        .iter()
+        .zip(&samples.actions)
+        .filter(|(p, a)| p == a)
+        .count();
     let mut counts = [0usize; 6];
     for &a in &samples.actions {
         counts[a as usize] += 1;
@@ -180,9 +166,7 @@ pub fn run(
         ..Default::default()
     };
     let layout = learner.layout;
-    let f = layout.row_len();
     let mut rng = SmallRng::seed_from_u64(game_seed(seed ^ SALT, usize::MAX));
-    let mut buf: Vec<f32> = Vec::new();
     let mut start = 0;
     while start < train_games {
         let end = (start + cfg.chunk_games).min(train_games);
@@ -196,15 +180,8 @@ pub fn run(
         for _ in 0..cfg.epochs {
             order.shuffle(&mut rng);
             for mb in order.chunks(cfg.batch_size) {
-                buf.clear();
-                buf.resize(mb.len() * f, 0.0);
-                let mut targets = Vec::with_capacity(mb.len());
-                for (k, &i) in mb.iter().enumerate() {
-                    chunk.rows.write_dense(i, &mut buf[k * f..(k + 1) * f]);
-                    targets.push(chunk.actions[i]);
-                }
                 loss_sum +=
-                    learner.supervised_step(std::mem::take(&mut buf), &targets, cfg.learning_rate);
+                    learner.supervised_step(&chunk.rows, mb, &chunk.actions, cfg.learning_rate);
                 loss_n += 1;
                 report.steps += 1;
             }
@@ -250,7 +227,8 @@ mod tests {
             learning_rate: 0.001,
             chunk_games: 50,
         };
-        let mut learner = Learner::new(&PpoConfig::default(), Layout::Egocentric, &[64], &[8], 5);
+        let mut learner =
+            Learner::new(&PpoConfig::default(), Layout::Egocentric, &[64], &[8], 5, 2);
         let mut calls = 0;
         let report = run(&mut learner, &cfg, 3, 2, &mut |_, _| calls += 1);
         assert_eq!(calls, 2);

@@ -5,7 +5,9 @@
 //!
 //! One concept per module:
 //! - [`config`]: every hyperparameter, paper defaults.
-//! - [`model`]: the policy and value MLPs (burn for training, plain sparse inference).
+//! - [`model`]: the policy and value MLPs (plain weights, sparse one-row inference).
+//! - [`nn`]: their training arithmetic: sparse batched forward and backward, Adam.
+//! - [`netfile`]: the learner's state file for resuming.
 //! - [`store`]: compact storage of feature rows.
 //! - [`onnx`]: writing (and reading back) the ONNX policy files.
 //! - [`imitation`]: SimpleAgent games and supervised training.
@@ -27,6 +29,8 @@ pub mod files;
 pub mod imitation;
 pub mod metrics;
 pub mod model;
+pub mod netfile;
+pub mod nn;
 pub mod onnx;
 pub mod plot;
 pub mod ppo;

@@ -1,106 +1,14 @@
 //! The networks: a policy MLP (features → 6 logits) and a separate value MLP (features →
-//! 1), no dropout, ReLU between layers. Both exist in two forms:
+//! 1), no dropout, ReLU between layers, as [`DenseMlp`]: plain `Vec<f32>` weights that the
+//! trainer's own arithmetic trains (`nn`) and the rollout workers run one row at a time. A
+//! feature row is mostly zeros (about 200 of its 1,659 values are not), so the first layer
+//! sums only the weight rows of the non-zero inputs ([`SparseRow`]); this makes inference
+//! cheap enough to run inside every game thread without batching.
 //!
-//! - [`Mlp`], a burn module on the flex CPU backend, trained with autodiff (batched, dense
-//!   input rows);
-//! - [`DenseMlp`], the same weights as plain `Vec<f32>`, run by the rollout workers one row
-//!   at a time. A feature row is mostly zeros (about 200 of its 1631 or 2429 values are
-//!   not), so
-//!   the first layer sums only the weight rows of the non-zero inputs ([`SparseRow`]); this
-//!   makes inference cheap enough to run inside every game thread without batching.
-//!
-//! Weights are stored `[d_in, d_out]` row-major, burn's `Linear` layout (ONNX `Gemm`
-//! without `transB`).
-
-use burn::module::Module;
-use burn::nn::{Linear, LinearConfig};
-use burn::tensor::activation::relu;
-use burn::tensor::{Device, Tensor, TensorData};
+//! Weights are stored `[d_in, d_out]` row-major (ONNX `Gemm` without `transB`).
 
 /// Actions a policy scores (Stop, Up, Down, Left, Right, Bomb).
 pub const NUM_ACTIONS: usize = 6;
-
-/// An MLP as a burn module: hidden layers with ReLU, then a linear head.
-#[derive(Module, Debug)]
-pub struct Mlp {
-    pub hidden: Vec<Linear>,
-    pub head: Linear,
-}
-
-impl Mlp {
-    /// A new MLP `inputs → hidden... → outputs` with burn's default initialization (seed
-    /// the device first for reproducible weights).
-    pub fn new(inputs: usize, hidden: &[usize], outputs: usize, device: &Device) -> Mlp {
-        let mut layers = Vec::with_capacity(hidden.len());
-        let mut width = inputs;
-        for &h in hidden {
-            layers.push(LinearConfig::new(width, h).init(device));
-            width = h;
-        }
-        Mlp {
-            hidden: layers,
-            head: LinearConfig::new(width, outputs).init(device),
-        }
-    }
-
-    /// The outputs for a batch `[n, inputs]`.
-    pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
-        let mut x = x;
-        for layer in &self.hidden {
-            x = relu(layer.forward(x));
-        }
-        self.head.forward(x)
-    }
-
-    /// The weights as plain vectors.
-    pub fn to_dense(&self) -> DenseMlp {
-        let layer = |l: &Linear| {
-            let w = l.weight.val();
-            let [d_in, d_out] = w.dims();
-            let weight = tensor_vec(w);
-            let bias = match &l.bias {
-                Some(b) => tensor_vec(b.val()),
-                None => vec![0.0; d_out],
-            };
-            Dense {
-                d_in,
-                d_out,
-                weight,
-                bias,
-            }
-        };
-        let mut layers: Vec<Dense> = self.hidden.iter().map(layer).collect();
-        layers.push(layer(&self.head));
-        DenseMlp { layers }
-    }
-
-    /// Widths `[inputs, hidden..., outputs]`.
-    pub fn widths(&self) -> Vec<usize> {
-        let mut out: Vec<usize> = self.hidden.iter().map(|l| l.weight.dims()[0]).collect();
-        out.push(self.head.weight.dims()[0]);
-        out.push(self.head.weight.dims()[1]);
-        out
-    }
-}
-
-/// The values of a tensor as a flat `Vec<f32>`.
-pub fn tensor_vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    let data = t.into_data();
-    match data.as_slice::<f32>() {
-        Ok(s) => s.to_vec(),
-        Err(_) => data
-            .convert::<f32>()
-            .as_slice::<f32>()
-            .expect("converted to f32")
-            .to_vec(),
-    }
-}
-
-/// A batch `[n, features]` tensor from back-to-back rows of `features` values.
-pub fn rows_tensor(rows: Vec<f32>, features: usize, device: &Device) -> Tensor<2> {
-    let n = rows.len() / features;
-    Tensor::from_data(TensorData::new(rows, [n, features]), device)
-}
 
 /// One dense layer `y = x W + b`, `W` row-major `[d_in, d_out]`.
 #[derive(Clone, Debug, PartialEq)]
@@ -129,10 +37,16 @@ impl SparseRow {
     pub fn set(&mut self, dense: &[f32]) {
         self.index.clear();
         self.value.clear();
-        for (i, &v) in dense.iter().enumerate() {
-            if v != 0.0 {
-                self.index.push(i as u16);
-                self.value.push(v);
+        // Most of a row is zero: runs of eight zeros are passed over in one comparison.
+        for (k, chunk) in dense.chunks(8).enumerate() {
+            if chunk.iter().all(|&v| v == 0.0) {
+                continue;
+            }
+            for (j, &v) in chunk.iter().enumerate() {
+                if v != 0.0 {
+                    self.index.push((k * 8 + j) as u16);
+                    self.value.push(v);
+                }
             }
         }
     }
@@ -198,27 +112,7 @@ impl DenseMlp {
     /// The outputs for one sparse row, written into `out` (`outputs()` values).
     pub fn forward(&self, row: &SparseRow, scratch: &mut Scratch, out: &mut [f32]) {
         let Scratch { a, b } = scratch;
-        let first = &self.layers[0];
-        a.clear();
-        a.extend_from_slice(&first.bias);
-        for (&i, &v) in row.index.iter().zip(&row.value) {
-            let w = &first.weight[i as usize * first.d_out..(i as usize + 1) * first.d_out];
-            axpy(v, w, a);
-        }
-        for layer in &self.layers[1..] {
-            for x in a.iter_mut() {
-                *x = x.max(0.0);
-            }
-            b.clear();
-            b.extend_from_slice(&layer.bias);
-            for (i, &h) in a.iter().enumerate() {
-                if h != 0.0 {
-                    axpy(h, &layer.weight[i * layer.d_out..(i + 1) * layer.d_out], b);
-                }
-            }
-            std::mem::swap(a, b);
-        }
-        out.copy_from_slice(&a[..out.len()]);
+        crate::nn::forward_row(self, &row.index, &row.value, a, b, out);
     }
 
     /// The outputs for one dense row (a convenience for tests and tools).
@@ -231,19 +125,17 @@ impl DenseMlp {
     }
 }
 
-#[inline]
-fn axpy(a: f32, x: &[f32], y: &mut [f32]) {
-    for (y, &x) in y.iter_mut().zip(x) {
-        *y += a * x;
-    }
-}
-
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
     use features::Layout;
     use rand::{Rng, SeedableRng};
     use rules::{Action, Config, Game, ALL_ACTIONS};
+
+    /// A network of `widths` with weights drawn from `seed`.
+    pub(crate) fn random_net(widths: &[usize], seed: u64) -> DenseMlp {
+        DenseMlp::init(widths, &mut rand::rngs::SmallRng::seed_from_u64(seed))
+    }
 
     /// Feature rows (in `layout`) from a random Team game.
     pub(crate) fn game_rows(layout: Layout, seed: u64, max: usize) -> Vec<f32> {
@@ -269,28 +161,5 @@ pub(crate) mod tests {
         }
         rows.truncate(max * layout.row_len());
         rows
-    }
-
-    #[test]
-    fn sparse_inference_matches_burn() {
-        let f = Layout::Egocentric.row_len();
-        let device = Device::flex();
-        device.seed(3);
-        let mlp = Mlp::new(f, &[64, 32], NUM_ACTIONS, &device);
-        assert_eq!(mlp.widths(), vec![f, 64, 32, NUM_ACTIONS]);
-        let dense = mlp.to_dense();
-        dense.validate().unwrap();
-        let n = 40;
-        let rows = game_rows(Layout::Egocentric, 5, n);
-        let burn_out = tensor_vec(mlp.forward(rows_tensor(rows.clone(), f, &device)));
-        for r in 0..n {
-            let ours = dense.forward_dense(&rows[r * f..(r + 1) * f]);
-            for (a, b) in ours
-                .iter()
-                .zip(&burn_out[r * NUM_ACTIONS..(r + 1) * NUM_ACTIONS])
-            {
-                assert!((a - b).abs() < 1e-5, "row {r}: {a} vs {b}");
-            }
-        }
     }
 }

@@ -351,8 +351,7 @@ fn gemm_layer(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::{rows_tensor, tensor_vec, Mlp};
-    use burn::tensor::Device;
+    use crate::model::tests::random_net;
     use features::{Layout, LAYOUT_KEY};
     use policy::ACTION_FILTER_KEY;
 
@@ -363,23 +362,21 @@ mod tests {
     const N: usize = Layout::Board.row_len();
 
     #[test]
-    fn the_onnx_file_gives_the_burn_networks_outputs() {
+    fn the_onnx_file_gives_the_trainers_outputs() {
         for layout in Layout::ALL {
-            the_onnx_file_gives_the_burn_networks_outputs_in(layout);
+            the_onnx_file_gives_the_trainers_outputs_in(layout);
         }
     }
 
-    fn the_onnx_file_gives_the_burn_networks_outputs_in(layout: Layout) {
-        let device = Device::flex();
-        device.seed(11);
+    fn the_onnx_file_gives_the_trainers_outputs_in(layout: Layout) {
         let f = layout.row_len();
-        let policy = Mlp::new(f, &[48, 32], NUM_ACTIONS, &device);
-        let value = Mlp::new(f, &[16], 1, &device);
+        let policy = random_net(&[f, 48, 32, NUM_ACTIONS], 11);
+        let value = random_net(&[f, 16, 1], 12);
         let meta = Meta {
             layout,
             action_filter: false,
         };
-        let bytes = export_bytes(&policy.to_dense(), Some(&value.to_dense()), meta);
+        let bytes = export_bytes(&policy, Some(&value), meta);
         // Loaded as the server loads policies.
         let tract = policy::Policy::from_bytes("ppo:test", &bytes).unwrap();
         assert_eq!(tract.layout(), layout);
@@ -388,28 +385,32 @@ mod tests {
         let (logits, values) = tract.evaluate(&rows).unwrap();
         let logits: Vec<f32> = logits.concat();
         let values = values.expect("a value output");
-        let burn_logits = tensor_vec(policy.forward(rows_tensor(rows.clone(), f, &device)));
-        let burn_values = tensor_vec(value.forward(rows_tensor(rows.clone(), f, &device)));
-        assert_eq!(logits.len(), burn_logits.len());
-        for (a, b) in logits.iter().zip(&burn_logits) {
+        // The trainer's own one-row inference, row by row.
+        let ours = |net: &DenseMlp| -> Vec<f32> {
+            rows.chunks_exact(f)
+                .flat_map(|r| net.forward_dense(r))
+                .collect()
+        };
+        let (our_logits, our_values) = (ours(&policy), ours(&value));
+        assert_eq!(logits.len(), our_logits.len());
+        for (a, b) in logits.iter().zip(&our_logits) {
             assert!((a - b).abs() < 1e-5, "{a} vs {b}");
         }
-        for (a, b) in values.iter().zip(&burn_values) {
+        for (a, b) in values.iter().zip(&our_values) {
             assert!((a - b).abs() < 1e-5, "{a} vs {b}");
         }
         // A batch of one, as the server runs single requests.
         let one = tract.logits(&rows[..f]).unwrap();
-        for (a, b) in one[0].iter().zip(&burn_logits[..NUM_ACTIONS]) {
+        for (a, b) in one[0].iter().zip(&our_logits[..NUM_ACTIONS]) {
             assert!((a - b).abs() < 1e-5);
         }
         // And back into plain weights.
-        assert_eq!(import_policy(&bytes).unwrap(), policy.to_dense());
+        assert_eq!(import_policy(&bytes).unwrap(), policy);
     }
 
     #[test]
     fn the_declared_interface_is_the_contract() {
-        let device = Device::flex();
-        let policy = Mlp::new(N, &[8], NUM_ACTIONS, &device).to_dense();
+        let policy = random_net(&[N, 8, NUM_ACTIONS], 3);
         let model = export(&policy, None, BOARD);
         assert_eq!(model.metadata_props.len(), 1, "the layout, no filter");
         assert_eq!(model.metadata_props[0].key, LAYOUT_KEY);
@@ -443,8 +444,7 @@ mod tests {
 
     #[test]
     fn a_filtered_policy_says_so_to_both_loaders() {
-        let device = Device::flex();
-        let policy = Mlp::new(N, &[8], NUM_ACTIONS, &device).to_dense();
+        let policy = random_net(&[N, 8, NUM_ACTIONS], 3);
         for action_filter in [false, true] {
             let meta = Meta {
                 action_filter,
@@ -480,9 +480,7 @@ mod tests {
     /// skips zero inputs, not from tract's dense one); finite parameters whose logits
     /// overflow to infinity.
     fn broken_policies(layout: Layout) -> Vec<(&'static str, DenseMlp)> {
-        let device = Device::flex();
-        device.seed(3);
-        let good = Mlp::new(layout.row_len(), &[8], NUM_ACTIONS, &device).to_dense();
+        let good = random_net(&[layout.row_len(), 8, NUM_ACTIONS], 3);
         let mut all_nan = good.clone();
         for l in &mut all_nan.layers {
             l.weight.iter_mut().for_each(|w| *w = f32::NAN);
@@ -561,14 +559,13 @@ mod tests {
     #[test]
     fn files_that_are_not_policies_are_refused_with_a_reason() {
         assert!(import_policy(b"not onnx").is_err());
-        let device = Device::flex();
-        let wrong = Mlp::new(10, &[4], NUM_ACTIONS, &device).to_dense();
+        let wrong = random_net(&[10, 4, NUM_ACTIONS], 3);
         let err = import_policy(&export_bytes(&wrong, None, BOARD))
             .unwrap_err()
             .to_string();
         assert!(err.contains("10 inputs"), "{err}");
         // A board-sized network that says it reads egocentric rows.
-        let board = Mlp::new(N, &[4], NUM_ACTIONS, &device).to_dense();
+        let board = random_net(&[N, 4, NUM_ACTIONS], 3);
         let ego = Meta {
             layout: Layout::Egocentric,
             ..BOARD

@@ -3,25 +3,23 @@
 //!
 //! - [`gae`]: advantages and returns of one trajectory (it ends in a terminal step: games
 //!   always end, by a result or the step limit).
-//! - [`policy_loss`], [`value_loss`]: the losses on burn tensors; [`reference`](mod@reference) computes
-//!   the same by hand in f64 for the tests.
+//! - [`policy_sample`], [`value_sample`], [`cross_entropy_sample`]: each loss of one sample
+//!   and its gradient with respect to the network's outputs; [`reference`](mod@reference)
+//!   computes the policy loss by hand in f64 for the tests.
 //! - [`Learner::update`]: epochs × shuffled minibatches over the whole cycle's batch; with
 //!   `value_only` (the warm-up) the policy is frozen and only the value network steps.
+//!   Each minibatch step shares its rows between the worker threads (`nn`).
 
 use crate::config::PpoConfig;
-use crate::model::{rows_tensor, tensor_vec, Mlp, SparseRow, NUM_ACTIONS};
+use crate::model::{DenseMlp, Scratch, SparseRow, NUM_ACTIONS};
+use crate::nn::Trainable;
 use crate::store::RowStore;
 use agents::safety::BLOCKED_LOGIT;
-use anyhow::Context;
-use burn::module::Module;
-use burn::optim::grad_clipping::GradientClippingConfig;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
-use burn::tensor::activation::{log_softmax, softmax};
-use burn::tensor::{Device, Int, Tensor, TensorData};
+use anyhow::{bail, Context};
 use features::Layout;
 use policy::Choice;
 use rand::seq::SliceRandom;
-use rand::Rng;
+use rand::{Rng, SeedableRng};
 use serde::Serialize;
 use std::path::Path;
 
@@ -48,7 +46,8 @@ pub fn gae(
     }
 }
 
-/// What one policy loss evaluation measured.
+/// What the policy loss measured over some samples: sums, divided by the sample count
+/// when reported.
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct PolicyStats {
     pub loss: f32,
@@ -57,51 +56,103 @@ pub struct PolicyStats {
     pub clip_fraction: f32,
 }
 
-/// The clipped surrogate loss minus the entropy bonus:
-/// `-mean(min(ρA, clip(ρ, 1-ε, 1+ε)A)) - c_H·mean(H)`, with `ρ = exp(logπ(a) - logπ_old(a))`.
-/// `actions` is `[n, 1]`. Returns the loss and tensors of the entropy, the approximate KL
-/// (`mean((ρ - 1) - log ρ)`) and the clipped fraction (all scalars).
-pub fn policy_loss(
-    logits: Tensor<2>,
-    actions: Tensor<2, Int>,
-    old_logp: Tensor<1>,
-    advantages: Tensor<1>,
+impl std::iter::Sum for PolicyStats {
+    fn sum<I: Iterator<Item = PolicyStats>>(iter: I) -> PolicyStats {
+        iter.fold(PolicyStats::default(), |a, b| PolicyStats {
+            loss: a.loss + b.loss,
+            entropy: a.entropy + b.entropy,
+            approx_kl: a.approx_kl + b.approx_kl,
+            clip_fraction: a.clip_fraction + b.clip_fraction,
+        })
+    }
+}
+
+/// Log-probabilities of six logits, written into `logp`.
+fn log_softmax(logits: &[f32; NUM_ACTIONS], logp: &mut [f32; NUM_ACTIONS]) {
+    let max = logits.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
+    let lse = max + logits.iter().map(|l| (l - max).exp()).sum::<f32>().ln();
+    for (lp, l) in logp.iter_mut().zip(logits) {
+        *lp = l - lse;
+    }
+}
+
+/// One sample's clipped surrogate loss minus its entropy bonus,
+/// `-min(ρA, clip(ρ, 1-ε, 1+ε)A) - c_H·H`, with `ρ = exp(logπ(a) - logπ_old(a))`, scored
+/// behind the action filter (`blocked`: bit `a` when action `a` was blocked, its logit
+/// lowered by [`BLOCKED_LOGIT`] as in play). Writes the loss's gradient with respect to
+/// the logits, times `scale` (1 / the minibatch's size), into `d`; returns the sample's
+/// loss, entropy, approximate KL (`(ρ - 1) - log ρ`) and whether it was clipped.
+#[allow(clippy::too_many_arguments)]
+pub fn policy_sample(
+    logits: &[f32],
+    blocked: u8,
+    action: usize,
+    old_logp: f32,
+    advantage: f32,
     clip: f32,
     entropy_coef: f32,
-) -> (Tensor<1>, [Tensor<1>; 3]) {
-    let [n, _] = logits.dims();
-    let logp_all = log_softmax(logits.clone(), 1);
-    let probs = softmax(logits, 1);
-    let logp = logp_all.clone().gather(1, actions).reshape([n]);
-    let log_ratio = logp - old_logp;
-    let ratio = log_ratio.clone().exp();
-    let s1 = ratio.clone() * advantages.clone();
-    let s2 = ratio.clone().clamp(1.0 - clip, 1.0 + clip) * advantages;
-    let surrogate = s1.min_pair(s2).mean();
-    let entropy = (probs * logp_all).sum_dim(1).mean().neg();
-    let loss = surrogate.neg() - entropy.clone().mul_scalar(entropy_coef);
-    let ratio_d = ratio.detach();
-    let kl = ((ratio_d.clone() - 1.0) - log_ratio.detach()).mean();
-    let clipped = (ratio_d - 1.0).abs().greater_elem(clip).float().mean();
-    (loss, [entropy.detach(), kl, clipped])
+    scale: f32,
+    d: &mut [f32],
+) -> PolicyStats {
+    let mut z = [0.0f32; NUM_ACTIONS];
+    for (a, (z, &l)) in z.iter_mut().zip(logits).enumerate() {
+        *z = if blocked & (1 << a) != 0 {
+            l + BLOCKED_LOGIT
+        } else {
+            l
+        };
+    }
+    let mut logp = [0.0f32; NUM_ACTIONS];
+    log_softmax(&z, &mut logp);
+    let p = logp.map(f32::exp);
+    // A blocked action has p = 0 exactly: it adds nothing, though its log is -1e9.
+    let entropy: f32 = -p
+        .iter()
+        .zip(&logp)
+        .map(|(&p, &lp)| if p > 0.0 { p * lp } else { 0.0 })
+        .sum::<f32>();
+    let log_ratio = logp[action] - old_logp;
+    let ratio = log_ratio.exp();
+    let s1 = ratio * advantage;
+    let s2 = ratio.clamp(1.0 - clip, 1.0 + clip) * advantage;
+    // Where the clipped term is the smaller, the loss does not depend on the policy.
+    let g = if s1 <= s2 { ratio * advantage } else { 0.0 };
+    for (j, d) in d.iter_mut().enumerate() {
+        let own = if j == action { 1.0 } else { 0.0 };
+        let surrogate = -g * (own - p[j]);
+        let bonus = if p[j] > 0.0 {
+            entropy_coef * p[j] * (logp[j] + entropy)
+        } else {
+            0.0
+        };
+        *d = scale * (surrogate + bonus);
+    }
+    PolicyStats {
+        loss: -s1.min(s2) - entropy_coef * entropy,
+        entropy,
+        approx_kl: (ratio - 1.0) - log_ratio,
+        clip_fraction: if (ratio - 1.0).abs() > clip { 1.0 } else { 0.0 },
+    }
 }
 
-/// `c_V · 0.5 · mean((V - R)^2)`.
-pub fn value_loss(values: Tensor<1>, returns: Tensor<1>, value_coef: f32) -> Tensor<1> {
-    (values - returns)
-        .square()
-        .mean()
-        .mul_scalar(0.5 * value_coef)
+/// One sample's value loss `c_V · 0.5 · (V - R)²`; its gradient times `scale` into `d`.
+pub fn value_sample(value: f32, ret: f32, value_coef: f32, scale: f32, d: &mut f32) -> f32 {
+    let diff = value - ret;
+    *d = scale * value_coef * diff;
+    0.5 * value_coef * diff * diff
 }
 
-/// Supervised cross-entropy of `logits` against `targets` (`[n, 1]`): `-mean(log p(a))`.
-pub fn cross_entropy(logits: Tensor<2>, targets: Tensor<2, Int>) -> Tensor<1> {
-    let [n, _] = logits.dims();
-    log_softmax(logits, 1)
-        .gather(1, targets)
-        .reshape([n])
-        .mean()
-        .neg()
+/// One sample's supervised cross-entropy `-log p(target)`; its gradient times `scale` into
+/// `d`.
+pub fn cross_entropy_sample(logits: &[f32], target: usize, scale: f32, d: &mut [f32]) -> f32 {
+    let z: &[f32; NUM_ACTIONS] = logits.try_into().expect("six logits");
+    let mut logp = [0.0f32; NUM_ACTIONS];
+    log_softmax(z, &mut logp);
+    for (j, d) in d.iter_mut().enumerate() {
+        let own = if j == target { 1.0 } else { 0.0 };
+        *d = scale * (logp[j].exp() - own);
+    }
+    -logp[target]
 }
 
 /// The losses computed by hand (f64), for checking the tensor code.
@@ -235,63 +286,54 @@ impl Batch {
     }
 }
 
-fn adam(lr_clip: f32) -> ModuleOptimizer {
-    let mut c = AdamConfig::new();
-    if lr_clip > 0.0 {
-        c = c.with_grad_clipping(Some(GradientClippingConfig::Norm(lr_clip)));
-    }
-    c.init()
-}
-
 /// The two networks, their optimizers and the PPO update.
 pub struct Learner {
-    pub device: Device,
-    pub policy: Mlp,
-    pub value: Mlp,
-    policy_opt: ModuleOptimizer,
-    value_opt: ModuleOptimizer,
+    pub policy: Trainable,
+    pub value: Trainable,
     pub cfg: PpoConfig,
     /// The feature layout both networks read.
     pub layout: Layout,
-    policy_hidden: Vec<usize>,
-    value_hidden: Vec<usize>,
 }
 
+/// The learner's state file in a run's `state/` directory.
+const STATE_FILE: &str = "learner.bin";
+
 impl Learner {
-    /// New networks with weights from `seed`.
+    /// New networks with weights drawn from `seed`, trained on `threads` threads.
     pub fn new(
         cfg: &PpoConfig,
         layout: Layout,
         policy_hidden: &[usize],
         value_hidden: &[usize],
         seed: u64,
+        threads: usize,
     ) -> Learner {
-        let device = Device::flex().autodiff();
-        device.seed(seed);
+        let mut rng = rand::rngs::SmallRng::seed_from_u64(seed);
+        let widths = |hidden: &[usize], out: usize| {
+            let mut w = vec![layout.row_len()];
+            w.extend_from_slice(hidden);
+            w.push(out);
+            w
+        };
+        let policy = DenseMlp::init(&widths(policy_hidden, NUM_ACTIONS), &mut rng);
+        let value = DenseMlp::init(&widths(value_hidden, 1), &mut rng);
         Learner {
-            policy: Mlp::new(layout.row_len(), policy_hidden, NUM_ACTIONS, &device),
-            value: Mlp::new(layout.row_len(), value_hidden, 1, &device),
-            policy_opt: adam(cfg.max_grad_norm),
-            value_opt: adam(cfg.max_grad_norm),
+            policy: Trainable::new(policy, threads),
+            value: Trainable::new(value, threads),
             cfg: cfg.clone(),
             layout,
-            device,
-            policy_hidden: policy_hidden.to_vec(),
-            value_hidden: value_hidden.to_vec(),
         }
     }
 
     /// Fresh optimizer states (after imitation, before RL).
     pub fn reset_optimizers(&mut self) {
-        self.policy_opt = adam(self.cfg.max_grad_norm);
-        self.value_opt = adam(self.cfg.max_grad_norm);
+        self.policy.reset_optimizer();
+        self.value.reset_optimizer();
     }
 
     /// One PPO update over the whole batch. With `value_only`, the policy does not change.
-    ///
-    /// The two networks have separate losses and optimizers, so the value network's steps
-    /// run on a thread of their own beside the policy's (the same minibatches in the same
-    /// order): the flex backend computes on one core per network.
+    /// The policy's steps (all epochs, or until the target KL stops them) come first, then
+    /// the value network's over the same minibatches of as many epochs.
     pub fn update(&mut self, batch: &Batch, value_only: bool, rng: &mut impl Rng) -> UpdateStats {
         let start = std::time::Instant::now();
         let mut stats = UpdateStats {
@@ -304,170 +346,215 @@ impl Learner {
         }
         let (advantages, returns) = batch.advantages(self.cfg.gamma, self.cfg.gae_lambda);
         stats.explained_variance = explained_variance(&batch.values, &returns);
-        let Learner {
-            device,
-            policy,
-            value,
-            policy_opt,
-            value_opt,
-            cfg,
-            layout,
-            ..
-        } = self;
-        let data = UpdateData {
-            epochs: shuffled_minibatches(batch.len(), cfg, rng),
-            batch,
-            advantages,
-            returns,
-            features: layout.row_len(),
-            cfg,
-            device,
-        };
-        let all_epochs = data.epochs.len();
-        let ((value_loss_sum, value_steps), policy_sums) = if value_only {
-            (data.value_steps(value, value_opt, all_epochs), None)
-        } else if data.cfg.target_kl > 0.0 {
-            // Early stopping decides the value network's epochs too: one after the other.
-            let p = data.policy_steps(policy, policy_opt);
-            (data.value_steps(value, value_opt, p.epochs), Some(p))
-        } else {
-            std::thread::scope(|scope| {
-                let v = scope.spawn(|| data.value_steps(value, value_opt, all_epochs));
-                let p = data.policy_steps(policy, policy_opt);
-                (v.join().expect("the value update does not panic"), Some(p))
-            })
-        };
-        stats.minibatches = value_steps;
-        stats.value_loss = value_loss_sum / value_steps.max(1) as f32;
-        if let Some(p) = policy_sums {
-            let steps = p.steps.max(1) as f32;
-            stats.policy_loss = p.loss / steps;
-            stats.entropy = p.entropy / steps;
-            stats.approx_kl = p.approx_kl / steps;
-            stats.clip_fraction = p.clip_fraction / steps;
+        let epochs = shuffled_minibatches(batch.len(), &self.cfg, rng);
+        let mut value_epochs = epochs.len();
+        if !value_only {
+            let (sums, steps, done) = self.policy_steps(batch, &advantages, &epochs);
+            value_epochs = done;
+            let steps = steps.max(1) as f32;
+            stats.policy_loss = sums.loss / steps;
+            stats.entropy = sums.entropy / steps;
+            stats.approx_kl = sums.approx_kl / steps;
+            stats.clip_fraction = sums.clip_fraction / steps;
         }
+        let (mut value_loss, mut steps) = (0.0f32, 0usize);
+        let (cfg, lr) = (&self.cfg, self.cfg.learning_rate as f32);
+        for idx in epochs.iter().take(value_epochs).flatten() {
+            let scale = 1.0 / idx.len() as f32;
+            let loss = |offset: usize, out: &[f32], d: &mut [f32]| -> f32 {
+                let mut sum = 0.0;
+                for (r, (&v, d)) in out.iter().zip(d.iter_mut()).enumerate() {
+                    let ret = returns[idx[offset + r]];
+                    sum += value_sample(v, ret, cfg.value_coef, scale, d);
+                }
+                sum
+            };
+            value_loss += self
+                .value
+                .step(&batch.rows, idx, &loss, lr, cfg.max_grad_norm)
+                * scale;
+            steps += 1;
+        }
+        stats.minibatches = steps;
+        stats.value_loss = value_loss / steps.max(1) as f32;
         stats.seconds = start.elapsed().as_secs_f64();
         stats
     }
 
-    /// One supervised step of the policy towards `targets` (imitation). Returns the loss.
-    pub fn supervised_step(&mut self, rows: Vec<f32>, targets: &[u8], lr: f64) -> f32 {
-        let n = targets.len();
-        let x = rows_tensor(rows, self.layout.row_len(), &self.device);
-        let t: Vec<i64> = targets.iter().map(|&a| a as i64).collect();
-        let t = Tensor::<2, Int>::from_data(TensorData::new(t, [n, 1]), &self.device);
-        let loss = cross_entropy(self.policy.forward(x), t);
-        let value = loss.clone().into_scalar::<f32>();
-        let grads = GradientsParams::from_grads(loss.backward(), &self.policy);
-        self.policy = self.policy_opt.step(lr, self.policy.clone(), grads);
-        value
+    /// The policy's steps, epoch by epoch; with a target KL, no further epoch once an
+    /// epoch's mean approximate KL exceeds it. Returns the sums of the minibatches' mean
+    /// statistics, the steps taken and the epochs begun.
+    fn policy_steps(
+        &mut self,
+        batch: &Batch,
+        advantages: &[f32],
+        epochs: &[Vec<Vec<usize>>],
+    ) -> (PolicyStats, usize, usize) {
+        let (cfg, lr) = (&self.cfg, self.cfg.learning_rate as f32);
+        let mut sums = PolicyStats::default();
+        let (mut steps, mut begun) = (0, 0);
+        let mut adv = Vec::new();
+        for minibatches in epochs {
+            begun += 1;
+            let mut epoch_kl = 0.0f32;
+            for idx in minibatches {
+                adv.clear();
+                adv.extend(idx.iter().map(|&i| advantages[i]));
+                if cfg.normalize_advantages && adv.len() > 1 {
+                    normalize(&mut adv);
+                }
+                let scale = 1.0 / idx.len() as f32;
+                let adv = &adv;
+                let loss = |offset: usize, out: &[f32], d: &mut [f32]| -> PolicyStats {
+                    out.chunks_exact(NUM_ACTIONS)
+                        .zip(d.chunks_exact_mut(NUM_ACTIONS))
+                        .enumerate()
+                        .map(|(r, (logits, d))| {
+                            let i = idx[offset + r];
+                            policy_sample(
+                                logits,
+                                batch.blocked[i],
+                                batch.actions[i] as usize,
+                                batch.logp[i],
+                                adv[offset + r],
+                                cfg.clip,
+                                cfg.entropy_coef,
+                                scale,
+                                d,
+                            )
+                        })
+                        .sum()
+                };
+                let s = self
+                    .policy
+                    .step(&batch.rows, idx, &loss, lr, cfg.max_grad_norm);
+                let mean = |x: f32| x * scale;
+                sums.loss += mean(s.loss);
+                sums.entropy += mean(s.entropy);
+                sums.approx_kl += mean(s.approx_kl);
+                sums.clip_fraction += mean(s.clip_fraction);
+                epoch_kl += mean(s.approx_kl);
+                steps += 1;
+            }
+            let target = cfg.target_kl;
+            if target > 0.0
+                && !minibatches.is_empty()
+                && epoch_kl / minibatches.len() as f32 > target
+            {
+                break;
+            }
+        }
+        (sums, steps, begun)
     }
 
-    /// Greedy actions of the policy for rows (batched, for accuracy measurements).
-    pub fn greedy(&self, rows: Vec<f32>) -> Vec<u8> {
-        let x = rows_tensor(
-            rows,
-            self.layout.row_len(),
-            &self.device.clone().without_autodiff(),
-        );
-        let policy = self.policy.valid();
-        let logits = tensor_vec(policy.forward(x));
-        logits
-            .chunks_exact(NUM_ACTIONS)
-            .map(|l| {
-                let l: &policy::Logits = l.try_into().expect("six logits");
+    /// One supervised step of the policy towards `targets` on rows `idx` of `rows`
+    /// (imitation). Returns the minibatch's mean loss.
+    pub fn supervised_step(
+        &mut self,
+        rows: &RowStore,
+        idx: &[usize],
+        targets: &[u8],
+        lr: f64,
+    ) -> f32 {
+        let scale = 1.0 / idx.len().max(1) as f32;
+        let loss = |offset: usize, out: &[f32], d: &mut [f32]| -> f32 {
+            out.chunks_exact(NUM_ACTIONS)
+                .zip(d.chunks_exact_mut(NUM_ACTIONS))
+                .enumerate()
+                .map(|(r, (logits, d))| {
+                    cross_entropy_sample(logits, targets[idx[offset + r]] as usize, scale, d)
+                })
+                .sum()
+        };
+        let max_norm = self.cfg.max_grad_norm;
+        self.policy.step(rows, idx, &loss, lr as f32, max_norm) * scale
+    }
+
+    /// Greedy actions of the policy for rows `range` of `rows` (accuracy measurements).
+    pub fn greedy(&self, rows: &RowStore, range: std::ops::Range<usize>) -> Vec<u8> {
+        let mut scratch = Scratch::default();
+        let mut row = SparseRow::default();
+        range
+            .map(|i| {
+                let (index, value) = rows.row(i);
+                row.index.clear();
+                row.index.extend_from_slice(index);
+                row.value.clear();
+                row.value.extend_from_slice(value);
+                let mut l = [0.0f32; NUM_ACTIONS];
+                self.policy.net.forward(&row, &mut scratch, &mut l);
                 // A NaN row (never from a trained net) counts as Stop, a wrong answer.
-                policy::decision::greedy(l).unwrap_or(0) as u8
+                policy::decision::greedy(&l).unwrap_or(0) as u8
             })
             .collect()
     }
 
-    /// Saves networks and optimizer states into `dir`.
+    /// Saves networks and optimizer states into `dir` (one file, [`crate::netfile`]).
     pub fn save(&self, dir: &Path) -> anyhow::Result<()> {
-        std::fs::create_dir_all(dir)?;
-        let e = |what: &str| format!("saving {what} in {}", dir.display());
-        self.policy
-            .clone()
-            .save_file(dir.join("policy.bpk"))
-            .map_err(|x| anyhow::anyhow!("{x:?}"))
-            .with_context(|| e("the policy"))?;
-        self.value
-            .clone()
-            .save_file(dir.join("value.bpk"))
-            .map_err(|x| anyhow::anyhow!("{x:?}"))
-            .with_context(|| e("the value network"))?;
-        self.policy_opt
-            .save(dir.join("policy_optim.bpk"))
-            .map_err(|x| anyhow::anyhow!("{x:?}"))
-            .with_context(|| e("the policy optimizer"))?;
-        self.value_opt
-            .save(dir.join("value_optim.bpk"))
-            .map_err(|x| anyhow::anyhow!("{x:?}"))
-            .with_context(|| e("the value optimizer"))?;
-        Ok(())
+        let bytes = crate::netfile::encode(&[
+            (&self.policy.net, &self.policy.adam),
+            (&self.value.net, &self.value.adam),
+        ]);
+        crate::files::write_atomic(&dir.join(STATE_FILE), &bytes)
     }
 
-    /// Loads what [`save`](Self::save) wrote (networks of the same widths).
+    /// Loads what [`save`](Self::save) wrote: networks of this learner's widths.
     pub fn load(&mut self, dir: &Path) -> anyhow::Result<()> {
-        let e = |what: &str| format!("loading {what} from {}", dir.display());
-        let fresh = Learner::new(
-            &self.cfg,
-            self.layout,
-            &self.policy_hidden,
-            &self.value_hidden,
-            0,
-        );
-        self.policy = fresh
-            .policy
-            .try_load_file(dir.join("policy.bpk"))
-            .map_err(|x| anyhow::anyhow!("{x:?}"))
-            .with_context(|| e("the policy"))?;
-        self.value = fresh
-            .value
-            .try_load_file(dir.join("value.bpk"))
-            .map_err(|x| anyhow::anyhow!("{x:?}"))
-            .with_context(|| e("the value network"))?;
-        let po = dir.join("policy_optim.bpk");
-        if po.exists() {
-            self.policy_opt = adam(self.cfg.max_grad_norm)
-                .load(&po)
-                .map_err(|x| anyhow::anyhow!("{x:?}"))
-                .with_context(|| e("the policy optimizer"))?;
+        let path = dir.join(STATE_FILE);
+        if !path.exists() && dir.join("policy.bpk").exists() {
+            bail!(
+                "{} holds the state of an older trainer (burn's .bpk files), which this one \
+                 does not read; start a new run, with --init-policy RUN/latest.onnx to keep the policy",
+                dir.display()
+            );
         }
-        let vo = dir.join("value_optim.bpk");
-        if vo.exists() {
-            self.value_opt = adam(self.cfg.max_grad_norm)
-                .load(&vo)
-                .map_err(|x| anyhow::anyhow!("{x:?}"))
-                .with_context(|| e("the value optimizer"))?;
+        let bytes = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+        let mut nets = crate::netfile::decode(&bytes)
+            .with_context(|| format!("reading {}", path.display()))?;
+        if nets.len() != 2 {
+            bail!("{}: {} networks, expected 2", path.display(), nets.len());
         }
+        let (value, value_adam) = nets.pop().expect("two networks");
+        let (policy, policy_adam) = nets.pop().expect("two networks");
+        for (what, got, want) in [
+            ("policy", &policy, &self.policy.net),
+            ("value network", &value, &self.value.net),
+        ] {
+            if got.widths() != want.widths() {
+                bail!(
+                    "{}: the {what} has widths {:?}, this run's config says {:?}",
+                    path.display(),
+                    got.widths(),
+                    want.widths()
+                );
+            }
+        }
+        self.policy.net = policy;
+        self.policy.adam = policy_adam;
+        self.value.net = value;
+        self.value.adam = value_adam;
         Ok(())
     }
 
-    /// Loads only the policy network from a `policy.bpk` file.
+    /// Takes the policy of a trainer ONNX file (a checkpoint or a `start_policy.onnx`),
+    /// which must read this run's layout with its hidden widths.
     pub fn load_policy(&mut self, file: &Path) -> anyhow::Result<()> {
-        let fresh = Learner::new(
-            &self.cfg,
-            self.layout,
-            &self.policy_hidden,
-            &self.value_hidden,
-            0,
-        );
-        self.policy = fresh
-            .policy
-            .try_load_file(file)
-            .map_err(|x| anyhow::anyhow!("{x:?}"))
-            .with_context(|| {
-                format!(
-                    "loading the policy from {} (this run's networks read the {} layout, {} \
-                     features, and have hidden widths {:?}: the file must be of a run with \
-                     the same [model])",
-                    file.display(),
-                    self.layout.name(),
-                    self.layout.row_len(),
-                    self.policy_hidden
-                )
-            })?;
+        let bytes = std::fs::read(file).with_context(|| format!("reading {}", file.display()))?;
+        let (meta, mlp) = crate::onnx::import(&bytes)
+            .with_context(|| format!("the policy file {}", file.display()))?;
+        let mlp = mlp.with_context(|| format!("the policy file {}", file.display()))?;
+        if meta.layout != self.layout || mlp.widths() != self.policy.net.widths() {
+            bail!(
+                "the policy in {} reads the {} layout with widths {:?}; this run's networks \
+                 read {} with widths {:?}: the file must be of a run with the same [model]",
+                file.display(),
+                meta.layout.name(),
+                mlp.widths(),
+                self.layout.name(),
+                self.policy.net.widths()
+            );
+        }
+        self.policy.net = mlp;
         Ok(())
     }
 }
@@ -490,167 +577,14 @@ fn shuffled_minibatches(n: usize, cfg: &PpoConfig, rng: &mut impl Rng) -> Vec<Ve
                 if chunk.len() < size / 4 && !minibatches.is_empty() {
                     continue;
                 }
-                minibatches.push(chunk.to_vec());
+                // In store order: the same sum, visited front to back through memory.
+                let mut minibatch = chunk.to_vec();
+                minibatch.sort_unstable();
+                minibatches.push(minibatch);
             }
             minibatches
         })
         .collect()
-}
-
-/// What every minibatch step of one update reads: the batch, its advantages and returns,
-/// and the minibatches of each epoch, drawn up front so that the policy's and the value
-/// network's steps (on two threads) see the same ones in the same order.
-struct UpdateData<'a> {
-    batch: &'a Batch,
-    advantages: Vec<f32>,
-    returns: Vec<f32>,
-    epochs: Vec<Vec<Vec<usize>>>,
-    features: usize,
-    cfg: &'a PpoConfig,
-    device: &'a Device,
-}
-
-/// Sums over the policy's minibatch steps of one update.
-#[derive(Default)]
-struct PolicySums {
-    loss: f32,
-    entropy: f32,
-    approx_kl: f32,
-    clip_fraction: f32,
-    steps: usize,
-    /// Epochs begun (fewer than planned when the target KL stopped them).
-    epochs: usize,
-}
-
-impl UpdateData<'_> {
-    /// Value-network steps over the minibatches of the first `epochs` epochs: the sum of
-    /// their losses and their number.
-    fn value_steps(
-        &self,
-        value: &mut Mlp,
-        opt: &mut ModuleOptimizer,
-        epochs: usize,
-    ) -> (f32, usize) {
-        let (mut loss_sum, mut steps) = (0.0f32, 0usize);
-        let mut buf = Vec::new();
-        for idx in self.epochs.iter().take(epochs).flatten() {
-            let x = dense_rows(self.batch, idx, self.features, &mut buf, self.device);
-            let predicted = value.forward(x).reshape([idx.len()]);
-            let returns = gather(idx, &self.returns, self.device);
-            let loss = value_loss(predicted, returns, self.cfg.value_coef);
-            loss_sum += loss.clone().into_scalar::<f32>();
-            let grads = GradientsParams::from_grads(loss.backward(), &*value);
-            *value = opt.step(self.cfg.learning_rate, value.clone(), grads);
-            steps += 1;
-        }
-        (loss_sum, steps)
-    }
-
-    /// Policy steps, epoch by epoch; with a target KL, no further epoch once an epoch's
-    /// mean approximate KL exceeds it.
-    fn policy_steps(&self, policy: &mut Mlp, opt: &mut ModuleOptimizer) -> PolicySums {
-        let mut sums = PolicySums::default();
-        let mut buf = Vec::new();
-        for minibatches in &self.epochs {
-            sums.epochs += 1;
-            let mut epoch_kl = 0.0f32;
-            for idx in minibatches {
-                let (loss, [entropy, approx_kl, clipped]) =
-                    self.policy_loss_on(policy, idx, &mut buf);
-                sums.loss += loss.clone().into_scalar::<f32>();
-                sums.entropy += entropy.into_scalar::<f32>();
-                let kl = approx_kl.into_scalar::<f32>();
-                sums.approx_kl += kl;
-                epoch_kl += kl;
-                sums.clip_fraction += clipped.into_scalar::<f32>();
-                let grads = GradientsParams::from_grads(loss.backward(), &*policy);
-                *policy = opt.step(self.cfg.learning_rate, policy.clone(), grads);
-                sums.steps += 1;
-            }
-            let target = self.cfg.target_kl;
-            if target > 0.0
-                && !minibatches.is_empty()
-                && epoch_kl / minibatches.len() as f32 > target
-            {
-                break;
-            }
-        }
-        sums
-    }
-
-    /// [`policy_loss`] of minibatch `idx` under `policy`, scored behind the action filter
-    /// as the samples were played, with its advantages normalized when the config asks.
-    fn policy_loss_on(
-        &self,
-        policy: &Mlp,
-        idx: &[usize],
-        buf: &mut Vec<f32>,
-    ) -> (Tensor<1>, [Tensor<1>; 3]) {
-        let (batch, device) = (self.batch, self.device);
-        let x = dense_rows(batch, idx, self.features, buf, device);
-        let actions: Vec<i64> = idx.iter().map(|&i| batch.actions[i] as i64).collect();
-        let actions = Tensor::<2, Int>::from_data(TensorData::new(actions, [idx.len(), 1]), device);
-        let mut advantages: Vec<f32> = idx.iter().map(|&i| self.advantages[i]).collect();
-        if self.cfg.normalize_advantages && advantages.len() > 1 {
-            normalize(&mut advantages);
-        }
-        let advantages = Tensor::from_data(TensorData::new(advantages, [idx.len()]), device);
-        let old_logp = gather(idx, &batch.logp, device);
-        let mut logits = policy.forward(x);
-        if idx.iter().any(|&i| batch.blocked[i] != 0) {
-            logits = logits + blocked_offsets(batch, idx, device);
-        }
-        policy_loss(
-            logits,
-            actions,
-            old_logp,
-            advantages,
-            self.cfg.clip,
-            self.cfg.entropy_coef,
-        )
-    }
-}
-
-/// Dense `[idx.len(), features]` rows of the batch.
-fn dense_rows(
-    batch: &Batch,
-    idx: &[usize],
-    features: usize,
-    buf: &mut Vec<f32>,
-    device: &Device,
-) -> Tensor<2> {
-    buf.clear();
-    buf.resize(idx.len() * features, 0.0);
-    for (k, &i) in idx.iter().enumerate() {
-        batch
-            .rows
-            .write_dense(i, &mut buf[k * features..(k + 1) * features]);
-    }
-    rows_tensor(std::mem::take(buf), features, device)
-}
-
-/// `[n, 6]`: [`BLOCKED_LOGIT`] where the filter blocked an action when it was played, else
-/// 0 — added to the logits, it puts the update's policy behind the same filter.
-fn blocked_offsets(batch: &Batch, idx: &[usize], device: &Device) -> Tensor<2> {
-    let v: Vec<f32> = idx
-        .iter()
-        .flat_map(|&i| {
-            let bits = batch.blocked[i];
-            (0..NUM_ACTIONS).map(move |a| {
-                if bits & (1 << a) != 0 {
-                    BLOCKED_LOGIT
-                } else {
-                    0.0
-                }
-            })
-        })
-        .collect();
-    Tensor::from_data(TensorData::new(v, [idx.len(), NUM_ACTIONS]), device)
-}
-
-fn gather(idx: &[usize], src: &[f32], device: &Device) -> Tensor<1> {
-    let v: Vec<f32> = idx.iter().map(|&i| src[i]).collect();
-    Tensor::from_data(TensorData::new(v, [idx.len()]), device)
 }
 
 fn normalize(a: &mut [f32]) {
@@ -754,9 +688,46 @@ mod tests {
         assert_eq!(surrogate(1.5, -2.0, 0.2), 1.5 * -2.0);
     }
 
+    /// The policy loss of rows of logits through [`policy_sample`]: its mean, the means of
+    /// its statistics, and the gradients (scale 1/n).
+    fn sampled(
+        logits: &[Vec<f64>],
+        blocked: &[u8],
+        actions: &[usize],
+        old: &[f64],
+        adv: &[f64],
+        clip: f32,
+        ent: f32,
+    ) -> (PolicyStats, Vec<[f32; NUM_ACTIONS]>) {
+        let n = logits.len() as f32;
+        let mut grads = vec![[0.0f32; NUM_ACTIONS]; logits.len()];
+        let sums: PolicyStats = (0..logits.len())
+            .map(|i| {
+                let l: Vec<f32> = logits[i].iter().map(|&v| v as f32).collect();
+                policy_sample(
+                    &l,
+                    blocked[i],
+                    actions[i],
+                    old[i] as f32,
+                    adv[i] as f32,
+                    clip,
+                    ent,
+                    1.0 / n,
+                    &mut grads[i],
+                )
+            })
+            .sum();
+        let mean = PolicyStats {
+            loss: sums.loss / n,
+            entropy: sums.entropy / n,
+            approx_kl: sums.approx_kl / n,
+            clip_fraction: sums.clip_fraction / n,
+        };
+        (mean, grads)
+    }
+
     #[test]
-    fn tensor_losses_match_the_hand_computation() {
-        let device = Device::flex();
+    fn the_policy_loss_and_its_gradient_match_the_hand_computation() {
         let logits = vec![
             vec![0.1, 0.2, -0.3, 0.0, 0.5, -1.0],
             vec![1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
@@ -773,74 +744,69 @@ mod tests {
         let adv = [1.5, -0.5, 2.0];
         let (clip, ent) = (0.2, 0.01);
         let expected = reference::policy_loss(&logits, &actions, &old, &adv, clip, ent);
-        let flat: Vec<f32> = logits.iter().flatten().map(|&v| v as f32).collect();
-        let lt = Tensor::<2>::from_data(TensorData::new(flat, [3, 6]), &device);
-        let at = Tensor::<2, Int>::from_data(
-            TensorData::new(
-                actions.iter().map(|&a| a as i64).collect::<Vec<_>>(),
-                [3, 1],
-            ),
-            &device,
-        );
-        let ot = Tensor::<1>::from_data(
-            TensorData::new(old.iter().map(|&v| v as f32).collect::<Vec<_>>(), [3]),
-            &device,
-        );
-        let advt = Tensor::<1>::from_data(
-            TensorData::new(adv.iter().map(|&v| v as f32).collect::<Vec<_>>(), [3]),
-            &device,
-        );
-        let (loss, [_, kl, clipped]) = policy_loss(lt, at, ot, advt, clip as f32, ent as f32);
-        close(loss.into_scalar::<f32>(), expected, 1e-5);
+        let (stats, grads) = sampled(&logits, &[0; 3], &actions, &old, &adv, 0.2, 0.01);
+        close(stats.loss, expected, 1e-5);
         // Ratios e^0.6, e^-0.05, e^-0.4: the first and last are outside [0.8, 1.2].
-        close(clipped.into_scalar::<f32>(), 2.0 / 3.0, 1e-6);
+        close(stats.clip_fraction, 2.0 / 3.0, 1e-6);
         let k: f64 = [0.6f64, -0.05, -0.4]
             .iter()
             .map(|r| (r.exp() - 1.0) - r)
             .sum::<f64>()
             / 3.0;
-        close(kl.into_scalar::<f32>(), k, 1e-5);
-
-        let v = Tensor::<1>::from_data(TensorData::new(vec![1.0f32, 2.0], [2]), &device);
-        let r = Tensor::<1>::from_data(TensorData::new(vec![0.0f32, 4.0], [2]), &device);
-        // 0.5 · 0.5 · mean(1, 4) = 0.625.
-        close(value_loss(v, r, 0.5).into_scalar::<f32>(), 0.625, 1e-6);
+        close(stats.approx_kl, k, 1e-5);
+        // The gradient, against central differences of the f64 loss.
+        let h = 1e-6;
+        for i in 0..3 {
+            for j in 0..NUM_ACTIONS {
+                let nudged = |s: f64| {
+                    let mut l = logits.clone();
+                    l[i][j] += s;
+                    reference::policy_loss(&l, &actions, &old, &adv, clip, ent)
+                };
+                let numeric = (nudged(h) - nudged(-h)) / (2.0 * h);
+                close(grads[i][j], numeric, 1e-4);
+            }
+        }
+        // The value loss: 0.5 · 0.5 · (1 - 0)² and its gradient 0.5 · (1 - 0) · scale.
+        let mut d = 0.0;
+        close(value_sample(1.0, 0.0, 0.5, 0.5, &mut d), 0.25, 1e-7);
+        close(d, 0.25, 1e-7);
+        // Cross-entropy of uniform logits: ln 6, gradient (1/6 - 1) on the target.
+        let mut d = [0.0; NUM_ACTIONS];
+        close(
+            cross_entropy_sample(&[0.0; 6], 2, 1.0, &mut d),
+            6f64.ln(),
+            1e-6,
+        );
+        close(d[2], 1.0 / 6.0 - 1.0, 1e-6);
+        close(d[0], 1.0 / 6.0, 1e-6);
     }
 
     #[test]
     fn blocked_actions_get_no_probability_in_the_loss() {
-        let device = Device::flex();
-        // Two samples: the first with Left and Bomb blocked, the second with nothing.
-        let batch = Batch {
-            actions: vec![0, 0],
-            blocked: vec![0b10_1000, 0],
-            ..Default::default()
-        };
-        let offsets = blocked_offsets(&batch, &[0, 1], &device);
-        let logits = Tensor::<2>::zeros([2, NUM_ACTIONS], &device) + offsets;
-        let lp = tensor_vec(log_softmax(logits.clone(), 1));
-        // Four actions left in the first row: each ln(1/4); all six in the second.
-        for a in 0..NUM_ACTIONS {
-            if a == 3 || a == 5 {
-                assert!(lp[a] < -1e8, "blocked action {a}: {}", lp[a]);
-            } else {
-                close(lp[a], 0.25f64.ln(), 1e-5);
-            }
-            close(lp[NUM_ACTIONS + a], (1.0f64 / 6.0).ln(), 1e-5);
-        }
-        let actions = Tensor::<2, Int>::from_data(TensorData::new(vec![0i64, 0], [2, 1]), &device);
-        let old = Tensor::<1>::from_data(
-            TensorData::new(vec![(0.25f32).ln(), (1.0f32 / 6.0).ln()], [2]),
-            &device,
+        // Two samples with equal logits: the first with Left and Bomb blocked, the second
+        // with nothing; each played action 0 at the probability the filter left it.
+        let logits = vec![vec![0.0; 6], vec![0.0; 6]];
+        let old = [0.25f64.ln(), (1.0f64 / 6.0).ln()];
+        let (stats, grads) = sampled(
+            &logits,
+            &[0b10_1000, 0],
+            &[0, 0],
+            &old,
+            &[1.0, 1.0],
+            0.2,
+            0.01,
         );
-        let adv = Tensor::<1>::from_data(TensorData::new(vec![1.0f32, 1.0], [2]), &device);
-        let (loss, [entropy, kl, _]) = policy_loss(logits, actions, old, adv, 0.2, 0.0);
         // The ratio is 1 for both: nothing moved once the filter is applied alike.
-        close(loss.into_scalar::<f32>(), -1.0, 1e-5);
-        close(kl.into_scalar::<f32>(), 0.0, 1e-6);
+        close(stats.approx_kl, 0.0, 1e-6);
         // Entropy: mean(ln 4, ln 6), finite although blocked logits are -1e9.
-        let h = entropy.into_scalar::<f32>();
-        close(h, (4.0f64.ln() + 6.0f64.ln()) / 2.0, 1e-5);
+        close(stats.entropy, (4.0f64.ln() + 6.0f64.ln()) / 2.0, 1e-5);
+        close(stats.loss, -1.0 - 0.01 * stats.entropy as f64, 1e-5);
+        // No gradient reaches a blocked logit; the others' are finite.
+        assert_eq!(grads[0][3], 0.0);
+        assert_eq!(grads[0][5], 0.0);
+        assert!(grads.iter().flatten().all(|g| g.is_finite()));
+        assert!(grads[0][0] < 0.0, "the advantaged action's logit rises");
     }
 
     #[test]
@@ -850,11 +816,11 @@ mod tests {
             epochs: 4,
             ..PpoConfig::default()
         };
-        let mut learner = Learner::new(&cfg, Layout::Egocentric, &[16], &[8], 1);
+        let mut learner = Learner::new(&cfg, Layout::Egocentric, &[16], &[8], 1, 2);
         let f = Layout::Egocentric.row_len();
         let rows = crate::model::tests::game_rows(Layout::Egocentric, 2, 32);
         let mut batch = Batch::default();
-        let policy0 = learner.policy.to_dense();
+        let policy0 = learner.policy.net.clone();
         let mut scratch = crate::model::Scratch::default();
         let mut sparse = crate::model::SparseRow::default();
         for r in 0..32 {
@@ -874,17 +840,14 @@ mod tests {
             batch.ends.push(r + 1);
         }
         let mut rng = rand::rngs::SmallRng::seed_from_u64(3);
-        use rand::SeedableRng;
+        let value0 = learner.value.net.clone();
         let stats = learner.update(&batch, true, &mut rng);
-        assert_eq!(
-            learner.policy.to_dense(),
-            policy0,
-            "value-only keeps the policy"
-        );
+        assert_eq!(learner.policy.net, policy0, "value-only keeps the policy");
+        assert_ne!(learner.value.net, value0, "the value network steps");
         assert!(stats.value_loss > 0.0);
         let stats = learner.update(&batch, false, &mut rng);
         assert!(stats.approx_kl >= 0.0 && stats.entropy > 0.0);
-        let policy1 = learner.policy.to_dense();
+        let policy1 = learner.policy.net.clone();
         let mut mean_logp = |p: &crate::model::DenseMlp| {
             let mut s = 0.0;
             for r in 0..32 {
@@ -897,5 +860,24 @@ mod tests {
         };
         let (after, before) = (mean_logp(&policy1), mean_logp(&policy0));
         assert!(after > before, "{after} vs {before}");
+    }
+
+    #[test]
+    fn a_saved_learner_loads_back_exactly_and_other_widths_are_refused() {
+        let cfg = PpoConfig::default();
+        let mut a = Learner::new(&cfg, Layout::Egocentric, &[16], &[8], 1, 1);
+        a.policy.adam.steps = 7;
+        a.value.adam.m.layers[0].bias[0] = 0.25;
+        let dir = tempfile::tempdir().unwrap();
+        a.save(dir.path()).unwrap();
+        let mut b = Learner::new(&cfg, Layout::Egocentric, &[16], &[8], 2, 1);
+        b.load(dir.path()).unwrap();
+        assert_eq!(b.policy.net, a.policy.net);
+        assert_eq!(b.value.net, a.value.net);
+        assert_eq!(b.policy.adam, a.policy.adam);
+        assert_eq!(b.value.adam, a.value.adam);
+        let mut wider = Learner::new(&cfg, Layout::Egocentric, &[32], &[8], 2, 1);
+        let err = format!("{:#}", wider.load(dir.path()).unwrap_err());
+        assert!(err.contains("widths"), "{err}");
     }
 }

@@ -597,15 +597,12 @@ pub fn play(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::Mlp;
-    use burn::tensor::Device;
+    use crate::model::tests::random_net;
 
     fn players(seed: u64) -> Players {
-        let device = Device::flex();
-        device.seed(seed);
         let layout = features::Layout::Egocentric;
-        let p = Mlp::new(layout.row_len(), &[32], NUM_ACTIONS, &device).to_dense();
-        let v = Mlp::new(layout.row_len(), &[16], 1, &device).to_dense();
+        let p = random_net(&[layout.row_len(), 32, NUM_ACTIONS], seed);
+        let v = random_net(&[layout.row_len(), 16, 1], seed + 1);
         let meta = Meta {
             layout,
             action_filter: false,

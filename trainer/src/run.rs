@@ -26,7 +26,6 @@ use crate::ppo::{Learner, UpdateStats};
 use crate::rollout::{self, GameSpec, GameSummary, PlayOptions, Players, PolicyNet, Timing};
 use agents::battle::game_seed;
 use anyhow::{bail, Context};
-use burn::module::Module;
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::rngs::SmallRng;
 use rand::SeedableRng;
@@ -263,6 +262,7 @@ pub fn train(dir: &Path, config: Config, options: RunOptions) -> anyhow::Result<
         &config.model.policy_hidden,
         &config.model.value_hidden,
         config.seed,
+        config.worker_threads(),
     );
     let bar = progress_bar(options.progress);
     learn_start_policy(dir, &config, &mut learner, &bar)?;
@@ -334,8 +334,8 @@ fn learn_start_policy(
     Ok(())
 }
 
-/// Writes the start policy (`start_policy.bpk` for `--init-policy` of other runs,
-/// `start_policy.onnx`) and, when the curriculum has PPO-18 but no `--ppo18` file was
+/// Writes the start policy (`start_policy.onnx`, which `--init-policy` of other runs
+/// takes) and, when the curriculum has PPO-18 but no `--ppo18` file was
 /// given, `ppo18.onnx`: a frozen copy of it.
 fn save_start_policy(
     dir: &Path,
@@ -344,16 +344,11 @@ fn save_start_policy(
     learner: &Learner,
     bar: &ProgressBar,
 ) -> anyhow::Result<()> {
-    let start_policy = learner.policy.to_dense();
-    learner
-        .policy
-        .clone()
-        .save_file(dir.join("start_policy.bpk"))
-        .map_err(|e| anyhow::anyhow!("saving the start policy: {e:?}"))?;
+    let start_policy = &learner.policy.net;
     let meta = config.meta();
-    crate::onnx::write(&dir.join("start_policy.onnx"), &start_policy, None, meta)?;
+    crate::onnx::write(&dir.join("start_policy.onnx"), start_policy, None, meta)?;
     if config.ppo18_policy.is_none() && curriculum.opponents().iter().any(|o| o == "ppo18") {
-        crate::onnx::write(&dir.join("ppo18.onnx"), &start_policy, None, meta)?;
+        crate::onnx::write(&dir.join("ppo18.onnx"), start_policy, None, meta)?;
         bar.println(
             "PPO-18: no --ppo18 file given; a frozen copy of the start policy plays it (ppo18.onnx)",
         );
@@ -407,6 +402,7 @@ pub fn resume(dir: &Path, options: RunOptions) -> anyhow::Result<RunReport> {
         &config.model.policy_hidden,
         &config.model.value_hidden,
         config.seed,
+        config.worker_threads(),
     );
     learner.load(&state_dir)?;
     // Metrics written after the checkpoint are played again: drop them.
@@ -562,10 +558,10 @@ impl Run {
     fn players(&self) -> Players {
         Players {
             policy: Arc::new(PolicyNet::mlp(
-                self.learner.policy.to_dense(),
+                self.learner.policy.net.clone(),
                 self.config.meta(),
             )),
-            value: Some(Arc::new(self.learner.value.to_dense())),
+            value: Some(Arc::new(self.learner.value.net.clone())),
             ppo18: self.ppo18.clone(),
             pick: policy::Pick::Sample,
             ppo18_pick: policy::Pick::Sample,
@@ -642,8 +638,8 @@ impl Run {
     /// Writes the ONNX checkpoint, the resume state, and publishes.
     fn checkpoint(&mut self, label: &str) -> anyhow::Result<()> {
         let games = self.state.progress.games;
-        let policy = self.learner.policy.to_dense();
-        let value = self.learner.value.to_dense();
+        let policy = self.learner.policy.net.clone();
+        let value = self.learner.value.net.clone();
         debug_assert_eq!(policy.outputs(), NUM_ACTIONS);
         let name = format!("games_{games:06}.onnx");
         let path = self.dir.join("checkpoints").join(&name);

@@ -52,6 +52,12 @@ impl RowStore {
         start..self.offsets[i]
     }
 
+    /// Row `i`'s non-zero values: their indices and values.
+    pub fn row(&self, i: usize) -> (&[u16], &[f32]) {
+        let r = self.range(i);
+        (&self.index[r.clone()], &self.value[r])
+    }
+
     /// Writes row `i` into `out` (a dense row, fully overwritten).
     pub fn write_dense(&self, i: usize, out: &mut [f32]) {
         out.fill(0.0);
