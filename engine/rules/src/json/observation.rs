@@ -489,8 +489,8 @@ mod tests {
     use super::*;
     use std::path::PathBuf;
 
-    /// Every observation recorded from the reference (`tests/fixtures/conformance`).
-    fn recorded() -> Vec<Value> {
+    /// The recorded reference games (`tests/fixtures/conformance`).
+    fn recorded_games() -> Vec<PathBuf> {
         let dir =
             PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/conformance");
         let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
@@ -499,15 +499,21 @@ mod tests {
             .filter(|p| p.to_string_lossy().ends_with(".jsonl.gz"))
             .collect();
         files.sort();
-        let mut out = Vec::new();
-        for f in files {
-            for trace in crate::conform::read_traces(&f).expect("traces") {
-                for step in trace.steps {
-                    out.extend(step.obs.into_iter().flatten());
-                }
-            }
+        files
+    }
+
+    /// Calls `f` with each observation recorded in one game file, a game at a time (all
+    /// of a file's games as parsed values take gigabytes).
+    fn each_observation(file: &std::path::Path, mut f: impl FnMut(&Value)) {
+        use std::io::BufRead;
+        let gz = flate2::read::MultiGzDecoder::new(std::fs::File::open(file).unwrap());
+        for line in std::io::BufReader::new(gz).lines() {
+            let game: crate::conform::Trace = serde_json::from_str(&line.unwrap()).unwrap();
+            game.steps
+                .iter()
+                .flat_map(|s| s.obs.iter().flatten())
+                .for_each(&mut f);
         }
-        out
     }
 
     /// The reader's answer for `text`, and serde's alone: the same observation, or the same
@@ -522,28 +528,44 @@ mod tests {
 
     #[test]
     fn the_scanner_reads_every_recorded_observation_as_serde_does() {
-        let recorded = recorded();
-        assert!(recorded.len() > 10_000, "{} observations", recorded.len());
-        for value in &recorded {
-            let obs = Observation::from_json_value(value).expect("a recorded observation");
-            // As recorded, as the reference's HTTP agents get it (ids or names), and pretty.
-            for text in [
-                value.to_string(),
-                obs.to_json(),
-                obs.to_json_with(ItemNames::Names),
-                serde_json::to_string_pretty(value).unwrap(),
-            ] {
-                assert!(scanned(&text, &mut Wire::default()).is_ok(), "{text}");
-                assert_eq!(Observation::from_json(&text).unwrap(), obs, "{text}");
-            }
+        let mut read = 0;
+        for file in recorded_games() {
+            each_observation(&file, |value| {
+                let obs = Observation::from_json_value(value).expect("a recorded observation");
+                // As recorded, as the reference's HTTP agents get it (ids or names), pretty.
+                for text in [
+                    value.to_string(),
+                    obs.to_json(),
+                    obs.to_json_with(ItemNames::Names),
+                    serde_json::to_string_pretty(value).unwrap(),
+                ] {
+                    assert!(scanned(&text, &mut Wire::default()).is_ok(), "{text}");
+                    assert_eq!(Observation::from_json(&text).unwrap(), obs, "{text}");
+                }
+                read += 1;
+            });
         }
+        assert!(read > 10_000, "{read} observations");
     }
 
     #[test]
     fn the_scanner_accepts_and_refuses_what_serde_does_with_the_same_errors() {
-        let recorded = recorded();
-        // A free-for-all, a team and a radio game's observation (with a message), mid-game.
-        let picks = [recorded.len() / 7, recorded.len() / 2, recorded.len() - 5];
+        // A free-for-all, a team and a radio game's observation (with a message), some 100
+        // steps into the first game.
+        let picks: Vec<Value> = ["ffa_simple", "team_simple", "radio_simple"]
+            .iter()
+            .map(|game| {
+                let dir = recorded_games();
+                let file = dir.iter().find(|f| f.to_string_lossy().contains(game));
+                let mut all = Vec::new();
+                each_observation(file.expect("a recorded game"), |o| {
+                    if all.len() < 400 {
+                        all.push(o.clone())
+                    }
+                });
+                all.pop().expect("observations")
+            })
+            .collect();
         let edits = [
             "",
             " ",
@@ -578,10 +600,8 @@ mod tests {
             "{\"a\":1}",
             "12345678901234567890",
         ];
-        for &i in &picks {
-            let text = Observation::from_json_value(&recorded[i])
-                .unwrap()
-                .to_json();
+        for value in &picks {
+            let text = Observation::from_json_value(value).unwrap().to_json();
             same(&text);
             for at in (0..text.len()).filter(|&at| text.is_char_boundary(at)) {
                 let next = (at + 1..=text.len()).find(|&e| text.is_char_boundary(e));
