@@ -52,13 +52,6 @@ impl SparseRow {
     }
 }
 
-/// Scratch space for [`DenseMlp::forward`], so that inference allocates nothing.
-#[derive(Clone, Debug, Default)]
-pub struct Scratch {
-    a: Vec<f32>,
-    b: Vec<f32>,
-}
-
 impl DenseMlp {
     /// Input width.
     pub fn inputs(&self) -> usize {
@@ -107,21 +100,6 @@ impl DenseMlp {
             }
         }
         Ok(())
-    }
-
-    /// The outputs for one sparse row, written into `out` (`outputs()` values).
-    pub fn forward(&self, row: &SparseRow, scratch: &mut Scratch, out: &mut [f32]) {
-        let Scratch { a, b } = scratch;
-        crate::nn::forward_row(self, &row.index, &row.value, a, b, out);
-    }
-
-    /// The outputs for one dense row (a convenience for tests and tools).
-    pub fn forward_dense(&self, row: &[f32]) -> Vec<f32> {
-        let mut sparse = SparseRow::default();
-        sparse.set(row);
-        let mut out = vec![0.0; self.outputs()];
-        self.forward(&sparse, &mut Scratch::default(), &mut out);
-        out
     }
 }
 

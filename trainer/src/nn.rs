@@ -12,7 +12,7 @@
 //! The loops are written once and compiled twice: with AVX2 and FMA where the CPU has them
 //! (chosen at run time), and for the baseline target otherwise.
 
-use crate::model::{Dense, DenseMlp};
+use crate::model::{Dense, DenseMlp, SparseRow};
 use crate::store::RowStore;
 use rand::Rng;
 
@@ -93,6 +93,31 @@ impl DenseMlp {
                 *x += y;
             }
         }
+    }
+}
+
+/// Scratch space for [`DenseMlp::forward`], so that inference allocates nothing.
+#[derive(Clone, Debug, Default)]
+pub struct Scratch {
+    a: Vec<f32>,
+    b: Vec<f32>,
+}
+
+/// One-row inference, as the rollout workers run it.
+impl DenseMlp {
+    /// The outputs for one sparse row, written into `out` (`outputs()` values).
+    pub fn forward(&self, row: &SparseRow, scratch: &mut Scratch, out: &mut [f32]) {
+        let Scratch { a, b } = scratch;
+        forward_row(self, &row.index, &row.value, a, b, out);
+    }
+
+    /// The outputs for one dense row (a convenience for tests and tools).
+    pub fn forward_dense(&self, row: &[f32]) -> Vec<f32> {
+        let mut sparse = SparseRow::default();
+        sparse.set(row);
+        let mut out = vec![0.0; self.outputs()];
+        self.forward(&sparse, &mut Scratch::default(), &mut out);
+        out
     }
 }
 

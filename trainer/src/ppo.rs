@@ -11,7 +11,8 @@
 //!   Each minibatch step shares its rows between the worker threads (`nn`).
 
 use crate::config::PpoConfig;
-use crate::model::{DenseMlp, Scratch, SparseRow, NUM_ACTIONS};
+use crate::model::{DenseMlp, SparseRow, NUM_ACTIONS};
+use crate::nn::Scratch;
 use crate::nn::Trainable;
 use crate::store::RowStore;
 use agents::safety::BLOCKED_LOGIT;
@@ -821,7 +822,7 @@ mod tests {
         let rows = crate::model::tests::game_rows(Layout::Egocentric, 2, 32);
         let mut batch = Batch::default();
         let policy0 = learner.policy.net.clone();
-        let mut scratch = crate::model::Scratch::default();
+        let mut scratch = crate::nn::Scratch::default();
         let mut sparse = crate::model::SparseRow::default();
         for r in 0..32 {
             let row = &rows[r * f..(r + 1) * f];

@@ -9,7 +9,8 @@
 //! from the run's seed and the game's index in the run, so what a game plays does not
 //! depend on threads or on a resume.
 
-use crate::model::{DenseMlp, Scratch, SparseRow, NUM_ACTIONS};
+use crate::model::{DenseMlp, SparseRow, NUM_ACTIONS};
+use crate::nn::Scratch;
 use crate::onnx::Meta;
 use crate::ppo::Batch;
 use agents::battle::game_seed;
