@@ -221,15 +221,21 @@ pub trait Dialer: Send + Sync {
 #[derive(Debug)]
 pub struct Slot {
     running: Arc<AtomicUsize>,
-    /// The place the match takes in its owner's quota, given back with the slot.
-    _quota: Option<Hold>,
+    /// The place the match takes in its owner's quota, given back when the game ends.
+    quota: Option<Hold>,
 }
 
 impl Slot {
     /// This slot, holding `quota` too until the match ends.
     pub fn with_quota(mut self, quota: Option<Hold>) -> Slot {
-        self._quota = quota;
+        self.quota = quota;
         self
+    }
+
+    /// Gives the owner's quota place back (the server's place stays held): done before
+    /// the result is stored, so that whoever reads the match as finished may make another.
+    fn release_quota(&mut self) {
+        self.quota = None;
     }
 }
 
@@ -376,7 +382,7 @@ impl Arena {
             ) {
                 Ok(_) => {
                     return Some(Slot {
-                        _quota: None,
+                        quota: None,
                         running: self.running.clone(),
                     })
                 }
@@ -548,7 +554,7 @@ impl Arena {
         spec: Arc<MatchSpec>,
         remotes: Vec<Option<Remote>>,
         live: Arc<Live>,
-        slot: Slot,
+        mut slot: Slot,
     ) {
         let id = &spec.id;
         let row_refused = match self
@@ -563,6 +569,7 @@ impl Arena {
             }
         };
         let played = play(&self, &spec, remotes, &live).await;
+        slot.release_quota();
         self.metrics.gauge_add("matches_running", String::new(), -1);
         let stored = match played {
             Ok((finished, seats)) => self.finished(&spec, finished, &seats, row_refused).await,

@@ -308,14 +308,9 @@ async fn waiting_and_running_matches_are_per_client_and_leave_room_for_others() 
     let third = client("127.0.0.3", None);
     let fast = json!({"seats": ["static", "static", "static", "static"]});
     let (_, _, m) = send(third.post(s.url("/matches")).json(&fast)).await;
-    let id = m["id"].as_str().unwrap();
-    for _ in 0..200 {
-        let (_, _, now) = send(third.get(s.url(&format!("/matches/{id}")))).await;
-        if now["status"] == "finished" {
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    // Waited for without a short bound: on a loaded machine the match takes a while, and
+    // a give-up that posted anyway failed as if the place were not given back.
+    s.finished(m["id"].as_str().unwrap(), 120).await;
     let (status, _, v) = send(third.post(s.url("/matches")).json(&fast)).await;
     assert_eq!(status, 201, "{v}");
 }

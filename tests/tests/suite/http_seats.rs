@@ -98,13 +98,23 @@ async fn a_match_seats_our_agent_port_by_url_and_records_its_timings() {
         metrics.counter("http_seat_calls_total", "outcome=\"answered\""),
         on_time
     );
-    // The agent port played it: its SimpleAgent was made, asked and shut down.
-    let text = reqwest::get(s.url("/metrics"))
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    // The agent port played it: its SimpleAgent was made, asked and shut down. A request
+    // is counted once its handler returns, which can be just after the match saw the
+    // answer: read the counters until the last call is in (on a loaded machine, a while).
+    let served = |text: &str| text.contains("agent_port/shutdown");
+    let until = Instant::now() + Duration::from_secs(30);
+    let mut text = String::new();
+    while !served(&text) && Instant::now() < until {
+        text = reqwest::get(s.url("/metrics"))
+            .await
+            .unwrap()
+            .text()
+            .await
+            .unwrap();
+        if !served(&text) {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    }
     for route in ["init_agent", "action", "episode_end", "shutdown"] {
         assert!(
             text.contains(&format!("agent_port/{route}")),
