@@ -79,6 +79,21 @@ impl DenseMlp {
         self.layers.iter().flat_map(|l| [&l.weight, &l.bias])
     }
 
+    /// The outputs for one sparse row, written into `out` (`outputs()` values).
+    pub fn forward(&self, row: &SparseRow, scratch: &mut Scratch, out: &mut [f32]) {
+        let Scratch { a, b } = scratch;
+        forward_row(self, &row.index, &row.value, a, b, out);
+    }
+
+    /// The outputs for one dense row (a convenience for tests and tools).
+    pub fn forward_dense(&self, row: &[f32]) -> Vec<f32> {
+        let mut sparse = SparseRow::default();
+        sparse.set(row);
+        let mut out = vec![0.0; self.outputs()];
+        self.forward(&sparse, &mut Scratch::default(), &mut out);
+        out
+    }
+
     /// Sets every value to 0, keeping the storage.
     fn clear(&mut self) {
         for t in self.tensors_mut() {
@@ -96,29 +111,12 @@ impl DenseMlp {
     }
 }
 
-/// Scratch space for [`DenseMlp::forward`], so that inference allocates nothing.
+/// Scratch space for [`DenseMlp::forward`] (one-row inference, as the rollout workers run
+/// it), so that inference allocates nothing.
 #[derive(Clone, Debug, Default)]
 pub struct Scratch {
     a: Vec<f32>,
     b: Vec<f32>,
-}
-
-/// One-row inference, as the rollout workers run it.
-impl DenseMlp {
-    /// The outputs for one sparse row, written into `out` (`outputs()` values).
-    pub fn forward(&self, row: &SparseRow, scratch: &mut Scratch, out: &mut [f32]) {
-        let Scratch { a, b } = scratch;
-        forward_row(self, &row.index, &row.value, a, b, out);
-    }
-
-    /// The outputs for one dense row (a convenience for tests and tools).
-    pub fn forward_dense(&self, row: &[f32]) -> Vec<f32> {
-        let mut sparse = SparseRow::default();
-        sparse.set(row);
-        let mut out = vec![0.0; self.outputs()];
-        self.forward(&sparse, &mut Scratch::default(), &mut out);
-        out
-    }
 }
 
 /// The activations of one forward pass over a slice of a minibatch, kept for the backward

@@ -12,7 +12,6 @@
 
 use crate::config::PpoConfig;
 use crate::model::{DenseMlp, SparseRow, NUM_ACTIONS};
-use crate::nn::Scratch;
 use crate::nn::Trainable;
 use crate::store::RowStore;
 use agents::safety::BLOCKED_LOGIT;
@@ -473,17 +472,12 @@ impl Learner {
 
     /// Greedy actions of the policy for rows `range` of `rows` (accuracy measurements).
     pub fn greedy(&self, rows: &RowStore, range: std::ops::Range<usize>) -> Vec<u8> {
-        let mut scratch = Scratch::default();
-        let mut row = SparseRow::default();
+        let (mut a, mut b) = (Vec::new(), Vec::new());
         range
             .map(|i| {
                 let (index, value) = rows.row(i);
-                row.index.clear();
-                row.index.extend_from_slice(index);
-                row.value.clear();
-                row.value.extend_from_slice(value);
                 let mut l = [0.0f32; NUM_ACTIONS];
-                self.policy.net.forward(&row, &mut scratch, &mut l);
+                crate::nn::forward_row(&self.policy.net, index, value, &mut a, &mut b, &mut l);
                 // A NaN row (never from a trained net) counts as Stop, a wrong answer.
                 policy::decision::greedy(&l).unwrap_or(0) as u8
             })
