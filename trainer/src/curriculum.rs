@@ -1,6 +1,7 @@
 //! Curricula: which opponents the learning team meets, in which phases, for how many
 //! games — the paper's six presets (Table "Naming convention for different agents
-//! trained"), its 5,000-game value-only warm-up, scaling to a smaller budget with exact
+//! trained"), our `ppo18` and `hunter`,
+//! its 5,000-game value-only warm-up, scaling to a smaller budget with exact
 //! integer accounting, custom curricula from TOML, and the per-cycle schedule that plays
 //! each phase's games per opponent exactly.
 
@@ -17,8 +18,8 @@ pub const PAPER_WARMUP: u64 = 5_000;
 pub const PAPER_OPPONENTS: [&str; 4] = ["static", "smart_simple", "smart_simple_nobomb", "ppo18"];
 
 /// The preset names.
-pub const PRESETS: [&str; 7] = [
-    "agent0", "agent20", "agent40", "agent60", "focus", "incrm", "ppo18",
+pub const PRESETS: [&str; 8] = [
+    "agent0", "agent20", "agent40", "agent60", "focus", "incrm", "ppo18", "hunter",
 ];
 
 /// An opponent's canonical name: an engine registry agent (`static`, `smart_simple`, ...)
@@ -125,6 +126,11 @@ impl Curriculum {
                 phases.push(phase("phase2", [k(5.8), k(8.0), 0, 0]));
                 phases.push(phase("phase3", [k(6.0), k(8.0), k(11.6), 0]));
                 phases.push(phase("phase4", [k(6.2), k(7.8), k(11.6), k(24.0)]));
+            }
+            "hunter" => {
+                // Ours, not the paper's: the games go where they are lost. ST is won from
+                // the start (1.000 in every run), SS-NB is where agent0's games tie.
+                phases.push(phase("phase1", [k(5.0), k(25.0), k(40.0), k(25.0)]));
             }
             "ppo18" => {
                 // The trainer's own PPO-18: imitation, then PPO against SimpleAgent alone.
@@ -469,6 +475,10 @@ mod tests {
         assert_eq!(
             counts(&Curriculum::preset("agent0").unwrap()),
             vec![w.clone(), vec![23_750; 4]]
+        );
+        assert_eq!(
+            counts(&Curriculum::preset("hunter").unwrap()),
+            vec![w.clone(), vec![5_000, 25_000, 40_000, 25_000]]
         );
         assert_eq!(
             counts(&Curriculum::preset("agent20").unwrap()),

@@ -4,6 +4,7 @@
 
 use crate::curriculum::canonical_opponent;
 use crate::rollout::{self, GameSpec, PlayOptions, Players, PolicyNet};
+use crate::study::{self, HuntSummary};
 use agents::battle::Rate;
 use features::reward::RewardConfig;
 use policy::Pick;
@@ -41,6 +42,8 @@ pub struct OpponentResult {
     /// Per 50-step bin: the learning seats' steps that were jitter, and all their steps
     /// (what `jitter` is the ratio of; pooled over opponents by [`jitter_markdown`]).
     pub jitter_steps: Vec<[u64; 2]>,
+    /// The hunt study ([`crate::study`]) of the wins, the ties and the losses.
+    pub hunt: Vec<(&'static str, HuntSummary)>,
     pub seconds: f64,
 }
 
@@ -107,6 +110,12 @@ pub fn evaluate(
             kills_per_game: mean(&|s| s.kills as f64),
             jitter: bins.iter().map(|&b| jitter_fraction(b)).collect(),
             jitter_steps: bins,
+            hunt: ["win", "tie", "loss"]
+                .map(|r| {
+                    let hunts = summaries.iter().filter(|s| s.result == r);
+                    (r, HuntSummary::of(hunts.filter_map(|s| s.hunt.as_ref())))
+                })
+                .to_vec(),
             seconds: t.elapsed().as_secs_f64(),
         });
     }
@@ -134,6 +143,19 @@ pub fn markdown(results: &[OpponentResult]) -> String {
         );
     }
     s
+}
+
+/// The hunt study of every opponent (Markdown, see [`study::markdown`]).
+pub fn hunt_markdown(results: &[OpponentResult]) -> String {
+    let rows: Vec<_> = results
+        .iter()
+        .flat_map(|r| {
+            r.hunt
+                .iter()
+                .map(|(k, h)| (r.opponent.clone(), *k, h.clone()))
+        })
+        .collect();
+    study::markdown(&rows)
 }
 
 /// Jitter steps over steps (0 for an empty bin).
@@ -338,6 +360,10 @@ mod tests {
             assert_eq!(o.wins.count + o.losses.count + o.ties.count, 6);
             assert!(o.wins.low <= o.wins.rate + 1e-12 && o.wins.rate <= o.wins.high + 1e-12);
             assert!(!o.jitter.is_empty());
+            // Every game is studied, under its own result.
+            let hunted: u64 = o.hunt.iter().map(|(_, h)| h.games).sum();
+            assert_eq!(hunted, 6);
+            assert_eq!(o.hunt[1].1.games, o.ties.count as u64);
         }
         assert!(markdown(&r).contains("| static | 6 |"));
         for o in &r {
@@ -369,6 +395,7 @@ mod tests {
             kills_per_game: 0.0,
             jitter: Vec::new(),
             jitter_steps,
+            hunt: Vec::new(),
             seconds: 0.0,
         };
         let r = [

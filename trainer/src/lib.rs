@@ -37,3 +37,4 @@ pub mod ppo;
 pub mod rollout;
 pub mod run;
 pub mod store;
+pub mod study;

@@ -58,7 +58,8 @@ struct EvalArgs {
 /// `trainer train`: what the run's config takes from the command line.
 #[derive(clap::Args)]
 struct TrainArgs {
-    /// Curriculum preset: agent0, agent20, agent40, agent60, focus, incrm, ppo18.
+    /// Curriculum preset: agent0, agent20, agent40, agent60, focus, incrm (the paper's), ppo18,
+    /// hunter (ours).
     #[arg(long)]
     preset: Option<String>,
     /// A custom curriculum (TOML) instead of a preset.
@@ -87,7 +88,7 @@ struct TrainArgs {
     /// The PPO-18 opponent's ONNX file.
     #[arg(long)]
     ppo18: Option<PathBuf>,
-    /// Start from this policy (a run's start_policy.bpk or state/policy.bpk) instead of imitation.
+    /// Start from this policy (a run's start_policy.onnx or any checkpoint) instead of imitation.
     #[arg(long)]
     init_policy: Option<PathBuf>,
     /// Train on the environment reward only (ablation A1).
@@ -316,6 +317,10 @@ fn eval(args: &EvalCommand) -> anyhow::Result<()> {
             trainer::rollout::JITTER_BIN
         );
         print!("{}", trainer::eval::jitter_markdown(&results));
+        println!(
+            "\nThe hunt (after the first opponent died, or the whole game): prey in view and in a bomb's reach (fraction of steps), bombs laid, least distance, T per 200-step quarter\n"
+        );
+        print!("{}", trainer::eval::hunt_markdown(&results));
     }
     Ok(())
 }

@@ -13,6 +13,7 @@ use crate::model::{DenseMlp, SparseRow, NUM_ACTIONS};
 use crate::nn::Scratch;
 use crate::onnx::Meta;
 use crate::ppo::Batch;
+use crate::study::Hunt;
 use agents::battle::game_seed;
 use agents::{registry, Agent};
 use features::reward::{Breakdown, Tracker};
@@ -207,6 +208,9 @@ pub struct GameSummary {
     /// (see [`is_jitter`]); filled only when jitter is tracked.
     #[serde(skip)]
     pub jitter_bins: Vec<[u32; 2]>,
+    /// The hunt, when studied.
+    #[serde(skip)]
+    pub hunt: Option<Hunt>,
 }
 
 /// Where the time of a cycle went (seconds, summed over threads).
@@ -239,6 +243,8 @@ pub struct PlayOptions {
     pub record: bool,
     /// Measure jitter (ablation A3) into [`GameSummary::jitter_bins`].
     pub jitter: bool,
+    /// Study the hunt ([`Hunt`]) into [`GameSummary::hunt`].
+    pub study: bool,
 }
 
 impl PlayOptions {
@@ -246,11 +252,13 @@ impl PlayOptions {
     pub const TRAINING: PlayOptions = PlayOptions {
         record: true,
         jitter: false,
+        study: false,
     };
-    /// An evaluation: jitter measured, no samples.
+    /// An evaluation: jitter and the hunt measured, no samples.
     pub const EVALUATION: PlayOptions = PlayOptions {
         record: false,
         jitter: true,
+        study: true,
     };
 }
 
@@ -368,13 +376,16 @@ impl LearningTeam {
 
     /// After a step: each seat alive before it observes the result, is paid the step's
     /// intermediate reward and, while alive and when measuring jitter, records its cell.
-    fn observe(&mut self, state: &State, was_alive: [bool; 2], actions: &[Action; 4]) {
+    /// Returns the intermediate reward both seats earned.
+    fn observe(&mut self, state: &State, was_alive: [bool; 2], actions: &[Action; 4]) -> f32 {
+        let mut earned = 0.0;
         for (k, &seat) in LEARNING_SEATS.iter().enumerate() {
             if !was_alive[k] {
                 continue;
             }
             state.observe_into(seat, &mut self.obs[k]);
             let t = self.trackers[k].step(actions[seat], &self.obs[k]);
+            earned += t;
             if self.options.record {
                 if let Some(r) = self.trajectories[k].rewards.last_mut() {
                     *r += t;
@@ -386,6 +397,7 @@ impl LearningTeam {
                 self.jitter[k].push(is_jitter(&self.positions[k]));
             }
         }
+        earned
     }
 
     /// The game's summary once it is over, and, when recording, both trajectories (seat
@@ -489,6 +501,7 @@ fn play_game(
     let mut state = game.new_initial_state(seed);
     let mut opponents = Opponents::new(spec, players, seed, state.board.size())?;
     let mut team = LearningTeam::new(&state, seed, players, reward, options);
+    let mut hunt = options.study.then(Hunt::default);
     loop {
         let mut actions = [Action::Stop; 4];
         let t0 = Instant::now();
@@ -498,13 +511,18 @@ fn play_game(
         let t2 = Instant::now();
         let was_alive = LEARNING_SEATS.map(|s| state.agents[s].alive);
         let outcome = state.step(&actions);
-        team.observe(&state, was_alive, &actions);
+        let earned = team.observe(&state, was_alive, &actions);
+        if let Some(h) = &mut hunt {
+            h.observe(&state, earned);
+        }
         timing.steps += 1;
         timing.inference += (t1 - t0).as_secs_f64();
         timing.opponents += (t2 - t1).as_secs_f64();
         timing.engine += t2.elapsed().as_secs_f64();
         if outcome.done {
-            return Ok(team.finish(spec, &state, &outcome, reward));
+            let (mut summary, batch) = team.finish(spec, &state, &outcome, reward);
+            summary.hunt = hunt;
+            return Ok((summary, batch));
         }
     }
 }

@@ -43,6 +43,9 @@ pub struct RewardConfig {
     pub powerup: f32,
     /// `T`: per wood cell blasted by the agent's own bomb.
     pub wood: f32,
+    /// `T`, not in the paper (0 there): laying a bomb whose blast would reach an enemy in
+    /// view at that moment (pressure on an opponent that never bombs, see docs/trainer.md).
+    pub threat: f32,
     /// `K`: an opponent died in view, in the flames of the agent's own (not kicked) bomb.
     pub opponent_death: f32,
     /// `K`: the teammate died.
@@ -60,6 +63,7 @@ impl Default for RewardConfig {
             new_cell: 0.01,
             powerup: 0.01,
             wood: 0.01,
+            threat: 0.0,
             opponent_death: 0.5,
             teammate_death: -0.5,
             own_death: -1.0,
@@ -76,6 +80,8 @@ pub struct Breakdown {
     pub powerup: f32,
     /// `T` from wood blasted.
     pub wood: f32,
+    /// `T` from bombs laid with an enemy in their blast.
+    pub threat: f32,
     /// Opponents killed by the agent's own bomb (credited).
     pub kills: u32,
     /// `K`.
@@ -85,7 +91,7 @@ pub struct Breakdown {
 impl Breakdown {
     /// `T` in all.
     pub fn intermediate(&self) -> f32 {
-        self.explore + self.powerup + self.wood
+        self.explore + self.powerup + self.wood + self.threat
     }
 }
 
@@ -173,7 +179,7 @@ impl Tracker {
             t += self.powerup_reward(obs);
         }
         self.follow_bombs(obs, &mut t);
-        self.track_laid_bomb(action, obs);
+        t += self.track_laid_bomb(action, obs);
         self.death_rewards(obs, alive_now);
 
         self.prev.clone_from(obs);
@@ -253,8 +259,9 @@ impl Tracker {
     }
 
     /// Starts following a bomb the seat laid in this step (it played Bomb with ammo left on
-    /// a cell without a bomb, and a new bomb shows there).
-    fn track_laid_bomb(&mut self, action: Action, obs: &Observation) {
+    /// a cell without a bomb, and a new bomb shows there). Returns its threat reward: `T`
+    /// when its blast would reach an enemy in view now.
+    fn track_laid_bomb(&mut self, action: Action, obs: &Observation) -> f32 {
         if action != Action::Bomb
             || self.prev.ammo == 0
             || self
@@ -263,7 +270,7 @@ impl Tracker {
                 .iter()
                 .any(|b| b.position == self.prev.position)
         {
-            return;
+            return 0.0;
         }
         let at = self.prev.position;
         if let Some(b) = obs
@@ -278,7 +285,12 @@ impl Tracker {
                 moving: None,
                 kicked: false,
             });
+            if self.cfg.threat != 0.0 && threatens(at, b.blast_strength, obs) {
+                self.breakdown.threat += self.cfg.threat;
+                return self.cfg.threat;
+            }
         }
+        0.0
     }
 
     /// `K` for the deaths of the team in this step: the teammate's, and the seat's own
@@ -349,32 +361,9 @@ impl Tracker {
         Follow::Lost
     }
 
-    /// The cells a blast of `strength` from `at` reaches on the previous board (the
-    /// engine's rule: the bomb's cell and up to `strength - 1` cells each way, stopped by
-    /// rigid walls, a wood wall burning and stopping it).
+    /// The cells a blast of `strength` from `at` reaches on the previous board.
     fn blast_cells(&self, at: Position, strength: u8) -> ArrayVec<Position, 41> {
-        let board = &self.prev.board;
-        let size = board.size();
-        let mut out = ArrayVec::new();
-        out.push(at);
-        for d in MOVES {
-            let mut p = at;
-            for _ in 1..strength {
-                let Some(next) = p.step(d, size) else { break };
-                p = next;
-                match board.get(p) {
-                    Item::Rigid => break,
-                    Item::Wood => {
-                        let _ = out.try_push(p);
-                        break;
-                    }
-                    _ => {
-                        let _ = out.try_push(p);
-                    }
-                }
-            }
-        }
-        out
+        blast_cells(&self.prev.board, at, strength)
     }
 
     /// Wood cells of the blast, seen as wood before and as something else (in view) now.
@@ -427,6 +416,43 @@ enum Follow {
     Lost,
 }
 
+/// The cells a blast of `strength` from `at` reaches on `board` (the engine's rule: the
+/// bomb's cell and up to `strength - 1` cells each way, stopped by rigid walls, a wood wall
+/// burning and stopping it).
+pub fn blast_cells(board: &rules::Board, at: Position, strength: u8) -> ArrayVec<Position, 41> {
+    let size = board.size();
+
+    let mut out = ArrayVec::new();
+    out.push(at);
+    for d in MOVES {
+        let mut p = at;
+        for _ in 1..strength {
+            let Some(next) = p.step(d, size) else { break };
+            p = next;
+            match board.get(p) {
+                Item::Rigid => break,
+                Item::Wood => {
+                    let _ = out.try_push(p);
+                    break;
+                }
+                _ => {
+                    let _ = out.try_push(p);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Whether a bomb of `strength` at `at` would reach an enemy in view in `obs`.
+fn threatens(at: Position, strength: u8, obs: &Observation) -> bool {
+    blast_cells(&obs.board, at, strength).iter().any(|&p| {
+        obs.board.get(p).agent_seat().is_some_and(|s| {
+            obs.enemies.contains(&Item::agent(s)) && obs.alive.contains(&Item::agent(s))
+        })
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -441,9 +467,18 @@ mod tests {
 
     /// Plays `script` (seat 0's actions; everyone else stands still), then Stop until
     /// `extra` more steps have passed or the game is over. Returns the tracker and state.
-    fn play(mut state: State, script: &[Action], extra: usize) -> (Tracker, State, f32) {
-        let cfg = RewardConfig::default();
-        let mut tracker = Tracker::new(&cfg);
+    fn play(state: State, script: &[Action], extra: usize) -> (Tracker, State, f32) {
+        play_with(&RewardConfig::default(), state, script, extra)
+    }
+
+    /// [`play`] with the weights of `cfg`.
+    fn play_with(
+        cfg: &RewardConfig,
+        mut state: State,
+        script: &[Action],
+        extra: usize,
+    ) -> (Tracker, State, f32) {
+        let mut tracker = Tracker::new(cfg);
         tracker.reset(&state.observation(0));
         let mut t = 0.0;
         let steps = script.len() + extra;
@@ -493,6 +528,50 @@ mod tests {
         assert!((t - b.intermediate()).abs() < EPS);
         // The end: 0.5 E + 0.5 K.
         assert!((tracker.final_reward(1.0) - 0.75).abs() < EPS);
+    }
+
+    #[test]
+    fn a_bomb_laid_with_an_enemy_in_its_blast_earns_the_threat_reward() {
+        // Seat 1 stands three cells right of seat 0: in reach of strength 4, not of 2.
+        let picture = [
+            ". . . . . . . . . . .",
+            ". 0 . . 1 . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            ". . . . . . . . . . .",
+            "2 . . . . . . . . . 3",
+        ];
+        let cfg = RewardConfig {
+            threat: 0.05,
+            ..RewardConfig::default()
+        };
+        for (strength, threatened) in [(4, true), (2, false)] {
+            let mut state = scripted(&picture);
+            state.agents[0].blast_strength = strength;
+            let (tracker, _, t) = play_with(&cfg, state, &[Action::Bomb], 0);
+            let want = if threatened { 0.05 } else { 0.0 };
+            assert!(
+                (tracker.breakdown().threat - want).abs() < EPS,
+                "strength {strength}"
+            );
+            assert!((t - tracker.breakdown().intermediate()).abs() < EPS);
+        }
+        // A wall between them shields seat 1; the paper's weights (threat 0) pay nothing.
+        let mut walled = picture;
+        walled[1] = ". 0 . # 1 . . . . . .";
+        let mut state = scripted(&walled);
+        state.agents[0].blast_strength = 4;
+        let (tracker, _, _) = play_with(&cfg, state, &[Action::Bomb], 0);
+        assert_eq!(tracker.breakdown().threat, 0.0);
+        let mut state = scripted(&picture);
+        state.agents[0].blast_strength = 4;
+        let (tracker, _, _) = play(state, &[Action::Bomb], 0);
+        assert_eq!(tracker.breakdown().threat, 0.0);
     }
 
     #[test]
