@@ -519,13 +519,14 @@ impl Run {
                 opponent: o.clone(),
             })
             .collect();
+        let progress = first as f32 / self.curriculum.total().max(1) as f32;
         let t = Instant::now();
         let cpu0 = cpu_seconds();
         let (summaries, batch, timing) = rollout::play(
             &specs,
             self.config.seed,
             &self.players(),
-            &self.config.reward,
+            &self.config.reward.at(progress),
             self.config.worker_threads(),
             PlayOptions::TRAINING,
         )?;

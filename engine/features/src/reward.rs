@@ -46,6 +46,10 @@ pub struct RewardConfig {
     /// `T`, not in the paper (0 there): laying a bomb whose blast would reach an enemy in
     /// view at that moment (pressure on an opponent that never bombs, see docs/trainer.md).
     pub threat: f32,
+    /// Over what fraction of a training run `threat` fades linearly to 0 (0: it never
+    /// fades), so that the last part of the run learns from the game's own rewards alone;
+    /// see [`RewardConfig::at`].
+    pub threat_fade: f32,
     /// `K`: an opponent died in view, in the flames of the agent's own (not kicked) bomb.
     pub opponent_death: f32,
     /// `K`: the teammate died.
@@ -64,10 +68,23 @@ impl Default for RewardConfig {
             powerup: 0.01,
             wood: 0.01,
             threat: 0.0,
+            threat_fade: 0.0,
             opponent_death: 0.5,
             teammate_death: -0.5,
             own_death: -1.0,
         }
+    }
+}
+
+impl RewardConfig {
+    /// The weights at `progress` (0 at the run's start, 1 at its end): `threat` faded by
+    /// `threat_fade`, the rest as they are.
+    pub fn at(&self, progress: f32) -> RewardConfig {
+        let mut cfg = self.clone();
+        if self.threat_fade > 0.0 {
+            cfg.threat *= (1.0 - progress / self.threat_fade).clamp(0.0, 1.0);
+        }
+        cfg
     }
 }
 
@@ -572,6 +589,25 @@ mod tests {
         state.agents[0].blast_strength = 4;
         let (tracker, _, _) = play(state, &[Action::Bomb], 0);
         assert_eq!(tracker.breakdown().threat, 0.0);
+    }
+
+    #[test]
+    fn the_threat_reward_fades_over_its_share_of_the_run() {
+        let cfg = RewardConfig {
+            threat: 0.04,
+            threat_fade: 0.5,
+            ..RewardConfig::default()
+        };
+        let at = |p: f32| cfg.at(p).threat;
+        assert!((at(0.0) - 0.04).abs() < EPS);
+        assert!((at(0.25) - 0.02).abs() < EPS);
+        assert_eq!((at(0.5), at(0.9)), (0.0, 0.0));
+        assert_eq!(cfg.at(0.3).wood, cfg.wood);
+        let constant = RewardConfig {
+            threat_fade: 0.0,
+            ..cfg.clone()
+        };
+        assert_eq!(constant.at(0.99).threat, 0.04);
     }
 
     #[test]

@@ -1,10 +1,10 @@
-//! The policies shipped in `policies/`: `agent0.onnx` (trained) and `ppo18.onnx` (its PPO-18
-//! opponent). Each loads as the server loads policies, at the version the server gives it,
+//! The policies shipped in `policies/`: `agent0.onnx` and `hunter.onnx` (trained) and
+//! `ppo18.onnx` (their PPO-18 opponent). Each loads as the server loads policies, at the version the server gives it,
 //! with the layout and action filter its metadata names; its greedy actions on the
 //! reference's observations are the pinned ones, by the crate's `PolicyAgent`, by a batch
 //! inference filtered and argmaxed here, and by the server run from the repository root
-//! (its default `--policies ./policies`), which hosts them as `ppo:agent0` and `ppo:ppo18`
-//! (and sampled, `+sample`).
+//! (its default `--policies ./policies`), which hosts them as `ppo:agent0`, `ppo:hunter`
+//! and `ppo:ppo18` (and sampled, `+sample`).
 
 use agents::Agent;
 use features::Layout;
@@ -31,13 +31,20 @@ struct Shipped {
     greedy: &'static str,
 }
 
-const SHIPPED: [Shipped; 2] = [
+const SHIPPED: [Shipped; 3] = [
     Shipped {
         file: "agent0",
         version: "19e965bb6fef7189",
         layout: Layout::EgocentricMemory,
         action_filter: true,
         greedy: "41521212132351522312342413523151415241325224114212525322535342",
+    },
+    Shipped {
+        file: "hunter",
+        version: "285120bf4dbe292e",
+        layout: Layout::EgocentricMemory,
+        action_filter: true,
+        greedy: "41321234132351324335352513523124413241325224114212524343541343",
     },
     Shipped {
         file: "ppo18",
