@@ -501,7 +501,9 @@ fn play_game(
     let mut state = game.new_initial_state(seed);
     let mut opponents = Opponents::new(spec, players, seed, state.board.size())?;
     let mut team = LearningTeam::new(&state, seed, players, reward, options);
-    let mut hunt = options.study.then(Hunt::default);
+    let mut hunt = options
+        .study
+        .then(|| Hunt::new(LEARNING_SEATS, OPPONENT_SEATS));
     loop {
         let mut actions = [Action::Stop; 4];
         let t0 = Instant::now();

@@ -5,7 +5,6 @@
 //! how near it came, how many bombs it laid, how often the prey stood in their reach, and
 //! what the shaped reward paid the team per quarter of the game.
 
-use crate::rollout::{LEARNING_SEATS, OPPONENT_SEATS};
 use features::reward::blast_cells;
 use rules::State;
 use serde::Serialize;
@@ -18,6 +17,11 @@ const VIEW: u8 = 4;
 /// One game's hunt.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct Hunt {
+    /// The learning team's seats, and the opponents'.
+    #[serde(skip)]
+    team: [usize; 2],
+    #[serde(skip)]
+    opponents: [usize; 2],
     /// The step the first opponent died in.
     pub first_kill: Option<u32>,
     /// Steps of the hunt.
@@ -36,25 +40,36 @@ pub struct Hunt {
 }
 
 impl Hunt {
+    /// The hunt of the team on seats `team` for the opponents on seats `opponents`.
+    pub fn new(team: [usize; 2], opponents: [usize; 2]) -> Hunt {
+        Hunt {
+            team,
+            opponents,
+            ..Hunt::default()
+        }
+    }
+
     /// After a step: adds it to the hunt while the hunt is on, `t` being the intermediate
     /// reward the two learning seats earned in it.
     pub fn observe(&mut self, state: &State, t: f32) {
         let quarter = ((state.step_count.saturating_sub(1)) / QUARTER).min(3) as usize;
         self.reward_by_quarter[quarter] += t;
-        let prey: Vec<_> = OPPONENT_SEATS
+        let prey: Vec<_> = self
+            .opponents
             .iter()
             .filter(|&&s| state.agents[s].alive)
             .map(|&s| state.agents[s].position)
             .collect();
-        if self.first_kill.is_none() && prey.len() < OPPONENT_SEATS.len() {
+        if self.first_kill.is_none() && prey.len() < self.opponents.len() {
             // The hunt for the last one starts now: what came before is forgotten.
             *self = Hunt {
                 first_kill: Some(state.step_count),
                 reward_by_quarter: self.reward_by_quarter,
-                ..Hunt::default()
+                ..Hunt::new(self.team, self.opponents)
             };
         }
-        let hunters: Vec<_> = LEARNING_SEATS
+        let hunters: Vec<_> = self
+            .team
             .iter()
             .filter(|&&s| state.agents[s].alive)
             .map(|&s| state.agents[s].position)
@@ -74,11 +89,12 @@ impl Hunt {
             .flat_map(|h| prey.iter().map(|&p| h.manhattan(p)))
             .min()
             .unwrap_or(0) as u64;
+        let team = self.team;
         let ours = || {
             state
                 .bombs
                 .iter()
-                .filter(|b| LEARNING_SEATS.contains(&(b.bomber as usize)))
+                .filter(move |b| team.contains(&(b.bomber as usize)))
         };
         // A bomb shows life 9 after the step it was laid in.
         self.bombs += ours().filter(|b| b.life == 9 && b.moving.is_none()).count() as u32;
@@ -198,7 +214,7 @@ mod tests {
         )
         .unwrap();
         state.agents[0].blast_strength = 3;
-        let mut hunt = Hunt::default();
+        let mut hunt = Hunt::new([0, 2], [1, 3]);
         let script = [Action::Bomb, Action::Down, Action::Down];
         for i in 0..12 {
             let mut actions = [Action::Stop; 4];
