@@ -5,8 +5,9 @@
 //! how near it came, how many bombs it laid, how often the prey stood in their reach, and
 //! what the shaped reward paid the team per quarter of the game.
 
+use arrayvec::ArrayVec;
 use features::reward::blast_cells;
-use rules::State;
+use rules::{Position, State};
 use serde::Serialize;
 
 /// Steps per quarter of the reference's 800-step game.
@@ -54,12 +55,7 @@ impl Hunt {
     pub fn observe(&mut self, state: &State, t: f32) {
         let quarter = ((state.step_count.saturating_sub(1)) / QUARTER).min(3) as usize;
         self.reward_by_quarter[quarter] += t;
-        let prey: Vec<_> = self
-            .opponents
-            .iter()
-            .filter(|&&s| state.agents[s].alive)
-            .map(|&s| state.agents[s].position)
-            .collect();
+        let prey = living(state, self.opponents);
         if self.first_kill.is_none() && prey.len() < self.opponents.len() {
             // The hunt for the last one starts now: what came before is forgotten.
             *self = Hunt {
@@ -68,12 +64,7 @@ impl Hunt {
                 ..Hunt::new(self.team, self.opponents)
             };
         }
-        let hunters: Vec<_> = self
-            .team
-            .iter()
-            .filter(|&&s| state.agents[s].alive)
-            .map(|&s| state.agents[s].position)
-            .collect();
+        let hunters = living(state, self.team);
         if prey.is_empty() || hunters.is_empty() {
             return;
         }
@@ -105,6 +96,15 @@ impl Hunt {
         });
         self.threatened += reached as u32;
     }
+}
+
+/// Where the living agents of `seats` stand.
+fn living(state: &State, seats: [usize; 2]) -> ArrayVec<Position, 2> {
+    seats
+        .iter()
+        .filter(|&&s| state.agents[s].alive)
+        .map(|&s| state.agents[s].position)
+        .collect()
 }
 
 /// The hunts of one kind of game (the wins, the ties or the losses against an opponent).
