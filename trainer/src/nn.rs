@@ -14,6 +14,8 @@
 
 use crate::model::{Dense, DenseMlp, SparseRow};
 use crate::store::RowStore;
+use policy::sparse::LayerRef;
+pub use policy::sparse::Scratch;
 use rand::Rng;
 
 /// Adam's constants (burn's defaults, which the earlier trainer used: ε is added to
@@ -79,10 +81,18 @@ impl DenseMlp {
         self.layers.iter().flat_map(|l| [&l.weight, &l.bias])
     }
 
-    /// The outputs for one sparse row, written into `out` (`outputs()` values).
-    pub fn forward(&self, row: &SparseRow, scratch: &mut Scratch, out: &mut [f32]) {
-        let Scratch { a, b } = scratch;
-        forward_row(self, &row.index, &row.value, a, b, out);
+    /// The outputs for one sparse row (`index`, `value`), written into `out` (`outputs()`
+    /// values), by the evaluator the server runs exported files with
+    /// ([`policy::sparse::forward`]), so a row scores the same in training and in play.
+    pub fn forward(&self, index: &[u16], value: &[f32], scratch: &mut Scratch, out: &mut [f32]) {
+        let last = self.layers.len().saturating_sub(1);
+        let layers = self.layers.iter().enumerate().map(|(i, l)| LayerRef {
+            weight: &l.weight,
+            bias: &l.bias,
+            relu: i < last,
+        });
+        let input = index.iter().zip(value).map(|(&i, &v)| (i as usize, v));
+        policy::sparse::forward(layers, input, scratch, out);
     }
 
     /// The outputs for one dense row (a convenience for tests and tools).
@@ -90,7 +100,12 @@ impl DenseMlp {
         let mut sparse = SparseRow::default();
         sparse.set(row);
         let mut out = vec![0.0; self.outputs()];
-        self.forward(&sparse, &mut Scratch::default(), &mut out);
+        self.forward(
+            &sparse.index,
+            &sparse.value,
+            &mut Scratch::default(),
+            &mut out,
+        );
         out
     }
 
@@ -109,14 +124,6 @@ impl DenseMlp {
             }
         }
     }
-}
-
-/// Scratch space for [`DenseMlp::forward`] (one-row inference, as the rollout workers run
-/// it), so that inference allocates nothing.
-#[derive(Clone, Debug, Default)]
-pub struct Scratch {
-    a: Vec<f32>,
-    b: Vec<f32>,
 }
 
 /// The activations of one forward pass over a slice of a minibatch, kept for the backward
@@ -323,24 +330,6 @@ fn backward(net: &DenseMlp, rows: &RowStore, idx: &[usize], tape: &mut Tape, gra
     backward_in::<false>(net, rows, idx, tape, grads)
 }
 
-/// The outputs of `net` for one sparse row (`index`, `value`), into `out`; `a` and `b`
-/// are scratch.
-pub fn forward_row(
-    net: &DenseMlp,
-    index: &[u16],
-    value: &[f32],
-    a: &mut Vec<f32>,
-    b: &mut Vec<f32>,
-    out: &mut [f32],
-) {
-    #[cfg(target_arch = "x86_64")]
-    if wide() {
-        // SAFETY: the CPU has AVX2 and FMA, checked just above.
-        return unsafe { forward_row_wide(net, index, value, a, b, out) };
-    }
-    forward_row_in::<false>(net, index, value, a, b, out)
-}
-
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn forward_wide(net: &DenseMlp, rows: &RowStore, idx: &[usize], tape: &mut Tape) {
@@ -357,19 +346,6 @@ unsafe fn backward_wide(
     grads: &mut DenseMlp,
 ) {
     backward_in::<true>(net, rows, idx, tape, grads)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn forward_row_wide(
-    net: &DenseMlp,
-    index: &[u16],
-    value: &[f32],
-    a: &mut Vec<f32>,
-    b: &mut Vec<f32>,
-    out: &mut [f32],
-) {
-    forward_row_in::<true>(net, index, value, a, b, out)
 }
 
 /// `y += a·x` (fused multiply-adds when `FMA`).
@@ -530,36 +506,6 @@ fn backward_in<const FMA: bool>(
     }
 }
 
-#[inline(always)]
-fn forward_row_in<const FMA: bool>(
-    net: &DenseMlp,
-    index: &[u16],
-    value: &[f32],
-    a: &mut Vec<f32>,
-    b: &mut Vec<f32>,
-    out: &mut [f32],
-) {
-    let first = &net.layers[0];
-    a.clear();
-    a.extend_from_slice(&first.bias);
-    for (&i, &v) in index.iter().zip(value) {
-        let i = i as usize;
-        axpy::<FMA>(v, &first.weight[i * first.d_out..(i + 1) * first.d_out], a);
-    }
-    for layer in &net.layers[1..] {
-        relu(a);
-        b.clear();
-        b.extend_from_slice(&layer.bias);
-        for (k, &h) in a.iter().enumerate() {
-            if h != 0.0 {
-                axpy::<FMA>(h, &layer.weight[k * layer.d_out..(k + 1) * layer.d_out], b);
-            }
-        }
-        std::mem::swap(a, b);
-    }
-    out.copy_from_slice(&a[..out.len()]);
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -622,13 +568,13 @@ mod tests {
         let idx: Vec<usize> = (0..rows.len()).rev().collect();
         let mut tape = Tape::default();
         forward(&net, &rows, &idx, &mut tape);
-        let (mut a, mut b) = (Vec::new(), Vec::new());
+        let mut scratch = Scratch::default();
         for (r, &i) in idx.iter().enumerate() {
             let want = reference_forward(&net, &dense_row(&rows, i, n));
             let got = &tape.outputs()[r * 3..(r + 1) * 3];
             let (index, value) = rows.row(i);
             let mut one = [0.0f32; 3];
-            forward_row(&net, index, value, &mut a, &mut b, &mut one);
+            net.forward(index, value, &mut scratch, &mut one);
             for j in 0..3 {
                 assert!((got[j] as f64 - want[j]).abs() < 1e-5, "row {i}");
                 assert!((one[j] as f64 - want[j]).abs() < 1e-5, "row {i}");

@@ -472,12 +472,12 @@ impl Learner {
 
     /// Greedy actions of the policy for rows `range` of `rows` (accuracy measurements).
     pub fn greedy(&self, rows: &RowStore, range: std::ops::Range<usize>) -> Vec<u8> {
-        let (mut a, mut b) = (Vec::new(), Vec::new());
+        let mut scratch = crate::nn::Scratch::default();
         range
             .map(|i| {
                 let (index, value) = rows.row(i);
                 let mut l = [0.0f32; NUM_ACTIONS];
-                crate::nn::forward_row(&self.policy.net, index, value, &mut a, &mut b, &mut l);
+                self.policy.net.forward(index, value, &mut scratch, &mut l);
                 // A NaN row (never from a trained net) counts as Stop, a wrong answer.
                 policy::decision::greedy(&l).unwrap_or(0) as u8
             })
@@ -823,7 +823,7 @@ mod tests {
             batch.rows.push_dense(row);
             sparse.set(row);
             let mut l = [0.0; NUM_ACTIONS];
-            policy0.forward(&sparse, &mut scratch, &mut l);
+            policy0.forward(&sparse.index, &sparse.value, &mut scratch, &mut l);
             let lp = reference::log_softmax(&l.map(|v| v as f64));
             let a = r % NUM_ACTIONS;
             batch.actions.push(a as u8);
@@ -848,7 +848,7 @@ mod tests {
             for r in 0..32 {
                 sparse.set(&rows[r * f..(r + 1) * f]);
                 let mut l = [0.0; NUM_ACTIONS];
-                p.forward(&sparse, &mut scratch, &mut l);
+                p.forward(&sparse.index, &sparse.value, &mut scratch, &mut l);
                 s += reference::log_softmax(&l.map(|v| v as f64))[5];
             }
             s

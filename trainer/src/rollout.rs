@@ -84,7 +84,7 @@ impl PolicyNet {
     ) -> anyhow::Result<()> {
         sparse.set(dense);
         match &self.net {
-            Net::Mlp(m) => m.forward(sparse, scratch, out),
+            Net::Mlp(m) => m.forward(&sparse.index, &sparse.value, scratch, out),
             Net::Tract(t) => t.score(dense, out)?,
         }
         Ok(())
@@ -127,7 +127,12 @@ impl NetSeat {
     /// The value of the last decision's row under `value`.
     pub fn value(&mut self, value: &DenseMlp) -> f32 {
         let mut v = [0.0f32];
-        value.forward(&self.sparse, &mut self.scratch, &mut v);
+        value.forward(
+            &self.sparse.index,
+            &self.sparse.value,
+            &mut self.scratch,
+            &mut v,
+        );
         v[0]
     }
 }

@@ -1,6 +1,7 @@
-//! A second evaluator for the policies that are plain MLPs (a chain of `Gemm` layers with
-//! `Relu` between them, as the trainer exports and `docs/model.md` describes), which skips
-//! the zero inputs of every layer.
+//! The evaluator of plain MLPs (a chain of `Gemm` layers with `Relu` between them, as the
+//! trainer exports and `docs/model.md` describes), which skips the zero inputs of every
+//! layer: the server's for such files (beside tract, which runs every other graph) and the
+//! trainer's, which runs its networks through [`forward`] as they learn.
 //!
 //! A feature row is mostly zeros (the one-hot planes: about 260 of the `board` layout's
 //! 2,429 values are non-zero) and so is a layer after `Relu` (about half), so the layer
@@ -24,6 +25,16 @@ struct Layer {
     weight: Vec<f32>,
     bias: Vec<f32>,
     relu: bool,
+}
+
+impl Layer {
+    fn view(&self) -> LayerRef<'_> {
+        LayerRef {
+            weight: &self.weight,
+            bias: &self.bias,
+            relu: self.relu,
+        }
+    }
 }
 
 /// A chain of layers from the model's input to one of its outputs.
@@ -94,93 +105,162 @@ impl SparseMlp {
     /// to `out` row after row.
     pub fn run(&self, rows: &[f32], out: &mut Vec<f32>) {
         let d_in = self.layers[0].d_in;
-        let widest = self.layers.iter().map(|l| l.d_out).max().unwrap_or(0);
-        let (mut a, mut b) = (vec![0.0f32; widest], vec![0.0f32; widest]);
-        let mut nz = Vec::with_capacity(d_in);
-        out.reserve(rows.len() / d_in * self.outputs());
+        let n = self.outputs();
+        let mut scratch = Scratch::default();
+        out.reserve(rows.len() / d_in * n);
         for row in rows.chunks_exact(d_in) {
-            let mut x: &[f32] = row;
-            for layer in &self.layers {
-                let y = &mut a[..layer.d_out];
-                layer.apply(x, y, &mut nz);
-                std::mem::swap(&mut a, &mut b);
-                x = &b[..layer.d_out];
-            }
-            out.extend_from_slice(x);
+            let start = out.len();
+            out.resize(start + n, 0.0);
+            let input = row.iter().enumerate().filter(|(_, &v)| v != 0.0);
+            forward(
+                self.layers.iter().map(Layer::view),
+                input.map(|(j, &v)| (j, v)),
+                &mut scratch,
+                &mut out[start..],
+            );
         }
     }
+}
+
+/// One layer's parameters as [`forward`] reads them, borrowed from whoever owns them (a
+/// loaded file here, the trainer's networks as they learn): `weight` input-major
+/// (`[d_in, d_out]`, row `j` is what input `j` adds to every output), `bias` `[d_out]`,
+/// and whether `Relu` follows.
+#[derive(Clone, Copy, Debug)]
+pub struct LayerRef<'a> {
+    pub weight: &'a [f32],
+    pub bias: &'a [f32],
+    pub relu: bool,
+}
+
+/// Reusable space for [`forward`], so that evaluating a row allocates nothing once warm.
+#[derive(Clone, Debug, Default)]
+pub struct Scratch {
+    a: Vec<f32>,
+    b: Vec<f32>,
+    nz: Vec<(usize, f32)>,
+}
+
+/// The outputs of the chain `layers` for one input row given by its non-zero values
+/// (`(index, value)` pairs, in any order), written into `out` (the last layer's width).
+/// Every layer sums only the weight rows of its non-zero inputs. The one evaluator of
+/// plain MLPs: [`SparseMlp`] for the server and the trainer's rollouts and measurements
+/// both call it, so a policy scores a row the same while it trains and once it is served.
+pub fn forward<'a>(
+    layers: impl IntoIterator<Item = LayerRef<'a>>,
+    input: impl IntoIterator<Item = (usize, f32)>,
+    scratch: &mut Scratch,
+    out: &mut [f32],
+) {
+    let Scratch { a, b, nz } = scratch;
+    nz.clear();
+    nz.extend(input);
+    let wide = Width::detect();
+    let mut first = true;
+    for layer in layers {
+        if !first {
+            nz.clear();
+            nz.extend(
+                a.iter()
+                    .enumerate()
+                    .filter(|(_, &v)| v != 0.0)
+                    .map(|(j, &v)| (j, v)),
+            );
+        }
+        first = false;
+        b.clear();
+        b.resize(layer.bias.len(), 0.0);
+        wide.sum(layer, nz, b);
+        std::mem::swap(a, b);
+    }
+    out.copy_from_slice(&a[..out.len()]);
 }
 
 /// Outputs summed at a time: one block's sums stay in registers while the non-zero inputs
 /// stream their weights past them.
 const BLOCK: usize = 64;
 
-impl Layer {
-    /// `y = b + Σ_{x_j ≠ 0} x_j W_j`, then `Relu`; `nz` is scratch for the non-zero inputs.
-    fn apply(&self, x: &[f32], y: &mut [f32], nz: &mut Vec<(usize, f32)>) {
-        nz.clear();
-        nz.extend(
-            x.iter()
-                .enumerate()
-                .filter(|(_, &v)| v != 0.0)
-                .map(|(j, &v)| (j, v)),
-        );
+/// The vector instructions the sums are compiled for, chosen at run time.
+#[derive(Clone, Copy)]
+enum Width {
+    Baseline,
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+}
+
+impl Width {
+    fn detect() -> Width {
         #[cfg(target_arch = "x86_64")]
         {
             if std::arch::is_x86_feature_detected!("avx512f") {
-                // SAFETY: the CPU has AVX-512F, checked just above.
-                return unsafe { self.sum_avx512(nz, y) };
+                return Width::Avx512;
             }
             if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU has AVX2, checked just above.
-                return unsafe { self.sum_avx2(nz, y) };
+                return Width::Avx2;
             }
         }
-        self.sum(nz, y);
+        Width::Baseline
     }
 
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    fn sum_avx512(&self, nz: &[(usize, f32)], y: &mut [f32]) {
-        self.sum(nz, y);
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    fn sum_avx2(&self, nz: &[(usize, f32)], y: &mut [f32]) {
-        self.sum(nz, y);
-    }
-
-    /// The loop every path compiles (inlined into the wider ones, which vectorize it).
-    #[inline(always)]
-    fn sum(&self, nz: &[(usize, f32)], y: &mut [f32]) {
-        let full = self.d_out / BLOCK * BLOCK;
-        for o in (0..full).step_by(BLOCK) {
-            let mut acc: [f32; BLOCK] = self.bias[o..o + BLOCK].try_into().expect("a block");
-            for &(j, v) in nz {
-                let start = j * self.d_out + o;
-                let w: &[f32; BLOCK] = self.weight[start..start + BLOCK]
-                    .try_into()
-                    .expect("a block");
-                for (a, &wv) in acc.iter_mut().zip(w) {
-                    *a += v * wv;
-                }
-            }
-            y[o..o + BLOCK].copy_from_slice(&acc);
+    /// `y = b + Σ_{(j, v) ∈ nz} v W_j`, then `Relu` if the layer has it.
+    fn sum(self, layer: LayerRef, nz: &[(usize, f32)], y: &mut [f32]) {
+        match self {
+            Width::Baseline => sum(layer, nz, y),
+            // SAFETY: `detect` chose these only where the CPU has the feature.
+            #[cfg(target_arch = "x86_64")]
+            Width::Avx2 => unsafe { sum_avx2(layer, nz, y) },
+            #[cfg(target_arch = "x86_64")]
+            Width::Avx512 => unsafe { sum_avx512(layer, nz, y) },
         }
-        // The outputs past the last whole block (all of a narrow layer's).
-        let rest = &mut y[full..];
-        rest.copy_from_slice(&self.bias[full..]);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn sum_avx512(layer: LayerRef, nz: &[(usize, f32)], y: &mut [f32]) {
+    sum(layer, nz, y);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn sum_avx2(layer: LayerRef, nz: &[(usize, f32)], y: &mut [f32]) {
+    sum(layer, nz, y);
+}
+
+/// The loop every width compiles (inlined into the wider ones, which vectorize it). The
+/// sum runs over `nz` in order with one rounding per multiply and per add (no fused
+/// multiply-add), so every width gives the same bits.
+#[inline(always)]
+fn sum(layer: LayerRef, nz: &[(usize, f32)], y: &mut [f32]) {
+    let d_out = layer.bias.len();
+    let full = d_out / BLOCK * BLOCK;
+    for o in (0..full).step_by(BLOCK) {
+        let mut acc: [f32; BLOCK] = layer.bias[o..o + BLOCK].try_into().expect("a block");
         for &(j, v) in nz {
-            let w = &self.weight[j * self.d_out + full..(j + 1) * self.d_out];
-            for (a, &wv) in rest.iter_mut().zip(w) {
+            let start = j * d_out + o;
+            let w: &[f32; BLOCK] = layer.weight[start..start + BLOCK]
+                .try_into()
+                .expect("a block");
+            for (a, &wv) in acc.iter_mut().zip(w) {
                 *a += v * wv;
             }
         }
-        if self.relu {
-            for a in y.iter_mut() {
-                *a = a.max(0.0);
-            }
+        y[o..o + BLOCK].copy_from_slice(&acc);
+    }
+    // The outputs past the last whole block (all of a narrow layer's).
+    let rest = &mut y[full..];
+    rest.copy_from_slice(&layer.bias[full..]);
+    for &(j, v) in nz {
+        let w = &layer.weight[j * d_out + full..(j + 1) * d_out];
+        for (a, &wv) in rest.iter_mut().zip(w) {
+            *a += v * wv;
+        }
+    }
+    if layer.relu {
+        for a in y.iter_mut() {
+            *a = a.max(0.0);
         }
     }
 }
