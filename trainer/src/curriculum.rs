@@ -22,9 +22,13 @@ pub const PRESETS: [&str; 8] = [
     "agent0", "agent20", "agent40", "agent60", "focus", "incrm", "ppo18", "hunter",
 ];
 
-/// An opponent's canonical name: an engine registry agent (`static`, `smart_simple`, ...)
-/// or `ppo18` (the PPO-18 policy file). Accepts the paper's acronyms (ST, SS, SS-NB,
-/// PPO-18) too.
+/// The opponent name of self-play: the run's own past policies, its checkpoints (ours, not
+/// the paper's; `rollout::Players::past`).
+pub const PAST: &str = "past";
+
+/// An opponent's canonical name: an engine registry agent (`static`, `smart_simple`, ...),
+/// `ppo18` (the PPO-18 policy file) or [`PAST`]. Accepts the paper's acronyms (ST, SS,
+/// SS-NB, PPO-18) too.
 pub fn canonical_opponent(name: &str) -> Result<String, String> {
     let lower = name.trim().to_ascii_lowercase();
     let canon = match lower.as_str() {
@@ -32,6 +36,7 @@ pub fn canonical_opponent(name: &str) -> Result<String, String> {
         "ss" | "smart_simple" => "smart_simple",
         "ss-nb" | "ss_nb" | "ssnb" | "smart_simple_nobomb" => "smart_simple_nobomb",
         "ppo-18" | "ppo18" | "ppo_18" => "ppo18",
+        PAST => PAST,
         other => {
             if agents::registry::known(other) {
                 other
@@ -40,7 +45,7 @@ pub fn canonical_opponent(name: &str) -> Result<String, String> {
                     .iter()
                     .chain(&agents::registry::PLANNERS)
                     .map(|(n, _)| *n)
-                    .chain(["ppo18"])
+                    .chain(["ppo18", PAST])
                     .collect();
                 return Err(format!(
                     "unknown opponent '{name}': known opponents are {} (or ST, SS, SS-NB, PPO-18)",

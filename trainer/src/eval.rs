@@ -2,7 +2,7 @@
 //! learning team with 95% Wilson intervals (the engine's [`Rate`]), game length, the
 //! intermediate rewards by kind, and the jitter measure of ablation A3 per 50-step bin.
 
-use crate::curriculum::canonical_opponent;
+use crate::curriculum::{canonical_opponent, PAST};
 use crate::rollout::{self, GameSpec, PlayOptions, Players, PolicyNet};
 use crate::study::{self, HuntSummary};
 use agents::battle::Rate;
@@ -58,6 +58,7 @@ pub fn evaluate(
         policy,
         value: None,
         ppo18,
+        past: Vec::new(),
         pick: spec.pick,
         ppo18_pick: Pick::Sample,
         learner_start: spec.start,
@@ -66,6 +67,13 @@ pub fn evaluate(
         let opponent = canonical_opponent(name).map_err(|e| anyhow::anyhow!(e))?;
         if opponent == "ppo18" && players.ppo18.is_none() {
             anyhow::bail!("evaluating against ppo18 needs --ppo18 FILE");
+        }
+        if opponent == PAST {
+            anyhow::bail!(
+                "'{}' is a training opponent only (a run's own checkpoints); evaluate against \
+                 one of them with --ppo18 FILE and the opponent ppo18",
+                PAST
+            );
         }
         let specs: Vec<GameSpec> = (0..spec.games)
             .map(|i| GameSpec {

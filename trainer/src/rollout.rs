@@ -9,6 +9,7 @@
 //! from the run's seed and the game's index in the run, so what a game plays does not
 //! depend on threads or on a resume.
 
+use crate::curriculum::PAST;
 use crate::model::{DenseMlp, SparseRow, NUM_ACTIONS};
 use crate::nn::Scratch;
 use crate::onnx::Meta;
@@ -31,6 +32,8 @@ pub const LEARNING_SEATS: [usize; 2] = [0, 2];
 pub const JITTER_BIN: usize = 50;
 /// Seats of the opponents.
 pub const OPPONENT_SEATS: [usize; 2] = [1, 3];
+/// The index, beside the seats' 1–4, of the draw that picks a `past` game's policy.
+const PAST_DRAW: usize = 5;
 
 /// A policy network a seat can play: our MLP (fast sparse inference) or any ONNX file run
 /// by tract, and whether it plays behind SmartSimple's action filter.
@@ -171,6 +174,9 @@ pub struct Players {
     pub value: Option<Arc<DenseMlp>>,
     /// The PPO-18 opponent, when a game names `ppo18`.
     pub ppo18: Option<Arc<PolicyNet>>,
+    /// The run's own earlier policies (its checkpoints, oldest first), when a game names
+    /// [`PAST`]: each such game plays one of them on both seats, chosen by the game's seed.
+    pub past: Vec<Arc<PolicyNet>>,
     /// How the learning team picks its actions (sampled in training).
     pub pick: Pick,
     /// How PPO-18 picks its actions.
@@ -275,19 +281,33 @@ struct Opponents {
 
 impl Opponents {
     /// `spec`'s opponent on both seats, each seeded from the game's `seed` and its seat:
-    /// an engine registry agent, or the PPO-18 network.
+    /// an engine registry agent, the PPO-18 network, or one of the run's past policies.
     fn new(spec: &GameSpec, players: &Players, seed: u64, board_size: u8) -> anyhow::Result<Self> {
+        let net = match spec.opponent.as_str() {
+            "ppo18" => Some(
+                players
+                    .ppo18
+                    .clone()
+                    .ok_or_else(|| anyhow::anyhow!("a game against ppo18 but no PPO-18 policy"))?,
+            ),
+            PAST => {
+                let n = players.past.len() as u64;
+                anyhow::ensure!(n > 0, "a game against {PAST} but no past policy yet");
+                // One draw per game, apart from the seats' own seeds.
+                let k = game_seed(seed, PAST_DRAW) % n;
+                Some(players.past[k as usize].clone())
+            }
+            _ => None,
+        };
+        // A network opponent samples as the learning team does (PPO-18's pick for both).
+        let pick = players.ppo18_pick;
         let agents = OPPONENT_SEATS
             .iter()
             .map(|&seat| -> anyhow::Result<Box<dyn Agent>> {
                 let s = game_seed(seed, seat + 1);
-                if spec.opponent == "ppo18" {
-                    let net = players.ppo18.clone().ok_or_else(|| {
-                        anyhow::anyhow!("a game against ppo18 but no PPO-18 policy")
-                    })?;
-                    Ok(Box::new(NetAgent::new(net, players.ppo18_pick, s)))
-                } else {
-                    registry::create(&spec.opponent, s).map_err(|e| anyhow::anyhow!("{e}"))
+                match &net {
+                    Some(net) => Ok(Box::new(NetAgent::new(net.clone(), pick, s))),
+                    None => registry::create(&spec.opponent, s).map_err(|e| anyhow::anyhow!("{e}")),
                 }
             })
             .collect::<anyhow::Result<_>>()?;
@@ -636,7 +656,14 @@ mod tests {
         Players {
             policy: Arc::new(PolicyNet::mlp(p.clone(), meta)),
             value: Some(Arc::new(v)),
-            ppo18: Some(Arc::new(PolicyNet::mlp(p, meta))),
+            ppo18: Some(Arc::new(PolicyNet::mlp(p.clone(), meta))),
+            past: vec![
+                Arc::new(PolicyNet::mlp(p, meta)),
+                Arc::new(PolicyNet::mlp(
+                    random_net(&[layout.row_len(), 32, NUM_ACTIONS], seed + 2),
+                    meta,
+                )),
+            ],
             pick: Pick::Sample,
             ppo18_pick: Pick::Sample,
             learner_start: None,
@@ -645,26 +672,32 @@ mod tests {
 
     #[test]
     fn games_are_the_same_whatever_the_threads_and_samples_line_up() {
-        let specs: Vec<GameSpec> = ["static", "smart_simple", "smart_simple_nobomb", "ppo18"]
-            .iter()
-            .enumerate()
-            .map(|(i, o)| GameSpec {
-                index: i as u64 + 10,
-                opponent: o.to_string(),
-            })
-            .collect();
+        let specs: Vec<GameSpec> = [
+            "static",
+            "smart_simple",
+            "smart_simple_nobomb",
+            "ppo18",
+            PAST,
+        ]
+        .iter()
+        .enumerate()
+        .map(|(i, o)| GameSpec {
+            index: i as u64 + 10,
+            opponent: o.to_string(),
+        })
+        .collect();
         let p = players(4);
         let r = RewardConfig::default();
         let (s1, b1, t1) = play(&specs, 7, &p, &r, 1, PlayOptions::TRAINING).unwrap();
         let (s2, b2, _) = play(&specs, 7, &p, &r, 3, PlayOptions::TRAINING).unwrap();
-        assert_eq!(s1.len(), 4);
+        assert_eq!(s1.len(), 5);
         for (a, b) in s1.iter().zip(&s2) {
             assert_eq!((a.index, a.length, a.result), (b.index, b.length, b.result));
             assert_eq!(a.total_reward, b.total_reward);
         }
         assert_eq!(b1.actions, b2.actions);
         assert_eq!(b1.rewards, b2.rewards);
-        assert_eq!(b1.ends.len(), 8, "two trajectories per game");
+        assert_eq!(b1.ends.len(), 10, "two trajectories per game");
         assert_eq!(*b1.ends.last().unwrap(), b1.len());
         assert_eq!(b1.rows.len(), b1.len());
         assert!(t1.steps > 0);
@@ -678,6 +711,59 @@ mod tests {
             opponent: "nobody".into(),
         }];
         assert!(play(&bad, 7, &p, &r, 1, PlayOptions::TRAINING).is_err());
+    }
+
+    #[test]
+    fn a_past_game_plays_one_of_the_runs_past_policies_chosen_by_its_seed() {
+        let p = players(4);
+        let r = RewardConfig::default();
+        let specs: Vec<GameSpec> = (0..12)
+            .map(|i| GameSpec {
+                index: i,
+                opponent: PAST.into(),
+            })
+            .collect();
+        let (past, _, _) = play(&specs, 7, &p, &r, 2, PlayOptions::TRAINING).unwrap();
+        // Each game is the game against one pool member alone (in PPO-18's seat here),
+        // and both members are drawn over the twelve games.
+        let as_ppo18: Vec<GameSpec> = specs
+            .iter()
+            .map(|s| GameSpec {
+                opponent: "ppo18".into(),
+                ..s.clone()
+            })
+            .collect();
+        let alone: Vec<Vec<GameSummary>> = p
+            .past
+            .iter()
+            .map(|member| {
+                let players = Players {
+                    ppo18: Some(member.clone()),
+                    ..p.clone()
+                };
+                play(&as_ppo18, 7, &players, &r, 2, PlayOptions::TRAINING)
+                    .unwrap()
+                    .0
+            })
+            .collect();
+        let key = |g: &GameSummary| (g.length, g.result, g.total_reward.to_bits());
+        let mut drawn = [0; 2];
+        for (i, game) in past.iter().enumerate() {
+            let k = (0..2)
+                .find(|&k| key(&alone[k][i]) == key(game))
+                .unwrap_or_else(|| panic!("game {i} is neither past policy's"));
+            drawn[k] += 1;
+        }
+        assert!(drawn.iter().all(|&n| n > 0), "both drawn: {drawn:?}");
+        // No past policy yet: an error naming it, not a panic.
+        let none = Players {
+            past: Vec::new(),
+            ..p.clone()
+        };
+        let Err(e) = play(&specs[..1], 7, &none, &r, 1, PlayOptions::TRAINING) else {
+            panic!("a past game with no past policy was played");
+        };
+        assert!(format!("{e:#}").contains("no past policy"), "{e:#}");
     }
 
     #[test]

@@ -18,7 +18,7 @@
 //! update shuffles with a seed of its own, so a resumed run plays the same games.
 
 use crate::config::Config;
-use crate::curriculum::{Curriculum, Phase, Progress};
+use crate::curriculum::{Curriculum, Phase, Progress, PAST};
 use crate::files::write_atomic;
 use crate::imitation;
 use crate::model::NUM_ACTIONS;
@@ -126,6 +126,9 @@ pub struct RunOptions {
     pub progress: bool,
 }
 
+/// The label of a checkpoint written because `stop_after` stopped the run.
+const STOP_LABEL: &str = "stop";
+
 /// The resume state saved with each checkpoint.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 struct SavedState {
@@ -134,6 +137,10 @@ struct SavedState {
     metrics_len: u64,
     checkpoints: Vec<String>,
     last_checkpoint_games: u64,
+    /// The checkpoints `past` games draw from: every one but those a stop wrote, so that a
+    /// stopped and resumed run plays what an unbroken one would.
+    #[serde(default)]
+    past: Vec<String>,
 }
 
 /// What a run did (for the CLI and tests).
@@ -218,6 +225,8 @@ struct Run {
     curriculum: Curriculum,
     learner: Learner,
     ppo18: Option<Arc<PolicyNet>>,
+    /// The policies of `state.past`, loaded when the curriculum plays `past`.
+    past: Vec<Arc<PolicyNet>>,
     state: SavedState,
     metrics: std::fs::File,
     options: RunOptions,
@@ -272,6 +281,7 @@ pub fn train(dir: &Path, config: Config, options: RunOptions) -> anyhow::Result<
     let mut run = Run {
         dir: dir.to_path_buf(),
         ppo18: load_ppo18(dir, &config, &curriculum)?,
+        past: Vec::new(),
         config,
         curriculum,
         learner,
@@ -281,6 +291,7 @@ pub fn train(dir: &Path, config: Config, options: RunOptions) -> anyhow::Result<
             metrics_len: 0,
             checkpoints: Vec::new(),
             last_checkpoint_games: 0,
+            past: Vec::new(),
         },
         metrics,
         options,
@@ -421,9 +432,11 @@ pub fn resume(dir: &Path, options: RunOptions) -> anyhow::Result<RunReport> {
         state.progress.games,
         config.budget
     ));
+    let past = load_past(dir, &state, &curriculum)?;
     let run = Run {
         dir: dir.to_path_buf(),
         ppo18: load_ppo18(dir, &config, &curriculum)?,
+        past,
         config,
         curriculum,
         learner,
@@ -433,6 +446,27 @@ pub fn resume(dir: &Path, options: RunOptions) -> anyhow::Result<RunReport> {
         bar,
     };
     run.train_cycles()
+}
+
+/// The policies `past` games draw from, from their checkpoint files (none when the
+/// curriculum plays no `past` game).
+fn load_past(
+    dir: &Path,
+    state: &SavedState,
+    curriculum: &Curriculum,
+) -> anyhow::Result<Vec<Arc<PolicyNet>>> {
+    if !curriculum.opponents().iter().any(|o| o == PAST) {
+        return Ok(Vec::new());
+    }
+    state
+        .past
+        .iter()
+        .map(|name| {
+            Ok(Arc::new(PolicyNet::load(
+                &dir.join("checkpoints").join(name),
+            )?))
+        })
+        .collect()
 }
 
 /// The directory of the newest complete resume state.
@@ -564,6 +598,7 @@ impl Run {
             )),
             value: Some(Arc::new(self.learner.value.net.clone())),
             ppo18: self.ppo18.clone(),
+            past: self.past.clone(),
             pick: policy::Pick::Sample,
             ppo18_pick: policy::Pick::Sample,
             learner_start: None,
@@ -631,7 +666,7 @@ impl Run {
         let stop = self.options.stop_after.is_some_and(|s| games >= s)
             && !self.state.progress.finished(&self.curriculum);
         if stop && self.state.last_checkpoint_games != games {
-            self.checkpoint("stop")?;
+            self.checkpoint(STOP_LABEL)?;
         }
         Ok(stop)
     }
@@ -648,6 +683,13 @@ impl Run {
         write_atomic(&self.dir.join("latest.onnx"), &bytes)?;
         if !self.state.checkpoints.contains(&name) {
             self.state.checkpoints.push(name.clone());
+        }
+        if label != STOP_LABEL && !self.state.past.contains(&name) {
+            self.state.past.push(name.clone());
+            if self.curriculum.opponents().iter().any(|o| o == PAST) {
+                self.past
+                    .push(Arc::new(PolicyNet::mlp(policy.clone(), self.config.meta())));
+            }
         }
         self.state.last_checkpoint_games = games;
         self.metrics.flush()?;

@@ -289,3 +289,81 @@ async fn a_tiny_run_checkpoints_stops_resumes_finishes_and_publishes_to_the_serv
     assert_eq!(reply["version"], version.as_str(), "{reply}");
     assert!(reply["action"].as_u64().unwrap() < 6, "{reply}");
 }
+
+/// `(index, opponent, result, length, total reward)` of every game line of a run.
+fn games_played(dir: &Path) -> Vec<(u64, String, String, u64, String)> {
+    lines(dir, "game")
+        .iter()
+        .map(|g| {
+            (
+                g["index"].as_u64().unwrap(),
+                g["opponent"].as_str().unwrap().to_string(),
+                g["result"].as_str().unwrap().to_string(),
+                g["length"].as_u64().unwrap(),
+                g["total_reward"].to_string(),
+            )
+        })
+        .collect()
+}
+
+/// Self-play against the run's own past checkpoints (`past`): every checkpoint but a
+/// stop's joins the pool, so a run stopped and resumed plays the games of an unbroken one.
+#[test]
+fn past_games_are_drawn_from_the_runs_checkpoints_the_same_across_a_stop() {
+    let tmp = tempfile::tempdir().unwrap();
+    let curriculum = tmp.path().join("selfplay.toml");
+    std::fs::write(
+        &curriculum,
+        "warmup_games = 8\n\n[[phase]]\nname = \"selfplay\"\ngames = 184\nmix = { past = 3, static = 1 }\n",
+    )
+    .unwrap();
+    let config = || Config {
+        checkpoint_every: 48,
+        curriculum_file: Some(curriculum.clone()),
+        ..tiny_config()
+    };
+    let quiet = |stop_after| RunOptions {
+        publish: None,
+        stop_after,
+        progress: false,
+    };
+    let unbroken = tmp.path().join("unbroken");
+    let report = trainer::run::train(&unbroken, config(), quiet(None)).unwrap();
+    assert!(report.finished);
+    // Stopped at 136 games, which is no periodic checkpoint (those are 72, 104, 168).
+    let broken = tmp.path().join("broken");
+    let first = trainer::run::train(&broken, config(), quiet(Some(110))).unwrap();
+    assert_eq!(first.games, 136);
+    trainer::run::resume(&broken, quiet(None)).unwrap();
+
+    let games = games_played(&unbroken);
+    assert_eq!(games.len(), 192);
+    let past = games.iter().filter(|g| g.1 == "past").count();
+    assert!(
+        (120..=140).contains(&past),
+        "{past} past games of 184 at 3:1"
+    );
+    let resumed = games_played(&broken);
+    assert_eq!(resumed.len(), games.len());
+    if let Some((a, b)) = games.iter().zip(&resumed).find(|(a, b)| a != b) {
+        panic!("the resumed run played another game: {b:?} where the unbroken one played {a:?}");
+    }
+
+    let progress = |dir: &Path| -> Value {
+        serde_json::from_slice(&std::fs::read(dir.join("state/progress.json")).unwrap()).unwrap()
+    };
+    let pool: Vec<String> = [0, 8, 72, 104, 168, 192]
+        .iter()
+        .map(|g| format!("games_{g:06}.onnx"))
+        .collect();
+    for dir in [&unbroken, &broken] {
+        assert_eq!(progress(dir)["past"], json!(pool), "{}", dir.display());
+    }
+    assert!(
+        progress(&broken)["checkpoints"]
+            .as_array()
+            .unwrap()
+            .contains(&json!("games_000136.onnx")),
+        "the stop was checkpointed, outside the pool"
+    );
+}
