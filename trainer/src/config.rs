@@ -232,6 +232,13 @@ impl Config {
         if self.model.policy_hidden.contains(&0) || self.model.value_hidden.contains(&0) {
             bail!("hidden layer widths must be at least 1");
         }
+        for name in &self.reward.threat_against {
+            let canon = crate::curriculum::canonical_opponent(name)
+                .map_err(|e| anyhow::anyhow!("reward.threat_against: {e}"))?;
+            if &canon != name {
+                bail!("reward.threat_against: write '{canon}' for '{name}'");
+            }
+        }
         Ok(())
     }
 
@@ -294,5 +301,15 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("ppo.epochs"), "{err}");
+        let threat =
+            |names: &str| Config::from_toml(&format!("[reward]\nthreat_against = [{names}]\n"));
+        assert!(threat("\"smart_simple_nobomb\", \"static\"").is_ok());
+        let err = threat("\"nobody\"").unwrap_err().to_string();
+        assert!(
+            err.contains("threat_against") && err.contains("nobody"),
+            "{err}"
+        );
+        let err = threat("\"SS-NB\"").unwrap_err().to_string();
+        assert!(err.contains("'smart_simple_nobomb'"), "{err}");
     }
 }

@@ -522,6 +522,7 @@ fn play_game(
     options: PlayOptions,
     timing: &mut Timing,
 ) -> anyhow::Result<(GameSummary, Option<Batch>)> {
+    let reward = &reward.against(&spec.opponent);
     let seed = game_seed(run_seed, spec.index as usize);
     let mut state = game.new_initial_state(seed);
     let mut opponents = Opponents::new(spec, players, seed, state.board.size())?;

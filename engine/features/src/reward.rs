@@ -50,6 +50,9 @@ pub struct RewardConfig {
     /// fades), so that the last part of the run learns from the game's own rewards alone;
     /// see [`RewardConfig::at`].
     pub threat_fade: f32,
+    /// The opponents (by the trainer's names: `smart_simple_nobomb`, ...) whose games pay
+    /// `threat`; empty, every game does (see [`RewardConfig::against`]).
+    pub threat_against: Vec<String>,
     /// `K`: an opponent died in view, in the flames of the agent's own (not kicked) bomb.
     pub opponent_death: f32,
     /// `K`: the teammate died.
@@ -69,6 +72,7 @@ impl Default for RewardConfig {
             wood: 0.01,
             threat: 0.0,
             threat_fade: 0.0,
+            threat_against: Vec::new(),
             opponent_death: 0.5,
             teammate_death: -0.5,
             own_death: -1.0,
@@ -83,6 +87,17 @@ impl RewardConfig {
         let mut cfg = self.clone();
         if self.threat_fade > 0.0 {
             cfg.threat *= (1.0 - progress / self.threat_fade).clamp(0.0, 1.0);
+        }
+        cfg
+    }
+
+    /// The weights of a game against `opponent`: without `threat` unless `threat_against`
+    /// is empty or names it, so pressure can be paid where the opponent never bombs and
+    /// not where it bombs back.
+    pub fn against(&self, opponent: &str) -> RewardConfig {
+        let mut cfg = self.clone();
+        if !self.threat_against.is_empty() && !self.threat_against.iter().any(|o| o == opponent) {
+            cfg.threat = 0.0;
         }
         cfg
     }
@@ -589,6 +604,31 @@ mod tests {
         state.agents[0].blast_strength = 4;
         let (tracker, _, _) = play(state, &[Action::Bomb], 0);
         assert_eq!(tracker.breakdown().threat, 0.0);
+    }
+
+    #[test]
+    fn the_threat_reward_is_paid_only_against_the_opponents_named() {
+        let every = RewardConfig {
+            threat: 0.03,
+            ..RewardConfig::default()
+        };
+        assert_eq!(every.against("smart_simple").threat, 0.03);
+        let named = RewardConfig {
+            threat_against: vec!["smart_simple_nobomb".into(), "static".into()],
+            ..every.clone()
+        };
+        assert_eq!(named.against("smart_simple_nobomb").threat, 0.03);
+        assert_eq!(named.against("static").threat, 0.03);
+        let other = named.against("smart_simple");
+        assert_eq!(other.threat, 0.0);
+        assert_eq!(
+            RewardConfig {
+                threat: 0.03,
+                ..other
+            },
+            named,
+            "nothing else changes"
+        );
     }
 
     #[test]
