@@ -97,6 +97,19 @@ pub struct PpoConfig {
     pub normalize_advantages: bool,
     /// Stop a cycle's epochs early when the approximate KL exceeds this (0: never).
     pub target_kl: f32,
+    /// The learning rate falls linearly over the run's games, from `learning_rate` at the
+    /// first to `learning_rate × final_lr_fraction` at the last (CleanRL's `anneal_lr` is
+    /// 0). 1, the paper's: constant.
+    pub final_lr_fraction: f64,
+}
+
+impl PpoConfig {
+    /// The learning rate of both networks' steps at `progress` (games played over the
+    /// run's total, 0 to 1).
+    pub fn learning_rate_at(&self, progress: f64) -> f64 {
+        let p = progress.clamp(0.0, 1.0);
+        self.learning_rate * (1.0 - (1.0 - self.final_lr_fraction) * p)
+    }
 }
 
 impl Default for PpoConfig {
@@ -114,6 +127,7 @@ impl Default for PpoConfig {
             max_grad_norm: 0.5,
             normalize_advantages: true,
             target_kl: 0.0,
+            final_lr_fraction: 1.0,
         }
     }
 }
@@ -212,6 +226,9 @@ impl Config {
         if p.learning_rate <= 0.0 || self.imitation.learning_rate <= 0.0 {
             bail!("learning rates must be positive");
         }
+        if !(0.0..=1.0).contains(&p.final_lr_fraction) {
+            bail!("ppo.final_lr_fraction must lie in [0, 1]");
+        }
         if self.imitation.batch_size == 0 || self.imitation.chunk_games == 0 {
             bail!("imitation.batch_size and imitation.chunk_games must be at least 1");
         }
@@ -275,6 +292,24 @@ mod tests {
         assert_eq!(c.ppo.gae_lambda, 0.95);
         assert_eq!(c.reward.env_weight, 0.5);
         assert_eq!(c.reward.own_death, -1.0);
+        assert_eq!(c.ppo.learning_rate_at(0.7), 0.001);
+    }
+
+    #[test]
+    fn an_annealed_learning_rate_falls_linearly_to_its_final_fraction() {
+        let ppo = PpoConfig {
+            learning_rate: 0.002,
+            final_lr_fraction: 0.25,
+            ..PpoConfig::default()
+        };
+        assert_eq!(ppo.learning_rate_at(0.0), 0.002);
+        assert!((ppo.learning_rate_at(0.5) - 0.00125).abs() < 1e-12);
+        assert!((ppo.learning_rate_at(1.0) - 0.0005).abs() < 1e-12);
+        assert!((ppo.learning_rate_at(3.0) - 0.0005).abs() < 1e-12);
+        let err = Config::from_toml("[ppo]\nfinal_lr_fraction = 1.5\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("final_lr_fraction"), "{err}");
     }
 
     #[test]

@@ -204,6 +204,8 @@ pub struct UpdateStats {
     /// Fraction of the returns' variance the value network explained before the update.
     pub explained_variance: f32,
     pub value_only: bool,
+    /// The learning rate both networks stepped at.
+    pub learning_rate: f32,
     pub seconds: f64,
 }
 
@@ -333,12 +335,20 @@ impl Learner {
 
     /// One PPO update over the whole batch. With `value_only`, the policy does not change.
     /// The policy's steps (all epochs, or until the target KL stops them) come first, then
-    /// the value network's over the same minibatches of as many epochs.
-    pub fn update(&mut self, batch: &Batch, value_only: bool, rng: &mut impl Rng) -> UpdateStats {
+    /// the value network's over the same minibatches of as many epochs. Both step at `lr`
+    /// (the run's schedule, [`PpoConfig::learning_rate_at`]).
+    pub fn update(
+        &mut self,
+        batch: &Batch,
+        value_only: bool,
+        lr: f32,
+        rng: &mut impl Rng,
+    ) -> UpdateStats {
         let start = std::time::Instant::now();
         let mut stats = UpdateStats {
             samples: batch.len(),
             value_only,
+            learning_rate: lr,
             ..Default::default()
         };
         if batch.is_empty() {
@@ -349,7 +359,7 @@ impl Learner {
         let epochs = shuffled_minibatches(batch.len(), &self.cfg, rng);
         let mut value_epochs = epochs.len();
         if !value_only {
-            let (sums, steps, done) = self.policy_steps(batch, &advantages, &epochs);
+            let (sums, steps, done) = self.policy_steps(batch, &advantages, &epochs, lr);
             value_epochs = done;
             let steps = steps.max(1) as f32;
             stats.policy_loss = sums.loss / steps;
@@ -358,7 +368,7 @@ impl Learner {
             stats.clip_fraction = sums.clip_fraction / steps;
         }
         let (mut value_loss, mut steps) = (0.0f32, 0usize);
-        let (cfg, lr) = (&self.cfg, self.cfg.learning_rate as f32);
+        let cfg = &self.cfg;
         for idx in epochs.iter().take(value_epochs).flatten() {
             let scale = 1.0 / idx.len() as f32;
             let loss = |offset: usize, out: &[f32], d: &mut [f32]| -> f32 {
@@ -389,8 +399,9 @@ impl Learner {
         batch: &Batch,
         advantages: &[f32],
         epochs: &[Vec<Vec<usize>>],
+        lr: f32,
     ) -> (PolicyStats, usize, usize) {
-        let (cfg, lr) = (&self.cfg, self.cfg.learning_rate as f32);
+        let cfg = &self.cfg;
         let mut sums = PolicyStats::default();
         let (mut steps, mut begun) = (0, 0);
         let mut adv = Vec::new();
@@ -836,11 +847,18 @@ mod tests {
         }
         let mut rng = rand::rngs::SmallRng::seed_from_u64(3);
         let value0 = learner.value.net.clone();
-        let stats = learner.update(&batch, true, &mut rng);
+        let lr = cfg.learning_rate as f32;
+        let frozen = learner.update(&batch, false, 0.0, &mut rng);
+        assert_eq!(
+            learner.policy.net, policy0,
+            "a zero learning rate moves nothing"
+        );
+        assert!(frozen.minibatches > 0);
+        let stats = learner.update(&batch, true, lr, &mut rng);
         assert_eq!(learner.policy.net, policy0, "value-only keeps the policy");
         assert_ne!(learner.value.net, value0, "the value network steps");
         assert!(stats.value_loss > 0.0);
-        let stats = learner.update(&batch, false, &mut rng);
+        let stats = learner.update(&batch, false, lr, &mut rng);
         assert!(stats.approx_kl >= 0.0 && stats.entropy > 0.0);
         let policy1 = learner.policy.net.clone();
         let mut mean_logp = |p: &crate::model::DenseMlp| {

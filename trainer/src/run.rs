@@ -571,7 +571,8 @@ impl Run {
             self.config.seed ^ 0x00C0_FFEE,
             self.state.cycles as usize,
         ));
-        let update = self.learner.update(&batch, phase.value_only, &mut rng);
+        let lr = self.config.ppo.learning_rate_at(progress as f64) as f32;
+        let update = self.learner.update(&batch, phase.value_only, lr, &mut rng);
         let cpu2 = cpu_seconds();
         self.state.cycles += 1;
         let phase_ended = self.state.progress.record(&self.curriculum, &opponents);
