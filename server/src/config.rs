@@ -66,7 +66,8 @@ pub struct ServerConfig {
     pub session_idle_s: u64,
 
     /// Microseconds `/act` waits to gather concurrent requests for one ONNX inference
-    /// (0 turns dynamic batching off).
+    /// (0 turns dynamic batching off). Only files that run on tract are batched: a plain
+    /// MLP, evaluated by skipping zero inputs, costs the same per row alone.
     #[arg(long, env = "POMMER_BATCH_WINDOW_US", default_value_t = 500)]
     pub batch_window_us: u64,
 

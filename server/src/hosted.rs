@@ -231,11 +231,13 @@ impl AgentHost {
         Ok(host)
     }
 
-    /// Hosts `p` under its name (with a batcher when batching is on), replacing what was
-    /// there; returns the replaced one.
+    /// Hosts `p` under its name (with a batcher when batching is on and `p` runs on
+    /// tract), replacing what was there; returns the replaced one. A file evaluated by
+    /// skipping zeros is never batched: its rows cost the same alone or together, so a
+    /// batch would only add the hand-off to the batching thread (README, issue 21 part 4).
     fn install(&self, p: Policy) -> Option<Arc<Hosted>> {
         let p = Arc::new(p);
-        let batcher = (!self.window.is_zero() && self.max_batch > 1)
+        let batcher = (!self.window.is_zero() && self.max_batch > 1 && !p.skips_zeros())
             .then(|| Batcher::new(p.clone(), self.window, self.max_batch));
         let hosted = Arc::new(Hosted { policy: p, batcher });
         self.policies

@@ -1,7 +1,8 @@
 //! Load generator for `POST /act` and the agent protocol's `/action`, on loopback, bounded
 //! in time: throughput and p50/p99 latency at several numbers of concurrent keep-alive
-//! connections, for `smart_simple` and for an ONNX policy of trainer size with and without
-//! dynamic batching.
+//! connections, for `smart_simple` and for an ONNX policy of trainer size: the plain MLP
+//! file (`ppo:bench`, evaluated by skipping zeros, never batched) and the same network as a
+//! graph only tract runs (`ppo:bench_tract`) with and without dynamic batching.
 //!
 //!     cargo run --release -p integration --example act_load -- [--secs 2] [--conns 1,16,64]
 //!         [--hidden 256,256] [--window-us 500] [--max-batch 64] [--only SUBSTRING]
@@ -200,14 +201,16 @@ async fn run(addr: SocketAddr, reqs: Arc<Vec<Vec<u8>>>, conns: usize, secs: f64)
     }
 }
 
-/// The rows of the table: (route, agent, batching), in order.
-const SCENARIOS: [(&str, &str, bool); 6] = [
+/// The rows of the table: (route, agent, on the server with batching on), in order.
+const SCENARIOS: [(&str, &str, bool); 8] = [
     ("/act", "smart_simple", false),
-    ("/act", "ppo:bench", false),
     ("/act", "ppo:bench", true),
+    ("/act", "ppo:bench_tract", false),
+    ("/act", "ppo:bench_tract", true),
     ("/action", "smart_simple", false),
-    ("/action", "ppo:bench", false),
     ("/action", "ppo:bench", true),
+    ("/action", "ppo:bench_tract", false),
+    ("/action", "ppo:bench_tract", true),
 ];
 
 fn main() {
@@ -217,6 +220,8 @@ fn main() {
     let policies = dir.join("policies");
     let mlp = onnx::Mlp::random(NUM_FEATURES, &a.hidden, false, 1);
     mlp.write(&policies.join("bench.onnx"))
+        .expect("write the policy");
+    mlp.write_tract(&policies.join("bench_tract.onnx"))
         .expect("write the policy");
 
     let server_rt = tokio::runtime::Builder::new_multi_thread()
@@ -244,6 +249,7 @@ fn main() {
     let (batched, batched_key) = start(a.window_us, "batched");
 
     time_inference_alone(&policies.join("bench.onnx"));
+    time_inference_alone(&policies.join("bench_tract.onnx"));
     let obs = observations(600);
     print_header(&a, mlp.policy_parameters());
 
@@ -269,10 +275,13 @@ fn main() {
             } else {
                 format!("/agents/{agent}/action")
             };
-            let shown_batching = match (agent.starts_with("ppo"), batching) {
-                (false, _) => "-",
-                (true, true) => "on",
-                (true, false) => "off",
+            let shown_batching = match server.state.agents.policy(agent) {
+                None => "-",
+                Some(h) => match (h.batcher.is_some(), h.policy.skips_zeros()) {
+                    (true, _) => "on (tract)",
+                    (false, true) => "off (zeros skipped)",
+                    (false, false) => "off (tract)",
+                },
             };
             println!(
                 "| {shown_route} | {agent} | {shown_batching} | {conns} | {:.0} | {} | {} | {mean_batch} |",

@@ -142,13 +142,45 @@ impl Mlp {
         self.value.as_ref().map(|v| compute(v, row)[0])
     }
 
-    /// The encoded ONNX file.
-    pub fn to_bytes(&self) -> Vec<u8> {
-        let meta = trainer::onnx::Meta {
+    fn meta(&self) -> trainer::onnx::Meta {
+        trainer::onnx::Meta {
             layout: self.layout,
             action_filter: self.action_filter,
-        };
-        trainer::onnx::export_bytes(&self.policy, self.value.as_ref(), meta)
+        }
+    }
+
+    /// The encoded ONNX file.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        trainer::onnx::export_bytes(&self.policy, self.value.as_ref(), self.meta())
+    }
+
+    /// The same function as a graph that only tract evaluates: its first `Relu` is
+    /// applied twice, which `policy::sparse` does not take. For what tract-evaluated
+    /// files do (the server batches only those).
+    pub fn to_tract_bytes(&self) -> Vec<u8> {
+        let mut model = trainer::onnx::export(&self.policy, self.value.as_ref(), self.meta());
+        let graph = model.graph.as_mut().expect("an exported model has a graph");
+        let at = graph
+            .node
+            .iter()
+            .position(|n| n.op_type == "Relu")
+            .expect("an MLP with a hidden layer");
+        let mut again = graph.node[at].clone();
+        let once = again.output[0].clone();
+        let twice = format!("{once}_again");
+        again.name = format!("{}_again", again.name);
+        again.input = vec![once.clone()];
+        again.output = vec![twice.clone()];
+        for input in graph.node[at + 1..]
+            .iter_mut()
+            .flat_map(|n| n.input.iter_mut())
+        {
+            if *input == once {
+                *input = twice.clone();
+            }
+        }
+        graph.node.insert(at + 1, again);
+        prost::Message::encode_to_vec(&model)
     }
 
     /// Writes the ONNX file to `path`, creating its directory.
@@ -157,6 +189,14 @@ impl Mlp {
             std::fs::create_dir_all(dir)?;
         }
         std::fs::write(path, self.to_bytes())
+    }
+
+    /// Writes [`Mlp::to_tract_bytes`] to `path`, creating its directory.
+    pub fn write_tract(&self, path: &Path) -> std::io::Result<()> {
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir)?;
+        }
+        std::fs::write(path, self.to_tract_bytes())
     }
 }
 

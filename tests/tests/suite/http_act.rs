@@ -624,31 +624,41 @@ async fn concurrent_requests_with_batching_give_the_same_answers() {
         c.batch_window_us = 3000;
         c.max_batch = 16;
         mlp.write(&c.policies.join("tiny.onnx")).unwrap();
+        mlp.write_tract(&c.policies.join("tiny_tract.onnx"))
+            .unwrap();
     })
     .await;
+    let agents = &server.running.state.agents;
+    // The plain MLP skips zeros and is computed on each request's task; the same network
+    // as a graph only tract runs is batched.
+    let inline = agents.policy("ppo:tiny").unwrap();
+    assert!(inline.policy.skips_zeros() && inline.batcher.is_none());
+    let tract = agents.policy("ppo:tiny_tract").unwrap();
+    assert!(!tract.policy.skips_zeros());
     let client = reqwest::Client::new();
     let obs: Vec<Value> = recorded("team_mixed.jsonl.gz", 200)
         .into_iter()
         .map(|(_, _, o)| o)
         .collect();
-    let mut tasks = Vec::new();
-    for o in obs.clone() {
-        let client = client.clone();
-        let url = server.url("/act");
-        tasks.push(tokio::spawn(async move {
-            post(&client, &url, &json!({"agent": "ppo:tiny", "obs": o})).await
-        }));
-    }
-    for (o, t) in obs.iter().zip(tasks) {
-        let (status, reply) = t.await.unwrap();
-        assert_eq!(status, 200, "{reply}");
-        let want = mlp.compute_logits(&features(o));
-        if margin(&want) > 1e-3 {
-            assert_eq!(reply["action"], argmax(&want));
+    for agent in ["ppo:tiny_tract", "ppo:tiny"] {
+        let mut tasks = Vec::new();
+        for o in obs.clone() {
+            let client = client.clone();
+            let url = server.url("/act");
+            tasks.push(tokio::spawn(async move {
+                post(&client, &url, &json!({"agent": agent, "obs": o})).await
+            }));
+        }
+        for (o, t) in obs.iter().zip(tasks) {
+            let (status, reply) = t.await.unwrap();
+            assert_eq!(status, 200, "{reply}");
+            let want = mlp.compute_logits(&features(o));
+            if margin(&want) > 1e-3 {
+                assert_eq!(reply["action"], argmax(&want), "{agent}");
+            }
         }
     }
-    let hosted = server.running.state.agents.policy("ppo:tiny").unwrap();
-    let stats = hosted.batcher.as_ref().expect("batching on").stats();
+    let stats = tract.batcher.as_ref().expect("batching on").stats();
     use std::sync::atomic::Ordering::Relaxed;
     assert_eq!(stats.rows.load(Relaxed), 200);
     assert!(stats.largest.load(Relaxed) <= 16);
@@ -660,7 +670,7 @@ async fn announced_requests_are_gathered_into_one_inference() {
     use server::batcher::Batcher;
     use std::sync::atomic::Ordering::Relaxed;
     let mlp = tiny_mlp(false);
-    let policy = Arc::new(Policy::from_bytes("ppo:tiny", &mlp.to_bytes()).unwrap());
+    let policy = Arc::new(Policy::from_bytes("ppo:tiny", &mlp.to_tract_bytes()).unwrap());
     // A window far longer than the test: the batch closes because every announced
     // request is in, not because time ran out.
     let batcher = Arc::new(Batcher::new(policy, Duration::from_secs(30), 16));
@@ -713,9 +723,11 @@ async fn a_lone_client_does_not_wait_for_the_batch_window() {
     let mlp = tiny_mlp(false);
     let server = TestServer::start_with(|c| {
         c.batch_window_us = 300_000;
-        mlp.write(&c.policies.join("tiny.onnx")).unwrap();
+        mlp.write_tract(&c.policies.join("tiny.onnx")).unwrap();
     })
     .await;
+    let hosted = server.running.state.agents.policy("ppo:tiny").unwrap();
+    assert!(hosted.batcher.is_some(), "a tract file is batched");
     let client = reqwest::Client::new();
     let obs = recorded("team_mixed.jsonl.gz", 20);
     let t = std::time::Instant::now();
