@@ -231,6 +231,16 @@ enum Command {
         #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..))]
         every: u64,
     },
+    /// Write the mean of policy checkpoints of one shape (weight averaging) as one ONNX
+    /// policy file, without a value output.
+    Average {
+        /// The policy file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// The checkpoints to average (ONNX files of one run).
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+    },
 }
 
 fn options(a: &PublishArgs) -> anyhow::Result<RunOptions> {
@@ -293,6 +303,10 @@ fn run_command(command: Command) -> anyhow::Result<()> {
                 }
                 print!("{}", trainer::metrics::win_table(&run, every)?);
             }
+        }
+        Command::Average { out, inputs } => {
+            let n = trainer::onnx::average(&inputs, &out)?;
+            println!("{}: the mean of {n} policies", out.display());
         }
     }
     Ok(())

@@ -188,6 +188,32 @@ pub fn import(bytes: &[u8]) -> anyhow::Result<(Meta, anyhow::Result<DenseMlp>)> 
     Ok((meta, mlp))
 }
 
+/// Writes to `out` the mean of the policies of the files `inputs` ([`DenseMlp::mean`]:
+/// weight averaging of a run's checkpoints), with their metadata, which must agree. The
+/// file has no value output. Returns the number of networks averaged.
+pub fn average(inputs: &[std::path::PathBuf], out: &Path) -> anyhow::Result<usize> {
+    let mut meta = None;
+    let mut nets = Vec::new();
+    for path in inputs {
+        let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+        let (m, mlp) = import(&bytes).with_context(|| format!("{}", path.display()))?;
+        let mlp = mlp.with_context(|| format!("{}", path.display()))?;
+        match meta {
+            None => meta = Some(m),
+            Some(first) if first != m => bail!(
+                "{} has metadata {m:?}, the first file {first:?}",
+                path.display()
+            ),
+            Some(_) => {}
+        }
+        nets.push(mlp);
+    }
+    let meta = meta.ok_or_else(|| anyhow!("no policy files to average"))?;
+    let mean = DenseMlp::mean(&nets).map_err(|e| anyhow!(e))?;
+    write(out, &mean, None, meta)?;
+    Ok(nets.len())
+}
+
 /// [`DenseMlp::check_finite`], then `policy::check_on_samples` with the MLP's own
 /// inference: the refusals of `policy::Policy::from_bytes`, for the policies the trainer
 /// plays without tract.
@@ -406,6 +432,54 @@ mod tests {
         }
         // And back into plain weights.
         assert_eq!(import_policy(&bytes).unwrap(), policy);
+    }
+
+    #[test]
+    fn average_writes_the_mean_policy_and_refuses_files_that_disagree() {
+        let dir = tempfile::tempdir().unwrap();
+        let nets: Vec<DenseMlp> = (0..3)
+            .map(|s| random_net(&[N, 8, NUM_ACTIONS], s))
+            .collect();
+        let paths: Vec<_> = nets
+            .iter()
+            .enumerate()
+            .map(|(i, n)| {
+                let p = dir.path().join(format!("games_{i}.onnx"));
+                write(&p, n, None, BOARD).unwrap();
+                p
+            })
+            .collect();
+        let out = dir.path().join("mean.onnx");
+        assert_eq!(average(&paths, &out).unwrap(), 3);
+        let (meta, mean) = import(&std::fs::read(&out).unwrap()).unwrap();
+        assert_eq!(meta, BOARD);
+        let mean = mean.unwrap();
+        let want = (nets[0].layers[1].weight[7]
+            + nets[1].layers[1].weight[7]
+            + nets[2].layers[1].weight[7])
+            / 3.0;
+        assert!((mean.layers[1].weight[7] - want).abs() < 1e-6);
+        assert_eq!(DenseMlp::mean(&[nets[1].clone()]).unwrap(), nets[1]);
+
+        let wide = dir.path().join("wide.onnx");
+        write(&wide, &random_net(&[N, 9, NUM_ACTIONS], 4), None, BOARD).unwrap();
+        let err = average(&[paths[0].clone(), wide], &out).unwrap_err();
+        assert!(
+            format!("{err:#}").contains("network 1 has layers"),
+            "{err:#}"
+        );
+        let filtered = dir.path().join("filtered.onnx");
+        let meta = Meta {
+            action_filter: true,
+            ..BOARD
+        };
+        write(&filtered, &nets[0], None, meta).unwrap();
+        let err = average(&[paths[0].clone(), filtered.clone()], &out).unwrap_err();
+        assert!(
+            format!("{err:#}").contains("filtered.onnx has metadata"),
+            "{err:#}"
+        );
+        assert!(average(&[], &out).is_err());
     }
 
     #[test]
