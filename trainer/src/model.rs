@@ -102,6 +102,18 @@ impl DenseMlp {
         Ok(())
     }
 
+    /// The same network reading `inputs` values (at least [`DenseMlp::inputs`]): the
+    /// values after its own have zero weights, so it computes what it computed.
+    pub fn with_inputs(mut self, inputs: usize) -> DenseMlp {
+        if let Some(first) = self.layers.first_mut() {
+            if inputs > first.d_in {
+                first.weight.resize(inputs * first.d_out, 0.0);
+                first.d_in = inputs;
+            }
+        }
+        self
+    }
+
     /// The element-wise mean of networks of one shape: stochastic weight averaging of a
     /// run's last checkpoints (`trainer average`). An error names the first network whose
     /// shape differs from the first's.

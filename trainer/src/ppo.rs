@@ -548,8 +548,13 @@ impl Learner {
         let bytes = std::fs::read(file).with_context(|| format!("reading {}", file.display()))?;
         let (meta, mlp) = crate::onnx::import(&bytes)
             .with_context(|| format!("the policy file {}", file.display()))?;
-        let mlp = mlp.with_context(|| format!("the policy file {}", file.display()))?;
-        if meta.layout != self.layout || mlp.widths() != self.policy.net.widths() {
+        let mut mlp = mlp.with_context(|| format!("the policy file {}", file.display()))?;
+        // A policy of a layout this run's rows begin with computes the same function here
+        // with zero weights on the values after its own.
+        if meta.layout != self.layout && self.layout.extends(meta.layout) {
+            mlp = mlp.with_inputs(self.layout.row_len());
+        }
+        if !self.layout.extends(meta.layout) || mlp.widths() != self.policy.net.widths() {
             bail!(
                 "the policy in {} reads the {} layout with widths {:?}; this run's networks \
                  read {} with widths {:?}: the file must be of a run with the same [model]",
@@ -892,5 +897,33 @@ mod tests {
         let mut wider = Learner::new(&cfg, Layout::Egocentric, &[32], &[8], 2, 1);
         let err = format!("{:#}", wider.load(dir.path()).unwrap_err());
         assert!(err.contains("widths"), "{err}");
+    }
+
+    #[test]
+    fn a_start_policy_of_a_shorter_layout_computes_the_same_on_longer_rows() {
+        let cfg = PpoConfig::default();
+        let (short, long) = (Layout::EgocentricMemory, Layout::EgocentricMemoryBombers);
+        let a = Learner::new(&cfg, short, &[16], &[8], 1, 1);
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("start.onnx");
+        let meta = policy::Meta {
+            layout: short,
+            action_filter: false,
+        };
+        crate::onnx::write(&file, &a.policy.net, None, meta).unwrap();
+        let mut b = Learner::new(&cfg, long, &[16], &[8], 2, 1);
+        b.load_policy(&file).unwrap();
+        assert_eq!(b.policy.net.inputs(), long.row_len());
+        let rows = crate::model::tests::game_rows(long, 3, 20);
+        for row in rows.chunks_exact(long.row_len()) {
+            let mut row = row.to_vec();
+            *row.last_mut().unwrap() = 1.0;
+            let want = a.policy.net.forward_dense(&row[..short.row_len()]);
+            assert_eq!(b.policy.net.forward_dense(&row), want);
+        }
+        // Rows that do not begin with the file's are refused.
+        let mut board = Learner::new(&cfg, Layout::Board, &[16], &[8], 2, 1);
+        let err = format!("{:#}", board.load_policy(&file).unwrap_err());
+        assert!(err.contains("egocentric_memory layout"), "{err}");
     }
 }

@@ -131,6 +131,10 @@ pub const MEMORY_SCALARS: [&str; 4] = [
 ];
 /// Steps after which a sighting counts as old (its age scalar stops growing at 1).
 pub const MEMORY_AGE_SCALE: f32 = 100.0;
+/// The scalar a [`Layout::EgocentricMemoryBombers`] row ends with: 1 from the first
+/// observation this game that showed an enemy standing on a bomb (laying one), else 0.
+/// SmartSimple-NoBomb and Static never set it; SmartSimple and PPO policies soon do.
+pub const BOMBERS_SCALAR: &str = "enemy_bombed";
 
 /// How an observation becomes a row: the layout a policy was trained on, named in its
 /// ONNX file's metadata under [`LAYOUT_KEY`] (a file without it is [`Layout::Board`], the
@@ -155,6 +159,10 @@ pub enum Layout {
     /// ([`MESSAGE_VALUES`]: each word one-hot over the vocabulary; all zero for silence
     /// (`[0, 0]`) and in games without a radio).
     EgocentricMemoryMessage,
+    /// [`Layout::EgocentricMemory`], then [`BOMBERS_SCALAR`]: whether the enemies were
+    /// seen laying a bomb this game, so that one policy can tell the opponents that never
+    /// bomb from those that do (docs/trainer.md, issue 21 part 2).
+    EgocentricMemoryBombers,
 }
 
 /// Values of a row's message block: [`RADIO_NUM_WORDS`] words, each one-hot over
@@ -162,16 +170,17 @@ pub enum Layout {
 pub const MESSAGE_VALUES: usize = RADIO_NUM_WORDS * RADIO_VOCAB_SIZE as usize;
 
 /// The ONNX metadata key naming a policy's [`Layout`] (`board`, `egocentric`,
-/// `egocentric_memory` or `egocentric_memory_message`).
+/// `egocentric_memory`, `egocentric_memory_message` or `egocentric_memory_bombers`).
 pub const LAYOUT_KEY: &str = "pommerman.features";
 
 impl Layout {
     /// Every layout, for messages and tests.
-    pub const ALL: [Layout; 4] = [
+    pub const ALL: [Layout; 5] = [
         Layout::Board,
         Layout::Egocentric,
         Layout::EgocentricMemory,
         Layout::EgocentricMemoryMessage,
+        Layout::EgocentricMemoryBombers,
     ];
 
     /// Values per row.
@@ -183,6 +192,7 @@ impl Layout {
                 Layout::Egocentric.row_len() + MEMORY_SLOTS * MEMORY_SCALARS.len()
             }
             Layout::EgocentricMemoryMessage => Layout::EgocentricMemory.row_len() + MESSAGE_VALUES,
+            Layout::EgocentricMemoryBombers => Layout::EgocentricMemory.row_len() + 1,
         }
     }
 
@@ -190,8 +200,28 @@ impl Layout {
     pub const fn uses_memory(self) -> bool {
         matches!(
             self,
-            Layout::EgocentricMemory | Layout::EgocentricMemoryMessage
+            Layout::EgocentricMemory
+                | Layout::EgocentricMemoryMessage
+                | Layout::EgocentricMemoryBombers
         )
+    }
+
+    /// Whether every row of this layout begins with a whole row of `other`: a policy of
+    /// `other` is one of this layout with zero weights on the values after it.
+    pub const fn extends(self, other: Layout) -> bool {
+        self as u8 == other as u8
+            || matches!(
+                (self, other),
+                (
+                    Layout::EgocentricMemory
+                        | Layout::EgocentricMemoryMessage
+                        | Layout::EgocentricMemoryBombers,
+                    Layout::Egocentric
+                ) | (
+                    Layout::EgocentricMemoryMessage | Layout::EgocentricMemoryBombers,
+                    Layout::EgocentricMemory
+                )
+            )
     }
 
     /// Whether rows of this layout end with the teammate's words ([`MESSAGE_VALUES`]).
@@ -210,6 +240,7 @@ impl Layout {
             Layout::Egocentric => "egocentric",
             Layout::EgocentricMemory => "egocentric_memory",
             Layout::EgocentricMemoryMessage => "egocentric_memory_message",
+            Layout::EgocentricMemoryBombers => "egocentric_memory_bombers",
         }
     }
 
@@ -231,9 +262,10 @@ impl Layout {
     pub const fn side(self) -> usize {
         match self {
             Layout::Board => PLANE_SIDE,
-            Layout::Egocentric | Layout::EgocentricMemory | Layout::EgocentricMemoryMessage => {
-                EGO_SIDE
-            }
+            Layout::Egocentric
+            | Layout::EgocentricMemory
+            | Layout::EgocentricMemoryMessage
+            | Layout::EgocentricMemoryBombers => EGO_SIDE,
         }
     }
 
@@ -287,6 +319,13 @@ impl Layout {
         if self.reads_messages() {
             let block = self.row_len() - MESSAGE_VALUES;
             write_message(obs, &mut out[block..]);
+        }
+        if matches!(self, Layout::EgocentricMemoryBombers) {
+            let bombed = obs
+                .enemies
+                .iter()
+                .any(|e| e.agent_seat().is_some_and(|seat| memory.bombed(seat)));
+            out[self.row_len() - 1] = bombed as u8 as f32;
         }
     }
 
@@ -735,6 +774,77 @@ mod tests {
             row[ego.row_len()..],
             [0.0; 12],
             "no enemy in view at the start"
+        );
+    }
+
+    #[test]
+    fn the_bombers_layout_ends_with_whether_an_enemy_was_seen_laying_a_bomb() {
+        let bombers = Layout::EgocentricMemoryBombers;
+        let mem = Layout::EgocentricMemory;
+        assert_eq!(bombers.row_len(), mem.row_len() + 1);
+        assert!(bombers.extends(mem) && bombers.extends(Layout::Egocentric));
+        assert!(!mem.extends(bombers) && !bombers.extends(Layout::Board));
+        let game = Game::new(Config::team()).unwrap();
+        let mut rng = rand::rngs::SmallRng::seed_from_u64(8);
+        let (mut games_set, mut steps_unset) = (0, 0);
+        for seed in 0..8 {
+            let mut state: State = game.new_initial_state(seed);
+            let (mut m1, mut m2) = (Memory::new(), Memory::new());
+            let mut row = vec![f32::NAN; bombers.row_len()];
+            let mut plain = vec![f32::NAN; mem.row_len()];
+            // Seat 0's own count, from the true state: an enemy alive on a bomb it laid,
+            // on a cell seat 0 sees.
+            let mut seen_bombing = false;
+            loop {
+                let obs = state.observation(0);
+                for seat in [1, 3] {
+                    let a = state.agents[seat];
+                    let on_own_bomb = state
+                        .bombs
+                        .iter()
+                        .any(|b| b.position == a.position && b.bomber as usize == seat);
+                    if a.alive && on_own_bomb && obs.board.get(a.position) == Item::agent(seat) {
+                        seen_bombing = true;
+                    }
+                }
+                bombers.featurize_remembering(&obs, &mut m1, &mut row);
+                mem.featurize_remembering(&obs, &mut m2, &mut plain);
+                assert_eq!(
+                    row[..mem.row_len()],
+                    plain[..],
+                    "the memory row is unchanged"
+                );
+                let want = seen_bombing as u8 as f32;
+                assert_eq!(
+                    row[mem.row_len()],
+                    want,
+                    "seed {seed}, step {}",
+                    obs.step_count
+                );
+                steps_unset += (!seen_bombing) as usize;
+                let mut actions = [Action::Stop; 4];
+                for a in &mut actions {
+                    *a = ALL_ACTIONS[rng.random_range(0..ALL_ACTIONS.len())];
+                }
+                // Enemies that never bomb are never taken for bombers.
+                if seed % 2 == 1 && actions[1] == Action::Bomb {
+                    actions[1] = Action::Stop;
+                }
+                if seed % 2 == 1 && actions[3] == Action::Bomb {
+                    actions[3] = Action::Stop;
+                }
+                if state.step(&actions).done || !state.agents[0].alive {
+                    break;
+                }
+            }
+            if seed % 2 == 1 {
+                assert!(!seen_bombing, "seed {seed}: the enemies never bombed");
+            }
+            games_set += seen_bombing as usize;
+        }
+        assert!(
+            games_set > 0 && steps_unset > 0,
+            "{games_set} games, {steps_unset} steps"
         );
     }
 

@@ -1,5 +1,5 @@
 //! What one observer remembers between its observations: where each other agent was last
-//! seen, and when. Under partial observability an enemy that walks out of the 9×9 view
+//! seen, and when, and which agents it saw laying a bomb. Under partial observability an enemy that walks out of the 9×9 view
 //! vanishes from the observation; the [`crate::Layout::EgocentricMemory`]
 //! features give the policy this memory so it can go back for it.
 //!
@@ -24,6 +24,10 @@ pub struct Sighting {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Memory {
     seen: [Option<Sighting>; MAX_AGENTS],
+    /// Bit `seat`: the agent in `seat` was seen standing on a bomb this game. Only the
+    /// agent that laid a bomb can stand on it (others cannot walk onto one; a kick moves
+    /// the bomb on), so this is "seen laying a bomb".
+    bombers: u8,
     /// The step of the last observation, to notice a new game (the step count goes back).
     last_step: Option<u32>,
 }
@@ -33,12 +37,14 @@ impl Memory {
     pub const fn new() -> Memory {
         Memory {
             seen: [None; MAX_AGENTS],
+            bombers: 0,
             last_step: None,
         }
     }
 
-    /// Takes in `obs`: every agent on its board is seen where it stands now, and agents no
-    /// longer alive are forgotten. An observation from an earlier step than the last one
+    /// Takes in `obs`: every agent on its board is seen where it stands now (and as a
+    /// bomber when it stands on a bomb), and agents no longer alive are forgotten (not
+    /// their bombs). An observation from an earlier step than the last one
     /// starts a new game and clears the memory first.
     pub fn observe(&mut self, obs: &Observation) {
         if self.last_step.is_some_and(|s| obs.step_count < s) {
@@ -54,6 +60,11 @@ impl Memory {
                 });
             }
         }
+        for b in &obs.bombs {
+            if let Some(seat) = obs.board.get(b.position).agent_seat() {
+                self.bombers |= 1 << seat;
+            }
+        }
         for (seat, s) in self.seen.iter_mut().enumerate() {
             if !obs.alive.contains(&rules::Item::agent(seat)) {
                 *s = None;
@@ -64,6 +75,11 @@ impl Memory {
     /// Where and when the agent in `seat` was last seen alive, if ever.
     pub fn last_seen(&self, seat: usize) -> Option<Sighting> {
         self.seen.get(seat).copied().flatten()
+    }
+
+    /// Whether the agent in `seat` was seen laying a bomb this game.
+    pub fn bombed(&self, seat: usize) -> bool {
+        seat < MAX_AGENTS && self.bombers & (1 << seat) != 0
     }
 }
 
