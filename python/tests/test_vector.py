@@ -20,7 +20,7 @@ def run(env, steps, seed=0):
 
 def test_shapes_and_layouts():
     rows = dict(feature_layouts())
-    for features in ("egocentric", "egocentric_memory", "board"):
+    for features in ("egocentric", "egocentric_memory", "egocentric_memory_bombers", "board"):
         env = pommer.VecEnv(8, "team", opponents="random", features=features)
         f = env.reset()
         assert f.shape == (8, 2, rows[features]) and f.dtype == np.float32
