@@ -557,7 +557,8 @@ impl Learner {
         if !self.layout.extends(meta.layout) || mlp.widths() != self.policy.net.widths() {
             bail!(
                 "the policy in {} reads the {} layout with widths {:?}; this run's networks \
-                 read {} with widths {:?}: the file must be of a run with the same [model]",
+                 read {} with widths {:?}: the file must be of a run with the same [model] \
+                 (or of a layout this run's rows begin with)",
                 file.display(),
                 meta.layout.name(),
                 mlp.widths(),

@@ -1,10 +1,11 @@
-//! The policies shipped in `policies/`: `agent0.onnx` and `hunter.onnx` (trained) and
+//! The policies shipped in `policies/`: `agent0.onnx`, `hunter.onnx` and
+//! `hunter_bombers.onnx` (trained) and
 //! `ppo18.onnx` (their PPO-18 opponent). Each loads as the server loads policies, at the version the server gives it,
 //! with the layout and action filter its metadata names; its greedy actions on the
 //! reference's observations are the pinned ones, by the crate's `PolicyAgent`, by a batch
 //! inference filtered and argmaxed here, and by the server run from the repository root
-//! (its default `--policies ./policies`), which hosts them as `ppo:agent0`, `ppo:hunter`
-//! and `ppo:ppo18` (and sampled, `+sample`).
+//! (its default `--policies ./policies`), which hosts them as `ppo:agent0`, `ppo:hunter`,
+//! `ppo:hunter_bombers` and `ppo:ppo18` (and sampled, `+sample`).
 
 use agents::Agent;
 use features::Layout;
@@ -31,7 +32,7 @@ struct Shipped {
     greedy: &'static str,
 }
 
-const SHIPPED: [Shipped; 3] = [
+const SHIPPED: [Shipped; 4] = [
     Shipped {
         file: "agent0",
         version: "19e965bb6fef7189",
@@ -45,6 +46,13 @@ const SHIPPED: [Shipped; 3] = [
         layout: Layout::EgocentricMemory,
         action_filter: true,
         greedy: "41321234132351324335352513523124413241325224114212524343541343",
+    },
+    Shipped {
+        file: "hunter_bombers",
+        version: "59223457567616b5",
+        layout: Layout::EgocentricMemoryBombers,
+        action_filter: true,
+        greedy: "45522234132351324332342413523144453241323224144212525342331343",
     },
     Shipped {
         file: "ppo18",
