@@ -185,19 +185,20 @@ impl Mlp {
 
     /// Writes the ONNX file to `path`, creating its directory.
     pub fn write(&self, path: &Path) -> std::io::Result<()> {
-        if let Some(dir) = path.parent() {
-            std::fs::create_dir_all(dir)?;
-        }
-        std::fs::write(path, self.to_bytes())
+        write_creating_dir(path, &self.to_bytes())
     }
 
     /// Writes [`Mlp::to_tract_bytes`] to `path`, creating its directory.
     pub fn write_tract(&self, path: &Path) -> std::io::Result<()> {
-        if let Some(dir) = path.parent() {
-            std::fs::create_dir_all(dir)?;
-        }
-        std::fs::write(path, self.to_tract_bytes())
+        write_creating_dir(path, &self.to_tract_bytes())
     }
+}
+
+fn write_creating_dir(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    std::fs::write(path, bytes)
 }
 
 /// The index of the largest value (the first of equals), as a greedy policy picks.

@@ -113,42 +113,6 @@ impl DenseMlp {
         }
         self
     }
-
-    /// The element-wise mean of networks of one shape: stochastic weight averaging of a
-    /// run's last checkpoints (`trainer average`). An error names the first network whose
-    /// shape differs from the first's.
-    pub fn mean(nets: &[DenseMlp]) -> Result<DenseMlp, String> {
-        let (first, rest) = nets.split_first().ok_or("no networks to average")?;
-        let shape = |n: &DenseMlp| -> Vec<(usize, usize)> {
-            n.layers.iter().map(|l| (l.d_in, l.d_out)).collect()
-        };
-        let mut sum = first.clone();
-        for (i, n) in rest.iter().enumerate() {
-            if shape(n) != shape(first) {
-                return Err(format!(
-                    "network {} has layers {:?}, the first {:?}",
-                    i + 1,
-                    shape(n),
-                    shape(first)
-                ));
-            }
-            for (acc, l) in sum.layers.iter_mut().zip(&n.layers) {
-                acc.weight
-                    .iter_mut()
-                    .zip(&l.weight)
-                    .for_each(|(a, b)| *a += b);
-                acc.bias.iter_mut().zip(&l.bias).for_each(|(a, b)| *a += b);
-            }
-        }
-        let scale = 1.0 / nets.len() as f32;
-        for l in &mut sum.layers {
-            l.weight
-                .iter_mut()
-                .chain(l.bias.iter_mut())
-                .for_each(|v| *v *= scale);
-        }
-        Ok(sum)
-    }
 }
 
 #[cfg(test)]

@@ -124,6 +124,30 @@ impl DenseMlp {
             }
         }
     }
+
+    /// The element-wise mean of networks of one shape: stochastic weight averaging of a
+    /// run's last checkpoints (`trainer average`). An error names the first network whose
+    /// widths differ from the first's.
+    pub fn mean(nets: &[DenseMlp]) -> Result<DenseMlp, String> {
+        let (first, rest) = nets.split_first().ok_or("no networks to average")?;
+        let mut sum = first.clone();
+        for (i, n) in rest.iter().enumerate() {
+            if n.widths() != first.widths() {
+                return Err(format!(
+                    "network {} has layers of widths {:?}, the first {:?}",
+                    i + 1,
+                    n.widths(),
+                    first.widths()
+                ));
+            }
+            sum.add(n);
+        }
+        let scale = 1.0 / nets.len() as f32;
+        for t in sum.tensors_mut() {
+            t.iter_mut().for_each(|v| *v *= scale);
+        }
+        Ok(sum)
+    }
 }
 
 /// The activations of one forward pass over a slice of a minibatch, kept for the backward

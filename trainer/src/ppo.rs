@@ -551,7 +551,7 @@ impl Learner {
         let mut mlp = mlp.with_context(|| format!("the policy file {}", file.display()))?;
         // A policy of a layout this run's rows begin with computes the same function here
         // with zero weights on the values after its own.
-        if meta.layout != self.layout && self.layout.extends(meta.layout) {
+        if self.layout.extends(meta.layout) {
             mlp = mlp.with_inputs(self.layout.row_len());
         }
         if !self.layout.extends(meta.layout) || mlp.widths() != self.policy.net.widths() {

@@ -134,7 +134,7 @@ pub const MEMORY_AGE_SCALE: f32 = 100.0;
 /// The scalar a [`Layout::EgocentricMemoryBombers`] row ends with: 1 from the first
 /// observation this game that showed an enemy standing on a bomb (laying one), else 0.
 /// SmartSimple-NoBomb and Static never set it; SmartSimple and PPO policies soon do.
-pub const BOMBERS_SCALAR: &str = "enemy_bombed";
+pub const BOMBERS_SCALARS: [&str; 1] = ["enemy_bombed"];
 
 /// How an observation becomes a row: the layout a policy was trained on, named in its
 /// ONNX file's metadata under [`LAYOUT_KEY`] (a file without it is [`Layout::Board`], the
@@ -159,7 +159,7 @@ pub enum Layout {
     /// ([`MESSAGE_VALUES`]: each word one-hot over the vocabulary; all zero for silence
     /// (`[0, 0]`) and in games without a radio).
     EgocentricMemoryMessage,
-    /// [`Layout::EgocentricMemory`], then [`BOMBERS_SCALAR`]: whether the enemies were
+    /// [`Layout::EgocentricMemory`], then [`BOMBERS_SCALARS`]: whether the enemies were
     /// seen laying a bomb this game, so that one policy can tell the opponents that never
     /// bomb from those that do (docs/trainer.md, issue 21 part 2).
     EgocentricMemoryBombers,
@@ -183,16 +183,18 @@ impl Layout {
         Layout::EgocentricMemoryBombers,
     ];
 
-    /// Values per row.
+    /// Values per row: its [base](Layout::base)'s, then its own.
     pub const fn row_len(self) -> usize {
-        match self {
+        let own = match self {
             Layout::Board => NUM_FEATURES,
             Layout::Egocentric => NUM_PLANES * EGO_CELLS + NUM_SCALARS + EGO_SCALARS.len(),
-            Layout::EgocentricMemory => {
-                Layout::Egocentric.row_len() + MEMORY_SLOTS * MEMORY_SCALARS.len()
-            }
-            Layout::EgocentricMemoryMessage => Layout::EgocentricMemory.row_len() + MESSAGE_VALUES,
-            Layout::EgocentricMemoryBombers => Layout::EgocentricMemory.row_len() + 1,
+            Layout::EgocentricMemory => MEMORY_SLOTS * MEMORY_SCALARS.len(),
+            Layout::EgocentricMemoryMessage => MESSAGE_VALUES,
+            Layout::EgocentricMemoryBombers => BOMBERS_SCALARS.len(),
+        };
+        match self.base() {
+            Some(base) => base.row_len() + own,
+            None => own,
         }
     }
 
@@ -206,22 +208,22 @@ impl Layout {
         )
     }
 
+    /// The layout whose whole row each row of this one begins with, the values after it
+    /// appended ([`Layout::row_len`] adds them up); none for the first layouts.
+    const fn base(self) -> Option<Layout> {
+        match self {
+            Layout::Board | Layout::Egocentric => None,
+            Layout::EgocentricMemory => Some(Layout::Egocentric),
+            Layout::EgocentricMemoryMessage | Layout::EgocentricMemoryBombers => {
+                Some(Layout::EgocentricMemory)
+            }
+        }
+    }
+
     /// Whether every row of this layout begins with a whole row of `other`: a policy of
     /// `other` is one of this layout with zero weights on the values after it.
-    pub const fn extends(self, other: Layout) -> bool {
-        self as u8 == other as u8
-            || matches!(
-                (self, other),
-                (
-                    Layout::EgocentricMemory
-                        | Layout::EgocentricMemoryMessage
-                        | Layout::EgocentricMemoryBombers,
-                    Layout::Egocentric
-                ) | (
-                    Layout::EgocentricMemoryMessage | Layout::EgocentricMemoryBombers,
-                    Layout::EgocentricMemory
-                )
-            )
+    pub fn extends(self, other: Layout) -> bool {
+        std::iter::successors(Some(self), |l| l.base()).any(|l| l == other)
     }
 
     /// Whether rows of this layout end with the teammate's words ([`MESSAGE_VALUES`]).

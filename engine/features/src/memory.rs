@@ -1,7 +1,8 @@
 //! What one observer remembers between its observations: where each other agent was last
-//! seen, and when, and which agents it saw laying a bomb. Under partial observability an enemy that walks out of the 9×9 view
-//! vanishes from the observation; the [`crate::Layout::EgocentricMemory`]
-//! features give the policy this memory so it can go back for it.
+//! seen, and when, and which agents it saw laying a bomb. Under partial observability an
+//! enemy that walks out of the 9×9 view vanishes from the observation; the
+//! [`crate::Layout::EgocentricMemory`] features give the policy this memory so it can go
+//! back for it.
 //!
 //! A [`Memory`] is a small `Copy` value (no allocation), built only from what the observer
 //! was shown: no hidden state of the game leaks into it.
