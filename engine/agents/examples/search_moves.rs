@@ -1,6 +1,7 @@
 //! The `search` agent's time per move: plays Team games of two `search` agents (seats 0
 //! and 2) against two SmartSimple, timing every move of the searchers, and prints the
-//! distribution (p50, p99, max), the rollouts per move and the moves cut short.
+//! distribution (p50, p99, max), the rollouts per move, the time per simulated step and
+//! the moves cut short.
 //!
 //!     cargo run --release --example search_moves -- GAMES SEARCH_MS
 
@@ -16,7 +17,7 @@ fn main() {
     let ms: u32 = args.next().map_or(50, |a| a.parse().expect("SEARCH_MS"));
     let game = Game::new(Config::team()).expect("the Team config");
     let mut times = Vec::new();
-    let (mut rollouts, mut moves, mut cut) = (0, 0, 0);
+    let (mut rollouts, mut moves, mut cut, mut steps) = (0, 0, 0, 0);
     for g in 0..games {
         let seed = game_seed(7, g);
         let mut searchers = [SearchAgent::new(ms, seed), SearchAgent::new(ms, seed + 1)];
@@ -51,16 +52,18 @@ fn main() {
             rollouts += st.rollouts;
             moves += st.moves;
             cut += st.cut_short;
+            steps += st.steps;
         }
     }
     times.sort_by(f64::total_cmp);
     let at = |p: f64| times[((times.len() - 1) as f64 * p).round() as usize];
     println!(
-        "search_ms {ms}: {} moves in {games} games; per move p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms; {:.0} rollouts per move; {cut} cut short",
+        "search_ms {ms}: {} moves in {games} games; per move p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms; {:.0} rollouts per move; {:.2} µs per simulated step; {cut} cut short",
         times.len(),
         at(0.5),
         at(0.99),
         times[times.len() - 1],
-        rollouts as f64 / moves.max(1) as f64
+        rollouts as f64 / moves.max(1) as f64,
+        times.iter().sum::<f64>() * 1e3 / steps.max(1) as f64
     );
 }

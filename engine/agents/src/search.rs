@@ -56,6 +56,13 @@ const STILL: u32 = 20;
 /// What a first move one step nearer the enemies (see [`SearchAgent::to_target`]) is
 /// worth: the pressure that keeps the agent after a passive opponent.
 const APPROACH: f64 = 0.05;
+/// Bombs further than this from blowing are not judged in a rollout: a move among them
+/// leaves time to get away, and judging every move would cost more than the rollout.
+const SOON: i16 = 5;
+/// What a power picked up is worth in a rollout.
+const POWER: f64 = 0.05;
+/// What a wood burnt is worth in a rollout (and a first move that lays a bomb beside it).
+const WOOD: f64 = 0.04;
 /// The moves a rollout's random moves draw from (a random bomb is mostly a blunder).
 const MOVES: [Action; 5] = [
     Action::Stop,
@@ -96,7 +103,15 @@ pub struct SearchAgent {
     /// For how many observations in a row each agent was seen on the same cell: one that
     /// stands still long is modelled standing still.
     still: [u32; MAX_AGENTS],
-    /// This move's targets: the enemies in view, or where they were last seen.
+    /// The step (plus one) at which each cell was last in view; 0 where never.
+    seen_at: Vec<u32>,
+    /// Whether this game's first observation was seen (see [`SearchAgent::remember`]).
+    started: bool,
+    /// Where the agent stood and what it played at its last move, to tell when a move
+    /// bounced off another agent moving into the same cell.
+    last: Option<(Position, Action)>,
+    /// This move's targets: the enemies in view, or where they were last seen, or, when
+    /// every such place was seen empty since, the cells longest out of view.
     targets: Vec<Position>,
     /// Steps from each cell to the nearest target, through anything but rigid walls (wood
     /// is bombed through); `u16::MAX` where none is reachable.
@@ -128,6 +143,9 @@ impl SearchAgent {
             last_seen: [None; MAX_AGENTS],
             laid: [false; MAX_AGENTS],
             still: [0; MAX_AGENTS],
+            seen_at: Vec::new(),
+            started: false,
+            last: None,
             targets: Vec::new(),
             to_target: Vec::new(),
             root: State::blank(rules::Config::team().rules, 11),
@@ -139,6 +157,11 @@ impl SearchAgent {
         }
     }
 
+    /// The world it believed in at its last move (see [`SearchAgent::plan`]).
+    pub fn believed(&self) -> &State {
+        &self.root
+    }
+
     /// How its searches went so far.
     pub fn stats(&self) -> SearchStats {
         self.stats
@@ -146,20 +169,30 @@ impl SearchAgent {
 
     /// Remembers what is in view, and the blast of the bombs other agents just laid.
     fn remember(&mut self, obs: &Observation) {
-        if self.memory.size() != obs.board.size() {
+        if !self.started || obs.step_count == 0 || self.memory.size() != obs.board.size() {
+            // A new game: nothing seen yet, and every agent where the game starts it.
+            self.reset();
+            self.started = true;
             self.memory = unseen(obs.board.size());
-        }
-        if self.last_seen.iter().all(Option::is_none) {
-            // A new game: every agent is where the game starts it.
+            self.seen_at.clear();
+            self.seen_at.resize(obs.board.cells().len(), 0);
             let starts =
                 rules::boardgen::start_positions(obs.board.size(), obs.game_type.num_agents());
             for (seen, &p) in self.last_seen.iter_mut().zip(&starts) {
                 *seen = Some(p);
             }
         }
-        for (m, &c) in self.memory.cells_mut().iter_mut().zip(obs.board.cells()) {
+        let now = obs.step_count + 1;
+        for ((m, at), &c) in self
+            .memory
+            .cells_mut()
+            .iter_mut()
+            .zip(&mut self.seen_at)
+            .zip(obs.board.cells())
+        {
             if c != Item::Fog as u8 {
                 *m = c;
+                *at = now;
             }
         }
         for b in &obs.bombs {
@@ -185,11 +218,14 @@ impl SearchAgent {
             }
         }
         for (seat, seen) in self.last_seen.iter_mut().enumerate() {
-            if !obs.alive.contains(&Item::agent(seat)) {
+            // Forgotten when dead, or when the place is in view and the agent is not.
+            let stale = seen.is_some_and(|p| obs.board.get(p) != Item::Fog && !in_view[seat]);
+            if stale || !obs.alive.contains(&Item::agent(seat)) {
                 *seen = None;
             }
         }
-        // The enemies in view, else where the living ones were last seen.
+        // The enemies in view, else where the living ones were last seen, else (all those
+        // places seen empty since) the cells out of view longest: where to look for them.
         let living: arrayvec::ArrayVec<usize, 3> = obs
             .enemies
             .iter()
@@ -201,6 +237,25 @@ impl SearchAgent {
         for &s in &living {
             if in_view[s] || !any_in_view {
                 self.targets.extend(self.last_seen[s]);
+            }
+        }
+        if self.targets.is_empty() && !living.is_empty() {
+            let open = |i: usize| self.memory.cells()[i] != Item::Rigid as u8;
+            let cells = 0..self.seen_at.len();
+            if let Some(oldest) = cells
+                .clone()
+                .filter(|&i| open(i))
+                .map(|i| self.seen_at[i])
+                .min()
+            {
+                let size = obs.board.size();
+                self.targets.extend(
+                    cells
+                        .filter(|&i| open(i) && self.seen_at[i] == oldest)
+                        .map(|i| {
+                            Position::new((i / size as usize) as u8, (i % size as usize) as u8)
+                        }),
+                );
             }
         }
     }
@@ -273,7 +328,7 @@ impl SearchAgent {
         // Bits of the observer's side, to tell a kill from an enemy's own mistake (a model
         // of SimpleAgent blows itself up more often than the opponents this plays).
         let ours = (1u8 << seat) | team.agent_seat().map_or(0, |t| 1 << t);
-        let start = Snapshot::of(&self.sim, seat);
+        let mut held = Holdings::of(&self.sim, seat);
         let mut score = 0.0;
         let mut weight = 1.0;
         let mut steps = 0;
@@ -298,12 +353,26 @@ impl SearchAgent {
                     self.models[s].act(&self.obs)
                 };
             }
+            if t > 0 && self.sim.agents[seat].alive {
+                // The observer's later moves are its own, and it never plays a definitely
+                // suicidal one (SimpleAgent may stand on its own bomb until it blows): a
+                // model that dies after its bombs would make every bomb look worse than
+                // waiting.
+                actions[seat] = safe_move(&self.sim, seat, actions[seat]);
+            }
             let before = self.sim.agents;
             let from = self.sim.agents[seat].position;
             // The game's end is not looked at: agents out of view are not in the world,
             // so it would end when the last enemy in view dies, not when the game does.
             forward::step(&mut self.sim, &actions);
             steps += 1;
+            if t == 0 && first == Action::Bomb {
+                // Wood is worth burning now rather than later, as a step nearer is: a
+                // rollout that waits and bombs next step scores nearly the same, and the
+                // agent would wait forever.
+                let me = &self.sim.agents[seat];
+                score += WOOD * f64::from(wood_in_blast(&self.sim.board, from, me.blast_strength));
+            }
             if t == 0 {
                 // The pressure: a first move towards the enemies is worth a little.
                 let d = |p: Position| i32::from(self.to_target[self.sim.board.index(p)].min(999));
@@ -328,49 +397,136 @@ impl SearchAgent {
             if !self.sim.agents[seat].alive {
                 break;
             }
+            let now = Holdings::of(&self.sim, seat);
+            score += weight * now.gain_since(&held);
+            held = now;
             weight *= GAMMA;
         }
         if self.sim.agents[seat].alive {
-            score += weight * start.progress(&self.sim, seat, &self.targets);
+            score += weight * nearness(&self.sim, seat, &self.targets);
         }
         (score, steps)
     }
 }
 
-/// What the observer has at a rollout's start, to score what it gained by the end.
-struct Snapshot {
+/// What the observer holds at one step of a rollout, to pay for what it gains in the
+/// step it gains it (paid later, a gain would be worth as much after a wait as at once, and
+/// the agent would wait).
+#[derive(Clone, Copy)]
+struct Holdings {
     wood: u32,
-    ammo: u8,
+    /// Ammo, counting its bombs on the board (laying one is not a loss).
+    bombs: u32,
     blast: u8,
     kick: bool,
 }
 
-impl Snapshot {
-    fn of(s: &State, seat: usize) -> Snapshot {
+impl Holdings {
+    fn of(s: &State, seat: usize) -> Holdings {
         let a = &s.agents[seat];
-        Snapshot {
+        let laid = s
+            .bombs
+            .iter()
+            .filter(|b| usize::from(b.bomber) == seat)
+            .count();
+        Holdings {
             wood: wood(&s.board),
-            ammo: a.ammo,
+            bombs: u32::from(a.ammo) + laid as u32,
             blast: a.blast_strength,
             kick: a.can_kick,
         }
     }
 
-    /// The small rewards of a rollout that ends with the observer alive: powers gained,
-    /// wood burnt, and nearness to the nearest of `targets` (the enemies, see
-    /// [`SearchAgent::remember`]: the pressure that turns ties against passive opponents
-    /// into wins).
-    fn progress(&self, s: &State, seat: usize, targets: &[Position]) -> f64 {
-        let a = &s.agents[seat];
-        let powers = f64::from(a.ammo.saturating_sub(self.ammo))
-            + f64::from(a.blast_strength.saturating_sub(self.blast))
-            + if a.can_kick && !self.kick { 1.0 } else { 0.0 };
-        let burnt = f64::from(self.wood.saturating_sub(wood(&s.board)));
-        let nearest = targets.iter().map(|t| t.manhattan(a.position)).min();
-        let size = f64::from(s.board.size());
-        let near = nearest.map_or(0.0, |d| 1.0 - f64::from(d) / (2.0 * size));
-        0.05 * powers + 0.04 * burnt + 0.2 * near
+    /// What was gained since `earlier`: [`POWER`] per power picked up, [`WOOD`] per wood
+    /// burnt.
+    fn gain_since(&self, earlier: &Holdings) -> f64 {
+        let powers = self.bombs.saturating_sub(earlier.bombs)
+            + u32::from(self.blast.saturating_sub(earlier.blast))
+            + u32::from(self.kick && !earlier.kick);
+        POWER * f64::from(powers) + WOOD * f64::from(earlier.wood.saturating_sub(self.wood))
     }
+}
+
+/// How near the observer ends a rollout to the nearest of `targets` (the enemies, see
+/// [`SearchAgent::remember`]), 0..0.2: the pressure that turns ties against passive
+/// opponents into wins.
+fn nearness(s: &State, seat: usize, targets: &[Position]) -> f64 {
+    let at = s.agents[seat].position;
+    let nearest = targets.iter().map(|t| t.manhattan(at)).min();
+    let size = f64::from(s.board.size());
+    nearest.map_or(0.0, |d| 0.2 * (1.0 - f64::from(d) / (2.0 * size)))
+}
+
+/// `action`, unless it is definitely suicidal for `seat` in `state`: then the first of
+/// SimpleAgent's fallbacks (Stop, Left, Right, Up, Down) that is not, as SmartSimple plays.
+fn safe_move(state: &State, seat: usize, action: Action) -> Action {
+    if out_of_reach(state, seat, action) {
+        return action;
+    }
+    let mut judge = safety::Judge::in_world(state.clone(), seat);
+    if !judge.is_suicidal(action) {
+        return action;
+    }
+    [
+        Action::Stop,
+        Action::Left,
+        Action::Right,
+        Action::Up,
+        Action::Down,
+    ]
+    .into_iter()
+    .find(|&a| a != action && !judge.is_suicidal(a))
+    .unwrap_or(action)
+}
+
+/// Whether `action` (not Bomb) keeps `seat` where no flame burns and no still bomb about to
+/// blow (within [`SOON`] steps) could reach: then the judge (which plays the bombs' future)
+/// need not be asked. Most of a rollout's moves are such.
+fn out_of_reach(state: &State, seat: usize, action: Action) -> bool {
+    if action == Action::Bomb {
+        return false;
+    }
+    let from = state.agents[seat].position;
+    let to = from.step(action, state.board.size()).unwrap_or(from);
+    let reach = |b: &rules::Bomb, c: Position| {
+        let (dr, dc) = (
+            b.position.row.abs_diff(c.row),
+            b.position.col.abs_diff(c.col),
+        );
+        let arm = (dr == 0 && dc < b.blast_strength) || (dc == 0 && dr < b.blast_strength);
+        b.life <= SOON && arm
+    };
+    state
+        .flames
+        .iter()
+        .all(|f| f.position != from && f.position != to)
+        && state
+            .bombs
+            .iter()
+            .all(|b| b.moving.is_none() && b.position != to && !reach(b, from) && !reach(b, to))
+}
+
+/// The wood a bomb of `strength` at `at` would burn: the first wood on each of its four
+/// arms, if no rigid wall stands before it.
+fn wood_in_blast(board: &Board, at: Position, strength: u8) -> u32 {
+    let mut n = 0;
+    for dir in [Action::Up, Action::Down, Action::Left, Action::Right] {
+        let mut p = at;
+        for _ in 1..strength {
+            let Some(q) = p.step(dir, board.size()) else {
+                break;
+            };
+            match board.get(q) {
+                Item::Wood => {
+                    n += 1;
+                    break;
+                }
+                Item::Rigid => break,
+                _ => p = q,
+            }
+        }
+    }
+    n
 }
 
 /// A board of `size` never seen.
@@ -384,8 +540,32 @@ fn wood(b: &Board) -> u32 {
     b.cells().iter().filter(|&&c| c == Item::Wood as u8).count() as u32
 }
 
-impl Agent for SearchAgent {
-    fn act(&mut self, obs: &Observation) -> Action {
+/// What one move's search found: each candidate action with its rollouts' mean score
+/// and how many rollouts it got, in action order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    pub candidates: Vec<(Action, f64, u32)>,
+    /// What it went after: the enemies in view, else where the living ones were last seen.
+    pub targets: Vec<Position>,
+}
+
+impl Plan {
+    /// The action to play: the best mean; of equals, the first in action order.
+    pub fn best(&self) -> Action {
+        let mut best = 0;
+        for (i, c) in self.candidates.iter().enumerate().skip(1) {
+            if c.2 > 0 && c.1 > self.candidates[best].1 {
+                best = i;
+            }
+        }
+        self.candidates[best].0
+    }
+}
+
+impl SearchAgent {
+    /// Searches one move from `obs` (remembering what it shows, as [`Agent::act`] does)
+    /// and returns what the search found for every candidate.
+    pub fn plan(&mut self, obs: &Observation) -> Plan {
         let started = Instant::now();
         self.remember(obs);
         self.world(obs);
@@ -398,15 +578,18 @@ impl Agent for SearchAgent {
         if candidates.is_empty() {
             candidates = ALL_ACTIONS.to_vec();
         }
-        self.stats.moves += 1;
-        if candidates.len() == 1 {
-            return candidates[0];
+        if self.bounced(obs) && candidates.len() > 1 && self.rng.random_bool(0.5) {
+            // Two agents that move into one cell both stay put, and two searchers that
+            // want the same cell would bounce forever: each gives way at random.
+            let again = self.last.map(|(_, a)| a);
+            candidates.retain(|&c| Some(c) != again);
         }
+        self.stats.moves += 1;
         let mut total = vec![0.0f64; candidates.len()];
         let mut tries = vec![0u32; candidates.len()];
         let mut spent = 0u64;
         let mut n = 0u32;
-        while spent < self.budget {
+        while candidates.len() > 1 && spent < self.budget {
             if started.elapsed() > self.guard {
                 self.stats.cut_short += 1;
                 break;
@@ -433,18 +616,44 @@ impl Agent for SearchAgent {
         }
         self.stats.rollouts += u64::from(n);
         self.stats.steps += spent;
-        // The best mean; of equals, the first in action order.
-        let mut best = 0;
-        for i in 1..candidates.len() {
-            let mean = |i: usize| total[i] / f64::from(tries[i].max(1));
-            if tries[i] > 0 && mean(i) > mean(best) {
-                best = i;
-            }
-        }
-        candidates[best]
+        let plan = Plan {
+            candidates: candidates
+                .into_iter()
+                .zip(total.iter().zip(&tries))
+                .map(|(a, (&t, &k))| (a, t / f64::from(k.max(1)), k))
+                .collect(),
+            targets: self.targets.clone(),
+        };
+        self.last = Some((obs.position, plan.best()));
+        plan
+    }
+
+    /// Whether the last move was a step into a free cell that did not happen: it bounced
+    /// off an agent stepping into the same cell.
+    fn bounced(&self, obs: &Observation) -> bool {
+        let Some((from, action)) = self.last else {
+            return false;
+        };
+        let free = |q: Position| {
+            matches!(
+                obs.board.get(q),
+                Item::Passage | Item::ExtraBomb | Item::IncrRange | Item::Kick
+            )
+        };
+        obs.position == from
+            && action.is_move()
+            && from.step(action, obs.board.size()).is_some_and(free)
+    }
+}
+
+impl Agent for SearchAgent {
+    fn act(&mut self, obs: &Observation) -> Action {
+        self.plan(obs).best()
     }
 
     fn reset(&mut self) {
+        self.started = false;
+        self.last = None;
         self.memory.cells_mut().fill(Item::Fog as u8);
         self.blast = [2; MAX_AGENTS];
         self.seen_bombs.clear();
@@ -532,5 +741,135 @@ mod tests {
         let blocked = safety::suicidal_actions(&obs);
         assert_eq!(blocked.iter().filter(|&&b| !b).count(), 1, "{blocked:?}");
         assert_eq!(SearchAgent::new(2, 1).act(&obs), Action::Right);
+    }
+
+    fn team(rows: &[&str]) -> State {
+        let mut s = State::from_picture(Config::team().rules, rows).unwrap();
+        s.step_count = 5;
+        s
+    }
+
+    /// Agent 0 in a dead end at (1,1) with wood below it (the only way to the enemy at
+    /// (9,1)) and a way out to the right.
+    fn dead_end_beside_wood() -> State {
+        team(&[
+            "###########",
+            "#0...######",
+            "#+#########",
+            "#.#########",
+            "#.#########",
+            "#.#########",
+            "#.#########",
+            "#.#########",
+            "#.#########",
+            "#1#########",
+            "###########",
+        ])
+    }
+
+    #[test]
+    fn beside_wood_on_the_way_it_bombs_now_rather_than_waits() {
+        let state = dead_end_beside_wood();
+        let obs = state.observation(0);
+        for seed in 0..4 {
+            let plan = SearchAgent::new(10, seed).plan(&obs);
+            assert_eq!(plan.best(), Action::Bomb, "seed {seed}: {plan:?}");
+        }
+    }
+
+    #[test]
+    fn a_modelled_move_into_its_own_blast_is_replaced_by_a_way_out() {
+        let mut state = dead_end_beside_wood();
+        state.add_bomb(Position::new(1, 1), 0, 3, 3);
+        // Standing on its bomb (reach 2, three steps left) kills; three steps right do not.
+        assert_eq!(safe_move(&state, 0, Action::Stop), Action::Right);
+        assert!(!out_of_reach(&state, 0, Action::Right));
+        // Far from any bomb, a move is kept without asking the judge.
+        let mut far = dead_end_beside_wood();
+        far.add_bomb(Position::new(9, 1), 1, 2, 2);
+        assert!(out_of_reach(&far, 0, Action::Right));
+        assert_eq!(safe_move(&far, 0, Action::Right), Action::Right);
+        // Laying a bomb is always judged, and kept when there is a way out.
+        assert!(!out_of_reach(&far, 0, Action::Bomb));
+        assert_eq!(safe_move(&far, 0, Action::Bomb), Action::Bomb);
+    }
+
+    #[test]
+    fn an_enemy_not_where_it_was_last_seen_is_looked_for_where_the_agent_has_not_looked() {
+        let rows = [
+            "...........",
+            ".0...1.....",
+            "...........",
+            "...........",
+            "...........",
+            "...........",
+            "...........",
+            "...........",
+            "...........",
+            "...........",
+            "...........",
+        ];
+        let mut state = team(&rows);
+        let mut me = SearchAgent::new(1, 1);
+        me.plan(&state.observation(0));
+        assert_eq!(me.targets, vec![Position::new(1, 5)], "the enemy in view");
+        // It moves out of view; the cell where it stood is in view and empty.
+        state.board.set(Position::new(1, 5), Item::Passage);
+        state.place_agent(1, Position::new(1, 9));
+        state.step_count += 1;
+        let plan = me.plan(&state.observation(0));
+        assert!(!plan.targets.is_empty());
+        for t in &plan.targets {
+            assert!(
+                t.row > 5 || t.col > 5,
+                "{t:?} was in view: {:?}",
+                plan.targets
+            );
+        }
+        assert!(
+            plan.targets.contains(&Position::new(1, 9)),
+            "{:?}",
+            plan.targets
+        );
+    }
+
+    #[test]
+    fn a_move_that_bounced_is_given_up_at_random() {
+        // Agent 0 stepped right last move and is still where it was, the cell free.
+        let state = team(&[
+            "...........",
+            ".0.........",
+            "...........",
+            "...........",
+            "...........",
+            ".........1.",
+            "...........",
+            "...........",
+            "...........",
+            "...........",
+            "...........",
+        ]);
+        let obs = state.observation(0);
+        let mut gave_way = 0;
+        for seed in 0..16 {
+            let mut me = SearchAgent::new(1, seed);
+            me.plan(&obs);
+            me.last = Some((Position::new(1, 1), Action::Right));
+            assert!(me.bounced(&obs));
+            let plan = me.plan(&obs);
+            if plan.candidates.iter().all(|c| c.0 != Action::Right) {
+                gave_way += 1;
+                assert_ne!(plan.best(), Action::Right);
+            }
+        }
+        assert!(
+            (2..=14).contains(&gave_way),
+            "gave way {gave_way} of 16 times"
+        );
+        // A move that happened did not bounce.
+        let mut me = SearchAgent::new(1, 1);
+        me.plan(&obs);
+        me.last = Some((Position::new(1, 0), Action::Right));
+        assert!(!me.bounced(&obs));
     }
 }
