@@ -8,11 +8,13 @@
 //! saw stand still long stand still in its rollouts. Then, for each action that is not
 //! definitely suicidal ([`crate::safety`]), it plays rollouts of [`DEPTH`] steps in that
 //! world: its first action fixed, every agent (itself afterwards included) played by
-//! SimpleAgent with its own random stream, and scores how each rollout went
-//! ([`score`]: deaths and kills, discounted by when they happen; at the end, powers
-//! gained, wood burnt and nearness to the nearest enemy, so that against a passive
-//! opponent it presses on rather than waits out a tie). Rollouts go to the actions by UCB1
-//! until the move's budget of simulated steps is spent; it plays the best mean.
+//! SimpleAgent with its own random stream, its own later moves through SmartSimple's
+//! filter, and scores how each rollout went: deaths and kills, powers gained and wood
+//! burnt, each discounted by when it happens; a first step nearer the enemy or a first
+//! bomb beside wood; and at the end nearness to the nearest enemy, so that against a
+//! passive opponent it presses on rather than waits out a tie. Rollouts go to the actions
+//! by UCB1 until the move's budget of simulated steps is spent; it plays the best mean
+//! ([`SearchAgent::plan`] shows them all).
 //!
 //! The budget is counted in simulated steps ([`STEPS_PER_MS`] per millisecond of
 //! `--search-ms`), so a move is a function of the observation and the agent's seed alone;
