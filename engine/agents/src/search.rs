@@ -250,13 +250,10 @@ impl SearchAgent {
                 .map(|i| self.seen_at[i])
                 .min()
             {
-                let size = obs.board.size();
                 self.targets.extend(
                     cells
                         .filter(|&i| open(i) && self.seen_at[i] == oldest)
-                        .map(|i| {
-                            Position::new((i / size as usize) as u8, (i % size as usize) as u8)
-                        }),
+                        .map(|i| self.memory.position(i)),
                 );
             }
         }
@@ -414,7 +411,6 @@ impl SearchAgent {
 /// What the observer holds at one step of a rollout, to pay for what it gains in the
 /// step it gains it (paid later, a gain would be worth as much after a wait as at once, and
 /// the agent would wait).
-#[derive(Clone, Copy)]
 struct Holdings {
     wood: u32,
     /// Ammo, counting its bombs on the board (laying one is not a loss).
@@ -460,7 +456,7 @@ fn nearness(s: &State, seat: usize, targets: &[Position]) -> f64 {
 }
 
 /// `action`, unless it is definitely suicidal for `seat` in `state`: then the first of
-/// SimpleAgent's fallbacks (Stop, Left, Right, Up, Down) that is not, as SmartSimple plays.
+/// SimpleAgent's fallbacks ([`crate::smart::FALLBACK`]) that is not, as SmartSimple plays.
 fn safe_move(state: &State, seat: usize, action: Action) -> Action {
     if out_of_reach(state, seat, action) {
         return action;
@@ -469,16 +465,10 @@ fn safe_move(state: &State, seat: usize, action: Action) -> Action {
     if !judge.is_suicidal(action) {
         return action;
     }
-    [
-        Action::Stop,
-        Action::Left,
-        Action::Right,
-        Action::Up,
-        Action::Down,
-    ]
-    .into_iter()
-    .find(|&a| a != action && !judge.is_suicidal(a))
-    .unwrap_or(action)
+    crate::smart::FALLBACK
+        .into_iter()
+        .find(|&a| a != action && !judge.is_suicidal(a))
+        .unwrap_or(action)
 }
 
 /// Whether `action` (not Bomb) keeps `seat` where no flame burns and no still bomb about to
@@ -547,7 +537,8 @@ fn wood(b: &Board) -> u32 {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plan {
     pub candidates: Vec<(Action, f64, u32)>,
-    /// What it went after: the enemies in view, else where the living ones were last seen.
+    /// What it went after: the enemies in view, else where the living ones were last seen,
+    /// else the cells longest out of view (see [`SearchAgent::remember`]).
     pub targets: Vec<Position>,
 }
 

@@ -9,7 +9,7 @@ use rules::observation::Observation;
 
 /// The order in which SimpleAgent considers moves when nothing else decides (its random
 /// fallback's list): the fallbacks tried after its own choice.
-const FALLBACK: [Action; 5] = [
+pub(crate) const FALLBACK: [Action; 5] = [
     Action::Stop,
     Action::Left,
     Action::Right,
