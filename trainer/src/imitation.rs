@@ -7,6 +7,7 @@
 //! indices) are never trained on.
 
 use crate::config::ImitationConfig;
+use crate::model::folded_inputs;
 use crate::ppo::Learner;
 use crate::rollout::LEARNING_SEATS;
 use crate::store::RowStore;
@@ -115,7 +116,7 @@ fn record_game(game: &Game, layout: Layout, seed: u64, keep: f64, dense: &mut [f
             if LEARNING_SEATS.contains(&seat) {
                 if keep >= 1.0 || rng.random::<f64>() < keep {
                     layout.featurize_remembering(&obs, &mut memories[seat], dense);
-                    samples.rows.push_dense(dense);
+                    samples.rows.push_dense(dense, folded_inputs(layout));
                     samples.actions.push(actions[seat].id());
                 } else if layout.uses_memory() {
                     // Steps not kept still go into the memory, as they do in play.

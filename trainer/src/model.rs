@@ -7,6 +7,9 @@
 //!
 //! Weights are stored `[d_in, d_out]` row-major (ONNX `Gemm` without `transB`).
 
+use features::Layout;
+use std::ops::Range;
+
 /// Actions a policy scores (Stop, Up, Down, Left, Right, Bomb).
 pub const NUM_ACTIONS: usize = 6;
 
@@ -35,21 +38,37 @@ pub struct SparseRow {
 impl SparseRow {
     /// Refills this row from a dense one (reusing its storage).
     pub fn set(&mut self, dense: &[f32]) {
+        self.set_except(dense, 0..0);
+    }
+
+    /// [`SparseRow::set`], leaving out the values of `unread` (the inputs whose weights a
+    /// network has folded elsewhere: [`folded_inputs`]).
+    pub fn set_except(&mut self, dense: &[f32], unread: Range<usize>) {
         self.index.clear();
         self.value.clear();
-        // Most of a row is zero: runs of eight zeros are passed over in one comparison.
-        for (k, chunk) in dense.chunks(8).enumerate() {
-            if chunk.iter().all(|&v| v == 0.0) {
-                continue;
-            }
-            for (j, &v) in chunk.iter().enumerate() {
-                if v != 0.0 {
-                    self.index.push((k * 8 + j) as u16);
-                    self.value.push(v);
-                }
-            }
-        }
+        let end = unread.end.min(dense.len());
+        let start = unread.start.min(end);
+        self.extend(&dense[..start], 0);
+        self.extend(&dense[end..], end);
     }
+
+    /// Appends the non-zero values of `dense`, whose first value is input `base`.
+    fn extend(&mut self, dense: &[f32], base: usize) {
+        policy::sparse::for_each_nonzero(dense, base, |i, v| {
+            self.index.push(i as u16);
+            self.value.push(v);
+        });
+    }
+}
+
+/// The inputs of `layout` that the trainer's networks never read: the `on_board` plane,
+/// which on every cell is the sum of the cell planes ([`features::CELL_PLANES`]), so its
+/// first-layer weights fold into theirs ([`DenseMlp::fold_on_board`]) and the function is
+/// the same. Rows leave them out: a third fewer non-zero values in the egocentric rows, so
+/// a third less first-layer work in the rollouts and the update. Exported files keep
+/// the layout's contract: their `on_board` weights are 0.
+pub fn folded_inputs(layout: Layout) -> Range<usize> {
+    layout.plane_inputs(features::ON_BOARD_PLANE)
 }
 
 impl DenseMlp {
@@ -102,6 +121,46 @@ impl DenseMlp {
         Ok(())
     }
 
+    /// Moves the first layer's `on_board` weights into those of the cell planes at the same
+    /// cell and zeroes them: the same function on every row `layout` writes (on each cell
+    /// `on_board` is the sum of the cell planes), which then need not carry the plane
+    /// ([`folded_inputs`]). A network that has been folded stays so in training, as rows
+    /// without the plane give its weights no gradient.
+    pub fn fold_on_board(&mut self, layout: Layout) {
+        let Some(first) = self.layers.first_mut() else {
+            return;
+        };
+        let d_out = first.d_out;
+        let on_board = folded_inputs(layout);
+        for (cell, from) in on_board.clone().enumerate() {
+            for plane in features::CELL_PLANES {
+                let to = layout.plane_inputs(plane).start + cell;
+                for o in 0..d_out {
+                    first.weight[to * d_out + o] += first.weight[from * d_out + o];
+                }
+            }
+        }
+        self.clear_inputs(on_board);
+    }
+
+    /// Whether any first-layer weight of the `on_board` plane is not 0 (the network reads
+    /// the plane: it has not been [folded](DenseMlp::fold_on_board)).
+    pub fn reads_on_board(&self, layout: Layout) -> bool {
+        self.layers.first().is_some_and(|first| {
+            let r = folded_inputs(layout);
+            first.weight[r.start * first.d_out..r.end * first.d_out]
+                .iter()
+                .any(|&w| w != 0.0)
+        })
+    }
+
+    /// Sets the first-layer weights of `inputs` to 0.
+    pub fn clear_inputs(&mut self, inputs: Range<usize>) {
+        if let Some(first) = self.layers.first_mut() {
+            first.weight[inputs.start * first.d_out..inputs.end * first.d_out].fill(0.0);
+        }
+    }
+
     /// The same network reading `inputs` values (at least [`DenseMlp::inputs`]): the
     /// values after its own have zero weights, so it computes what it computed.
     pub fn with_inputs(mut self, inputs: usize) -> DenseMlp {
@@ -125,6 +184,47 @@ pub(crate) mod tests {
     /// A network of `widths` with weights drawn from `seed`.
     pub(crate) fn random_net(widths: &[usize], seed: u64) -> DenseMlp {
         DenseMlp::init(widths, &mut rand::rngs::SmallRng::seed_from_u64(seed))
+    }
+
+    #[test]
+    fn a_folded_network_computes_the_same_without_reading_on_board() {
+        let layout = Layout::EgocentricMemoryBombers;
+        let net = random_net(&[layout.row_len(), 24, 16, NUM_ACTIONS], 3);
+        let folded = {
+            let mut f = net.clone();
+            f.fold_on_board(layout);
+            f
+        };
+        assert!(net.reads_on_board(layout));
+        assert!(!folded.reads_on_board(layout));
+        let f = layout.row_len();
+        let rows = game_rows(layout, 5, 60);
+        let (mut full, mut short) = (SparseRow::default(), SparseRow::default());
+        let mut scratch = crate::nn::Scratch::default();
+        let (mut left_out, mut kept) = (0, 0);
+        for row in rows.chunks_exact(f) {
+            full.set(row);
+            short.set_except(row, folded_inputs(layout));
+            left_out += full.index.len() - short.index.len();
+            kept += short.index.len();
+            let mut want = [0.0; NUM_ACTIONS];
+            net.forward(&full.index, &full.value, &mut scratch, &mut want);
+            let mut got = [0.0; NUM_ACTIONS];
+            folded.forward(&short.index, &short.value, &mut scratch, &mut got);
+            for (g, w) in got.iter().zip(&want) {
+                assert!((g - w).abs() < 1e-4 * (1.0 + w.abs()), "{got:?} {want:?}");
+            }
+            // On the full row the folded network reads zeros: the same bits.
+            let mut again = [0.0; NUM_ACTIONS];
+            folded.forward(&full.index, &full.value, &mut scratch, &mut again);
+            assert_eq!(again, got);
+        }
+        // The plane was a large part of each row.
+        assert!(left_out * 3 > kept, "left out {left_out}, kept {kept}");
+        // Folding is the identity on a folded network.
+        let mut twice = folded.clone();
+        twice.fold_on_board(layout);
+        assert_eq!(twice, folded);
     }
 
     /// Feature rows (in `layout`) from a random Team game.

@@ -327,42 +327,87 @@ impl Adam {
     }
 }
 
-/// Whether this CPU runs the AVX2 + FMA build of the loops.
-#[cfg(target_arch = "x86_64")]
-fn wide() -> bool {
-    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+/// The widest build of the loops this CPU runs.
+#[derive(Clone, Copy, PartialEq)]
+enum Width {
+    Baseline,
+    /// AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    /// AVX-512 and FMA: a 128-wide row of gradients fits in 8 registers, so the first
+    /// layer's scatter keeps it there instead of reloading it for every input.
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+}
+
+impl Width {
+    fn detect() -> Width {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let fma = std::arch::is_x86_feature_detected!("fma");
+            if fma && std::arch::is_x86_feature_detected!("avx512f") {
+                return Width::Avx512;
+            }
+            if fma && std::arch::is_x86_feature_detected!("avx2") {
+                return Width::Avx2;
+            }
+        }
+        Width::Baseline
+    }
 }
 
 /// The outputs of `net` for rows `idx` of `rows`, kept in `tape` (see [`Tape::outputs`]).
 pub fn forward(net: &DenseMlp, rows: &RowStore, idx: &[usize], tape: &mut Tape) {
-    #[cfg(target_arch = "x86_64")]
-    if wide() {
-        // SAFETY: the CPU has AVX2 and FMA, checked just above.
-        return unsafe { forward_wide(net, rows, idx, tape) };
+    match Width::detect() {
+        Width::Baseline => forward_in::<false>(net, rows, idx, tape),
+        // SAFETY: `detect` chose these only where the CPU has the features.
+        #[cfg(target_arch = "x86_64")]
+        Width::Avx2 => unsafe { forward_avx2(net, rows, idx, tape) },
+        #[cfg(target_arch = "x86_64")]
+        Width::Avx512 => unsafe { forward_avx512(net, rows, idx, tape) },
     }
-    forward_in::<false>(net, rows, idx, tape)
 }
 
 /// Accumulates into `grads` the gradients of the loss whose output gradients are in
 /// `tape.d_cur`, for the rows of the last [`forward`] on `tape`.
 fn backward(net: &DenseMlp, rows: &RowStore, idx: &[usize], tape: &mut Tape, grads: &mut DenseMlp) {
-    #[cfg(target_arch = "x86_64")]
-    if wide() {
-        // SAFETY: the CPU has AVX2 and FMA, checked just above.
-        return unsafe { backward_wide(net, rows, idx, tape, grads) };
+    match Width::detect() {
+        Width::Baseline => backward_in::<false>(net, rows, idx, tape, grads),
+        // SAFETY: `detect` chose these only where the CPU has the features.
+        #[cfg(target_arch = "x86_64")]
+        Width::Avx2 => unsafe { backward_avx2(net, rows, idx, tape, grads) },
+        #[cfg(target_arch = "x86_64")]
+        Width::Avx512 => unsafe { backward_avx512(net, rows, idx, tape, grads) },
     }
-    backward_in::<false>(net, rows, idx, tape, grads)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn forward_wide(net: &DenseMlp, rows: &RowStore, idx: &[usize], tape: &mut Tape) {
+unsafe fn forward_avx2(net: &DenseMlp, rows: &RowStore, idx: &[usize], tape: &mut Tape) {
+    forward_in::<true>(net, rows, idx, tape)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,fma")]
+unsafe fn forward_avx512(net: &DenseMlp, rows: &RowStore, idx: &[usize], tape: &mut Tape) {
     forward_in::<true>(net, rows, idx, tape)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn backward_wide(
+unsafe fn backward_avx2(
+    net: &DenseMlp,
+    rows: &RowStore,
+    idx: &[usize],
+    tape: &mut Tape,
+    grads: &mut DenseMlp,
+) {
+    backward_in::<true>(net, rows, idx, tape, grads)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,fma")]
+unsafe fn backward_avx512(
     net: &DenseMlp,
     rows: &RowStore,
     idx: &[usize],
@@ -548,7 +593,7 @@ mod tests {
                     dense[rng.random_range(0..inputs)] = rng.random_range(-1.5..1.5);
                 }
             }
-            rows.push_dense(&dense);
+            rows.push_dense(&dense, 0..0);
         }
         (net, rows, inputs)
     }

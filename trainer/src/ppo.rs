@@ -317,13 +317,33 @@ impl Learner {
             w.push(out);
             w
         };
-        let policy = DenseMlp::init(&widths(policy_hidden, NUM_ACTIONS), &mut rng);
-        let value = DenseMlp::init(&widths(value_hidden, 1), &mut rng);
+        let mut policy = DenseMlp::init(&widths(policy_hidden, NUM_ACTIONS), &mut rng);
+        let mut value = DenseMlp::init(&widths(value_hidden, 1), &mut rng);
+        policy.fold_on_board(layout);
+        value.fold_on_board(layout);
         Learner {
             policy: Trainable::new(policy, threads),
             value: Trainable::new(value, threads),
             cfg: cfg.clone(),
             layout,
+        }
+    }
+
+    /// The inputs the networks never read, left out of every row they train on
+    /// ([`crate::model::folded_inputs`]).
+    pub fn unread_inputs(&self) -> std::ops::Range<usize> {
+        crate::model::folded_inputs(self.layout)
+    }
+
+    /// Folds a network that reads `on_board` (a file or state of an older trainer, the
+    /// same function after) and forgets its optimizer moments of the plane, which no
+    /// row will move again.
+    fn fold(t: &mut Trainable, layout: Layout) {
+        if t.net.reads_on_board(layout) {
+            t.net.fold_on_board(layout);
+            let on_board = crate::model::folded_inputs(layout);
+            t.adam.m.clear_inputs(on_board.clone());
+            t.adam.v.clear_inputs(on_board);
         }
     }
 
@@ -539,6 +559,8 @@ impl Learner {
         self.policy.adam = policy_adam;
         self.value.net = value;
         self.value.adam = value_adam;
+        Self::fold(&mut self.policy, self.layout);
+        Self::fold(&mut self.value, self.layout);
         Ok(())
     }
 
@@ -567,6 +589,7 @@ impl Learner {
             );
         }
         self.policy.net = mlp;
+        Self::fold(&mut self.policy, self.layout);
         Ok(())
     }
 }
@@ -837,8 +860,8 @@ mod tests {
         let mut sparse = crate::model::SparseRow::default();
         for r in 0..32 {
             let row = &rows[r * f..(r + 1) * f];
-            batch.rows.push_dense(row);
-            sparse.set(row);
+            batch.rows.push_dense(row, learner.unread_inputs());
+            sparse.set_except(row, learner.unread_inputs());
             let mut l = [0.0; NUM_ACTIONS];
             policy0.forward(&sparse.index, &sparse.value, &mut scratch, &mut l);
             let lp = reference::log_softmax(&l.map(|v| v as f64));
@@ -866,6 +889,9 @@ mod tests {
         assert!(stats.value_loss > 0.0);
         let stats = learner.update(&batch, false, lr, &mut rng);
         assert!(stats.approx_kl >= 0.0 && stats.entropy > 0.0);
+        // Rows without on_board leave the folded networks folded.
+        assert!(!learner.policy.net.reads_on_board(Layout::Egocentric));
+        assert!(!learner.value.net.reads_on_board(Layout::Egocentric));
         let policy1 = learner.policy.net.clone();
         let mut mean_logp = |p: &crate::model::DenseMlp| {
             let mut s = 0.0;

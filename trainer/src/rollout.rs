@@ -10,7 +10,7 @@
 //! depend on threads or on a resume.
 
 use crate::curriculum::PAST;
-use crate::model::{DenseMlp, SparseRow, NUM_ACTIONS};
+use crate::model::{folded_inputs, DenseMlp, SparseRow, NUM_ACTIONS};
 use crate::nn::Scratch;
 use crate::onnx::Meta;
 use crate::ppo::Batch;
@@ -22,6 +22,7 @@ use features::reward::{RewardConfig, RewardMode};
 use policy::{Choice, Pick, Policy, Seat};
 use rules::{Action, Config, Game, GameResult, Observation, Outcome, State};
 use serde::Serialize;
+use std::ops::Range;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -45,16 +46,32 @@ pub struct PolicyNet {
 }
 
 enum Net {
-    Mlp(DenseMlp),
+    /// Our MLP, and the inputs its rows leave out (those of `on_board` when the network
+    /// was [folded](DenseMlp::fold_on_board), as the trainer's are; else none).
+    Mlp(DenseMlp, Range<usize>),
     Tract(Policy),
 }
 
 impl PolicyNet {
     /// Our MLP.
     pub fn mlp(net: DenseMlp, meta: Meta) -> PolicyNet {
+        let unread = if net.reads_on_board(meta.layout) {
+            0..0
+        } else {
+            folded_inputs(meta.layout)
+        };
         PolicyNet {
-            net: Net::Mlp(net),
+            net: Net::Mlp(net, unread),
             meta,
+        }
+    }
+
+    /// The inputs this network's rows leave out: a value network recorded beside it reads
+    /// the same rows, so it must not read them either.
+    fn unread(&self) -> Range<usize> {
+        match &self.net {
+            Net::Mlp(_, unread) => unread.clone(),
+            Net::Tract(_) => 0..0,
         }
     }
 
@@ -62,11 +79,13 @@ impl PolicyNet {
     /// with the layout and action filter its metadata names.
     pub fn from_onnx(bytes: &[u8]) -> anyhow::Result<PolicyNet> {
         let (meta, mlp) = crate::onnx::import(bytes)?;
-        let net = match mlp {
-            Ok(m) => Net::Mlp(m),
-            Err(_) => Net::Tract(Policy::from_bytes("ppo-18", bytes)?),
-        };
-        Ok(PolicyNet { net, meta })
+        match mlp {
+            Ok(m) => Ok(PolicyNet::mlp(m, meta)),
+            Err(_) => Ok(PolicyNet {
+                net: Net::Tract(Policy::from_bytes("ppo-18", bytes)?),
+                meta,
+            }),
+        }
     }
 
     /// Loads an ONNX file.
@@ -85,10 +104,15 @@ impl PolicyNet {
         scratch: &mut Scratch,
         out: &mut [f32; NUM_ACTIONS],
     ) -> anyhow::Result<()> {
-        sparse.set(dense);
         match &self.net {
-            Net::Mlp(m) => m.forward(&sparse.index, &sparse.value, scratch, out),
-            Net::Tract(t) => t.score(dense, out)?,
+            Net::Mlp(m, unread) => {
+                sparse.set_except(dense, unread.clone());
+                m.forward(&sparse.index, &sparse.value, scratch, out)
+            }
+            Net::Tract(t) => {
+                sparse.set(dense);
+                t.score(dense, out)?
+            }
         }
         Ok(())
     }
@@ -594,6 +618,13 @@ pub fn play(
         }
     }
     let game = Game::new(config).map_err(|e| anyhow::anyhow!(e))?;
+    // The values are computed on the policy's rows.
+    if let Some(value) = &players.value {
+        let unread = players.policy.unread();
+        if !unread.is_empty() && value.reads_on_board(players.policy.meta.layout) {
+            anyhow::bail!("the value network reads the on_board plane the policy's rows leave out");
+        }
+    }
     let start = Instant::now();
     let next = AtomicUsize::new(0);
     let results: Mutex<Vec<(usize, GameSummary, Option<Batch>)>> =
@@ -669,6 +700,46 @@ mod tests {
             ppo18_pick: Pick::Sample,
             learner_start: None,
         }
+    }
+
+    #[test]
+    fn a_folded_learner_records_rows_without_on_board_and_an_unfolded_value_is_refused() {
+        let mut p = players(4);
+        let layout = p.policy.meta.layout;
+        let mut policy = random_net(&[layout.row_len(), 32, NUM_ACTIONS], 4);
+        let mut value = random_net(&[layout.row_len(), 16, 1], 5);
+        policy.fold_on_board(layout);
+        p.policy = Arc::new(PolicyNet::mlp(policy, p.policy.meta));
+        assert_eq!(p.policy.unread(), folded_inputs(layout));
+        let specs = [GameSpec {
+            index: 3,
+            opponent: "smart_simple".into(),
+        }];
+        let r = RewardConfig::default();
+        let err = play(&specs, 7, &p, &r, 1, PlayOptions::TRAINING)
+            .err()
+            .expect("a value network that reads on_board is refused");
+        assert!(err.to_string().contains("on_board"), "{err}");
+        value.fold_on_board(layout);
+        p.value = Some(Arc::new(value));
+        let (_, batch, _) = play(&specs, 7, &p, &r, 1, PlayOptions::TRAINING).unwrap();
+        assert!(batch.len() > 20);
+        let on_board = folded_inputs(layout);
+        let mut cells = 0;
+        for i in 0..batch.len() {
+            let (index, _) = batch.rows.row(i);
+            assert!(index.iter().all(|&k| !on_board.contains(&(k as usize))));
+            // The cell planes are still there: one per cell of the board in view.
+            cells += index
+                .iter()
+                .filter(|&&k| (k as usize) < layout.plane_inputs(12).start)
+                .count();
+        }
+        assert!(
+            cells >= 25 * batch.len(),
+            "{cells} cell values in {} rows",
+            batch.len()
+        );
     }
 
     #[test]

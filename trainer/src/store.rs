@@ -36,10 +36,11 @@ impl RowStore {
         self.offsets.push(self.index.len());
     }
 
-    /// Appends a dense row.
-    pub fn push_dense(&mut self, row: &[f32]) {
+    /// Appends a dense row, but for its values of `unread` (see
+    /// [`crate::model::folded_inputs`]).
+    pub fn push_dense(&mut self, row: &[f32], unread: std::ops::Range<usize>) {
         for (i, &v) in row.iter().enumerate() {
-            if v != 0.0 {
+            if v != 0.0 && !unread.contains(&i) {
                 self.index.push(i as u16);
                 self.value.push(v);
             }
@@ -91,12 +92,12 @@ mod tests {
         let b = [0.0; 4];
         let c = [2.0, 0.0, 0.0, 3.0];
         let mut s = RowStore::default();
-        s.push_dense(&a);
+        s.push_dense(&a, 0..0);
         let mut sparse = SparseRow::default();
         sparse.set(&b);
         s.push(&sparse);
         let mut t = RowStore::default();
-        t.push_dense(&c);
+        t.push_dense(&c, 0..0);
         s.extend(&t);
         assert_eq!(s.len(), 3);
         let mut out = [9.0; 4];

@@ -21,6 +21,7 @@ use rules::action::{Action, ALL_ACTIONS};
 use rules::config::{Rules, MAX_AGENTS, MAX_CELLS};
 use rules::item::Item;
 use rules::observation::Observation;
+use rules::position::Position;
 use rules::state::{Agent as Bomber, Bomb, Flame, State};
 
 /// Steps looked ahead at most: a bomb's life (9) plus its flames (3), with room for chains
@@ -230,9 +231,22 @@ impl Future {
     /// Plays `s` on (the observer already off the board, everyone standing still) until
     /// no bomb or flame is left, or [`HORIZON`] steps, into `self` (which starts empty).
     fn play(&mut self, s: &mut State) {
+        // The board and bomb places of the step before: while a bomb only ticks down
+        // (most steps of a future), they stay the same and so do the step's cells.
+        let mut before: Option<(rules::board::Board, arrayvec::ArrayVec<Position, KEY_BOMBS>)> =
+            None;
         while self.horizon < HORIZON && (!s.bombs.is_empty() || !s.flames.is_empty()) {
             s.step(&[Action::Stop; MAX_AGENTS]);
             let t = self.horizon;
+            let now = (s.bombs.len() <= KEY_BOMBS)
+                .then(|| (s.board, s.bombs.iter().map(|b| b.position).collect()));
+            if t > 0 && now.is_some() && now == before {
+                self.burning[t] = self.burning[t - 1];
+                self.blocked[t] = self.blocked[t - 1];
+                self.horizon += 1;
+                continue;
+            }
+            before = now;
             let (burning, blocked) = (&mut self.burning[t], &mut self.blocked[t]);
             for (i, &id) in s.board.cells().iter().enumerate() {
                 let class = CELL_CLASS.get(id as usize).copied().unwrap_or(0);

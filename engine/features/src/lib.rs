@@ -76,6 +76,12 @@ pub const NUM_PLANES: usize = PLANES.len();
 pub const NUM_SCALARS: usize = SCALARS.len();
 /// Length of one row: `NUM_PLANES * 121 + NUM_SCALARS`.
 pub const NUM_FEATURES: usize = NUM_PLANES * PLANE_CELLS + NUM_SCALARS;
+/// The planes of what a cell shows: on every cell of the board exactly one of them is 1
+/// (its item, or for an agent whose side it is on), and off the board none is.
+pub const CELL_PLANES: std::ops::Range<usize> = 0..12;
+/// The `on_board` plane: on every cell, the sum of the [`CELL_PLANES`]. A first layer can
+/// thus fold its weights into theirs and never read it (the trainer does).
+pub const ON_BOARD_PLANE: usize = 19;
 
 /// Index of plane `name` (as in [`PLANES`]); for tests and tools.
 pub fn plane_index(name: &str) -> Option<usize> {
@@ -97,7 +103,7 @@ const P_FLAME_LIFE: usize = 12;
 const P_BOMB_BLAST: usize = 13;
 const P_BOMB_LIFE: usize = 14;
 const P_BOMB_MOVING_UP: usize = 15;
-const P_ON_BOARD: usize = 19;
+const P_ON_BOARD: usize = ON_BOARD_PLANE;
 const SCALAR_BASE: usize = NUM_PLANES * PLANE_CELLS;
 
 /// Normalizers: the largest values the reference's rules make common.
@@ -275,6 +281,12 @@ impl Layout {
     pub const fn plane_offset(self, plane: usize, row: usize, col: usize) -> usize {
         let side = self.side();
         plane * side * side + row * side + col
+    }
+
+    /// The offsets in a row of plane `plane`'s cells.
+    pub const fn plane_inputs(self, plane: usize) -> std::ops::Range<usize> {
+        let cells = self.side() * self.side();
+        plane * cells..(plane + 1) * cells
     }
 
     /// Offset in a row of the first scalar.
@@ -546,7 +558,7 @@ mod tests {
                 assert!(out.iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)));
                 for row in 0..PLANE_SIDE {
                     for col in 0..PLANE_SIDE {
-                        let onehot: f32 = (0..=P_ENEMIES)
+                        let onehot: f32 = CELL_PLANES
                             .map(|p| out[p * PLANE_CELLS + row * PLANE_SIDE + col])
                             .sum();
                         let inside = row < size && col < size;
@@ -562,6 +574,36 @@ mod tests {
                 let p = obs.position;
                 assert_eq!(at(&out, "self", p.row as usize, p.col as usize), 1.0);
                 assert_eq!(plane(&out, "self").iter().sum::<f32>(), 1.0);
+            }
+        }
+    }
+
+    /// What lets a first layer fold `on_board` into the cell planes: in every layout and
+    /// window, `on_board` is their sum on every cell.
+    #[test]
+    fn on_board_is_the_sum_of_the_cell_planes_in_every_layout() {
+        for layout in [
+            Layout::Board,
+            Layout::Egocentric,
+            Layout::EgocentricMemoryBombers,
+        ] {
+            let mut out = vec![f32::NAN; layout.row_len()];
+            let cells = layout.plane_inputs(ON_BOARD_PLANE).len();
+            for config in [Config::team(), Config::ffa(), Config::one_vs_one()] {
+                let mut off_board = 0;
+                for obs in random_game(config, 11) {
+                    layout.featurize(&obs, &mut out);
+                    for cell in 0..cells {
+                        let sum: f32 = CELL_PLANES
+                            .map(|p| out[layout.plane_inputs(p).start + cell])
+                            .sum();
+                        let on = out[layout.plane_inputs(ON_BOARD_PLANE).start + cell];
+                        assert_eq!(sum, on, "{layout:?} cell {cell}");
+                        off_board += (on == 0.0) as usize;
+                    }
+                }
+                // The windows reach off the board, so both cases are checked.
+                assert!(layout == Layout::Board || off_board > 0, "{layout:?}");
             }
         }
     }

@@ -107,14 +107,16 @@ impl SparseMlp {
         let d_in = self.layers[0].d_in;
         let n = self.outputs();
         let mut scratch = Scratch::default();
+        let mut input = Vec::new();
         out.reserve(rows.len() / d_in * n);
         for row in rows.chunks_exact(d_in) {
             let start = out.len();
             out.resize(start + n, 0.0);
-            let input = row.iter().enumerate().filter(|(_, &v)| v != 0.0);
+            input.clear();
+            for_each_nonzero(row, 0, |j, v| input.push((j, v)));
             forward(
                 self.layers.iter().map(Layer::view),
-                input.map(|(j, &v)| (j, v)),
+                input.iter().copied(),
                 &mut scratch,
                 &mut out[start..],
             );
@@ -160,12 +162,7 @@ pub fn forward<'a>(
     for layer in layers {
         if !first {
             nz.clear();
-            nz.extend(
-                a.iter()
-                    .enumerate()
-                    .filter(|(_, &v)| v != 0.0)
-                    .map(|(j, &v)| (j, v)),
-            );
+            for_each_nonzero(a, 0, |j, v| nz.push((j, v)));
         }
         first = false;
         b.clear();
@@ -174,6 +171,33 @@ pub fn forward<'a>(
         std::mem::swap(a, b);
     }
     out.copy_from_slice(&a[..out.len()]);
+}
+
+/// Calls `visit(base + j, v)` for each value `v` of `dense` (at `j`) that is not 0, in
+/// order. Rows and hidden activations are mostly zeros, so each run of 16 values becomes a
+/// bit mask of its non-zero ones (one vector comparison) and only the set bits are visited:
+/// several times faster than testing value by value.
+#[inline]
+pub fn for_each_nonzero(dense: &[f32], base: usize, mut visit: impl FnMut(usize, f32)) {
+    let chunks = dense.chunks_exact(16);
+    let tail = chunks.remainder();
+    for (k, chunk) in chunks.enumerate() {
+        let mut mask = chunk
+            .iter()
+            .enumerate()
+            .fold(0u32, |m, (j, &v)| m | (((v != 0.0) as u32) << j));
+        while mask != 0 {
+            let j = mask.trailing_zeros() as usize;
+            mask &= mask - 1;
+            visit(base + k * 16 + j, chunk[j]);
+        }
+    }
+    let at = base + dense.len() - tail.len();
+    for (j, &v) in tail.iter().enumerate() {
+        if v != 0.0 {
+            visit(at + j, v);
+        }
+    }
 }
 
 /// Outputs summed at a time: one block's sums stay in registers while the non-zero inputs
@@ -342,6 +366,36 @@ fn floats(t: &pb::TensorProto) -> Option<Vec<f32>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_nonzeros_are_visited_in_order_whatever_the_length() {
+        // Every length around the 16-value runs, zeros (negative ones too), NaN, tiny values.
+        let pattern = [
+            0.0,
+            1.0,
+            -0.0,
+            0.5,
+            0.0,
+            0.0,
+            f32::NAN,
+            1e-30,
+            0.0,
+            -2.0,
+            0.0,
+        ];
+        for len in 0..50 {
+            let dense: Vec<f32> = (0..len).map(|i| pattern[(i * 7) % pattern.len()]).collect();
+            let mut got = Vec::new();
+            for_each_nonzero(&dense, 100, |j, v| got.push((j, v.to_bits())));
+            let want: Vec<(usize, u32)> = dense
+                .iter()
+                .enumerate()
+                .filter(|(_, &v)| v != 0.0)
+                .map(|(j, &v)| (100 + j, v.to_bits()))
+                .collect();
+            assert_eq!(got, want, "length {len}");
+        }
+    }
 
     fn tensor(name: &str, dims: &[i64], values: &[f32]) -> pb::TensorProto {
         pb::TensorProto {
