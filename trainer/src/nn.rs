@@ -160,6 +160,8 @@ pub struct Tape {
     /// Gradients of the current layer's outputs, and of the layer's below.
     d_cur: Vec<f32>,
     d_prev: Vec<f32>,
+    /// The non-zero activations of the row being summed.
+    nz: Vec<(usize, f32)>,
 }
 
 impl Tape {
@@ -480,10 +482,94 @@ fn relu(x: &mut [f32]) {
     }
 }
 
+/// Outputs handled at a time by [`sum_rows`] and [`scatter_rows`]: a block of sums or of
+/// output gradients stays in registers while the inputs stream their weight rows past,
+/// instead of being loaded and stored again for every input.
+const BLOCK: usize = 64;
+
+/// `y += Σ v W_i` over the inputs `(i, v)` of `inputs` (row `i` of `weight`, `y.len()`
+/// wide): for each output the same multiply-adds in the same order as one [`axpy`] per
+/// input, so the same bits.
+#[inline(always)]
+fn sum_rows<const FMA: bool>(
+    weight: &[f32],
+    inputs: impl Iterator<Item = (usize, f32)> + Clone,
+    y: &mut [f32],
+) {
+    let d_out = y.len();
+    let full = d_out / BLOCK * BLOCK;
+    for o in (0..full).step_by(BLOCK) {
+        let mut acc: [f32; BLOCK] = y[o..o + BLOCK].try_into().expect("a block");
+        for (i, v) in inputs.clone() {
+            let w: &[f32; BLOCK] = weight[i * d_out + o..i * d_out + o + BLOCK]
+                .try_into()
+                .expect("a block");
+            for k in 0..BLOCK {
+                acc[k] = if FMA {
+                    v.mul_add(w[k], acc[k])
+                } else {
+                    v * w[k] + acc[k]
+                };
+            }
+        }
+        y[o..o + BLOCK].copy_from_slice(&acc);
+    }
+    if full < d_out {
+        for (i, v) in inputs {
+            axpy::<FMA>(
+                v,
+                &weight[i * d_out + full..(i + 1) * d_out],
+                &mut y[full..],
+            );
+        }
+    }
+}
+
+/// `G_i += v d` for the inputs `(i, v)` of `inputs` (row `i` of `grad`, `d.len()` wide):
+/// the gradients of a layer's weights for one row, `d` held in registers a block at a
+/// time; the same operations as one [`axpy`] per input.
+#[inline(always)]
+fn scatter_rows<const FMA: bool>(
+    grad: &mut [f32],
+    inputs: impl Iterator<Item = (usize, f32)> + Clone,
+    d: &[f32],
+) {
+    let d_out = d.len();
+    let full = d_out / BLOCK * BLOCK;
+    for o in (0..full).step_by(BLOCK) {
+        let block: [f32; BLOCK] = d[o..o + BLOCK].try_into().expect("a block");
+        for (i, v) in inputs.clone() {
+            let g: &mut [f32; BLOCK] = (&mut grad[i * d_out + o..i * d_out + o + BLOCK])
+                .try_into()
+                .expect("a block");
+            for k in 0..BLOCK {
+                g[k] = if FMA {
+                    v.mul_add(block[k], g[k])
+                } else {
+                    v * block[k] + g[k]
+                };
+            }
+        }
+    }
+    if full < d_out {
+        for (i, v) in inputs {
+            axpy::<FMA>(v, &d[full..], &mut grad[i * d_out + full..(i + 1) * d_out]);
+        }
+    }
+}
+
+/// The non-zero activations `(k, h)` of `x`, into `nz` (reused).
+#[inline(always)]
+fn active(x: &[f32], nz: &mut Vec<(usize, f32)>) {
+    nz.clear();
+    policy::sparse::for_each_nonzero(x, 0, |k, h| nz.push((k, h)));
+}
+
 #[inline(always)]
 fn forward_in<const FMA: bool>(net: &DenseMlp, rows: &RowStore, idx: &[usize], tape: &mut Tape) {
     let n = net.layers.len();
     tape.outs.resize_with(n, Vec::new);
+    let nz = &mut tape.nz;
     for (l, layer) in net.layers.iter().enumerate() {
         let (below, here) = tape.outs.split_at_mut(l);
         let out = &mut here[0];
@@ -498,17 +584,11 @@ fn forward_in<const FMA: bool>(net: &DenseMlp, rows: &RowStore, idx: &[usize], t
                     prefetch(rows, ahead);
                 }
                 let (index, value) = rows.row(idx[r]);
-                for (&i, &v) in index.iter().zip(value) {
-                    let i = i as usize;
-                    axpy::<FMA>(v, &layer.weight[i * layer.d_out..(i + 1) * layer.d_out], y);
-                }
+                let inputs = index.iter().zip(value).map(|(&i, &v)| (i as usize, v));
+                sum_rows::<FMA>(&layer.weight, inputs, y);
             } else {
-                let x = &below[l - 1][r * layer.d_in..(r + 1) * layer.d_in];
-                for (k, &h) in x.iter().enumerate() {
-                    if h != 0.0 {
-                        axpy::<FMA>(h, &layer.weight[k * layer.d_out..(k + 1) * layer.d_out], y);
-                    }
-                }
+                active(&below[l - 1][r * layer.d_in..(r + 1) * layer.d_in], nz);
+                sum_rows::<FMA>(&layer.weight, nz.iter().copied(), y);
             }
             if l + 1 < n {
                 relu(y);
@@ -529,6 +609,7 @@ fn backward_in<const FMA: bool>(
         outs,
         d_cur,
         d_prev,
+        nz,
     } = tape;
     for l in (0..net.layers.len()).rev() {
         let (layer, g) = (&net.layers[l], &mut grads.layers[l]);
@@ -540,17 +621,11 @@ fn backward_in<const FMA: bool>(
                     prefetch(rows, ahead);
                 }
                 let (index, value) = rows.row(idx[r]);
-                for (&i, &v) in index.iter().zip(value) {
-                    let i = i as usize;
-                    axpy::<FMA>(v, d, &mut g.weight[i * d_out..(i + 1) * d_out]);
-                }
+                let inputs = index.iter().zip(value).map(|(&i, &v)| (i as usize, v));
+                scatter_rows::<FMA>(&mut g.weight, inputs, d);
             } else {
-                let x = &outs[l - 1][r * layer.d_in..(r + 1) * layer.d_in];
-                for (k, &h) in x.iter().enumerate() {
-                    if h != 0.0 {
-                        axpy::<FMA>(h, d, &mut g.weight[k * d_out..(k + 1) * d_out]);
-                    }
-                }
+                active(&outs[l - 1][r * layer.d_in..(r + 1) * layer.d_in], nz);
+                scatter_rows::<FMA>(&mut g.weight, nz.iter().copied(), d);
             }
         }
         if l == 0 {

@@ -1,4 +1,5 @@
-//! Agent speed: one `act()` per agent kind on observations of real Team games, and whole
+//! Agent speed: one `act()` per agent kind on observations of real Team games, the action
+//! filter on the same observations, and whole
 //! games of four SimpleAgents, per game and in steps per second.
 //! `cargo bench --workspace --bench agents -- --noplot`.
 
@@ -52,6 +53,15 @@ fn benches(c: &mut Criterion) {
             })
         });
     }
+    // What a policy behind SmartSimple's filter pays per decision, before scoring.
+    let mut i = 0;
+    group.bench_function("action filter (block_suicidal)", |b| {
+        b.iter(|| {
+            i = (i + 1) % obs.len();
+            let mut logits = [0.0f32; 6];
+            black_box(agents::safety::block_suicidal(&obs[i], &mut logits))
+        })
+    });
     group.finish();
 
     let mut group = c.benchmark_group("games");

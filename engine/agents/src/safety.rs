@@ -18,7 +18,7 @@
 //! one is not counted; that is the one way this check is stricter than its definition).
 
 use rules::action::{Action, ALL_ACTIONS};
-use rules::config::{Rules, MAX_AGENTS, MAX_CELLS};
+use rules::config::{Rules, MAX_AGENTS, MAX_BOARD_SIZE, MAX_CELLS};
 use rules::item::Item;
 use rules::observation::Observation;
 use rules::position::Position;
@@ -141,7 +141,7 @@ struct Cells([u64; MAX_CELLS.div_ceil(64)]);
 
 impl Cells {
     #[inline]
-    fn insert(&mut self, i: usize) {
+    const fn insert(&mut self, i: usize) {
         self.0[i / 64] |= 1 << (i % 64);
     }
 
@@ -198,20 +198,35 @@ impl std::ops::BitAnd for Cells {
     }
 }
 
-/// What each item id means to the future: bit 0 burning, bit 1 blocking (walls, wood,
-/// bombs, agents). Ids past the table mean neither.
-const CELL_CLASS: [u8; 16] = {
-    let mut t = [0u8; 16];
-    t[Item::Flames as usize] = 1;
-    t[Item::Rigid as usize] = 2;
-    t[Item::Wood as usize] = 2;
-    t[Item::Bomb as usize] = 2;
-    t[Item::Agent0 as usize] = 2;
-    t[Item::Agent1 as usize] = 2;
-    t[Item::Agent2 as usize] = 2;
-    t[Item::Agent3 as usize] = 2;
-    t
-};
+/// The cells of `cells` (a board's, by index) that burn (flames) and that block (walls,
+/// wood, bombs, agents). Sixty-four cells at a time with no branch, so the compiler
+/// compares them as vectors: this scan is most of what playing a future costs.
+#[inline]
+fn classify(cells: &[u8]) -> (Cells, Cells) {
+    #[inline(always)]
+    fn word(chunk: &[u8]) -> (u64, u64) {
+        let (mut burn, mut block) = (0u64, 0u64);
+        for (j, &id) in chunk.iter().enumerate() {
+            let wall = id.wrapping_sub(Item::Rigid as u8) <= Item::Bomb as u8 - Item::Rigid as u8;
+            let agent =
+                id.wrapping_sub(Item::Agent0 as u8) <= Item::Agent3 as u8 - Item::Agent0 as u8;
+            burn |= ((id == Item::Flames as u8) as u64) << j;
+            block |= ((wall | agent) as u64) << j;
+        }
+        (burn, block)
+    }
+    let (mut burning, mut blocked) = (Cells::default(), Cells::default());
+    let chunks = cells.chunks_exact(64);
+    let tail = chunks.remainder();
+    let full = chunks.len();
+    for (w, chunk) in chunks.enumerate() {
+        (burning.0[w], blocked.0[w]) = word(chunk);
+    }
+    if !tail.is_empty() {
+        (burning.0[full], blocked.0[full]) = word(tail);
+    }
+    (burning, blocked)
+}
 
 /// The bombs' and flames' future without the observer: for every later step, the cells
 /// burning and the cells blocked by walls, bombs and agents.
@@ -219,6 +234,10 @@ struct Future {
     horizon: usize,
     burning: [Cells; HORIZON],
     blocked: [Cells; HORIZON],
+    /// The cells that burn at some step from `t` on (`HORIZON` + 1 steps: the last, after
+    /// the future, burns nothing). An agent on a cell outside them can stand there to the
+    /// end, so a search may stop as soon as it reaches one.
+    burning_from: [Cells; HORIZON + 1],
 }
 
 impl Future {
@@ -226,38 +245,50 @@ impl Future {
         horizon: 0,
         burning: [Cells([0; MAX_CELLS.div_ceil(64)]); HORIZON],
         blocked: [Cells([0; MAX_CELLS.div_ceil(64)]); HORIZON],
+        burning_from: [Cells([0; MAX_CELLS.div_ceil(64)]); HORIZON + 1],
     };
 
     /// Plays `s` on (the observer already off the board, everyone standing still) until
-    /// no bomb or flame is left, or [`HORIZON`] steps, into `self` (which starts empty).
+    /// no bomb or flame is left, or [`HORIZON`] steps, into `self` (from step `horizon` on: each step's
+    /// cells are written, none read before).
     fn play(&mut self, s: &mut State) {
-        // The board and bomb places of the step before: while a bomb only ticks down
-        // (most steps of a future), they stay the same and so do the step's cells.
-        let mut before: Option<(rules::board::Board, arrayvec::ArrayVec<Position, KEY_BOMBS>)> =
-            None;
+        // The board and bomb places of the last step whose cells were found: while bombs
+        // only tick down (most steps of a future), they stay the same and so do the cells.
+        let mut board = s.board;
+        let mut places: arrayvec::ArrayVec<Position, KEY_BOMBS> = arrayvec::ArrayVec::new();
+        let mut kept = false;
         while self.horizon < HORIZON && (!s.bombs.is_empty() || !s.flames.is_empty()) {
             s.step(&[Action::Stop; MAX_AGENTS]);
             let t = self.horizon;
-            let now = (s.bombs.len() <= KEY_BOMBS)
-                .then(|| (s.board, s.bombs.iter().map(|b| b.position).collect()));
-            if t > 0 && now.is_some() && now == before {
+            let same = kept
+                && s.board == board
+                && s.bombs.len() == places.len()
+                && s.bombs.iter().zip(&places).all(|(b, p)| b.position == *p);
+            if same {
                 self.burning[t] = self.burning[t - 1];
                 self.blocked[t] = self.blocked[t - 1];
                 self.horizon += 1;
                 continue;
             }
-            before = now;
-            let (burning, blocked) = (&mut self.burning[t], &mut self.blocked[t]);
-            for (i, &id) in s.board.cells().iter().enumerate() {
-                let class = CELL_CLASS.get(id as usize).copied().unwrap_or(0);
-                burning.0[i / 64] |= ((class & 1) as u64) << (i % 64);
-                blocked.0[i / 64] |= ((class >> 1) as u64) << (i % 64);
+            board = s.board;
+            places.clear();
+            // With more bombs than are kept, the next step is scanned whatever it holds.
+            kept = s.bombs.len() <= KEY_BOMBS;
+            if kept {
+                places.extend(s.bombs.iter().map(|b| b.position));
             }
+            let (mut burning, mut blocked) = classify(s.board.cells());
             // A bomb hidden under a standing agent blocks too.
             for b in &s.bombs {
                 blocked.insert(s.board.index(b.position));
             }
+            self.burning[t] = burning;
+            self.blocked[t] = blocked;
             self.horizon += 1;
+        }
+        self.burning_from[self.horizon] = Cells::default();
+        for t in (0..self.horizon).rev() {
+            self.burning_from[t] = self.burning_from[t + 1] | self.burning[t];
         }
     }
 
@@ -277,6 +308,10 @@ impl Future {
             if next.is_empty() {
                 return true;
             }
+            // Standing is always allowed: a cell that never burns again is safe to the end.
+            if !next.and_not(&self.burning_from[t + 1]).is_empty() {
+                return false;
+            }
             reach = next;
         }
         false
@@ -291,13 +326,20 @@ struct Edges {
 }
 
 impl Edges {
-    fn of(size: usize) -> Edges {
+    /// Those of a board of `size` (at most [`MAX_BOARD_SIZE`]).
+    fn of(size: usize) -> &'static Edges {
+        &EDGES[size]
+    }
+
+    const fn new(size: usize) -> Edges {
+        let empty = Cells([0; MAX_CELLS.div_ceil(64)]);
         let mut e = Edges {
-            board: Cells::default(),
-            first_col: Cells::default(),
-            last_col: Cells::default(),
+            board: empty,
+            first_col: empty,
+            last_col: empty,
         };
-        for i in 0..size * size {
+        let mut i = 0;
+        while i < size * size {
             e.board.insert(i);
             if i % size == 0 {
                 e.first_col.insert(i);
@@ -305,10 +347,23 @@ impl Edges {
             if i % size == size - 1 {
                 e.last_col.insert(i);
             }
+            i += 1;
         }
         e
     }
 }
+
+/// [`Edges`] of every board size, made once at compile time: making them in each
+/// [`Future::traps`] was a fifth of the filter's time.
+static EDGES: [Edges; MAX_BOARD_SIZE + 1] = {
+    let mut all = [const { Edges::new(0) }; MAX_BOARD_SIZE + 1];
+    let mut size = 1;
+    while size <= MAX_BOARD_SIZE {
+        all[size] = Edges::new(size);
+        size += 1;
+    }
+    all
+};
 
 /// Bombs and flames a [`Key`] holds; a world with more is judged without sharing.
 const KEY_BOMBS: usize = 24;
@@ -344,23 +399,27 @@ pub struct Judge {
     seat: usize,
     verdicts: [Option<bool>; 6],
     keys: arrayvec::ArrayVec<Key, 6>,
-    futures: [Future; 6],
+    /// The futures played so far, made only when needed: most judges play one or two, and
+    /// clearing six up front was a large part of a judge's cost.
+    futures: arrayvec::ArrayVec<Future, 6>,
 }
 
 impl Judge {
     /// A judge of `obs`'s actions (its world built by [`state_of`]).
+    #[inline]
     pub fn new(obs: &Observation) -> Judge {
         Judge::in_world(state_of(obs), obs.seat())
     }
 
     /// A judge of `seat`'s actions in `world`.
+    #[inline]
     pub fn in_world(world: State, seat: usize) -> Judge {
         Judge {
             world,
             seat,
             verdicts: [None; 6],
             keys: arrayvec::ArrayVec::new(),
-            futures: [const { Future::NONE }; 6],
+            futures: arrayvec::ArrayVec::new(),
         }
     }
 
@@ -419,10 +478,11 @@ impl Judge {
             // kept, so the slot may be taken later).
             None => self.keys.len(),
         };
+        if slot == self.futures.len() {
+            self.futures.push(Future::NONE);
+        }
         let future = &mut self.futures[slot];
         future.horizon = 0;
-        future.burning = [Cells::default(); HORIZON];
-        future.blocked = [Cells::default(); HORIZON];
         future.play(&mut s);
         future.traps(start, size)
     }
