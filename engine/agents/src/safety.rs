@@ -277,7 +277,7 @@ impl Future {
             if kept {
                 places.extend(s.bombs.iter().map(|b| b.position));
             }
-            let (mut burning, mut blocked) = classify(s.board.cells());
+            let (burning, mut blocked) = classify(s.board.cells());
             // A bomb hidden under a standing agent blocks too.
             for b in &s.bombs {
                 blocked.insert(s.board.index(b.position));

@@ -176,8 +176,9 @@ pub fn forward<'a>(
 /// Calls `visit(base + j, v)` for each value `v` of `dense` (at `j`) that is not 0, in
 /// order. Rows and hidden activations are mostly zeros, so each run of 16 values becomes a
 /// bit mask of its non-zero ones (one vector comparison) and only the set bits are visited:
-/// several times faster than testing value by value.
-#[inline]
+/// several times faster than testing value by value. Always inlined, so that the callers
+/// built for wider vectors compare with them.
+#[inline(always)]
 pub fn for_each_nonzero(dense: &[f32], base: usize, mut visit: impl FnMut(usize, f32)) {
     let chunks = dense.chunks_exact(16);
     let tail = chunks.remainder();
