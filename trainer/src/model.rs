@@ -1,9 +1,11 @@
 //! The networks: a policy MLP (features → 6 logits) and a separate value MLP (features →
 //! 1), no dropout, ReLU between layers, as [`DenseMlp`]: plain `Vec<f32>` weights that the
 //! trainer's own arithmetic trains (`nn`) and the rollout workers run one row at a time. A
-//! feature row is mostly zeros (about 200 of its 1,659 values are not), so the first layer
-//! sums only the weight rows of the non-zero inputs ([`SparseRow`]); this makes inference
-//! cheap enough to run inside every game thread without batching.
+//! feature row is mostly zeros (an egocentric row of 1,644 values has one to two hundred
+//! that are not, nearly half of them `on_board`, which the trainer's networks fold away:
+//! [`folded_inputs`]), so the first layer sums only the weight rows of the non-zero inputs
+//! ([`SparseRow`]); this makes inference cheap enough to run inside every game thread
+//! without batching.
 //!
 //! Weights are stored `[d_in, d_out]` row-major (ONNX `Gemm` without `transB`).
 
@@ -64,8 +66,8 @@ impl SparseRow {
 /// The inputs of `layout` that the trainer's networks never read: the `on_board` plane,
 /// which on every cell is the sum of the cell planes ([`features::CELL_PLANES`]), so its
 /// first-layer weights fold into theirs ([`DenseMlp::fold_on_board`]) and the function is
-/// the same. Rows leave them out: a third fewer non-zero values in the egocentric rows, so
-/// a third less first-layer work in the rollouts and the update. Exported files keep
+/// the same. Rows leave them out: nearly half the non-zero values of an egocentric row, so
+/// that much less first-layer work in the rollouts and the update. Exported files keep
 /// the layout's contract: their `on_board` weights are 0.
 pub fn folded_inputs(layout: Layout) -> Range<usize> {
     layout.plane_inputs(features::ON_BOARD_PLANE)

@@ -1,5 +1,5 @@
-//! Compact storage of many feature rows: only the non-zero values of each row (about 200
-//! of 2429), so a cycle's or an imitation chunk's samples take a tenth of the memory and
+//! Compact storage of many feature rows: only the non-zero values of each row (one to two
+//! hundred of 1,644 in an egocentric row), so a cycle's or an imitation chunk's samples take a tenth of the memory and
 //! are expanded to dense rows only for the minibatch being trained on.
 
 use crate::model::SparseRow;
