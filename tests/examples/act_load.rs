@@ -65,24 +65,40 @@ fn args() -> Args {
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
-        let mut value = || it.next().unwrap_or_else(|| panic!("{flag} needs a value"));
-        let list = |v: String| -> Vec<usize> {
-            v.split(',').map(|x| x.parse().expect("a number")).collect()
+        let mut value = || {
+            it.next()
+                .unwrap_or_else(|| fail(&format!("{flag} needs a value")))
         };
+        let number = |v: &str| -> usize {
+            v.parse()
+                .unwrap_or_else(|_| fail(&format!("{flag}: {v:?} is not a whole number")))
+        };
+        let list = |v: String| -> Vec<usize> { v.split(',').map(number).collect() };
         match flag.as_str() {
-            "--secs" => a.secs = value().parse().expect("seconds"),
+            "--secs" => {
+                let v = value();
+                a.secs = v
+                    .parse()
+                    .unwrap_or_else(|_| fail(&format!("--secs: {v:?} is not a number")));
+            }
             "--conns" => a.conns = list(value()),
             "--hidden" => a.hidden = list(value()),
-            "--window-us" => a.window_us = value().parse().expect("microseconds"),
-            "--max-batch" => a.max_batch = value().parse().expect("a number"),
+            "--window-us" => a.window_us = number(&value()) as u64,
+            "--max-batch" => a.max_batch = number(&value()),
             "--only" => a.only = Some(value()),
-            "--server-threads" => a.server_threads = value().parse().expect("a number"),
-            "--repeat" => a.repeat = value().parse::<usize>().expect("a number").max(1),
+            "--server-threads" => a.server_threads = number(&value()),
+            "--repeat" => a.repeat = number(&value()).max(1),
             "--auth" => a.auth = true,
-            other => panic!("unknown flag {other} (see the file's header)"),
+            other => fail(&format!("unknown flag {other} (see the file's header)")),
         }
     }
     a
+}
+
+/// Ends the program on bad arguments, saying what was wrong.
+fn fail(message: &str) -> ! {
+    eprintln!("act_load: {message}");
+    std::process::exit(2)
 }
 
 /// Recorded observations (alive seats only) as parsed JSON values.

@@ -3,8 +3,8 @@
 //! minibatch's rows shared between threads, and Adam.
 //!
 //! A feature row has one to two hundred non-zero values of its 1,644 (mostly one-hot planes
-//! of a 9×9 window; fewer once `on_board` is folded away), so a dense library spends most of an update multiplying zeros in the first
-//! layer. Here the first layer's forward pass sums the weight rows of the non-zero inputs
+//! of a 9×9 window; fewer once `on_board` is folded away), so a dense library spends most
+//! of an update multiplying zeros in the first layer. Here the first layer's forward pass sums the weight rows of the non-zero inputs
 //! only, its backward pass touches only those weight rows, and no gradient of the input is
 //! formed. The hidden activations are about half zeros after ReLU; their rows are skipped
 //! as well. The function is the same MLP: the ONNX contract (`docs/model.md`) is unchanged.
@@ -14,8 +14,8 @@
 
 use crate::model::{Dense, DenseMlp, SparseRow};
 use crate::store::RowStore;
-use policy::sparse::LayerRef;
 pub use policy::sparse::Scratch;
+use policy::sparse::{LayerRef, Width};
 use rand::Rng;
 
 /// Adam's constants (burn's defaults, which the earlier trainer used: ε is added to
@@ -329,35 +329,6 @@ impl Adam {
     }
 }
 
-/// The widest build of the loops this CPU runs.
-#[derive(Clone, Copy, PartialEq)]
-enum Width {
-    Baseline,
-    /// AVX2 and FMA.
-    #[cfg(target_arch = "x86_64")]
-    Avx2,
-    /// AVX-512 and FMA: a 128-wide row of gradients fits in 8 registers, so the first
-    /// layer's scatter keeps it there instead of reloading it for every input.
-    #[cfg(target_arch = "x86_64")]
-    Avx512,
-}
-
-impl Width {
-    fn detect() -> Width {
-        #[cfg(target_arch = "x86_64")]
-        {
-            let fma = std::arch::is_x86_feature_detected!("fma");
-            if fma && std::arch::is_x86_feature_detected!("avx512f") {
-                return Width::Avx512;
-            }
-            if fma && std::arch::is_x86_feature_detected!("avx2") {
-                return Width::Avx2;
-            }
-        }
-        Width::Baseline
-    }
-}
-
 /// The outputs of `net` for rows `idx` of `rows`, kept in `tape` (see [`Tape::outputs`]).
 pub fn forward(net: &DenseMlp, rows: &RowStore, idx: &[usize], tape: &mut Tape) {
     match Width::detect() {
@@ -383,41 +354,46 @@ fn backward(net: &DenseMlp, rows: &RowStore, idx: &[usize], tape: &mut Tape, gra
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn forward_avx2(net: &DenseMlp, rows: &RowStore, idx: &[usize], tape: &mut Tape) {
-    forward_in::<true>(net, rows, idx, tape)
+/// The loop `$inner::<true>` built for the CPU features `$features`, as `$name`. Callers
+/// must check that the CPU has them ([`Width::detect`]).
+macro_rules! built_for {
+    ($name:ident, $features:literal, $inner:ident($($arg:ident: $ty:ty),*)) => {
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = $features)]
+        unsafe fn $name($($arg: $ty),*) {
+            $inner::<true>($($arg),*)
+        }
+    };
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,fma")]
-unsafe fn forward_avx512(net: &DenseMlp, rows: &RowStore, idx: &[usize], tape: &mut Tape) {
-    forward_in::<true>(net, rows, idx, tape)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn backward_avx2(
-    net: &DenseMlp,
-    rows: &RowStore,
-    idx: &[usize],
-    tape: &mut Tape,
-    grads: &mut DenseMlp,
-) {
-    backward_in::<true>(net, rows, idx, tape, grads)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,fma")]
-unsafe fn backward_avx512(
-    net: &DenseMlp,
-    rows: &RowStore,
-    idx: &[usize],
-    tape: &mut Tape,
-    grads: &mut DenseMlp,
-) {
-    backward_in::<true>(net, rows, idx, tape, grads)
-}
+built_for!(
+    forward_avx2, "avx2,fma",
+    forward_in(net: &DenseMlp, rows: &RowStore, idx: &[usize], tape: &mut Tape)
+);
+built_for!(
+    forward_avx512, "avx512f,fma",
+    forward_in(net: &DenseMlp, rows: &RowStore, idx: &[usize], tape: &mut Tape)
+);
+built_for!(
+    backward_avx2, "avx2,fma",
+    backward_in(
+        net: &DenseMlp,
+        rows: &RowStore,
+        idx: &[usize],
+        tape: &mut Tape,
+        grads: &mut DenseMlp
+    )
+);
+built_for!(
+    backward_avx512, "avx512f,fma",
+    backward_in(
+        net: &DenseMlp,
+        rows: &RowStore,
+        idx: &[usize],
+        tape: &mut Tape,
+        grads: &mut DenseMlp
+    )
+);
 
 /// `y += a·x` (fused multiply-adds when `FMA`).
 #[inline(always)]
@@ -501,16 +477,7 @@ fn sum_rows<const FMA: bool>(
     for o in (0..full).step_by(BLOCK) {
         let mut acc: [f32; BLOCK] = y[o..o + BLOCK].try_into().expect("a block");
         for (i, v) in inputs.clone() {
-            let w: &[f32; BLOCK] = weight[i * d_out + o..i * d_out + o + BLOCK]
-                .try_into()
-                .expect("a block");
-            for k in 0..BLOCK {
-                acc[k] = if FMA {
-                    v.mul_add(w[k], acc[k])
-                } else {
-                    v * w[k] + acc[k]
-                };
-            }
+            axpy::<FMA>(v, &weight[i * d_out + o..i * d_out + o + BLOCK], &mut acc);
         }
         y[o..o + BLOCK].copy_from_slice(&acc);
     }
@@ -539,16 +506,7 @@ fn scatter_rows<const FMA: bool>(
     for o in (0..full).step_by(BLOCK) {
         let block: [f32; BLOCK] = d[o..o + BLOCK].try_into().expect("a block");
         for (i, v) in inputs.clone() {
-            let g: &mut [f32; BLOCK] = (&mut grad[i * d_out + o..i * d_out + o + BLOCK])
-                .try_into()
-                .expect("a block");
-            for k in 0..BLOCK {
-                g[k] = if FMA {
-                    v.mul_add(block[k], g[k])
-                } else {
-                    v * block[k] + g[k]
-                };
-            }
+            axpy::<FMA>(v, &block, &mut grad[i * d_out + o..i * d_out + o + BLOCK]);
         }
     }
     if full < d_out {

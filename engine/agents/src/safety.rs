@@ -249,8 +249,8 @@ impl Future {
     };
 
     /// Plays `s` on (the observer already off the board, everyone standing still) until
-    /// no bomb or flame is left, or [`HORIZON`] steps, into `self` (from step `horizon` on: each step's
-    /// cells are written, none read before).
+    /// no bomb or flame is left, or [`HORIZON`] steps, into `self` (from step `horizon` on:
+    /// each step's cells are written, none read before).
     fn play(&mut self, s: &mut State) {
         // The board and bomb places of the last step whose cells were found: while bombs
         // only tick down (most steps of a future), they stay the same and so do the cells.

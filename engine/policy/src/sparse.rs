@@ -205,24 +205,31 @@ pub fn for_each_nonzero(dense: &[f32], base: usize, mut visit: impl FnMut(usize,
 /// stream their weights past them.
 const BLOCK: usize = 64;
 
-/// The vector instructions the sums are compiled for, chosen at run time.
-#[derive(Clone, Copy)]
-enum Width {
+/// The widest vector instructions this CPU runs, chosen at run time for the loops built
+/// once per width (these sums, and the trainer's update). A wide width is chosen only with
+/// fused multiply-add as well (every CPU with AVX2 has had it), so loops that fuse may
+/// enable `fma` beside it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Width {
     Baseline,
+    /// AVX2 and FMA.
     #[cfg(target_arch = "x86_64")]
     Avx2,
+    /// AVX-512 (foundation) and FMA.
     #[cfg(target_arch = "x86_64")]
     Avx512,
 }
 
 impl Width {
-    fn detect() -> Width {
+    /// This CPU's widest.
+    pub fn detect() -> Width {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx512f") {
+            let fma = std::arch::is_x86_feature_detected!("fma");
+            if fma && std::arch::is_x86_feature_detected!("avx512f") {
                 return Width::Avx512;
             }
-            if std::arch::is_x86_feature_detected!("avx2") {
+            if fma && std::arch::is_x86_feature_detected!("avx2") {
                 return Width::Avx2;
             }
         }
