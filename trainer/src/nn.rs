@@ -354,46 +354,37 @@ fn backward(net: &DenseMlp, rows: &RowStore, idx: &[usize], tape: &mut Tape, gra
     }
 }
 
-/// The loop `$inner::<true>` built for the CPU features `$features`, as `$name`. Callers
-/// must check that the CPU has them ([`Width::detect`]).
-macro_rules! built_for {
-    ($name:ident, $features:literal, $inner:ident($($arg:ident: $ty:ty),*)) => {
+/// The loop `$inner::<true>` built for AVX2 and for AVX-512 (each with FMA), as `$avx2` and
+/// `$avx512`. Callers must check that the CPU has the features ([`Width::detect`]).
+macro_rules! built_for_each_width {
+    ($inner:ident => $avx2:ident, $avx512:ident($($arg:ident: $ty:ty),*)) => {
         #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = $features)]
-        unsafe fn $name($($arg: $ty),*) {
+        #[target_feature(enable = "avx2,fma")]
+        unsafe fn $avx2($($arg: $ty),*) {
+            $inner::<true>($($arg),*)
+        }
+
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx512f,fma")]
+        unsafe fn $avx512($($arg: $ty),*) {
             $inner::<true>($($arg),*)
         }
     };
 }
 
-built_for!(
-    forward_avx2, "avx2,fma",
-    forward_in(net: &DenseMlp, rows: &RowStore, idx: &[usize], tape: &mut Tape)
-);
-built_for!(
-    forward_avx512, "avx512f,fma",
-    forward_in(net: &DenseMlp, rows: &RowStore, idx: &[usize], tape: &mut Tape)
-);
-built_for!(
-    backward_avx2, "avx2,fma",
-    backward_in(
-        net: &DenseMlp,
-        rows: &RowStore,
-        idx: &[usize],
-        tape: &mut Tape,
-        grads: &mut DenseMlp
-    )
-);
-built_for!(
-    backward_avx512, "avx512f,fma",
-    backward_in(
-        net: &DenseMlp,
-        rows: &RowStore,
-        idx: &[usize],
-        tape: &mut Tape,
-        grads: &mut DenseMlp
-    )
-);
+built_for_each_width!(forward_in => forward_avx2, forward_avx512(
+    net: &DenseMlp,
+    rows: &RowStore,
+    idx: &[usize],
+    tape: &mut Tape
+));
+built_for_each_width!(backward_in => backward_avx2, backward_avx512(
+    net: &DenseMlp,
+    rows: &RowStore,
+    idx: &[usize],
+    tape: &mut Tape,
+    grads: &mut DenseMlp
+));
 
 /// `y += a·x` (fused multiply-adds when `FMA`).
 #[inline(always)]
