@@ -48,19 +48,20 @@ impl SparseRow {
     pub fn set_except(&mut self, dense: &[f32], unread: Range<usize>) {
         self.index.clear();
         self.value.clear();
-        let end = unread.end.min(dense.len());
-        let start = unread.start.min(end);
-        self.extend(&dense[..start], 0);
-        self.extend(&dense[end..], end);
-    }
-
-    /// Appends the non-zero values of `dense`, whose first value is input `base`.
-    fn extend(&mut self, dense: &[f32], base: usize) {
-        policy::sparse::for_each_nonzero(dense, base, |i, v| {
+        for_each_read(dense, unread, |i, v| {
             self.index.push(i as u16);
             self.value.push(v);
         });
     }
+}
+
+/// Calls `visit(i, v)` for each non-zero value `v` of `dense` at input `i`, in order, but
+/// for the inputs of `unread`: how every trainer row is made from a dense one.
+pub fn for_each_read(dense: &[f32], unread: Range<usize>, mut visit: impl FnMut(usize, f32)) {
+    let end = unread.end.min(dense.len());
+    let start = unread.start.min(end);
+    policy::sparse::for_each_nonzero(&dense[..start], 0, &mut visit);
+    policy::sparse::for_each_nonzero(&dense[end..], end, visit);
 }
 
 /// The inputs of `layout` that the trainer's networks never read: the `on_board` plane,

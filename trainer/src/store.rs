@@ -39,12 +39,10 @@ impl RowStore {
     /// Appends a dense row, but for its values of `unread` (see
     /// [`crate::model::folded_inputs`]).
     pub fn push_dense(&mut self, row: &[f32], unread: std::ops::Range<usize>) {
-        for (i, &v) in row.iter().enumerate() {
-            if v != 0.0 && !unread.contains(&i) {
-                self.index.push(i as u16);
-                self.value.push(v);
-            }
-        }
+        crate::model::for_each_read(row, unread, |i, v| {
+            self.index.push(i as u16);
+            self.value.push(v);
+        });
         self.offsets.push(self.index.len());
     }
 

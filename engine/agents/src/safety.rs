@@ -399,8 +399,8 @@ pub struct Judge {
     seat: usize,
     verdicts: [Option<bool>; 6],
     keys: arrayvec::ArrayVec<Key, 6>,
-    /// The futures played so far, made only when needed: most judges play one or two, and
-    /// clearing six up front was a large part of a judge's cost.
+    /// The futures played so far, made only when needed: most judges play one or two, so
+    /// none is cleared that is not played.
     futures: arrayvec::ArrayVec<Future, 6>,
 }
 
