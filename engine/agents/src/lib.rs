@@ -45,6 +45,12 @@ pub trait Agent: Send {
 /// A source of randomness for agents, with the two draws the reference's agents make
 /// through Python's `random` module.
 pub trait AgentRng: Send {
+    /// Whether an agent drawing from this stream must make every draw the reference makes,
+    /// in the reference's order, so that from the reference's seed it takes the
+    /// reference's actions (true for [`PyRandom`](pyrandom::PyRandom)); otherwise it draws
+    /// only what decides its action: the same policy, every action as likely given the
+    /// observation, from fewer draws.
+    const REPLAYS_REFERENCE: bool;
     /// A float uniform in [0, 1) (`random.random()`).
     fn random(&mut self) -> f64;
     /// An index uniform in `0..n`, `n > 0` (what `random.choice` draws).
@@ -55,6 +61,7 @@ pub trait AgentRng: Send {
 pub type FastRng = rand::rngs::SmallRng;
 
 impl AgentRng for FastRng {
+    const REPLAYS_REFERENCE: bool = false;
     #[inline]
     fn random(&mut self) -> f64 {
         rand::Rng::random(self)

@@ -6,6 +6,7 @@ use super::AgentRng;
 pub use rules::pyrandom::PyRandom;
 
 impl AgentRng for PyRandom {
+    const REPLAYS_REFERENCE: bool = true;
     #[inline]
     fn random(&mut self) -> f64 {
         PyRandom::random(self)

@@ -16,6 +16,13 @@
 //!   winning where two share a cell; so the unsafe directions keep the order in which
 //!   those bombs first name them.
 //!
+//! Drawing from a generator that does not replay the reference's (the default
+//! [`FastRng`]; see [`AgentRng::REPLAYS_REFERENCE`]), the agent plays the same policy from
+//! fewer draws: it finds the search's distances only as far as the decision asks, and draws
+//! a cell's predecessor only when it walks a path back through that cell, with the
+//! probabilities the reference's ties give it; every action is as likely as in the
+//! reference, given the observation and the agent's memory (a test compares the two).
+//!
 //! Per-act working memory lives in fixed-size arrays inside the agent, on a board padded
 //! with a border cell all round and rows 16 cells apart, so that neighbours are fixed
 //! offsets and the border stops every walk without tests of its own: `act` does not
@@ -112,6 +119,24 @@ fn row_col(p: usize) -> (u8, u8) {
     ((p / STRIDE - 1) as u8, (p % STRIDE - 1) as u8)
 }
 
+/// The four neighbours of padded cell `p` in the order the reference tries them
+/// ([`NEIGHBOURS`]).
+#[inline]
+fn neighbours(p: u8) -> [u8; 4] {
+    NEIGHBOURS.map(|a| (p as usize).wrapping_add_signed(offset(a)) as u8)
+}
+
+/// The index in [`NEIGHBOURS`] of the step from padded cell `from` to its neighbour `to`.
+#[inline]
+fn direction_index(from: u8, to: u8) -> u8 {
+    match to.wrapping_sub(from) {
+        0xf0 => 0,
+        0x10 => 1,
+        0xff => 2,
+        _ => 3,
+    }
+}
+
 /// The reference's SimpleAgent, drawing its randomness from `R`.
 ///
 /// With [`PyRandom`](super::pyrandom::PyRandom), re-seeded before each [`Agent::act`] as the
@@ -173,47 +198,49 @@ impl<R: AgentRng> SimpleAgent<R> {
         let ammo = obs.ammo;
         let blast_strength = obs.blast_strength;
         let s = &mut self.search;
+        let rng = &mut self.rng;
         s.prepare(obs);
-        s.dijkstra(&mut self.rng);
+        s.dijkstra(rng);
 
         // Move out of the way of bombs.
         let unsafe_directions = s.directions_in_range_of_bomb();
         if !unsafe_directions.is_empty() {
             let directions = s.find_safe_directions(&unsafe_directions);
-            return choose(&mut self.rng, &directions);
+            return choose(rng, &directions);
         }
 
+        let targets = s.targets();
         // Bomb an adjacent enemy if that leaves a way out.
-        if s.is_adjacent_enemy(&obs.enemies) && s.maybe_bomb(ammo, blast_strength) {
+        if targets.enemy.is_some_and(|t| t.distance == 1) && s.maybe_bomb(ammo, blast_strength) {
             return Action::Bomb;
         }
 
         // Head for an enemy within three steps, but in a standoff (the same direction as
         // last time) only half of the time.
-        if let Some(direction) = s.nearest_direction(&obs.enemies, 3) {
-            if self.prev_direction != Some(direction) || self.rng.random() < 0.5 {
+        if let Some(enemy) = targets.enemy {
+            let direction = s.direction_to(rng, enemy);
+            if self.prev_direction != Some(direction) || rng.random() < 0.5 {
                 self.prev_direction = Some(direction);
                 return direction;
             }
         }
 
         // Pick up a power-up within two steps.
-        const POWERUPS: [Item; 3] = [Item::ExtraBomb, Item::IncrRange, Item::Kick];
-        if let Some(direction) = s.nearest_direction(&POWERUPS, 2) {
-            return direction;
+        if let Some(powerup) = targets.powerup {
+            return s.direction_to(rng, powerup);
         }
 
-        // Next to wood: bomb it if that leaves a way out, else wait.
-        if s.nearest_direction(&[Item::Wood], 1).is_some() {
-            return if s.maybe_bomb(ammo, blast_strength) {
-                Action::Bomb
-            } else {
-                Action::Stop
-            };
-        }
-
-        // Head for wood within two steps unless the next cell is in a bomb's line.
-        if let Some(direction) = s.nearest_direction(&[Item::Wood], 2) {
+        if let Some(wood) = targets.wood {
+            // Next to wood: bomb it if that leaves a way out, else wait.
+            if wood.distance == 1 {
+                return if s.maybe_bomb(ammo, blast_strength) {
+                    Action::Bomb
+                } else {
+                    Action::Stop
+                };
+            }
+            // Head for wood within two steps unless the next cell is in a bomb's line.
+            let direction = s.direction_to(rng, wood);
             if !s.in_bomb_line(step(s.me, direction)) {
                 return direction;
             }
@@ -291,6 +318,38 @@ struct SeenBomb {
     strength: u8,
 }
 
+/// A cell the decision may head for: its padded cell and its search distance (1 to
+/// [`NEAR`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Target {
+    cell: u8,
+    distance: u8,
+}
+
+/// The reference's `_near_enemy`, `_near_item` and `_near_wood` of one decision: the
+/// nearest enemy within 3 search steps, power-up within 2 and wood within 2.
+#[derive(Clone, Copy, Debug)]
+struct Targets {
+    enemy: Option<Target>,
+    powerup: Option<Target>,
+    wood: Option<Target>,
+}
+
+/// The kinds of target in [`Search::ranks`]' bytes, and how far each is looked for.
+const ENEMY: usize = 0;
+const POWERUP: usize = 1;
+const WOOD: usize = 2;
+const RADII: [u8; 3] = [3, 2, 2];
+/// Per id, the ranks of the power-ups and of wood among their kinds' lists.
+const ITEM_RANKS: [u32; 16] = {
+    let mut t = [0u32; 16];
+    t[Item::ExtraBomb as usize] = 1 << (8 * POWERUP);
+    t[Item::IncrRange as usize] = 2 << (8 * POWERUP);
+    t[Item::Kick as usize] = 3 << (8 * POWERUP);
+    t[Item::Wood as usize] = 1 << (8 * WOOD);
+    t
+};
+
 /// The working memory of one decision, on the padded board: the observation's cells, the
 /// breadth-first search's distances and predecessors, and the bombs.
 #[derive(Clone)]
@@ -308,25 +367,33 @@ struct Search {
     passable: [bool; 16],
     /// The enemies' ids, padded to three with AgentDummy's (which is not walkable).
     enemies: [u8; 3],
+    /// Per id, byte `k` for target kind `k` ([`ENEMY`], [`POWERUP`], [`WOOD`]): 1 + the
+    /// id's (last) index in that kind's list, 0 for ids of other kinds.
+    ranks: [u32; 16],
     /// The cells the search holds (the reference's `dist`: the window, less fog, rigid
     /// walls and flames), those of them it expands once reached (the passable ones), and
     /// the passages among them.
     held: Cells,
     open: Cells,
     passage: Cells,
-    /// `within[d]`: the cells the search reached at distance `d` or less, for every
-    /// distance up to the largest (empty when the agent's own cell is not held).
+    /// `within[d]`: the cells the search reached at distance `d` or less, for the
+    /// distances found so far (see [`Search::grow`]); empty when the agent's own cell is
+    /// not held.
     within: ArrayVec<Cells, MAX_LEVELS>,
-    /// The cells reached within distance [`NEAR`] (the first `near_len`), in the order the
-    /// search reached them (room for a write past each: counts index without a test).
-    near: [u8; PADDED],
-    near_len: u8,
-    /// Distance + 1 per padded cell of `near`, and the marks of the cells not reached in
-    /// the rows within `NEAR` of the agent (elsewhere stale values that nothing reads).
+    /// The cells of the last distance found that are expanded, and whether no cell is left
+    /// to reach after it.
+    expand: Cells,
+    complete: bool,
+    /// Distance + 1 per padded cell reached within [`NEAR`] by the reference's FIFO, and
+    /// the marks of the cells not reached in the rows within `NEAR` of the agent
+    /// (elsewhere stale values that nothing reads).
     level: [u8; PADDED],
-    /// Predecessor on the search's path per padded cell of `near` (the reference's `prev`;
-    /// the others hold stale values that nothing reads).
+    /// Predecessor on the search's path per padded cell within [`NEAR`] (the reference's
+    /// `prev`): all of them after the FIFO, or those of [`Search::settled`] (the others
+    /// hold stale values that nothing reads).
     prev: [u8; PADDED],
+    /// The cells whose predecessor was drawn this decision (when not replaying the FIFO).
+    settled: Cells,
     /// The search's FIFO queue; also the flood fill's stack.
     queue: [u8; PADDED],
     /// The ties met within distance [`NEAR`] in the order the search met them: a cell
@@ -350,14 +417,16 @@ impl Search {
             ids: [BORDER; PADDED],
             passable: WALKABLE,
             enemies: [Item::AgentDummy as u8; 3],
+            ranks: ITEM_RANKS,
             held: Cells::EMPTY,
             open: Cells::EMPTY,
             passage: Cells::EMPTY,
             within: ArrayVec::new(),
-            near: [0; PADDED],
-            near_len: 0,
+            expand: Cells::EMPTY,
+            complete: true,
             level: [0; PADDED],
             prev: [0; PADDED],
+            settled: Cells::EMPTY,
             queue: [0; PADDED],
             tie_cells: [0; PADDED],
             tie_prevs: [0; PADDED],
@@ -396,9 +465,11 @@ impl Search {
         self.me = cell(self.me_row as usize, self.me_col as usize);
         self.passable = WALKABLE;
         self.enemies = [Item::AgentDummy as u8; 3];
-        for (slot, &e) in self.enemies.iter_mut().zip(&obs.enemies) {
+        self.ranks = ITEM_RANKS;
+        for (k, (slot, &e)) in self.enemies.iter_mut().zip(&obs.enemies).enumerate() {
             self.passable[e as usize] = false;
             *slot = e as u8;
+            self.ranks[e as usize] = (self.ranks[e as usize] & !0xff) | (k as u32 + 1);
         }
 
         // Row-major, one bomb per cell (the later in state order wins, as in the dense
@@ -440,33 +511,71 @@ impl Search {
     /// expanded. When a cell is reached again at its own distance, one `random() < 0.5`
     /// draw decides whether the new predecessor replaces the old.
     ///
-    /// The reference's FIFO is followed cell by cell up to distance [`NEAR`], the only
-    /// predecessors any decision walks back along, with each tie's draw settling it in
-    /// the reference's order (all of them come before any tie farther out: the queue
-    /// holds the cells by distance). The whole search also goes a whole distance at a time
-    /// over [`Cells`], which answers which cells lie within which distance, and counts
-    /// all the ties: those beyond `NEAR`, whose draws settle predecessors that nothing
-    /// reads, are only drawn, so that the generator ends where the reference's does.
+    /// The search goes a whole distance at a time over [`Cells`] ([`Search::grow`]),
+    /// which answers which cells lie within which distance. Only the predecessors of
+    /// cells within [`NEAR`] are ever walked back along. Replaying the reference
+    /// (`R::REPLAYS_REFERENCE`), the whole search is made here, the reference's FIFO is
+    /// followed cell by cell up to `NEAR` with each tie's draw settling it in the
+    /// reference's order (all of them come before any tie farther out: the queue holds the
+    /// cells by distance), and the ties beyond `NEAR`, whose predecessors nothing reads,
+    /// are counted and only drawn, so that the generator ends where the reference's does.
+    /// Otherwise distances are found as the decision asks for them, and a predecessor is
+    /// drawn only when a path is walked back through its cell ([`Search::sampled_prev`]).
     ///
     /// (The reference also keeps each item's cells in a dict, with the agent's own cell
     /// added to the bombs' list when a bomb lies under it; the queries below walk the
     /// cells in the same orders instead, and nothing reads the bombs' list.)
     fn dijkstra<R: AgentRng>(&mut self, rng: &mut R) {
-        self.near_len = 0;
         self.within.clear();
+        self.settled = Cells::EMPTY;
+        self.complete = true;
         self.hold_window();
         let me = self.me as u8;
         if !self.held.has(me) {
             return;
         }
-        let ties = self.search_far(me);
-        let near = self.search_near(me);
-        for (&q, &p) in self.tie_cells[..near].iter().zip(&self.tie_prevs[..near]) {
-            let replace = rng.random() < 0.5;
-            self.prev[if replace { q as usize } else { 0 }] = p;
+        self.within.push(Cells::single(me));
+        self.expand = Cells::single(me).and(self.open);
+        self.complete = false;
+        if R::REPLAYS_REFERENCE {
+            while self.grow() {}
+            let ties = self.count_ties(me);
+            let near = self.search_near(me);
+            for (&q, &p) in self.tie_cells[..near].iter().zip(&self.tie_prevs[..near]) {
+                let replace = rng.random() < 0.5;
+                self.prev[if replace { q as usize } else { 0 }] = p;
+            }
+            for _ in near as u32..ties {
+                rng.random();
+            }
         }
-        for _ in near as u32..ties {
-            rng.random();
+    }
+
+    /// Finds the cells of the next distance: false when no cell is left to reach.
+    #[inline]
+    fn grow(&mut self) -> bool {
+        if self.complete {
+            return false;
+        }
+        let reached = *self.within.last().expect("the search started");
+        let next = self.expand.neighbours().and(self.held).and_not(reached);
+        if next.is_empty() {
+            self.complete = true;
+            return false;
+        }
+        self.within.push(reached.or(next));
+        self.expand = next.and(self.open);
+        true
+    }
+
+    /// The cells the search reaches within distance `d` (all it reaches when that is
+    /// farther than any).
+    #[inline]
+    fn reached_within(&mut self, d: u8) -> Cells {
+        while self.within.len() <= d as usize && self.grow() {}
+        match self.within.get(d as usize) {
+            Some(&cells) => cells,
+            None => self.within.last().copied().unwrap_or(Cells::EMPTY),
         }
     }
 
@@ -502,12 +611,12 @@ impl Search {
     }
 
     /// The reference's FIFO from the agent's (held) cell through the cells at distance
-    /// below [`NEAR`]: distances and predecessors of the cells within `NEAR`, listed in
-    /// [`Search::near`]. Returns how many ties it wrote to [`Search::ties`].
+    /// below [`NEAR`]: distances and predecessors of the cells within `NEAR`. Returns how
+    /// many ties it wrote to [`Search::tie_cells`].
     ///
     /// Branch-free (first visits and ties are the common cases that are hard to
-    /// predict): every neighbour is written to the queue's, the near cells' and the ties'
-    /// next places, which count it only when it is one, and the level and predecessor of
+    /// predict): every neighbour is written to the queue's and the ties' next places,
+    /// which count it only when it is one, and the level and predecessor of
     /// a cell that is not a first visit go to cell 0, a corner of the border that nothing
     /// reads. Every count stays below 256 (a cell is reached once, and again at most once
     /// from each other neighbour).
@@ -522,8 +631,6 @@ impl Search {
         }
         let mut tail = (self.level[me as usize] == OPEN) as u8;
         self.level[me as usize] = 1;
-        self.near[0] = me;
-        let mut found = 1u8;
         self.queue[0] = me;
         let mut head = 0u8;
         let mut ties = 0u8;
@@ -545,8 +652,6 @@ impl Search {
                 let slot = if first { q as usize } else { 0 };
                 self.level[slot] = val;
                 self.prev[slot] = p;
-                self.near[found as usize] = q;
-                found += first as u8;
                 self.queue[tail as usize] = q;
                 tail += (first & (l == OPEN)) as u8;
                 self.tie_cells[ties as usize] = q;
@@ -554,12 +659,10 @@ impl Search {
                 ties += (l == val) as u8;
             }
         }
-        self.near_len = found;
         ties as usize
     }
 
-    /// The whole search a distance at a time over [`Cells`]: `within` for every distance.
-    /// Returns how many ties the reference's FIFO meets in all.
+    /// How many ties the reference's FIFO meets in all, once every distance is found.
     ///
     /// A cell at distance `d` is reached once from each expanded neighbour at `d - 1`,
     /// the first time a first visit and every other time a tie. Neighbours lie one
@@ -569,19 +672,9 @@ impl Search {
     /// own, never visited). A cell that is not expanded is visited by those of its
     /// expanded neighbours that are nearer, and has a tie only if it has two expanded
     /// neighbours at all; those few are counted one by one.
-    fn search_far(&mut self, me: u8) -> u32 {
-        let mut reached = Cells::single(me);
-        let mut expand = reached.and(self.open);
-        self.within.push(reached);
-        loop {
-            let next = expand.neighbours().and(self.held).and_not(reached);
-            if next.is_empty() {
-                break;
-            }
-            reached = reached.or(next);
-            self.within.push(reached);
-            expand = next.and(self.open);
-        }
+    fn count_ties(&self, me: u8) -> u32 {
+        debug_assert!(self.complete);
+        let reached = *self.within.last().expect("the search started");
         let expanded = reached.and(self.open);
         let me_expanded = expanded.has(me) as u32;
         let mut ties = expanded.adjacent_pairs() + me_expanded - expanded.len();
@@ -590,49 +683,29 @@ impl Search {
             let d = (1..self.within.len())
                 .find(|&d| self.within[d].has(q))
                 .expect("a reached cell lies within some distance");
-            let nearer = expanded.and(self.within[d - 1]).and_not(if d >= 2 {
-                self.within[d - 2]
-            } else {
-                Cells::EMPTY
-            });
-            let visits = [
-                q.wrapping_sub(STRIDE as u8),
-                q.wrapping_add(STRIDE as u8),
-                q.wrapping_sub(1),
-                q.wrapping_add(1),
-            ]
-            .into_iter()
-            .filter(|&p| nearer.has(p))
-            .count() as u32;
+            let nearer = self.ring(d - 1).and(expanded);
+            let visits = neighbours(q).into_iter().filter(|&p| nearer.has(p)).count() as u32;
             ties += visits - 1;
         }
         ties
     }
 
-    /// Whether the search reached padded cell `p` at distance `d` or less.
+    /// The cells at distance exactly `d` (found already).
     #[inline]
-    fn within(&self, p: usize, d: u8) -> bool {
-        match self.within.last() {
-            None => false,
-            Some(all) => self.within.get(d as usize).unwrap_or(all).has(p as u8),
-        }
-    }
-
-    /// The cells reached within distance `d` ≤ [`NEAR`] with their distances, in the
-    /// order the search reached them.
-    #[inline]
-    fn near_within(&self, d: u8) -> impl Iterator<Item = (u8, u8)> + '_ {
-        self.near[..self.near_len as usize]
-            .iter()
-            .map(|&p| (p, self.level[p as usize] - 1))
-            .filter(move |&(_, dist)| dist <= d)
+    fn ring(&self, d: usize) -> Cells {
+        let nearer = if d == 0 {
+            Cells::EMPTY
+        } else {
+            self.within[d - 1]
+        };
+        self.within[d].and_not(nearer)
     }
 
     /// The reference's `_directions_in_range_of_bomb`: for each bomb the search reaches
     /// within its blast strength (search distance, not straight line), the direction in
     /// which it lies along the agent's row or column (all four when the agent stands on
     /// it), with the largest threatening strength.
-    fn directions_in_range_of_bomb(&self) -> UnsafeDirections {
+    fn directions_in_range_of_bomb(&mut self) -> UnsafeDirections {
         fn bump(ret: &mut UnsafeDirections, direction: Action, strength: u8) {
             match ret.iter_mut().find(|(d, _)| *d == direction) {
                 Some((_, s)) => *s = (*s).max(strength),
@@ -641,8 +714,9 @@ impl Search {
         }
         let mut ret = UnsafeDirections::new();
         let (x, y) = (self.me_row, self.me_col);
-        for b in &self.bombs {
-            if !self.within(b.cell as usize, b.strength) {
+        for k in 0..self.bombs.len() {
+            let b = self.bombs[k];
+            if !self.reached_within(b.strength).has(b.cell) {
                 continue;
             }
             if b.cell as usize == self.me {
@@ -752,71 +826,136 @@ impl Search {
         true
     }
 
-    /// The reference's `_is_adjacent_enemy`: an enemy one search step away (so on a
-    /// neighbouring cell).
-    fn is_adjacent_enemy(&self, enemies: &[Item]) -> bool {
-        self.near_within(1)
-            .any(|(p, d)| d == 1 && enemies.iter().any(|&e| e as u8 == self.ids[p as usize]))
-    }
-
     /// The reference's `_maybe_bomb`: with ammo, whether some reachable passage lies
-    /// beyond the blast strength or off the agent's row and column.
+    /// beyond the blast strength or off the agent's row and column. Distances are found
+    /// only until such a passage is.
     ///
     /// The reference iterates `items.get(Passage)`, which is `None`, and would raise, when
     /// the search holds no passage; here no passage simply means no way out (false).
-    fn maybe_bomb(&self, ammo: u8, blast_strength: u8) -> bool {
-        let Some(&all) = self.within.last() else {
+    fn maybe_bomb(&mut self, ammo: u8, blast_strength: u8) -> bool {
+        if ammo < 1 {
             return false;
-        };
-        let blast = self
-            .within
-            .get(blast_strength as usize)
-            .unwrap_or(&all)
-            .and(Cells::cross(self.me / STRIDE, self.me % STRIDE));
-        ammo >= 1 && !self.passage.and(all).and_not(blast).is_empty()
+        }
+        let cross = Cells::cross(self.me / STRIDE, self.me % STRIDE);
+        let blast = self.reached_within(blast_strength).and(cross);
+        let passage = self.passage.and_not(blast);
+        loop {
+            match self.within.last() {
+                None => return false,
+                Some(&reached) if !reached.and(passage).is_empty() => return true,
+                Some(_) => {}
+            }
+            if !self.grow() {
+                return false;
+            }
+        }
     }
 
-    /// The reference's `_nearest_position` followed by `_get_direction_towards_position`:
-    /// the first step towards the nearest cell holding one of `objs` within `radius` ≤
-    /// [`NEAR`] search steps.
+    /// The reference's `_nearest_position` for each kind of target (enemies, power-ups,
+    /// wood), with `_is_adjacent_enemy` and `_near_wood` at distance 1 read off them.
     ///
-    /// The reference goes through `objs` in order and each one's cells row-major, taking
-    /// every candidate at most as far as the best so far (`<=`): the last of the nearest
-    /// wins. It starts from the largest distance in the search (possibly infinite), which
-    /// every candidate is within, so that start bounds nothing. So the winner is the
-    /// nearest, among those the one whose item comes last in `objs`, among those the last
-    /// row-major: the largest key (`NEAR` - distance, rank, padded cell) over the cells
-    /// reached within `radius`, without a branch per cell.
-    fn nearest_direction(&self, objs: &[Item], radius: u8) -> Option<Action> {
-        debug_assert!(radius <= NEAR);
-        // Per id: 1 + its (last) index in objs, 0 for ids not searched for.
-        let mut rank = [0u32; 16];
-        for (k, &o) in objs.iter().enumerate() {
-            rank[o as usize] = k as u32 + 1;
-        }
-        let best = self.near[..self.near_len as usize]
-            .iter()
-            .fold(0, |best, &p| {
-                let k = rank[self.ids[p as usize] as usize];
-                let d = (self.level[p as usize] - 1) as u32;
-                let key = ((NEAR as u32 - d) << 16) | (k << 8) | p as u32;
-                best.max(if k == 0 || d > radius as u32 { 0 } else { key })
-            });
-        if best == 0 {
-            return None;
-        }
-        let target = best as u8 as usize;
-        // Walk back to the cell next to the agent: a candidate at distance d is d - 1
-        // predecessors from it (the agent's own cell is never a candidate: its item is
-        // not searched for).
-        let mut next = target;
-        for _ in 0..radius {
-            if self.prev[next] as usize == self.me {
-                break;
+    /// The reference goes through a kind's items in order and each one's cells row-major,
+    /// taking every candidate at most as far as the best so far (`<=`): the last of the
+    /// nearest wins. It starts from the largest distance in the search (possibly
+    /// infinite), which every candidate is within, so that start bounds nothing. So the
+    /// winner is the nearest, among those the one whose item comes last in the list, among
+    /// those the last row-major: the largest key (`NEAR` - distance, rank, padded cell)
+    /// over the cells reached within the kind's radius, all three kinds in one pass over
+    /// the cells within [`NEAR`] without a branch per cell.
+    fn targets(&mut self) -> Targets {
+        let mut keys = [0u32; 3];
+        let mut nearer = self.reached_within(0);
+        for d in 1..=NEAR {
+            let within = self.reached_within(d);
+            for p in within.and_not(nearer).iter() {
+                let ranks = self.ranks[self.ids[p as usize] as usize];
+                for (kind, key) in keys.iter_mut().enumerate() {
+                    let rank = (ranks >> (8 * kind)) & 0xff;
+                    let candidate = ((NEAR - d) as u32) << 16 | rank << 8 | p as u32;
+                    let counts = rank != 0 && d <= RADII[kind];
+                    *key = (*key).max(if counts { candidate } else { 0 });
+                }
             }
-            next = self.prev[next] as usize;
+            nearer = within;
         }
-        NEIGHBOURS.into_iter().find(|&d| step(self.me, d) == next)
+        let target = |key: u32| {
+            (key != 0).then(|| Target {
+                cell: key as u8,
+                distance: NEAR - (key >> 16) as u8,
+            })
+        };
+        Targets {
+            enemy: target(keys[ENEMY]),
+            powerup: target(keys[POWERUP]),
+            wood: target(keys[WOOD]),
+        }
+    }
+
+    /// The reference's `_get_direction_towards_position`: the first step on the search's
+    /// path to `target`, walked back through the predecessors.
+    fn direction_to<R: AgentRng>(&mut self, rng: &mut R, target: Target) -> Action {
+        let mut next = target.cell;
+        for d in (2..=target.distance).rev() {
+            next = if R::REPLAYS_REFERENCE {
+                self.prev[next as usize]
+            } else {
+                self.sampled_prev(rng, next, d)
+            };
+        }
+        NEIGHBOURS
+            .into_iter()
+            .find(|&a| step(self.me, a) == next as usize)
+            .expect("a cell at distance 1 is next to the agent")
+    }
+
+    /// The predecessor of cell `q` at distance `d` (2 or 3) that the reference's FIFO
+    /// leaves, drawn as likely as there: `q` is visited by its expanded neighbours at
+    /// `d - 1` in the order the FIFO takes them, the first visit setting the predecessor
+    /// and each later one replacing it on a draw below 0.5, so the last visitor is kept
+    /// with probability 1/2, the one before with 1/4, and so on, the first with what is
+    /// left. Drawn from the last visitor back; once per decision, so that every path
+    /// through `q` agrees.
+    fn sampled_prev<R: AgentRng>(&mut self, rng: &mut R, q: u8, d: u8) -> u8 {
+        if self.settled.has(q) {
+            return self.prev[q as usize];
+        }
+        let visitors_of = self.ring(d as usize - 1).and(self.open);
+        let mut visitors = ArrayVec::<(u8, u8), 4>::new();
+        for v in neighbours(q) {
+            if visitors_of.has(v) {
+                visitors.push((self.fifo_order(v, d - 1), v));
+            }
+        }
+        visitors.sort_unstable();
+        let (&(_, first), later) = visitors
+            .split_first()
+            .expect("a reached cell has a visitor");
+        let chosen = later
+            .iter()
+            .rev()
+            .find(|_| rng.random() < 0.5)
+            .map_or(first, |&(_, v)| v);
+        self.prev[q as usize] = chosen;
+        self.settled.insert_if(q, true);
+        chosen
+    }
+
+    /// Where expanded cell `c` at distance `d` (1 or 2) comes in the reference's FIFO
+    /// among the cells at its distance: those at 1 in the order the agent's neighbours
+    /// are tried; those at 2 first by the order of the cell at 1 that reached them first,
+    /// then in the order that cell's neighbours are tried.
+    fn fifo_order(&self, c: u8, d: u8) -> u8 {
+        let me = self.me as u8;
+        if d == 1 {
+            return direction_index(me, c);
+        }
+        let ring1 = self.ring(1).and(self.open);
+        let (k, first) = neighbours(me)
+            .into_iter()
+            .enumerate()
+            .find(|&(_, v)| ring1.has(v) && neighbours(v).contains(&c))
+            .expect("a cell at distance 2 was reached from one at 1");
+        4 * k as u8 + direction_index(first, c)
     }
 
     /// The reference's `_filter_unsafe_directions` for one next cell: whether it lies on a
@@ -928,6 +1067,98 @@ mod tests {
         obs.board.set(Position::new(1, 0), Item::Wood);
         let mut agent = SimpleAgent::new(PyRandom::seeded(3));
         assert_eq!(agent.act(&obs), Action::Stop);
+    }
+
+    /// The action an agent with `rng`, in the given state of its game, takes on `obs`.
+    fn act_as<R: AgentRng>(
+        rng: R,
+        obs: &Observation,
+        visited: &ArrayVec<u8, RECENTLY_VISITED_LENGTH>,
+        prev_direction: Option<Action>,
+    ) -> Action {
+        let mut agent = SimpleAgent::new(rng);
+        agent.recently_visited = visited.clone();
+        agent.prev_direction = prev_direction;
+        agent.act(obs)
+    }
+
+    #[test]
+    fn drawing_only_what_decides_keeps_every_action_as_likely() {
+        // Decisions met in whole games, each taken many times by the agent replaying the
+        // reference's draws and by the one drawing only what decides: per decision a 2 x 6
+        // table of action counts, whose chi-square statistics, summed, stay near their
+        // degrees of freedom when the two distributions are the same.
+        use rules::config::Config;
+        const DRAWS: u64 = 400;
+        let (mut chi2, mut dof, mut points) = (0.0f64, 0u32, 0u64);
+        let configs = [
+            Config::team(),
+            Config::team(),
+            Config::team(),
+            Config::ffa(),
+            Config::ffa(),
+        ];
+        for (seed, config) in configs.into_iter().enumerate() {
+            let game = rules::Game::new(config).unwrap();
+            let mut state = game.new_initial_state(seed as u64);
+            let mut agents: Vec<SimpleAgent<FastRng>> = (0..4)
+                .map(|s| SimpleAgent::from_seed(seed as u64 * 4 + s))
+                .collect();
+            for t in 0.. {
+                let mut actions = [Action::Stop; 4];
+                for (seat, agent) in agents.iter_mut().enumerate() {
+                    if !state.agents[seat].alive {
+                        continue;
+                    }
+                    let obs = state.observation(seat);
+                    if t % 3 == 0 {
+                        let (visited, prev) =
+                            (agent.recently_visited.clone(), agent.prev_direction);
+                        let mut counts = [[0u32; 6]; 2];
+                        // Seeds of their own per decision: the same seeds for every
+                        // decision would tie the decisions' deviations together.
+                        for k in points * DRAWS..(points + 1) * DRAWS {
+                            let exact = act_as(PyRandom::seeded(k), &obs, &visited, prev);
+                            let fast = act_as::<FastRng>(
+                                rand::SeedableRng::seed_from_u64(k),
+                                &obs,
+                                &visited,
+                                prev,
+                            );
+                            counts[0][exact as usize] += 1;
+                            counts[1][fast as usize] += 1;
+                        }
+                        let mut this = 0.0;
+                        let mut used = 0;
+                        for a in 0..6 {
+                            let total = counts[0][a] + counts[1][a];
+                            if total == 0 {
+                                continue;
+                            }
+                            used += 1;
+                            let expected = total as f64 / 2.0;
+                            for row in &counts {
+                                this += (row[a] as f64 - expected).powi(2) / expected;
+                            }
+                        }
+                        chi2 += this;
+                        dof += used - 1;
+                        points += 1;
+                    }
+                    actions[seat] = agent.act(&obs);
+                }
+                if state.step(&actions).done {
+                    break;
+                }
+            }
+        }
+        let bound = dof as f64 + 5.0 * (2.0 * dof as f64).sqrt();
+        eprintln!("{points} decisions, chi-square {chi2:.1} over {dof} degrees of freedom");
+        assert!(dof > 100, "too few decisions with a choice: {dof}");
+        assert!(
+            chi2 < bound,
+            "chi-square {chi2:.1} over {dof} degrees of freedom (bound {bound:.1})"
+        );
     }
 
     #[test]

@@ -233,9 +233,9 @@ fn plays_whole_team_games() {
     assert_eq!(
         play(Config::team(), 20),
         Games {
-            steps: 5630,
-            wins: [11, 5, 0, 0],
-            ties: 4
+            steps: 5351,
+            wins: [10, 9, 0, 0],
+            ties: 1
         }
     );
 }
@@ -245,17 +245,17 @@ fn plays_whole_ffa_and_one_vs_one_games() {
     assert_eq!(
         play(Config::ffa(), 10),
         Games {
-            steps: 3105,
-            wins: [2, 2, 2, 1],
-            ties: 3
+            steps: 4933,
+            wins: [2, 1, 1, 1],
+            ties: 5
         }
     );
     assert_eq!(
         play(Config::one_vs_one(), 10),
         Games {
-            steps: 2985,
-            wins: [4, 3, 0, 0],
-            ties: 3
+            steps: 2371,
+            wins: [3, 6, 0, 0],
+            ties: 1
         }
     );
 }
