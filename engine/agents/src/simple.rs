@@ -376,6 +376,9 @@ struct Search {
     held: Cells,
     open: Cells,
     passage: Cells,
+    /// The cells of the window that hold what the decision may head for (an enemy, a
+    /// power-up or wood).
+    sought: Cells,
     /// `within[d]`: the cells the search reached at distance `d` or less, for the
     /// distances found so far (see [`Search::grow`]); empty when the agent's own cell is
     /// not held.
@@ -421,6 +424,7 @@ impl Search {
             held: Cells::EMPTY,
             open: Cells::EMPTY,
             passage: Cells::EMPTY,
+            sought: Cells::EMPTY,
             within: ArrayVec::new(),
             expand: Cells::EMPTY,
             complete: true,
@@ -579,11 +583,13 @@ impl Search {
         }
     }
 
-    /// The search's cells: [`Search::held`], [`Search::open`] and [`Search::passage`].
+    /// The search's cells: [`Search::held`], [`Search::open`], [`Search::passage`] and
+    /// [`Search::sought`].
     fn hold_window(&mut self) {
         let mut held = [0u16; 16];
         let mut open = [0u16; 16];
         let mut passage = [0u16; 16];
+        let mut sought = [0u16; 16];
         let n = self.size as i32;
         let (mx, my) = (self.me_row as i32, self.me_col as i32);
         let (c0, c1) = ((my - DEPTH).max(0), (my + DEPTH).min(n));
@@ -604,10 +610,12 @@ impl Search {
             held[r as usize + 1] = c.held & window;
             open[r as usize + 1] = c.open;
             passage[r as usize + 1] = c.passage;
+            sought[r as usize + 1] = c.sought;
         }
         self.held = Cells::from_row_fn(|r| held[r]);
         self.open = Cells::from_row_fn(|r| open[r]);
         self.passage = Cells::from_row_fn(|r| passage[r]);
+        self.sought = Cells::from_row_fn(|r| sought[r]);
     }
 
     /// The reference's FIFO from the agent's (held) cell through the cells at distance
@@ -861,13 +869,13 @@ impl Search {
     /// winner is the nearest, among those the one whose item comes last in the list, among
     /// those the last row-major: the largest key (`NEAR` - distance, rank, padded cell)
     /// over the cells reached within the kind's radius, all three kinds in one pass over
-    /// the cells within [`NEAR`] without a branch per cell.
+    /// the cells within [`NEAR`] that hold any of them ([`Search::sought`]).
     fn targets(&mut self) -> Targets {
         let mut keys = [0u32; 3];
         let mut nearer = self.reached_within(0);
         for d in 1..=NEAR {
             let within = self.reached_within(d);
-            for p in within.and_not(nearer).iter() {
+            for p in within.and_not(nearer).and(self.sought).iter() {
                 let ranks = self.ranks[self.ids[p as usize] as usize];
                 for (kind, key) in keys.iter_mut().enumerate() {
                     let rank = (ranks >> (8 * kind)) & 0xff;

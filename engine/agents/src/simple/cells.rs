@@ -184,12 +184,14 @@ fn count(words: &[u64]) -> u32 {
 
 /// What one padded row's cells are to the search, one bit per cell: whether it holds them
 /// (not fog, a rigid wall, flames or the border), whether an agent may walk onto them
-/// (passage, power-ups and agents other than the enemies), whether they are passage.
+/// (passage, power-ups and agents other than the enemies), whether they are passage, and
+/// whether the decision may head for them (an enemy, a power-up or wood).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(super) struct RowClasses {
     pub held: u16,
     pub open: u16,
     pub passage: u16,
+    pub sought: u16,
 }
 
 /// The classes of the 16 ids of a padded row; `enemies` are the enemies' ids (padded with
@@ -199,13 +201,14 @@ pub(super) struct RowClasses {
 #[inline]
 pub(super) fn classify(ids: &[u8; 16], enemies: [u8; 3]) -> RowClasses {
     use std::arch::x86_64::*;
-    let (held, open, passage) = class_bytes(ids, enemies);
+    let c = class_bytes(ids, enemies);
     // SAFETY: every x86_64 target has SSE2, the intrinsics' only requirement.
     let bits = |m: __m128i| unsafe { _mm_movemask_epi8(m) } as u16;
     RowClasses {
-        held: bits(held),
-        open: bits(open),
-        passage: bits(passage),
+        held: bits(c.held),
+        open: bits(c.open),
+        passage: bits(c.passage),
+        sought: bits(c.sought),
     }
 }
 
@@ -217,29 +220,31 @@ pub(super) fn marks(ids: &[u8; 16], enemies: [u8; 3]) -> [u8; 16] {
     use std::arch::x86_64::*;
     // Not held: all bits clear.
     const _: () = assert!(super::ABSENT == 0);
-    let (held, open, _) = class_bytes(ids, enemies);
+    let c = class_bytes(ids, enemies);
     let mut out = [0u8; 16];
     // SAFETY: as in `classify`; the store writes the 16 bytes of `out`.
     unsafe {
         let blocked = _mm_set1_epi8(super::BLOCKED as i8);
-        let open_bit = _mm_and_si128(open, _mm_set1_epi8((super::OPEN ^ super::BLOCKED) as i8));
-        let m = _mm_and_si128(held, _mm_or_si128(blocked, open_bit));
+        let open_bit = _mm_and_si128(c.open, _mm_set1_epi8((super::OPEN ^ super::BLOCKED) as i8));
+        let m = _mm_and_si128(c.held, _mm_or_si128(blocked, open_bit));
         _mm_storeu_si128(out.as_mut_ptr().cast(), m);
     }
     out
 }
 
-/// Byte masks (all ones or 0 per cell) of the held, open and passage cells of a padded row.
+/// [`RowClasses`] as byte masks (all ones or 0 per cell).
+#[cfg(target_arch = "x86_64")]
+struct ClassBytes {
+    held: std::arch::x86_64::__m128i,
+    open: std::arch::x86_64::__m128i,
+    passage: std::arch::x86_64::__m128i,
+    sought: std::arch::x86_64::__m128i,
+}
+
+/// The [`ClassBytes`] of a padded row.
 #[cfg(target_arch = "x86_64")]
 #[inline]
-fn class_bytes(
-    ids: &[u8; 16],
-    enemies: [u8; 3],
-) -> (
-    std::arch::x86_64::__m128i,
-    std::arch::x86_64::__m128i,
-    std::arch::x86_64::__m128i,
-) {
+fn class_bytes(ids: &[u8; 16], enemies: [u8; 3]) -> ClassBytes {
     use std::arch::x86_64::*;
     // SAFETY: every x86_64 target has SSE2 (the intrinsics' only requirement), and the
     // load reads the 16 bytes of `ids` (an unaligned load takes any address).
@@ -258,16 +263,18 @@ fn class_bytes(
             _mm_or_si128(eq(Item::Flames as u8), eq(BORDER)),
         );
         let passage = eq(Item::Passage as u8);
+        let powerup = between(Item::ExtraBomb as u8, Item::Kick as u8);
         let walkable = _mm_or_si128(
             passage,
-            _mm_or_si128(
-                between(Item::ExtraBomb as u8, Item::Kick as u8),
-                between(Item::Agent0 as u8, Item::Agent3 as u8),
-            ),
+            _mm_or_si128(powerup, between(Item::Agent0 as u8, Item::Agent3 as u8)),
         );
         let enemy = _mm_or_si128(eq(enemies[0]), _mm_or_si128(eq(enemies[1]), eq(enemies[2])));
-        let held = _mm_andnot_si128(not_held, _mm_set1_epi8(-1));
-        (held, _mm_andnot_si128(enemy, walkable), passage)
+        ClassBytes {
+            held: _mm_andnot_si128(not_held, _mm_set1_epi8(-1)),
+            open: _mm_andnot_si128(enemy, walkable),
+            passage,
+            sought: _mm_or_si128(_mm_or_si128(enemy, powerup), eq(Item::Wood as u8)),
+        }
     }
 }
 
@@ -279,6 +286,7 @@ pub(super) fn classify_cells(ids: &[u8; 16], enemies: [u8; 3]) -> RowClasses {
         held: 0,
         open: 0,
         passage: 0,
+        sought: 0,
     };
     for (i, &id) in ids.iter().enumerate() {
         let held = !matches!(
@@ -289,6 +297,8 @@ pub(super) fn classify_cells(ids: &[u8; 16], enemies: [u8; 3]) -> RowClasses {
         c.held |= (held as u16) << i;
         c.open |= ((walkable && !enemies.contains(&id)) as u16) << i;
         c.passage |= ((id == Item::Passage as u8) as u16) << i;
+        let sought = enemies.contains(&id) || matches!(id, 2 | 6..=8);
+        c.sought |= (sought as u16) << i;
     }
     c
 }
