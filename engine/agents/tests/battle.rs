@@ -28,31 +28,35 @@ fn play(spec: &BattleSpec) -> (Summary, Vec<battle::GameRecord>) {
     (summary, records)
 }
 
-/// The reference's binomial 95% interval for a rate measured over `n` games.
-fn reference_interval(p: f64, n: f64) -> (f64, f64) {
-    let half = 1.96 * (p * (1.0 - p) / n).sqrt();
-    (p - half, p + half)
-}
+/// How far (in standard errors of the difference) our figure may lie from the
+/// reference's: two-sided 99.9%. Both sides are samples: a check against the reference's
+/// interval alone, at 95% for each of several figures, failed for a quarter of the
+/// generators' streams (a new draw order of the fast SimpleAgent failed it, and 2,000 more
+/// reference games then showed the reference's old tie figure to be the low one).
+const Z: f64 = 3.29;
 
-/// Reference figures and the games they were measured over.
+/// Reference figures: games played, counts per outcome, mean length.
 struct Reference {
     games: f64,
     mean_steps: f64,
 }
 
-fn assert_within(name: &str, ours: &Rate, reference: f64, of: &Reference) {
-    let (lo, hi) = reference_interval(reference, of.games);
+/// Our rate against the reference's `count` of `of.games`, as two binomial samples.
+fn assert_rate_agrees(name: &str, ours: &Rate, ours_games: usize, count: f64, of: &Reference) {
+    let (n1, n2) = (ours_games as f64, of.games);
+    let reference = count / n2;
+    let pooled = (ours.count as f64 + count) / (n1 + n2);
+    let se = (pooled * (1.0 - pooled) * (1.0 / n1 + 1.0 / n2)).sqrt();
     assert!(
-        (lo..=hi).contains(&ours.rate),
-        "{name}: ours {:.3} over {} games, outside the reference's [{lo:.3}, {hi:.3}] (its {reference})",
+        (ours.rate - reference).abs() <= Z * se,
+        "{name}: ours {:.3} over {n1} games, the reference's {reference:.3} over {n2}: more than {Z} standard errors ({se:.4}) apart",
         ours.rate,
-        ours.count
     );
 }
 
 /// Our mean length against the reference's, with the spread of our lengths standing in
 /// for the reference's (which was not recorded).
-fn assert_length_within(records: &[battle::GameRecord], of: &Reference) {
+fn assert_length_agrees(records: &[battle::GameRecord], of: &Reference) {
     let reference = of.mean_steps;
     let n = records.len() as f64;
     let mean = records.iter().map(|r| r.steps as f64).sum::<f64>() / n;
@@ -61,47 +65,41 @@ fn assert_length_within(records: &[battle::GameRecord], of: &Reference) {
         .map(|r| (r.steps as f64 - mean).powi(2))
         .sum::<f64>()
         / (n - 1.0);
-    let half = 1.96 * (var / of.games).sqrt();
+    let se = (var * (1.0 / n + 1.0 / of.games)).sqrt();
     assert!(
-        (mean - reference).abs() <= half,
-        "mean length {mean:.1}, reference {reference} ± {half:.1}"
+        (mean - reference).abs() <= Z * se,
+        "mean length {mean:.1} over {n} games, the reference's {reference} over {}: more than {Z} standard errors ({se:.1}) apart",
+        of.games
     );
 }
 
 #[test]
 fn simple_agents_in_team_play_like_the_reference() {
+    const GAMES: usize = 3000;
     let (s, records) = play(&spec(
         Config::team(),
         "simple,simple,simple,simple",
-        3000,
+        GAMES,
         2,
     ));
     eprintln!("{}", s.table());
-    // The reference over 210 games (the figures of the issue that asked for this test), and
-    // over 400 more measured here with `tools/reference_stats.py --env
-    // PommeTeamCompetition-v0 --games 400 --seed 12`: wins 200/158, 42 ties, 285.4 steps.
-    let measurements = [
-        (
-            Reference {
-                games: 210.0,
-                mean_steps: 318.5,
-            },
-            [0.476, 0.390, 0.133],
-        ),
-        (
-            Reference {
-                games: 400.0,
-                mean_steps: 285.4,
-            },
-            [200.0 / 400.0, 158.0 / 400.0, 42.0 / 400.0],
-        ),
+    // The reference over 2,610 games: 210 (the figures of the issue that asked for this
+    // test: 0.476, 0.390, 0.133 ties, 318.5 steps), 400 (`tools/reference_stats.py --env
+    // PommeTeamCompetition-v0 --games 400 --seed 12`: wins 200/158, 42 ties, 285.4 steps)
+    // and 2,000 (`--games 2000 --seed 21`: wins 988/704, 308 ties, 305.0 steps), pooled.
+    let reference = Reference {
+        games: 2610.0,
+        mean_steps: (210.0 * 318.5 + 400.0 * 285.4 + 2000.0 * 304.997) / 2610.0,
+    };
+    let [team0, team1, ties] = [
+        100.0 + 200.0 + 988.0,
+        82.0 + 158.0 + 704.0,
+        28.0 + 42.0 + 308.0,
     ];
-    for (reference, [team0, team1, ties]) in &measurements {
-        assert_within("team 0 wins", &s.wins[0], *team0, reference);
-        assert_within("team 1 wins", &s.wins[1], *team1, reference);
-        assert_within("ties", &s.ties, *ties, reference);
-        assert_length_within(&records, reference);
-    }
+    assert_rate_agrees("team 0 wins", &s.wins[0], GAMES, team0, &reference);
+    assert_rate_agrees("team 1 wins", &s.wins[1], GAMES, team1, &reference);
+    assert_rate_agrees("ties", &s.ties, GAMES, ties, &reference);
+    assert_length_agrees(&records, &reference);
 }
 
 #[test]
@@ -113,18 +111,25 @@ fn simple_agents_in_ffa_play_like_the_reference() {
         games: 500.0,
         mean_steps: 383.3,
     };
-    let (s, records) = play(&spec(Config::ffa(), "simple,simple,simple,simple", 3000, 2));
+    const GAMES: usize = 3000;
+    let (s, records) = play(&spec(
+        Config::ffa(),
+        "simple,simple,simple,simple",
+        GAMES,
+        2,
+    ));
     eprintln!("{}", s.table());
     for (seat, wins) in [124.0, 76.0, 98.0, 81.0].into_iter().enumerate() {
-        assert_within(
+        assert_rate_agrees(
             &format!("seat {seat} wins"),
             &s.wins[seat],
-            wins / 500.0,
+            GAMES,
+            wins,
             &reference,
         );
     }
-    assert_within("ties", &s.ties, 121.0 / 500.0, &reference);
-    assert_length_within(&records, &reference);
+    assert_rate_agrees("ties", &s.ties, GAMES, 121.0, &reference);
+    assert_length_agrees(&records, &reference);
 }
 
 #[test]
