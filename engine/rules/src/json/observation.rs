@@ -599,6 +599,15 @@ mod tests {
             "[1]",
             "{\"a\":1}",
             "12345678901234567890",
+            // The bounds of a grid cell (i16) and of its five-digit loop.
+            "32767",
+            "32768",
+            "-32768",
+            "-32769",
+            "100000",
+            "-0.0",
+            "2.00",
+            "2.01",
         ];
         for value in &picks {
             let text = Observation::from_json_value(value).unwrap().to_json();

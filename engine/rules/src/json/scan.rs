@@ -176,14 +176,7 @@ impl<'a> Scanner<'a> {
         let mut cells = [0; MAX_BOARD_SIZE];
         let mut len = 0;
         self.list(|s| {
-            let cell = cells.get_mut(len).ok_or(Bail)?;
-            *cell = match s.number()? {
-                Scalar::Int(i) => i16::try_from(i).map_err(|_| Bail)?,
-                Scalar::Float(f) if (f64::from(i16::MIN)..=f64::from(i16::MAX)).contains(&f) => {
-                    f as i16
-                }
-                _ => return Err(Bail),
-            };
+            *cells.get_mut(len).ok_or(Bail)? = s.cell()?;
             len += 1;
             Ok(())
         })?;
@@ -192,6 +185,44 @@ impl<'a> Scanner<'a> {
             cells,
             bad: None,
         })
+    }
+
+    /// A grid cell: what [`Scanner::number`] reads, when it is a whole number in `i16`'s
+    /// range (an integer, or a fraction of zeros such as `2.0`), in one pass over the
+    /// digits; anything else is left to serde. (Six digits or more without a leading zero
+    /// are out of range, so five bound the loop.)
+    #[inline]
+    fn cell(&mut self) -> Result<i16, Bail> {
+        self.peek();
+        let b = self.bytes();
+        let negative = b.get(self.at) == Some(&b'-');
+        let start = self.at + negative as usize;
+        let mut end = start;
+        let mut magnitude = 0i32;
+        while let Some(digit) = b.get(end).map(|c| c.wrapping_sub(b'0')).filter(|&d| d <= 9) {
+            if end - start == 5 {
+                return Err(Bail);
+            }
+            magnitude = magnitude * 10 + i32::from(digit);
+            end += 1;
+        }
+        if end == start || (end - start > 1 && b[start] == b'0') {
+            return Err(Bail);
+        }
+        if b.get(end) == Some(&b'.') {
+            let zeros = b[end + 1..].iter().take_while(|&&c| c == b'0').count();
+            end += 1 + zeros;
+            if zeros == 0 || b.get(end).is_some_and(u8::is_ascii_digit) {
+                return Err(Bail);
+            }
+        }
+        if matches!(b.get(end), Some(b'e' | b'E')) {
+            return Err(Bail);
+        }
+        let cell =
+            i16::try_from(if negative { -magnitude } else { magnitude }).map_err(|_| Bail)?;
+        self.at = end;
+        Ok(cell)
     }
 
     /// Skips any value, checking its syntax as far as this scanner reads.

@@ -48,6 +48,44 @@ fn string_end(b: &[u8], mut i: usize) -> Result<usize, String> {
     Err(EOF.into())
 }
 
+/// The index of the first [`SPECIAL`] byte at or after `b[j]` (`b.len()` if none): with
+/// SSE2 16 bytes at a time (an observation's grids hold one about every 50 bytes).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn next_special(b: &[u8], mut j: usize) -> usize {
+    use std::arch::x86_64::*;
+    while j + 16 <= b.len() {
+        // SAFETY: every x86_64 target has SSE2, the intrinsics' only requirement, and the
+        // unaligned load reads b[j..j + 16], which lies in `b`.
+        let mask = unsafe {
+            let v = _mm_loadu_si128(b.as_ptr().add(j).cast());
+            let eq = |c: u8| _mm_cmpeq_epi8(v, _mm_set1_epi8(c as i8));
+            let m = _mm_or_si128(
+                _mm_or_si128(eq(b'"'), _mm_or_si128(eq(b'{'), eq(b'}'))),
+                _mm_or_si128(eq(b'['), eq(b']')),
+            );
+            _mm_movemask_epi8(m)
+        };
+        if mask != 0 {
+            return j + mask.trailing_zeros() as usize;
+        }
+        j += 16;
+    }
+    next_special_bytewise(b, j)
+}
+
+/// [`next_special`] a byte at a time (the tail, and targets without SSE2).
+#[inline]
+fn next_special_bytewise(b: &[u8], mut j: usize) -> usize {
+    while j < b.len() && !SPECIAL[b[j] as usize] {
+        j += 1;
+    }
+    j
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+use next_special_bytewise as next_special;
+
 /// The index just past the value starting at `b[i]`.
 fn value_end(b: &[u8], i: usize) -> Result<usize, String> {
     match b.get(i) {
@@ -56,12 +94,9 @@ fn value_end(b: &[u8], i: usize) -> Result<usize, String> {
         Some(b'{' | b'[') => {
             let mut depth = 0usize;
             let mut j = i;
-            while j < b.len() {
-                let c = b[j];
-                if !SPECIAL[c as usize] {
-                    j += 1;
-                    continue;
-                }
+            loop {
+                j = next_special(b, j);
+                let Some(&c) = b.get(j) else { break };
                 match c {
                     b'"' => {
                         j = string_end(b, j)?;
@@ -216,6 +251,23 @@ mod tests {
             ["1", r#""a,]""#, "[2, 3]", r#"{"b": []}"#]
         );
         assert!(array_items("[]").unwrap().is_empty());
+    }
+
+    #[test]
+    fn the_vector_scan_finds_what_the_bytewise_one_does() {
+        // Specials at every place of a 16-byte block and across blocks, and long runs
+        // without any.
+        let mut text = String::new();
+        for gap in 0..40 {
+            text.push_str(&"0.0, ".repeat(gap / 5));
+            text.push_str(&" 7".repeat(gap % 5));
+            text.push(['"', '{', '}', '[', ']'][gap % 5]);
+        }
+        text.push_str(&"1".repeat(37));
+        let b = text.as_bytes();
+        for j in 0..=b.len() {
+            assert_eq!(next_special(b, j), next_special_bytewise(b, j), "from {j}");
+        }
     }
 
     #[test]
