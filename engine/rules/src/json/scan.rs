@@ -125,21 +125,10 @@ impl<'a> Scanner<'a> {
         if digits == 0 || digits > 15 || (digits > 1 && b[start] == b'0') {
             return Err(Bail);
         }
-        let mut end = start + digits;
-        let magnitude = b[start..end]
+        let magnitude = b[start..start + digits]
             .iter()
             .fold(0i64, |n, c| n * 10 + i64::from(c - b'0'));
-        let fraction = b.get(end) == Some(&b'.');
-        if fraction {
-            let zeros = b[end + 1..].iter().take_while(|&&c| c == b'0').count();
-            end += 1 + zeros;
-            if zeros == 0 || b.get(end).is_some_and(u8::is_ascii_digit) {
-                return Err(Bail);
-            }
-        }
-        if matches!(b.get(end), Some(b'e' | b'E')) {
-            return Err(Bail);
-        }
+        let (end, fraction) = zeros_after(b, start + digits)?;
         self.at = end;
         Ok(match (negative, fraction || (negative && magnitude == 0)) {
             (false, false) => Scalar::Int(magnitude),
@@ -209,16 +198,7 @@ impl<'a> Scanner<'a> {
         if end == start || (end - start > 1 && b[start] == b'0') {
             return Err(Bail);
         }
-        if b.get(end) == Some(&b'.') {
-            let zeros = b[end + 1..].iter().take_while(|&&c| c == b'0').count();
-            end += 1 + zeros;
-            if zeros == 0 || b.get(end).is_some_and(u8::is_ascii_digit) {
-                return Err(Bail);
-            }
-        }
-        if matches!(b.get(end), Some(b'e' | b'E')) {
-            return Err(Bail);
-        }
+        let (end, _) = zeros_after(b, end)?;
         let cell =
             i16::try_from(if negative { -magnitude } else { magnitude }).map_err(|_| Bail)?;
         self.at = end;
@@ -236,6 +216,25 @@ impl<'a> Scanner<'a> {
             _ => self.scalar().map(drop),
         }
     }
+}
+
+/// Where a number whose digits end at `b[end]` ends, and whether it has a fraction: only a
+/// fraction of zeros (`2.0`, `2.00`) and no exponent are taken.
+#[inline]
+fn zeros_after(b: &[u8], end: usize) -> Result<(usize, bool), Bail> {
+    let mut end = end;
+    let fraction = b.get(end) == Some(&b'.');
+    if fraction {
+        let zeros = b[end + 1..].iter().take_while(|&&c| c == b'0').count();
+        end += 1 + zeros;
+        if zeros == 0 || b.get(end).is_some_and(u8::is_ascii_digit) {
+            return Err(Bail);
+        }
+    }
+    if matches!(b.get(end), Some(b'e' | b'E')) {
+        return Err(Bail);
+    }
+    Ok((end, fraction))
 }
 
 /// A capture the scanner reads.
