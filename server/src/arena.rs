@@ -42,7 +42,7 @@ use rules::state::Message;
 use rules::{Action, Config, Game, Move, Observation, Outcome, MAX_AGENTS};
 use serde::Serialize;
 use serde_json::json;
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -762,11 +762,18 @@ pub fn new_match_id() -> String {
     uuid::Uuid::new_v4().to_string()[..10].to_string()
 }
 
-/// A turn id: five hex digits, as the reference's, different from `prev`.
-fn new_turn_id(prev: &str) -> String {
+/// A turn id: five hex digits, as the reference's, drawn at random and not one of `used`
+/// (the match's earlier ids), so that an answer names one turn of its match only. Past
+/// half of the ids (a match of over 500,000 steps) only the last one is avoided.
+fn new_turn_id(used: &mut HashSet<u32>, prev: &str) -> String {
+    const IDS: u32 = 1 << 20;
+    if used.len() as u32 >= IDS / 2 {
+        used.clear();
+    }
     loop {
-        let t = format!("{:05x}", rand::random::<u32>() & 0xF_FFFF);
-        if t != prev {
+        let id = rand::random::<u32>() & (IDS - 1);
+        let t = format!("{id:05x}");
+        if t != prev && used.insert(id) {
             return t;
         }
     }
@@ -929,8 +936,9 @@ struct Table<'a> {
     obs: Observation,
     gzip: protocol::Gzip,
     dead_frame: Bytes,
-    /// The current step's turn id.
+    /// The current step's turn id, and the ids of the match's turns so far.
     turn: String,
+    turns: HashSet<u32>,
     clock: Clock,
 }
 
@@ -986,6 +994,7 @@ impl<'a> Table<'a> {
             gzip: protocol::Gzip::default(),
             dead_frame: Bytes::from(protocol::dead_frame()),
             turn: String::new(),
+            turns: HashSet::new(),
             clock: Clock {
                 waits: Vec::new(),
                 send_ms: 0.0,
@@ -1027,7 +1036,7 @@ impl<'a> Table<'a> {
     async fn play_out(&mut self, mut replies: mpsc::UnboundedReceiver<Reply>) -> Outcome {
         let has_remote = self.seats.iter().any(Option::is_some);
         loop {
-            self.turn = new_turn_id(&self.turn);
+            self.turn = new_turn_id(&mut self.turns, &self.turn);
             let sent = Instant::now();
             let paced = (!self.spec.pace.is_zero()).then(|| sent + self.spec.pace);
             let mut plays = Plays::default();
@@ -1336,4 +1345,27 @@ pub enum CreateError {
     /// Results wait to be written (see [`Arena::refusal`]).
     #[error("{0}")]
     Unwritten(String),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn turn_ids_are_five_hex_digits_and_none_repeats_within_a_match() {
+        // 20,000 turns of one match: random 20-bit ids would repeat within about 1,300
+        // (the birthday bound), and a client's answer would then name two turns.
+        let mut used = HashSet::new();
+        let mut prev = String::new();
+        let mut seen = HashSet::new();
+        for _ in 0..20_000 {
+            let t = new_turn_id(&mut used, &prev);
+            assert!(
+                t.len() == 5 && t.bytes().all(|b| b.is_ascii_hexdigit()),
+                "{t}"
+            );
+            assert!(seen.insert(t.clone()), "{t} repeated");
+            prev = t;
+        }
+    }
 }
