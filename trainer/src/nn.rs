@@ -4,10 +4,10 @@
 //!
 //! A feature row has one to two hundred non-zero values of its 1,644 (mostly one-hot planes
 //! of a 9×9 window; fewer once `on_board` is folded away), so a dense library spends most
-//! of an update multiplying zeros in the first layer. Here the first layer's forward pass sums the weight rows of the non-zero inputs
-//! only, its backward pass touches only those weight rows, and no gradient of the input is
-//! formed. The hidden activations are about half zeros after ReLU; their rows are skipped
-//! as well. The function is the same MLP: the ONNX contract (`docs/model.md`) is unchanged.
+//! of an update multiplying zeros in the first layer. Here the first layer's forward pass
+//! sums the weight rows of the non-zero inputs only, its backward pass touches only those
+//! weight rows, and no gradient of the input is formed. The hidden activations are about
+//! half zeros after ReLU; their rows are skipped as well. The function is the same MLP: the ONNX contract (`docs/model.md`) is unchanged.
 //!
 //! The loops are written once and compiled three times: with AVX-512 or AVX2, and FMA, where
 //! the CPU has them (chosen at run time), and for the baseline target otherwise.

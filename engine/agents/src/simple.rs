@@ -129,6 +129,7 @@ fn neighbours(p: u8) -> [u8; 4] {
 /// The index in [`NEIGHBOURS`] of the step from padded cell `from` to its neighbour `to`.
 #[inline]
 fn direction_index(from: u8, to: u8) -> u8 {
+    debug_assert!(neighbours(from).contains(&to), "{to} is not next to {from}");
     match to.wrapping_sub(from) {
         0xf0 => 0,
         0x10 => 1,
@@ -649,12 +650,7 @@ impl Search {
                 break;
             }
             head += 1;
-            for q in [
-                p.wrapping_sub(STRIDE as u8),
-                p.wrapping_add(STRIDE as u8),
-                p.wrapping_sub(1),
-                p.wrapping_add(1),
-            ] {
+            for q in neighbours(p) {
                 let l = self.level[q as usize];
                 let first = val < l;
                 let slot = if first { q as usize } else { 0 };
@@ -910,10 +906,7 @@ impl Search {
                 self.sampled_prev(rng, next, d)
             };
         }
-        NEIGHBOURS
-            .into_iter()
-            .find(|&a| step(self.me, a) == next as usize)
-            .expect("a cell at distance 1 is next to the agent")
+        NEIGHBOURS[direction_index(self.me as u8, next) as usize]
     }
 
     /// The predecessor of cell `q` at distance `d` (2 or 3) that the reference's FIFO
