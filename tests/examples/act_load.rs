@@ -39,11 +39,6 @@ use std::time::{Duration, Instant};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 
-/// The server binary's allocator (see `server/src/main.rs`), so that the servers hosted here
-/// allocate as the real one does.
-#[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
-
 struct Args {
     secs: f64,
     conns: Vec<usize>,
