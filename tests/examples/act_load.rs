@@ -6,7 +6,7 @@
 //!
 //!     cargo run --release -p integration --example act_load -- [--secs 2] [--conns 1,16,64]
 //!         [--hidden 256,256] [--window-us 500] [--max-batch 64] [--only SUBSTRING]
-//!         [--server-threads N] [--repeat N] [--auth]
+//!         [--server-threads N] [--repeat N] [--auth] [--policy FILE]
 //!
 //! `--repeat N` runs each row N times and shows the fastest run (batch means are over all
 //! N), for a machine that other work shares.
@@ -15,6 +15,10 @@
 //! counted against the key's rate (set high enough, 10^6 per second, never to refuse):
 //! what identity and rate limiting cost. Without it requests are anonymous and the
 //! anonymous rate is off, as in the tests.
+//!
+//! `--policy FILE` adds a row for that ONNX policy too (hosted as `ppo:file` on the server
+//! with batching on, which batches it if it runs on tract), e.g. the shipped
+//! `policies/agent0.onnx`.
 //!
 //! `--only` keeps the rows whose "ROUTE AGENT on|off" contains SUBSTRING (e.g.
 //! `--only "/act ppo"`, `--only "bench on"`).
@@ -49,6 +53,7 @@ struct Args {
     server_threads: usize,
     repeat: usize,
     auth: bool,
+    policy: Option<std::path::PathBuf>,
 }
 
 fn args() -> Args {
@@ -62,6 +67,7 @@ fn args() -> Args {
         server_threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
         repeat: 1,
         auth: false,
+        policy: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -89,6 +95,7 @@ fn args() -> Args {
             "--server-threads" => a.server_threads = number(&value()),
             "--repeat" => a.repeat = number(&value()).max(1),
             "--auth" => a.auth = true,
+            "--policy" => a.policy = Some(value().into()),
             other => fail(&format!("unknown flag {other} (see the file's header)")),
         }
     }
@@ -217,6 +224,9 @@ async fn run(addr: SocketAddr, reqs: Arc<Vec<Vec<u8>>>, conns: usize, secs: f64)
     }
 }
 
+/// The row of a `--policy` file.
+const FILE_SCENARIOS: [(&str, &str, bool); 1] = [("/act", "ppo:file", true)];
+
 /// The rows of the table: (route, agent, on the server with batching on), in order.
 const SCENARIOS: [(&str, &str, bool); 8] = [
     ("/act", "smart_simple", false),
@@ -239,6 +249,10 @@ fn main() {
         .expect("write the policy");
     mlp.write_tract(&policies.join("bench_tract.onnx"))
         .expect("write the policy");
+    if let Some(file) = &a.policy {
+        std::fs::copy(file, policies.join("file.onnx"))
+            .unwrap_or_else(|e| fail(&format!("--policy {}: {e}", file.display())));
+    }
 
     let server_rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(a.server_threads)
@@ -273,7 +287,9 @@ fn main() {
         .enable_all()
         .build()
         .unwrap();
-    for (route, agent, batching) in SCENARIOS {
+    let with_file = a.policy.is_some();
+    let file_rows = FILE_SCENARIOS.iter().filter(|_| with_file);
+    for &(route, agent, batching) in SCENARIOS.iter().chain(file_rows) {
         let tag = format!("{route} {agent} {}", if batching { "on" } else { "off" });
         if a.only.as_deref().is_some_and(|o| !tag.contains(o)) {
             continue;

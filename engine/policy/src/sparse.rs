@@ -22,7 +22,7 @@ use tract_onnx::pb;
 struct Layer {
     d_in: usize,
     d_out: usize,
-    weight: Vec<f32>,
+    weight: LineAligned,
     bias: Vec<f32>,
     relu: bool,
 }
@@ -30,10 +30,42 @@ struct Layer {
 impl Layer {
     fn view(&self) -> LayerRef<'_> {
         LayerRef {
-            weight: &self.weight,
+            weight: self.weight.values(),
             bias: &self.bias,
             relu: self.relu,
         }
+    }
+}
+
+/// Floats stored from a 64-byte boundary (a cache line), so that where a layer's width is
+/// a multiple of 16 every block of every weight row starts on a line and no vector load
+/// straddles two: loads that did made the first layer about half as fast.
+#[derive(Debug)]
+struct LineAligned {
+    storage: Vec<f32>,
+    start: usize,
+    len: usize,
+}
+
+impl LineAligned {
+    const LINE: usize = 64;
+
+    fn new(values: &[f32]) -> LineAligned {
+        let spare = Self::LINE / std::mem::size_of::<f32>() - 1;
+        let mut storage: Vec<f32> = Vec::with_capacity(values.len() + spare);
+        // The buffer never grows, so the boundary found now stays where it is.
+        let start = storage.as_ptr().align_offset(Self::LINE).min(spare);
+        storage.resize(start, 0.0);
+        storage.extend_from_slice(values);
+        LineAligned {
+            storage,
+            start,
+            len: values.len(),
+        }
+    }
+
+    fn values(&self) -> &[f32] {
+        &self.storage[self.start..self.start + self.len]
     }
 }
 
@@ -342,7 +374,7 @@ fn gemm(node: &pb::NodeProto, b: &pb::TensorProto, c: &pb::TensorProto) -> Optio
     finite.then_some(Layer {
         d_in,
         d_out,
-        weight,
+        weight: LineAligned::new(&weight),
         bias,
         relu: false,
     })
@@ -473,6 +505,96 @@ mod tests {
             for o in 0..2 {
                 let want = [0.1, 0.2][o] + (0..4).map(|j| h[j] * w1[o * 4 + j]).sum::<f64>();
                 assert!((out[r * 2 + o] as f64 - want).abs() < 1e-5, "{out:?}");
+            }
+        }
+    }
+
+    /// Weights from a small generator (a test needs no crate for it).
+    fn values(n: usize, seed: u64) -> Vec<f32> {
+        let mut x = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+        (0..n)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                (x % 2001) as f32 / 1000.0 - 1.0
+            })
+            .collect()
+    }
+
+    fn layer(d_in: usize, d_out: usize, relu: bool, seed: u64) -> Layer {
+        Layer {
+            d_in,
+            d_out,
+            weight: LineAligned::new(&values(d_in * d_out, seed)),
+            bias: values(d_out, seed + 1),
+            relu,
+        }
+    }
+
+    #[test]
+    fn rows_score_alone_as_in_a_batch_and_as_the_dense_sums() {
+        // Widths with whole blocks and a rest (150 = 2 × 64 + 22), rows with different
+        // non-zero inputs, one of them all zeros.
+        let mlp = SparseMlp {
+            layers: vec![
+                layer(300, 150, true, 1),
+                layer(150, 70, true, 2),
+                layer(70, 6, false, 3),
+            ],
+        };
+        for l in &mlp.layers {
+            assert_eq!(l.weight.values().as_ptr() as usize % 64, 0, "on a line");
+        }
+        let noise = values(300 * 9, 4);
+        let rows: Vec<f32> = (0..9 * 300)
+            .map(|i| {
+                let (r, j) = (i / 300, i % 300);
+                let on = j % 7 == 0 || (j + r) % 11 == 0;
+                if r == 5 || !on {
+                    0.0
+                } else {
+                    noise[i]
+                }
+            })
+            .collect();
+        let mut batch = Vec::new();
+        mlp.run(&rows, &mut batch);
+        assert_eq!(batch.len(), 9 * 6);
+        let mut scratch = Scratch::default();
+        for (r, row) in rows.chunks_exact(300).enumerate() {
+            let mut alone = vec![0.0; 6];
+            let input = row.iter().enumerate().filter(|(_, &v)| v != 0.0);
+            forward(
+                mlp.layers.iter().map(Layer::view),
+                input.map(|(j, &v)| (j, v)),
+                &mut scratch,
+                &mut alone,
+            );
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&batch[r * 6..(r + 1) * 6]), bits(&alone), "row {r}");
+            // And the sums are the network's: every layer dense, in f64.
+            let mut x: Vec<f64> = row.iter().map(|&v| v as f64).collect();
+            for l in &mlp.layers {
+                x = (0..l.d_out)
+                    .map(|o| {
+                        let s = l.bias[o] as f64
+                            + (0..l.d_in)
+                                .map(|j| x[j] * l.weight.values()[j * l.d_out + o] as f64)
+                                .sum::<f64>();
+                        if l.relu {
+                            s.max(0.0)
+                        } else {
+                            s
+                        }
+                    })
+                    .collect();
+            }
+            for (got, want) in alone.iter().zip(&x) {
+                assert!(
+                    (*got as f64 - want).abs() < 1e-3 * want.abs().max(1.0),
+                    "row {r}"
+                );
             }
         }
     }

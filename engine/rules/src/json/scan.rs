@@ -184,6 +184,24 @@ impl<'a> Scanner<'a> {
     fn cell(&mut self) -> Result<i16, Bail> {
         self.peek();
         let b = self.bytes();
+        // Nearly every cell the reference writes is one digit, bare or with one zero after
+        // the point (`5`, `0.0`), before a separator: taken in one look at four bytes.
+        if let Some(&[d, n1, n2, n3]) = b.get(self.at..self.at + 4) {
+            let sep = |c: u8| matches!(c, b',' | b']' | b' ');
+            if d.is_ascii_digit() {
+                let len = if sep(n1) {
+                    1
+                } else if n1 == b'.' && n2 == b'0' && sep(n3) {
+                    3
+                } else {
+                    0
+                };
+                if len > 0 {
+                    self.at += len;
+                    return Ok(i16::from(d - b'0'));
+                }
+            }
+        }
         let negative = b.get(self.at) == Some(&b'-');
         let start = self.at + negative as usize;
         let mut end = start;
