@@ -7,7 +7,8 @@
 //! of an update multiplying zeros in the first layer. Here the first layer's forward pass
 //! sums the weight rows of the non-zero inputs only, its backward pass touches only those
 //! weight rows, and no gradient of the input is formed. The hidden activations are about
-//! half zeros after ReLU; their rows are skipped as well. The function is the same MLP: the ONNX contract (`docs/model.md`) is unchanged.
+//! half zeros after ReLU; their rows are skipped as well. The function is the same MLP: the
+//! ONNX contract (`docs/model.md`) is unchanged.
 //!
 //! The loops are written once and compiled three times: with AVX-512 or AVX2, and FMA, where
 //! the CPU has them (chosen at run time), and for the baseline target otherwise.

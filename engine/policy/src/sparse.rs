@@ -43,8 +43,8 @@ impl Layer {
 #[derive(Debug)]
 struct LineAligned {
     storage: Vec<f32>,
+    /// Where the values start in `storage` (the padding before the boundary is zeros).
     start: usize,
-    len: usize,
 }
 
 impl LineAligned {
@@ -57,15 +57,11 @@ impl LineAligned {
         let start = storage.as_ptr().align_offset(Self::LINE).min(spare);
         storage.resize(start, 0.0);
         storage.extend_from_slice(values);
-        LineAligned {
-            storage,
-            start,
-            len: values.len(),
-        }
+        LineAligned { storage, start }
     }
 
     fn values(&self) -> &[f32] {
-        &self.storage[self.start..self.start + self.len]
+        &self.storage[self.start..]
     }
 }
 
