@@ -1,8 +1,10 @@
 //! Load generator for `POST /act` and the agent protocol's `/action`, on loopback, bounded
-//! in time: throughput and p50/p99 latency at several numbers of concurrent keep-alive
-//! connections, for `smart_simple` and for an ONNX policy of trainer size: the plain MLP
-//! file (`ppo:bench`, evaluated by skipping zeros, never batched) and the same network as a
-//! graph only tract runs (`ppo:bench_tract`) with and without dynamic batching.
+//! in time: throughput, p50/p99 latency and the CPU time of the whole process per request
+//! at several numbers of concurrent keep-alive connections, for `smart_simple` and for an
+//! ONNX policy of trainer size: the plain MLP file (`ppo:bench`, evaluated by skipping
+//! zeros, never batched) and the same network as a graph only tract runs
+//! (`ppo:bench_tract`) with and without dynamic batching; and first `GET /healthz`, the
+//! floor that connection handling and the layers of every route set.
 //!
 //!     cargo run --release -p integration --example act_load -- [--secs 2] [--conns 1,16,64]
 //!         [--hidden 256,256] [--window-us 500] [--max-batch 64] [--only SUBSTRING]
@@ -201,6 +203,19 @@ struct Figures {
     rps: f64,
     p50: u32,
     p99: u32,
+    /// CPU time of the whole process (servers and client, every thread) per request
+    /// measured: what a request costs the machine, steadier than the rate on a machine
+    /// that other work shares. At 50k req/s two cores have 40 µs for each.
+    cpu_us: f64,
+}
+
+/// CPU time this process has used so far, user and system, all threads.
+fn cpu_time() -> Duration {
+    // SAFETY: getrusage only writes the struct it is given.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) };
+    let tv = |t: libc::timeval| Duration::new(t.tv_sec as u64, t.tv_usec as u32 * 1000);
+    tv(u.ru_utime) + tv(u.ru_stime)
 }
 
 async fn run(addr: SocketAddr, reqs: Arc<Vec<Vec<u8>>>, conns: usize, secs: f64) -> Figures {
@@ -211,24 +226,31 @@ async fn run(addr: SocketAddr, reqs: Arc<Vec<Vec<u8>>>, conns: usize, secs: f64)
     let tasks: Vec<_> = (0..conns)
         .map(|c| tokio::spawn(connection(addr, reqs.clone(), c * 7919, measure_from, end)))
         .collect();
+    tokio::time::sleep_until(measure_from.into()).await;
+    let cpu_from = cpu_time();
     let mut all = Vec::new();
     for t in tasks {
         all.extend(t.await.expect("connection task"));
     }
+    let cpu = cpu_time() - cpu_from;
     all.sort_unstable();
     let q = |f: f64| all[((all.len() as f64 * f) as usize).min(all.len() - 1)];
     Figures {
         rps: all.len() as f64 / secs,
         p50: q(0.50),
         p99: q(0.99),
+        cpu_us: cpu.as_secs_f64() * 1e6 / all.len() as f64,
     }
 }
 
 /// The row of a `--policy` file.
 const FILE_SCENARIOS: [(&str, &str, bool); 1] = [("/act", "ppo:file", true)];
 
-/// The rows of the table: (route, agent, on the server with batching on), in order.
-const SCENARIOS: [(&str, &str, bool); 8] = [
+/// The rows of the table: (route, agent, on the server with batching on), in order. The
+/// first is the floor: `GET /healthz` passes the same connection handling and layers as
+/// every route and does next to nothing itself.
+const SCENARIOS: [(&str, &str, bool); 9] = [
+    ("/healthz", "-", false),
     ("/act", "smart_simple", false),
     ("/act", "ppo:bench", true),
     ("/act", "ppo:bench_tract", false),
@@ -302,8 +324,8 @@ fn main() {
         let reqs = requests(&obs, route, agent, key.as_deref());
         for &conns in &a.conns {
             let (f, mean_batch) = measure(&client_rt, server, &reqs, agent, conns, &a);
-            let shown_route = if route == "/act" {
-                "/act".to_string()
+            let shown_route = if route != "/action" {
+                route.to_string()
             } else {
                 format!("/agents/{agent}/action")
             };
@@ -316,8 +338,8 @@ fn main() {
                 },
             };
             println!(
-                "| {shown_route} | {agent} | {shown_batching} | {conns} | {:.0} | {} | {} | {mean_batch} |",
-                f.rps, f.p50, f.p99
+                "| {shown_route} | {agent} | {shown_batching} | {conns} | {:.0} | {} | {} | {:.1} | {mean_batch} |",
+                f.rps, f.p50, f.p99, f.cpu_us
             );
         }
     }
@@ -368,8 +390,10 @@ fn print_header(a: &Args, params: usize) {
         }
     );
     println!();
-    println!("| route | agent | batching | conns | req/s | p50 us | p99 us | mean batch |");
-    println!("| --- | --- | --- | ---: | ---: | ---: | ---: | ---: |");
+    println!(
+        "| route | agent | batching | conns | req/s | p50 us | p99 us | CPU us/req | mean batch |"
+    );
+    println!("| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |");
 }
 
 /// One request per observation of `obs` for `agent` on `route`: `/act` with the
@@ -377,7 +401,10 @@ fn print_header(a: &Args, params: usize) {
 /// reference's Python-style string.
 fn requests(obs: &[Value], route: &str, agent: &str, key: Option<&str>) -> Arc<Vec<Vec<u8>>> {
     let one = |o: &Value| {
-        if route == "/act" {
+        if route == "/healthz" {
+            let auth = key.map_or(String::new(), |k| format!("Authorization: Bearer {k}\r\n"));
+            format!("GET /healthz HTTP/1.1\r\nHost: bench\r\n{auth}\r\n").into_bytes()
+        } else if route == "/act" {
             request("/act", &json!({"agent": agent, "obs": o}).to_string(), key)
         } else {
             let s = Observation::from_json_value(o).unwrap().to_json();

@@ -133,17 +133,7 @@ impl DenseMlp {
         let Some(first) = self.layers.first_mut() else {
             return;
         };
-        let d_out = first.d_out;
-        let on_board = folded_inputs(layout);
-        for (cell, from) in on_board.clone().enumerate() {
-            for plane in features::CELL_PLANES {
-                let to = layout.plane_inputs(plane).start + cell;
-                for o in 0..d_out {
-                    first.weight[to * d_out + o] += first.weight[from * d_out + o];
-                }
-            }
-        }
-        self.clear_inputs(on_board);
+        features::fold_on_board(layout, &mut first.weight, first.d_out);
     }
 
     /// Whether any first-layer weight of the `on_board` plane is not 0 (the network reads

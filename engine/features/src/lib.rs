@@ -83,6 +83,29 @@ pub const CELL_PLANES: std::ops::Range<usize> = 0..12;
 /// thus fold its weights into theirs and never read it (the trainer does).
 pub const ON_BOARD_PLANE: usize = 19;
 
+/// Moves a first layer's `on_board` weights into those of the cell planes at the same cell
+/// and zeroes them: the same function on every row `layout` writes, since on each cell
+/// `on_board` is the sum of the [`CELL_PLANES`] (rounding aside: one sum of two weights
+/// instead of two products). `weight` is input-major (`[layout.row_len(), d_out]`: row `j`
+/// is what input `j` adds to every output). The trainer folds its networks so; the server
+/// folds the plain MLPs it loads, so that neither reads the plane.
+pub fn fold_on_board(layout: Layout, weight: &mut [f32], d_out: usize) {
+    assert!(
+        weight.len() >= layout.scalar_base() * d_out,
+        "a first layer reading the layout's planes"
+    );
+    let on_board = layout.plane_inputs(ON_BOARD_PLANE);
+    for (cell, from) in on_board.clone().enumerate() {
+        for plane in CELL_PLANES {
+            let to = layout.plane_inputs(plane).start + cell;
+            for o in 0..d_out {
+                weight[to * d_out + o] += weight[from * d_out + o];
+            }
+        }
+    }
+    weight[on_board.start * d_out..on_board.end * d_out].fill(0.0);
+}
+
 /// Index of plane `name` (as in [`PLANES`]); for tests and tools.
 pub fn plane_index(name: &str) -> Option<usize> {
     PLANES.iter().position(|p| *p == name)

@@ -124,7 +124,9 @@ impl Policy {
         let chain = |i: usize, width: usize| {
             let graph = proto.graph.as_ref()?;
             let mlp = SparseMlp::from_graph(graph, outputs[i].as_deref()?, features)?;
-            (mlp.outputs() == width).then_some(mlp)
+            // Folded, it reads half the non-zero values of a row; the check below
+            // compares it with tract as loaded.
+            (mlp.outputs() == width).then(|| mlp.fold_on_board(layout))
         };
         if let Some(logits) = chain(logits_output, NUM_ACTIONS) {
             let value = value_output.and_then(|i| chain(i, 1));

@@ -6,7 +6,9 @@
 //! A feature row is mostly zeros (the one-hot planes: about 260 of the `board` layout's
 //! 2,429 values are non-zero) and so is a layer after `Relu` (about half), so the layer
 //! `y = b + Σ_j x_j W_j` summed over the non-zero `x_j` only does a tenth of the first
-//! layer's multiplications and half of the next. tract multiplies every zero, and at batch
+//! layer's multiplications and half of the next. A loaded network is folded first
+//! ([`SparseMlp::fold_on_board`]), and inputs whose weights are all 0 are never read: that
+//! leaves out the `on_board` plane, nearly half of a row's non-zero values. tract multiplies every zero, and at batch
 //! 1 reads every weight of the file for each row. The sum runs over `j` in order with one
 //! rounding per multiply and per add, the same on every machine (the AVX-512 and AVX2 paths only do
 //! 16 or 8 outputs at a time, no fused multiply-add); it differs from tract's blocked kernels only
@@ -63,12 +65,20 @@ impl LineAligned {
     fn values(&self) -> &[f32] {
         &self.storage[self.start..]
     }
+
+    fn values_mut(&mut self) -> &mut [f32] {
+        &mut self.storage[self.start..]
+    }
 }
 
 /// A chain of layers from the model's input to one of its outputs.
 #[derive(Debug)]
 pub struct SparseMlp {
     layers: Vec<Layer>,
+    /// Per input: whether its first-layer weights are all 0, so that it adds nothing to any
+    /// sum and is never read (the `on_board` plane of a folded network: half the non-zero
+    /// values of a row).
+    unread: Vec<bool>,
 }
 
 impl SparseMlp {
@@ -121,7 +131,29 @@ impl SparseMlp {
         }
         layers.reverse();
         let widths_chain = layers.windows(2).all(|w| w[0].d_out == w[1].d_in);
-        (layers[0].d_in == d_in && widths_chain).then_some(SparseMlp { layers })
+        (layers[0].d_in == d_in && widths_chain).then(|| SparseMlp::new(layers))
+    }
+
+    fn new(layers: Vec<Layer>) -> SparseMlp {
+        let first = &layers[0];
+        let unread = first
+            .weight
+            .values()
+            .chunks_exact(first.d_out)
+            .map(|row| row.iter().all(|&w| w == 0.0))
+            .collect();
+        SparseMlp { layers, unread }
+    }
+
+    /// The same network with its `on_board` weights folded into the cell planes'
+    /// ([`features::fold_on_board`]): it no longer reads the plane. For a network of
+    /// `layout`'s rows only; one that was folded already (as the trainer exports them)
+    /// comes back as it was.
+    pub fn fold_on_board(self, layout: features::Layout) -> SparseMlp {
+        let mut layers = self.layers;
+        let first = &mut layers[0];
+        features::fold_on_board(layout, first.weight.values_mut(), first.d_out);
+        SparseMlp::new(layers)
     }
 
     /// The width of the last layer.
@@ -141,7 +173,11 @@ impl SparseMlp {
             let start = out.len();
             out.resize(start + n, 0.0);
             input.clear();
-            for_each_nonzero(row, 0, |j, v| input.push((j, v)));
+            for_each_nonzero(row, 0, |j, v| {
+                if !self.unread[j] {
+                    input.push((j, v));
+                }
+            });
             forward(
                 self.layers.iter().map(Layer::view),
                 input.iter().copied(),
@@ -532,13 +568,11 @@ mod tests {
     fn rows_score_alone_as_in_a_batch_and_as_the_dense_sums() {
         // Widths with whole blocks and a rest (150 = 2 × 64 + 22), rows with different
         // non-zero inputs, one of them all zeros.
-        let mlp = SparseMlp {
-            layers: vec![
-                layer(300, 150, true, 1),
-                layer(150, 70, true, 2),
-                layer(70, 6, false, 3),
-            ],
-        };
+        let mlp = SparseMlp::new(vec![
+            layer(300, 150, true, 1),
+            layer(150, 70, true, 2),
+            layer(70, 6, false, 3),
+        ]);
         for l in &mlp.layers {
             assert_eq!(l.weight.values().as_ptr() as usize % 64, 0, "on a line");
         }
@@ -593,6 +627,44 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_folded_network_reads_no_on_board_value_and_scores_rows_as_before() {
+        let layout = features::Layout::Board;
+        let n = layout.row_len();
+        let mlp = || SparseMlp::new(vec![layer(n, 70, true, 5), layer(70, 6, false, 6)]);
+        let plain = mlp();
+        assert!(plain.unread.iter().all(|&u| !u), "random weights: all read");
+        let folded = mlp().fold_on_board(layout);
+        let on_board = layout.plane_inputs(features::ON_BOARD_PLANE);
+        for (j, &unread) in folded.unread.iter().enumerate() {
+            assert_eq!(unread, on_board.contains(&j), "input {j}");
+        }
+        let rows = crate::sample_rows(layout, 8);
+        let score = |m: &SparseMlp| {
+            let mut out = Vec::new();
+            m.run(&rows, &mut out);
+            out
+        };
+        let (before, after) = (score(&plain), score(&folded));
+        assert_eq!(before.len(), 8 * 6);
+        for (b, a) in before.iter().zip(&after) {
+            assert!(
+                (b - a).abs() <= 1e-4 * b.abs().max(1.0),
+                "{b} folded to {a}"
+            );
+        }
+        // Folding a folded network changes no bit: what it skips adds nothing.
+        let twice = mlp().fold_on_board(layout).fold_on_board(layout);
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&score(&twice)), bits(&after));
+        // And what it marks unread it does not read: skipping an input that is read (a
+        // cell plane's, non-zero on every row) changes the scores.
+        let mut blind = mlp().fold_on_board(layout);
+        let read = (0..n).find(|&j| (0..8).all(|r| rows[r * n + j] != 0.0));
+        blind.unread[read.expect("an input non-zero on every sample row")] = true;
+        assert_ne!(bits(&score(&blind)), bits(&after));
     }
 
     #[test]

@@ -76,6 +76,13 @@ fn bench_env(c: &mut Criterion, name: &str, config: Config) {
     group.bench_function("parse one reference JSON observation", |b| {
         b.iter(|| black_box(Observation::from_json(&json).unwrap()))
     });
+    // As serde writes it (no spaces), as `/act` clients built on serde send it.
+    let compact = serde_json::from_str::<serde_json::Value>(&json)
+        .unwrap()
+        .to_string();
+    group.bench_function("parse one compact JSON observation", |b| {
+        b.iter(|| black_box(Observation::from_json(&compact).unwrap()))
+    });
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
     group.bench_function("new game", |b| {
         b.iter_batched_ref(

@@ -8,14 +8,14 @@
 
 use super::{bad, JsonError};
 use crate::board::Board;
-use crate::config::MAX_BOARD_SIZE;
-use crate::item::Item;
+use crate::config::{MAX_BOARD_SIZE, MAX_CELLS};
+use crate::item::{Item, ALL_ITEMS};
 use crate::position::Position;
 use arrayvec::ArrayVec;
 use serde::de::{DeserializeSeed, Deserializer, IgnoredAny, MapAccess, SeqAccess, Visitor};
 use serde_json::Value;
 use std::borrow::Cow;
-use std::fmt;
+use std::fmt::{self, Display};
 use std::marker::PhantomData;
 
 /// A JSON value that is not a list or an object, kept; a list or an object only as its kind.
@@ -275,13 +275,27 @@ impl<'de> Capture<'de> for Grid {
 // Checks
 // ---------------------------------------------------------------------------------------
 
+/// The path `BASE[INDEX]` of a list's element, written out only for an error: every
+/// observation checks a dozen elements.
+#[derive(Clone, Copy)]
+pub(super) struct At<'a>(pub &'a str, pub usize);
+
+impl Display for At<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}[{}]", self.0, self.1)
+    }
+}
+
 /// A whole number (the reference writes some as floats, e.g. `9.0`).
-pub(super) fn int(num: Num, path: &str) -> Result<i64, JsonError> {
+pub(super) fn int(num: Num, path: impl Display) -> Result<i64, JsonError> {
     match num {
         Num::Int(i) => Ok(i),
         Num::Float(f) if f.fract() == 0.0 && f.abs() < 1e15 => Ok(f as i64),
-        Num::Float(f) => Err(bad(path, format!("{f} is not a whole number"))),
-        Num::Not(kind) => Err(bad(path, format!("expected a number, found {kind}"))),
+        Num::Float(f) => Err(bad(path.to_string(), format!("{f} is not a whole number"))),
+        Num::Not(kind) => Err(bad(
+            path.to_string(),
+            format!("expected a number, found {kind}"),
+        )),
     }
 }
 
@@ -300,7 +314,12 @@ pub(super) fn in_range(
 }
 
 /// A whole number in `lo..=hi`.
-pub(super) fn int_in(value: &Scalar, path: &str, lo: i64, hi: i64) -> Result<i64, JsonError> {
+pub(super) fn int_in(
+    value: &Scalar,
+    path: impl Display + Copy,
+    lo: i64,
+    hi: i64,
+) -> Result<i64, JsonError> {
     in_range(int(value.num(), path)?, || path.to_string(), lo, hi)
 }
 
@@ -317,16 +336,17 @@ pub(super) fn boolean(value: &Scalar, path: &str) -> Result<bool, JsonError> {
 }
 
 /// An item as its id or its name (`"Agent1"`, or `"Item.Agent1"`).
-pub(super) fn item(value: &Scalar, path: &str) -> Result<Item, JsonError> {
+pub(super) fn item(value: &Scalar, path: impl Display + Copy) -> Result<Item, JsonError> {
     if let Scalar::Str(s) = value {
         let name = s.strip_prefix("Item.").unwrap_or(s);
-        return Item::from_name(name).ok_or_else(|| bad(path, format!("unknown item name '{s}'")));
+        return Item::from_name(name)
+            .ok_or_else(|| bad(path.to_string(), format!("unknown item name '{s}'")));
     }
     let id = int(value.num(), path)?;
     u8::try_from(id)
         .ok()
         .and_then(Item::from_id)
-        .ok_or_else(|| bad(path, format!("unknown item id {id}")))
+        .ok_or_else(|| bad(path.to_string(), format!("unknown item id {id}")))
 }
 
 impl<'a, const N: usize> List<'a, N> {
@@ -348,8 +368,8 @@ pub(super) fn position(list: &List<2>, path: &str, size: u8) -> Result<Position,
             format!("a position has 2 coordinates, found {len}"),
         ));
     }
-    let r = int(xy[0].num(), &format!("{path}[0]"))?;
-    let c = int(xy[1].num(), &format!("{path}[1]"))?;
+    let r = int(xy[0].num(), At(path, 0))?;
+    let c = int(xy[1].num(), At(path, 1))?;
     if r < 0 || c < 0 || r >= size as i64 || c >= size as i64 {
         return Err(bad(
             path,
@@ -410,9 +430,52 @@ impl Grid {
     }
 }
 
+impl Grid {
+    /// The cells of a `size`×`size` grid, row-major, when every row has `size` whole
+    /// numbers in `lo..=hi` (nearly every grid a client sends): one pass without a path or
+    /// a check per cell that can fail. `None` otherwise, for [`Grid::each_cell`] to find
+    /// and name what is wrong.
+    pub(super) fn plain_cells(&self, size: u8, lo: i64, hi: i64) -> Option<[i16; MAX_CELLS]> {
+        let size = size as usize;
+        let Grid::Rows { len, rows } = self else {
+            return None;
+        };
+        if *len != size {
+            return None;
+        }
+        let mut out = [0; MAX_CELLS];
+        let mut in_range = true;
+        for (row, dst) in rows[..size].iter().zip(out.chunks_exact_mut(size)) {
+            let Row::Cells {
+                len,
+                cells,
+                bad: None,
+            } = row
+            else {
+                return None;
+            };
+            if *len != size {
+                return None;
+            }
+            for (d, &v) in dst.iter_mut().zip(&cells[..size]) {
+                in_range &= (lo..=hi).contains(&i64::from(v));
+                *d = v;
+            }
+        }
+        in_range.then_some(out)
+    }
+}
+
 /// A board of item ids, `size` rows of `size` cells.
 pub(super) fn board(grid: &Grid, path: &str, size: u8, whose: &str) -> Result<Board, JsonError> {
     let mut board = Board::new(size);
+    let last_id = ALL_ITEMS.len() as i64 - 1;
+    if let Some(ids) = grid.plain_cells(size, 0, last_id) {
+        for (cell, &id) in board.cells_mut().iter_mut().zip(&ids) {
+            *cell = id as u8;
+        }
+        return Ok(board);
+    }
     grid.each_cell(path, size, whose, |r, c, id, cell_path| {
         let item = u8::try_from(id)
             .ok()

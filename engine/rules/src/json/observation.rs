@@ -2,7 +2,7 @@
 //! HTTP agents, and read — from text or from a parsed value, by one reader — as the
 //! reference's agents receive them.
 
-use super::capture::{self, Capture, Grid, List, Scalar, Seed};
+use super::capture::{self, At, Capture, Grid, List, Scalar, Seed};
 use super::scan::{Bail, Scan, Scanner};
 use super::{bad, pos, to_py_string, JsonError};
 use crate::action::Action;
@@ -383,15 +383,14 @@ impl Wire<'_> {
             return Err(bad("enemies", format!("{len} enemies, at most 3")));
         }
         for (i, e) in enemies.iter().enumerate() {
-            obs.enemies
-                .push(capture::item(e, &format!("enemies[{i}]"))?);
+            obs.enemies.push(capture::item(e, At("enemies", i))?);
         }
         let (len, alive) = required(&self.alive, "alive")?.items("alive")?;
         if len > MAX_AGENTS {
             return Err(bad("alive", format!("{len} agents, at most {MAX_AGENTS}")));
         }
         for (i, a) in alive.iter().enumerate() {
-            let item = capture::item(a, &format!("alive[{i}]"))?;
+            let item = capture::item(a, At("alive", i))?;
             if item.agent_seat().is_none() {
                 return Err(bad(
                     format!("alive[{i}]"),
@@ -417,7 +416,7 @@ impl Wire<'_> {
         }
         let mut out = [0; RADIO_NUM_WORDS];
         for (i, (o, w)) in out.iter_mut().zip(words).enumerate() {
-            *o = capture::int_in(w, &format!("message[{i}]"), 0, 255)? as u8;
+            *o = capture::int_in(w, At("message", i), 0, 255)? as u8;
         }
         Ok(Some(out))
     }
@@ -476,8 +475,12 @@ fn grid(
     size: u8,
     (lo, hi): (i64, i64),
 ) -> Result<[i16; MAX_CELLS], JsonError> {
+    let grid = required(field, key)?;
+    if let Some(out) = grid.plain_cells(size, lo, hi) {
+        return Ok(out);
+    }
     let mut out = [0i16; MAX_CELLS];
-    required(field, key)?.each_cell(key, size, "the board has", |r, c, v, path| {
+    grid.each_cell(key, size, "the board has", |r, c, v, path| {
         out[r * size as usize + c] = capture::in_range(v, path, lo, hi)? as i16;
         Ok(())
     })?;
@@ -609,8 +612,14 @@ mod tests {
             "2.00",
             "2.01",
         ];
-        for value in &picks {
+        // As the reference writes them and as serde does (no spaces): rows are read in
+        // both forms at a stride (`Scanner::uniform_row`).
+        let texts = picks.iter().flat_map(|value| {
             let text = Observation::from_json_value(value).unwrap().to_json();
+            let compact = serde_json::from_str::<Value>(&text).unwrap().to_string();
+            [text, compact]
+        });
+        for text in texts {
             same(&text);
             for at in (0..text.len()).filter(|&at| text.is_char_boundary(at)) {
                 let next = (at + 1..=text.len()).find(|&e| text.is_char_boundary(e));

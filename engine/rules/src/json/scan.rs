@@ -159,21 +159,23 @@ impl<'a> Scanner<'a> {
         Ok(value)
     }
 
-    /// A grid row of at most [`MAX_BOARD_SIZE`] whole numbers in `i16`'s range (a row with
-    /// any other cell is left to serde, which keeps the cell for its error).
-    fn row(&mut self) -> Result<Row, Bail> {
-        let mut cells = [0; MAX_BOARD_SIZE];
+    /// A grid row of at most [`MAX_BOARD_SIZE`] whole numbers in `i16`'s range, into
+    /// `cells`; its length (a row with any other cell is left to serde, which keeps the
+    /// cell for its error).
+    fn row(&mut self, cells: &mut [i16; MAX_BOARD_SIZE]) -> Result<usize, Bail> {
+        if self.peek() == Some(b'[') {
+            if let Some((len, end)) = self.uniform_row(cells) {
+                self.at = end;
+                return Ok(len);
+            }
+        }
         let mut len = 0;
         self.list(|s| {
             *cells.get_mut(len).ok_or(Bail)? = s.cell()?;
             len += 1;
             Ok(())
         })?;
-        Ok(Row::Cells {
-            len,
-            cells,
-            bad: None,
-        })
+        Ok(len)
     }
 
     /// A grid cell: what [`Scanner::number`] reads, when it is a whole number in `i16`'s
@@ -221,6 +223,68 @@ impl<'a> Scanner<'a> {
             i16::try_from(if negative { -magnitude } else { magnitude }).map_err(|_| Bail)?;
         self.at = end;
         Ok(cell)
+    }
+
+    /// The row at `[` when all its cells are one digit written alike, the way the reference
+    /// (`[0, 1, 0]`, `[0.0, 2.0]`) and serde (`[0,1,0]`, `[0.0,2.0]`) write nearly every
+    /// row: its length and where it ends. The first cell's fraction and separator fix the
+    /// stride, and every cell is then one look at its digit and the four bytes after it,
+    /// instead of a cell, a separator and whitespace read in turn. `None` for any other row
+    /// (nothing is consumed), which [`Scanner::row`] then reads cell by cell.
+    #[inline]
+    fn uniform_row(&self, cells: &mut [i16; MAX_BOARD_SIZE]) -> Option<(usize, usize)> {
+        let b = self.bytes();
+        // The four bytes from `at`, zeros past the end (which no form takes).
+        let word = |at: usize| match b.get(at..at + 4) {
+            Some(&[b0, b1, b2, b3]) => u32::from_le_bytes([b0, b1, b2, b3]),
+            _ => {
+                let mut w = [0; 4];
+                for (w, &byte) in w.iter_mut().zip(b.get(at..).unwrap_or_default()) {
+                    *w = byte;
+                }
+                u32::from_le_bytes(w)
+            }
+        };
+        // (bytes after a digit, their mask, the same bytes before the row's end, mask),
+        // longest first: `.0, ` also starts with `.0,`.
+        const FORMS: [(&[u8; 4], u32, &[u8; 4], u32); 4] = [
+            (b".0, ", 0xffff_ffff, b".0]\0", 0x00ff_ffff),
+            (b".0,\0", 0x00ff_ffff, b".0]\0", 0x00ff_ffff),
+            (b", \0\0", 0x0000_ffff, b"]\0\0\0", 0x0000_00ff),
+            (b",\0\0\0", 0x0000_00ff, b"]\0\0\0", 0x0000_00ff),
+        ];
+        let first = self.at + 1;
+        if first >= b.len() {
+            return None;
+        }
+        let after_first = word(first + 1);
+        let &(sep, sep_mask, end, end_mask) = FORMS
+            .iter()
+            .find(|(sep, mask, ..)| after_first & mask == u32::from_le_bytes(**sep))?;
+        let (sep, end) = (u32::from_le_bytes(*sep), u32::from_le_bytes(*end));
+        let stride = 1 + (sep_mask.count_ones() / 8) as usize;
+        let end_len = (end_mask.count_ones() / 8) as usize;
+        let mut at = first;
+        for (len, cell) in cells.iter_mut().enumerate() {
+            let digit = b[at].wrapping_sub(b'0');
+            if digit > 9 {
+                return None;
+            }
+            *cell = i16::from(digit);
+            let after = word(at + 1);
+            if after & sep_mask == sep {
+                at += stride;
+                // A separator that ends the text leaves no cell to read.
+                if at >= b.len() {
+                    return None;
+                }
+            } else if after & end_mask == end {
+                return Some((len + 1, at + 1 + end_len));
+            } else {
+                return None;
+            }
+        }
+        None
     }
 
     /// Skips any value, checking its syntax as far as this scanner reads.
@@ -281,10 +345,94 @@ impl<'a> Scan<'a> for Grid {
         let mut rows = [Row::Not("missing"); MAX_BOARD_SIZE];
         let mut len = 0;
         s.list(|s| {
-            *rows.get_mut(len).ok_or(Bail)? = s.row()?;
+            // Read in place: a row built cell by cell and then copied whole is read back
+            // before its small stores land.
+            let row = rows.get_mut(len).ok_or(Bail)?;
+            *row = Row::Cells {
+                len: 0,
+                cells: [0; MAX_BOARD_SIZE],
+                bad: None,
+            };
+            if let Row::Cells { len, cells, .. } = row {
+                *len = s.row(cells)?;
+            }
             len += 1;
             Ok(())
         })?;
         Ok(Grid::Rows { len, rows })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The row at the start of `text` read at a fixed stride, with where it ends.
+    fn uniform(text: &str) -> Option<(Vec<i16>, usize)> {
+        let mut cells = [0; MAX_BOARD_SIZE];
+        let (len, end) = Scanner::new(text).uniform_row(&mut cells)?;
+        Some((cells[..len].to_vec(), end))
+    }
+
+    #[test]
+    fn rows_written_alike_are_read_at_a_stride_and_others_cell_by_cell() {
+        // The reference's two forms and serde's two, with what follows a row in a grid.
+        for (text, row) in [
+            ("[0, 1, 2]]", "[0, 1, 2]"),
+            ("[0.0, 9.0, 2.0], [", "[0.0, 9.0, 2.0]"),
+            ("[0,1,2],[", "[0,1,2]"),
+            ("[0.0,9.0,2.0]]}", "[0.0,9.0,2.0]"),
+            ("[3, 4]}", "[3, 4]"),
+            ("[0,1]", "[0,1]"),
+            ("[5.0, 6.0]", "[5.0, 6.0]"),
+        ] {
+            let (cells, end) = uniform(text).unwrap_or_else(|| panic!("{text}"));
+            let mut slow = [0; MAX_BOARD_SIZE];
+            let mut s = Scanner::new(text);
+            let len = s.list_of_cells(&mut slow);
+            assert_eq!(cells, slow[..len].to_vec(), "{text}");
+            assert_eq!(end, s.at, "{text}");
+            assert_eq!(&text[..end], row);
+        }
+        // Anything else is left to the cell-by-cell reading: other numbers, mixed forms,
+        // other whitespace, a row of one cell, more cells than a board has, a row cut
+        // short.
+        for text in [
+            "[10, 1]]",
+            "[0.5, 1.0]]",
+            "[0.00, 1.00]]",
+            "[0, 1.0]]",
+            "[0.0, 1]]",
+            "[0,1, 2]]",
+            "[0, 1 ]]",
+            "[0,  1]]",
+            "[ 0, 1]]",
+            "[0,\t1]]",
+            "[-1, 1]]",
+            "[1e0, 1]]",
+            "[0]]]]]",
+            "[0,0,0,0,0,0,0,0,0,0,0,0,0,0,0]]",
+            "[0, 1",
+            "[0, 1.",
+            "[0,",
+            "[",
+        ] {
+            assert_eq!(uniform(text), None, "{text}");
+        }
+    }
+
+    impl Scanner<'_> {
+        /// The cells of the row at the start, read one by one as [`Scanner::row`] falls
+        /// back to.
+        fn list_of_cells(&mut self, cells: &mut [i16; MAX_BOARD_SIZE]) -> usize {
+            let mut len = 0;
+            self.list(|s| {
+                cells[len] = s.cell()?;
+                len += 1;
+                Ok(())
+            })
+            .unwrap();
+            len
+        }
     }
 }
