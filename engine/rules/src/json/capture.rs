@@ -420,7 +420,7 @@ impl Grid {
             for (c, &cell) in cells[..size].iter().enumerate() {
                 let cell_path = || format!("{path}[{r}][{c}]");
                 let value = match bad_cell {
-                    Some((at, num)) if at == c => int(num, &cell_path())?,
+                    Some((at, num)) if at == c => int(num, cell_path())?,
                     _ => cell as i64,
                 };
                 visit(r, c, value, &cell_path)?;

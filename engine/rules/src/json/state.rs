@@ -449,7 +449,7 @@ fn read_items(state: &mut State, items: &[Value]) -> Result<(), JsonError> {
             return Err(bad(&p, "expected [[row, col], item id]"));
         };
         let position = position(at, &format!("{p}[0]"), state.board.size())?;
-        let id = capture::int(capture::from_value::<Num>(id), &format!("{p}[1]"))?;
+        let id = capture::int(capture::from_value::<Num>(id), capture::At(&p, 1))?;
         let item = u8::try_from(id)
             .ok()
             .and_then(Item::from_id)
