@@ -166,26 +166,33 @@ impl SparseMlp {
     pub fn run(&self, rows: &[f32], out: &mut Vec<f32>) {
         let d_in = self.layers[0].d_in;
         let n = self.outputs();
-        let mut scratch = Scratch::default();
-        let mut input = Vec::new();
         out.reserve(rows.len() / d_in * n);
-        for row in rows.chunks_exact(d_in) {
-            let start = out.len();
-            out.resize(start + n, 0.0);
-            input.clear();
-            for_each_nonzero(row, 0, |j, v| {
-                if !self.unread[j] {
-                    input.push((j, v));
-                }
-            });
-            forward(
-                self.layers.iter().map(Layer::view),
-                input.iter().copied(),
-                &mut scratch,
-                &mut out[start..],
-            );
-        }
+        SPACE.with_borrow_mut(|(scratch, input)| {
+            for row in rows.chunks_exact(d_in) {
+                let start = out.len();
+                out.resize(start + n, 0.0);
+                input.clear();
+                for_each_nonzero(row, 0, |j, v| {
+                    if !self.unread[j] {
+                        input.push((j, v));
+                    }
+                });
+                forward(
+                    self.layers.iter().map(Layer::view),
+                    input.iter().copied(),
+                    scratch,
+                    &mut out[start..],
+                );
+            }
+        });
     }
+}
+
+thread_local! {
+    /// Each thread's space for [`SparseMlp::run`]: the layers' activations and the row's
+    /// non-zero inputs, kept between calls so that scoring a request's row on a server
+    /// worker allocates nothing once warm (it grew a dozen vectors per row before).
+    static SPACE: std::cell::RefCell<(Scratch, Vec<(usize, f32)>)> = Default::default();
 }
 
 /// One layer's parameters as [`forward`] reads them, borrowed from whoever owns them (a
