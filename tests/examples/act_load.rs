@@ -133,13 +133,17 @@ fn observations(n: usize) -> Vec<Value> {
     out
 }
 
-/// One complete HTTP/1.1 request, with `key` if there is one.
-fn request(path: &str, body: &str, key: Option<&str>) -> Vec<u8> {
+/// One complete HTTP/1.1 request, with `key` if there is one: a `POST` of the JSON
+/// `body`, or a `GET` without one.
+fn request(path: &str, body: Option<&str>, key: Option<&str>) -> Vec<u8> {
     let auth = key.map_or(String::new(), |k| format!("Authorization: Bearer {k}\r\n"));
-    format!(
-        "POST {path} HTTP/1.1\r\nHost: bench\r\n{auth}Content-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
-        body.len()
-    )
+    match body {
+        Some(body) => format!(
+            "POST {path} HTTP/1.1\r\nHost: bench\r\n{auth}Content-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+            body.len()
+        ),
+        None => format!("GET {path} HTTP/1.1\r\nHost: bench\r\n{auth}\r\n"),
+    }
     .into_bytes()
 }
 
@@ -402,14 +406,14 @@ fn print_header(a: &Args, params: usize) {
 fn requests(obs: &[Value], route: &str, agent: &str, key: Option<&str>) -> Arc<Vec<Vec<u8>>> {
     let one = |o: &Value| {
         if route == "/healthz" {
-            let auth = key.map_or(String::new(), |k| format!("Authorization: Bearer {k}\r\n"));
-            format!("GET /healthz HTTP/1.1\r\nHost: bench\r\n{auth}\r\n").into_bytes()
+            request(route, None, key)
         } else if route == "/act" {
-            request("/act", &json!({"agent": agent, "obs": o}).to_string(), key)
+            let body = json!({"agent": agent, "obs": o}).to_string();
+            request("/act", Some(&body), key)
         } else {
             let s = Observation::from_json_value(o).unwrap().to_json();
             let body = rules::json::to_py_string(&json!({"obs": s, "action_space": "6"}));
-            request(&format!("/agents/{agent}/action"), &body, key)
+            request(&format!("/agents/{agent}/action"), Some(&body), key)
         }
     };
     Arc::new(obs.iter().map(one).collect())

@@ -8,8 +8,8 @@
 //! `y = b + Σ_j x_j W_j` summed over the non-zero `x_j` only does a tenth of the first
 //! layer's multiplications and half of the next. A loaded network is folded first
 //! ([`SparseMlp::fold_on_board`]), and inputs whose weights are all 0 are never read: that
-//! leaves out the `on_board` plane, nearly half of a row's non-zero values. tract multiplies every zero, and at batch
-//! 1 reads every weight of the file for each row. The sum runs over `j` in order with one
+//! leaves out the `on_board` plane, nearly half of a row's non-zero values. tract
+//! multiplies every zero, and at batch 1 reads every weight of the file for each row. The sum runs over `j` in order with one
 //! rounding per multiply and per add, the same on every machine (the AVX-512 and AVX2 paths only do
 //! 16 or 8 outputs at a time, no fused multiply-add); it differs from tract's blocked kernels only
 //! in rounding. [`crate::Policy`] uses it only after checking it against tract on sample

@@ -428,9 +428,7 @@ impl Grid {
         }
         Ok(())
     }
-}
 
-impl Grid {
     /// The cells of a `size`×`size` grid, row-major, when every row has `size` whole
     /// numbers in `lo..=hi` (nearly every grid a client sends): one pass without a path or
     /// a check per cell that can fail. `None` otherwise, for [`Grid::each_cell`] to find

@@ -169,6 +169,11 @@ impl<'a> Scanner<'a> {
                 return Ok(len);
             }
         }
+        self.cells_one_by_one(cells)
+    }
+
+    /// A grid row read cell by cell, into `cells`: its length.
+    fn cells_one_by_one(&mut self, cells: &mut [i16; MAX_BOARD_SIZE]) -> Result<usize, Bail> {
         let mut len = 0;
         self.list(|s| {
             *cells.get_mut(len).ok_or(Bail)? = s.cell()?;
@@ -389,7 +394,7 @@ mod tests {
             let (cells, end) = uniform(text).unwrap_or_else(|| panic!("{text}"));
             let mut slow = [0; MAX_BOARD_SIZE];
             let mut s = Scanner::new(text);
-            let len = s.list_of_cells(&mut slow);
+            let len = s.cells_one_by_one(&mut slow).unwrap();
             assert_eq!(cells, slow[..len].to_vec(), "{text}");
             assert_eq!(end, s.at, "{text}");
             assert_eq!(&text[..end], row);
@@ -418,21 +423,6 @@ mod tests {
             "[",
         ] {
             assert_eq!(uniform(text), None, "{text}");
-        }
-    }
-
-    impl Scanner<'_> {
-        /// The cells of the row at the start, read one by one as [`Scanner::row`] falls
-        /// back to.
-        fn list_of_cells(&mut self, cells: &mut [i16; MAX_BOARD_SIZE]) -> usize {
-            let mut len = 0;
-            self.list(|s| {
-                cells[len] = s.cell()?;
-                len += 1;
-                Ok(())
-            })
-            .unwrap();
-            len
         }
     }
 }
